@@ -1,0 +1,1 @@
+"""Records at scale: generation, HDF5 storage and CSV files of recorded accelerations."""

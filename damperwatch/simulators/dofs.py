@@ -1,0 +1,83 @@
+"""The one map of degrees of freedom, corners, wheels and reference points.
+
+Every module indexes the model through the names defined here, never through
+bare integers.
+
+Geometry and signs (``docs/conventions.md``): z is vertical, positive upwards;
+x is the running direction; wheelset j = 1 leads, j = 2 trails; side k = 1 is at
+lateral coordinate ``-b`` (suspension) / ``-e`` (contact), side k = 2 at ``+b`` /
+``+e``.  Pitch ``theta_b`` is positive when the leading end rises, roll ``phi``
+is positive when side 2 rises.  The frame point above corner jk therefore moves
+as ``z_b + s_j a_b theta_b + y_k phi_b`` with ``s_1 = +1, s_2 = -1`` and
+``y_1 = -b, y_2 = +b`` (paper eq. 23-24).
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CORNERS",
+    "DOFS",
+    "N_DOF",
+    "N_STATE",
+    "POINTS",
+    "SYMMETRIC_DOFS",
+    "WHEELS",
+    "dof",
+    "side_sign",
+    "wheelset_sign",
+]
+
+#: The 11 degrees of freedom of the 22-state model, in matrix order.
+DOFS: tuple[str, ...] = (
+    "z_b",  # frame bounce [m]
+    "theta_b",  # frame pitch [rad]
+    "phi_b",  # frame roll [rad]
+    "z_w1",  # leading wheelset bounce [m]
+    "phi_w1",  # leading wheelset roll [rad]
+    "z_w2",  # trailing wheelset bounce [m]
+    "phi_w2",  # trailing wheelset roll [rad]
+    "z_r11",  # track under wheel 11 [m]
+    "z_r12",
+    "z_r21",
+    "z_r22",
+)
+N_DOF = len(DOFS)
+N_STATE = 2 * N_DOF
+
+#: DOFs of the paper's 16-state symmetric model (roll removed).
+SYMMETRIC_DOFS: tuple[str, ...] = (
+    "z_b", "theta_b", "z_w1", "z_w2", "z_r11", "z_r12", "z_r21", "z_r22",
+)
+
+#: Suspension corners (and wheels) "jk": wheelset j, side k.
+CORNERS: tuple[str, ...] = ("11", "12", "21", "22")
+WHEELS = CORNERS
+
+#: Reference points of the paper: frame centre and frame above each corner.
+POINTS: tuple[str, ...] = ("B", "B11", "B12", "B21", "B22")
+
+_INDEX = {name: i for i, name in enumerate(DOFS)}
+
+
+def dof(name: str) -> int:
+    """Index of a degree of freedom in ``DOFS``.
+
+    Raises
+    ------
+    KeyError
+        With the valid names, if ``name`` is not a DOF.
+    """
+    try:
+        return _INDEX[name]
+    except KeyError:
+        raise KeyError(f"unknown degree of freedom {name!r}; valid: {DOFS}") from None
+
+
+def wheelset_sign(corner: str) -> int:
+    """+1 for the leading wheelset (j = 1), -1 for the trailing one (j = 2)."""
+    return 1 if corner[0] == "1" else -1
+
+
+def side_sign(corner: str) -> int:
+    """-1 for side k = 1, +1 for side k = 2 (sign of the lateral coordinate)."""
+    return -1 if corner[1] == "1" else 1

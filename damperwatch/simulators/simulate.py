@@ -1,0 +1,299 @@
+"""Simulation of a bogie run: time domain (exact recurrence) and closed-form steady state.
+
+Time domain
+    The model is discretised once per (parameters, damper state, step) with the
+    cubic-hold matrix exponential of :func:`~damperwatch.simulators.state_space.discretise`,
+    then the recurrence ``x[n+1] = Phi x[n] + g[n]`` runs in modal coordinates,
+    where it splits into 22 scalar first-order recursions evaluated by
+    :func:`scipy.signal.lfilter`.  No general-purpose ODE solver is involved,
+    and the stiff contact modes cost nothing extra.
+
+Closed form
+    For the discrete spectrum of eq. (42)-(43) the steady-state response is a
+    sum of sinusoids: at each wavenumber the output phasor is the frequency
+    response times the rails' complex amplitudes.  Its mean square is
+    ``sum_p |Y_p|^2 / 2``: no time series needed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.signal
+
+from damperwatch import __version__
+from damperwatch.exceptions import ParameterError, SamplingRateError
+from damperwatch.records import Record
+from damperwatch.simulators.dofs import POINTS
+from damperwatch.simulators.frequency_response import track_response
+from damperwatch.simulators.parameters import BogieParameters, DamperState
+from damperwatch.simulators.state_space import discretise, state_space
+from damperwatch.simulators.track import TrackProfile, TrackSettings, synthesise
+
+__all__ = [
+    "DEFAULT_FS",
+    "MIN_SAMPLES_PER_WAVE",
+    "excitation_band",
+    "expected_rms",
+    "kmh_to_ms",
+    "lead_in_time",
+    "simulate",
+    "steady_state",
+    "steady_state_rms",
+]
+
+#: Default sampling rate of simulated records [Hz].
+DEFAULT_FS = 500.0
+#: The shortest track wavelength must span at least this many samples.
+MIN_SAMPLES_PER_WAVE = 4.0
+#: Largest phase advance [rad] of the highest excitation frequency over one
+#: internal step; the cubic hold's relative error is about ``step^4 / 384``.
+MAX_PHASE_STEP = 0.25
+#: The transient left at ``analysis_start`` is below this fraction of its start.
+TRANSIENT_DECAY = 1e-4
+
+
+def kmh_to_ms(speed_kmh: float) -> float:
+    """Convert a speed from km/h (the user interface) to m/s (the model)."""
+    return speed_kmh / 3.6
+
+
+def _check_speed(speed_kmh: float) -> None:
+    if not (isinstance(speed_kmh, (int, float)) and math.isfinite(speed_kmh)
+            and 0 < speed_kmh <= 500):
+        raise ParameterError(f"speed must be in (0, 500] km/h, got {speed_kmh!r}")
+
+
+def excitation_band(speed_kmh: float, track: TrackSettings | None = None) -> tuple[float, float]:
+    """Frequency band [Hz] excited by the synthesised track at a speed.
+
+    ``f = V / wavelength`` for the longest and the shortest wavelength.
+    """
+    _check_speed(speed_kmh)
+    t = track or TrackSettings()
+    v = kmh_to_ms(speed_kmh)
+    return v / t.wavelength_max, v / t.wavelength_min
+
+
+@dataclass(frozen=True)
+class _ModalRecurrence:
+    """Cached discrete model in modal coordinates (one mode per conjugate pair)."""
+
+    dt: float
+    mu: np.ndarray  # (n_modes,) discrete eigenvalues exp(lambda dt)
+    forcing: np.ndarray  # (n_modes, 16): V^-1 [G0 G1 H0 H1]
+    output: np.ndarray  # (5, n_modes): weight * C V
+    feedthrough: np.ndarray  # (5, 4)
+    decay_rate: float  # slowest -Re(lambda) [1/s]
+
+
+@lru_cache(maxsize=64)
+def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _ModalRecurrence:
+    model = state_space(params, damper)
+    disc = discretise(model, dt)
+    lam, V = np.linalg.eig(model.A)
+    if np.linalg.cond(V) > 1e10:
+        raise ParameterError(
+            "the model is too close to a defective one for the modal recurrence "
+            f"(eigenvector condition number {np.linalg.cond(V):.1e}); perturb the damper state"
+        )
+    Vinv = np.linalg.inv(V)
+    keep = lam.imag >= 0
+    weight = np.where(lam.imag > 0, 2.0, 1.0)[keep]
+    gains = np.hstack([disc.G0, disc.G1, disc.H0, disc.H1])
+    return _ModalRecurrence(
+        dt=dt,
+        mu=np.exp(lam[keep] * dt),
+        forcing=(Vinv @ gains)[keep],
+        output=(model.C @ V)[:, keep] * weight,
+        feedthrough=model.D,
+        decay_rate=float(np.min(-lam.real)),
+    )
+
+
+def lead_in_time(speed_kmh: float, params: BogieParameters | None = None,
+                 damper: DamperState | None = None, track: TrackSettings | None = None) -> float:
+    """Time [s] after which a record is free of the lead-in.
+
+    The trailing wheelset must have passed the smoothing length ``L0`` and the
+    slowest mode's transient must have decayed to ``TRANSIENT_DECAY``.
+    """
+    p, d, t = params or BogieParameters(), damper or DamperState(), track or TrackSettings()
+    _check_speed(speed_kmh)
+    rate = _recurrence(p, d, 1e-3).decay_rate
+    if rate <= 0:
+        raise ParameterError("the model has an undamped mode, so its transient never decays")
+    return (t.smoothing_length + 2 * p.a_b) / kmh_to_ms(speed_kmh) + math.log(
+        1 / TRANSIENT_DECAY) / rate
+
+
+def _metadata(speed_kmh, params, damper, profile: TrackProfile, fs) -> dict:
+    return {
+        "speed_kmh": float(speed_kmh),
+        "fs": float(fs),
+        "seed": profile.seed,
+        "damping_fractions": damper.damping_dict(),
+        "stiffness_fractions": damper.stiffness_dict(),
+        "failed": damper.failed,
+        "track": profile.settings.to_dict(),
+        "parameters": params.to_dict(),
+        "damperwatch_version": __version__,
+    }
+
+
+def simulate(
+    speed_kmh: float = 140.0,
+    damper: DamperState | None = None,
+    params: BogieParameters | None = None,
+    track: TrackSettings | TrackProfile | None = None,
+    seed: int | None = 0,
+    fs: float = DEFAULT_FS,
+) -> Record:
+    """Simulate a run of the bogie over a synthesised track.
+
+    Parameters
+    ----------
+    speed_kmh : float
+        Running speed [km/h].
+    damper : DamperState, optional
+        Damping (and spring) fraction of each corner; healthy by default.
+    params : BogieParameters, optional
+        Physical parameters; Table 1 by default.
+    track : TrackSettings or TrackProfile, optional
+        Settings to synthesise from (with ``seed``) or a ready profile.
+        Default: the paper's QN1 track, 2000 m.
+    seed : int or None
+        Seed of the track synthesis (ignored when ``track`` is a profile).
+    fs : float
+        Sampling rate of the record [Hz].  Internally the model may take
+        several exact steps per sample to keep the input's cubic hold accurate.
+
+    Returns
+    -------
+    Record
+        Accelerations at B, B11, B12, B21, B22 [m/s^2], shape (5, n), from the
+        moment the leading wheelset enters the track until it reaches its end.
+
+    Raises
+    ------
+    SamplingRateError
+        If ``fs`` does not resolve the shortest track wavelength at this speed.
+    ParameterError
+        If the record is shorter than the lead-in, or a parameter is invalid.
+    """
+    p, d = params or BogieParameters(), damper or DamperState()
+    profile = track if isinstance(track, TrackProfile) else synthesise(track, seed)
+    settings = profile.settings
+    _, f_max = excitation_band(speed_kmh, settings)
+    fs_min = MIN_SAMPLES_PER_WAVE * f_max
+    if not (isinstance(fs, (int, float)) and math.isfinite(fs)) or fs < fs_min:
+        raise SamplingRateError(
+            f"sampling rate {fs!r} Hz does not resolve the track excitation up to {f_max:.2f} Hz "
+            f"(wavelength {settings.wavelength_min:g} m at {speed_kmh:g} km/h); use fs >= "
+            f"{math.ceil(fs_min)} Hz"
+        )
+    v = kmh_to_ms(speed_kmh)
+    n = round(settings.length / v * fs) + 1
+    start = lead_in_time(speed_kmh, p, d, settings)
+    if start >= (n - 1) / fs * 0.9:
+        raise ParameterError(
+            f"track length {settings.length:g} m is too short at {speed_kmh:g} km/h: the lead-in "
+            f"alone takes {start * v:.0f} m; use a length of at least "
+            f"{math.ceil(start * v * 1.2)} m"
+        )
+    substeps = max(1, math.ceil(2 * math.pi * f_max / (MAX_PHASE_STEP * fs)))
+    dt = 1.0 / (fs * substeps)
+    rec = _recurrence(p, d, dt)
+    time = np.arange((n - 1) * substeps + 1) * dt
+    u, udot = profile.wheel_inputs(time, v, 2 * p.a_b)
+    acc = _run(rec, u, udot)[:, ::substeps]
+    return Record(acc, float(fs), POINTS, float(speed_kmh), float(start),
+                  _metadata(speed_kmh, p, d, profile, fs))
+
+
+def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray) -> np.ndarray:
+    """Outputs (5, n) of the recurrence from rest, for inputs u, udot of shape (4, n)."""
+    hud = rec.dt * udot
+    stacked = np.vstack([u[:, :-1], u[:, 1:], hud[:, :-1], hud[:, 1:]])
+    # Real matrix products on the real and imaginary parts: twice as fast as complex ones.
+    forcing = rec.forcing.real @ stacked + 1j * (rec.forcing.imag @ stacked)
+    z = np.zeros((rec.mu.size, u.shape[1]), dtype=complex)
+    for i, mu in enumerate(rec.mu):
+        z[i, 1:] = scipy.signal.lfilter([1.0], [1.0, -mu], forcing[i])
+    return rec.output.real @ z.real - rec.output.imag @ z.imag + rec.feedthrough @ u
+
+
+def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,
+             damper: DamperState) -> np.ndarray:
+    vertical, cross = track_response(profile.wavenumbers, kmh_to_ms(speed_kmh), params, damper)
+    return vertical * profile.vertical[:, None] + cross * profile.cross_level[:, None]
+
+
+def steady_state(
+    time: np.ndarray,
+    profile: TrackProfile,
+    speed_kmh: float,
+    damper: DamperState | None = None,
+    params: BogieParameters | None = None,
+) -> np.ndarray:
+    """Closed-form steady-state accelerations (no smoothing, no transient).
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Instants [s] (t = 0 when the leading wheelset is at x = 0).
+    profile : TrackProfile
+    speed_kmh : float
+    damper, params : optional
+
+    Returns
+    -------
+    ndarray, shape (5, n)
+        ``Re sum_p Y_p exp(i V Omega_p t)`` at B, B11, B12, B21, B22 [m/s^2].
+    """
+    _check_speed(speed_kmh)
+    p, d = params or BogieParameters(), damper or DamperState()
+    Y = _phasors(profile, speed_kmh, p, d)
+    omega = kmh_to_ms(speed_kmh) * profile.wavenumbers
+    return (Y.T @ np.exp(1j * np.outer(omega, np.asarray(time, dtype=float)))).real
+
+
+def steady_state_rms(
+    profile: TrackProfile,
+    speed_kmh: float,
+    damper: DamperState | None = None,
+    params: BogieParameters | None = None,
+) -> dict[str, float]:
+    """Steady-state RMS [m/s^2] per point of one track realisation, in closed form.
+
+    The infinite-time mean square of a sum of sinusoids at distinct
+    frequencies, ``sum_p |Y_p|^2 / 2``.
+    """
+    _check_speed(speed_kmh)
+    Y = _phasors(profile, speed_kmh, params or BogieParameters(), damper or DamperState())
+    return dict(zip(POINTS, np.sqrt(0.5 * np.sum(np.abs(Y) ** 2, axis=0)).tolist()))
+
+
+def expected_rms(
+    speed_kmh: float,
+    damper: DamperState | None = None,
+    params: BogieParameters | None = None,
+    track: TrackSettings | None = None,
+) -> dict[str, float]:
+    """Ensemble RMS [m/s^2] per point over track realisations, in closed form.
+
+    ``sqrt(sum_p (|H_v|^2 U_p^2 + |H_c|^2 U_cp^2) / 2)``.  For the paper's
+    synthesis with both rails alike this equals :func:`steady_state_rms` for
+    every seed; otherwise it is the mean square over seeds.  Proportional to
+    the track's ``sigma`` when there is no cross-level.
+    """
+    _check_speed(speed_kmh)
+    t = track or TrackSettings()
+    vertical, cross = track_response(t.wavenumbers, kmh_to_ms(speed_kmh),
+                                     params or BogieParameters(), damper or DamperState())
+    ms = 0.5 * (np.abs(vertical) ** 2 * (t.amplitudes**2)[:, None]
+                + np.abs(cross) ** 2 * (t.cross_level_amplitudes**2)[:, None]).sum(axis=0)
+    return dict(zip(POINTS, np.sqrt(ms).tolist()))
