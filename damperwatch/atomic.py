@@ -36,7 +36,9 @@ def check_writable(path: str | os.PathLike, overwrite: bool = True) -> Path:
             f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist"
         )
     if not os.access(parent, os.W_OK):
-        raise DamperwatchError(f"cannot write {str(path)!r}: folder {str(parent)!r} is not writable")
+        raise DamperwatchError(
+            f"cannot write {str(path)!r}: folder {str(parent)!r} is not writable"
+        )
     return path
 
 
