@@ -80,12 +80,17 @@ def excitation_band(speed_kmh: float, track: TrackSettings | None = None) -> tup
 
 @dataclass(frozen=True)
 class _ModalRecurrence:
-    """Cached discrete model in modal coordinates (one mode per conjugate pair)."""
+    """Cached discrete model in modal coordinates (one mode per conjugate pair).
+
+    The complex gains are stored as real matrices with interleaved real and
+    imaginary parts, so that every product is one real BLAS call whose result
+    can be viewed as complex without a copy.
+    """
 
     dt: float
     mu: np.ndarray  # (n_modes,) discrete eigenvalues exp(lambda dt)
-    forcing: np.ndarray  # (n_modes, 16): V^-1 [G0 G1 H0 H1]
-    output: np.ndarray  # (5, n_modes): weight * C V
+    forcing: np.ndarray  # (16, 2 n_modes): [u0, u1, dt du0, dt du1] -> interleaved V^-1 [G0 G1 H0 H1]
+    output: np.ndarray  # (2 n_modes, 5): interleaved modal state -> accelerations, Re(w C V z)
     feedthrough: np.ndarray  # (5, 4)
     decay_rate: float  # slowest -Re(lambda) [1/s]
 
@@ -100,15 +105,21 @@ def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _Mod
             "the model is too close to a defective one for the modal recurrence "
             f"(eigenvector condition number {np.linalg.cond(V):.1e}); perturb the damper state"
         )
-    Vinv = np.linalg.inv(V)
     keep = lam.imag >= 0
+    # A conjugate pair contributes twice the real part of one member.
     weight = np.where(lam.imag > 0, 2.0, 1.0)[keep]
-    gains = np.hstack([disc.G0, disc.G1, disc.H0, disc.H1])
+    forcing = (np.linalg.inv(V) @ np.hstack([disc.G0, disc.G1, disc.H0, disc.H1]))[keep]
+    output = (model.C @ V)[:, keep] * weight
+    n_modes = int(keep.sum())
+    forcing_int = np.empty((forcing.shape[1], 2 * n_modes))
+    forcing_int[:, 0::2], forcing_int[:, 1::2] = forcing.real.T, forcing.imag.T
+    output_int = np.empty((2 * n_modes, output.shape[0]))
+    output_int[0::2], output_int[1::2] = output.real.T, -output.imag.T
     return _ModalRecurrence(
         dt=dt,
         mu=np.exp(lam[keep] * dt),
-        forcing=(Vinv @ gains)[keep],
-        output=(model.C @ V)[:, keep] * weight,
+        forcing=forcing_int,
+        output=output_int,
         feedthrough=model.D,
         decay_rate=float(np.min(-lam.real)),
     )
@@ -217,13 +228,13 @@ def simulate(
 def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray) -> np.ndarray:
     """Outputs (5, n) of the recurrence from rest, for inputs u, udot of shape (4, n)."""
     hud = rec.dt * udot
-    stacked = np.vstack([u[:, :-1], u[:, 1:], hud[:, :-1], hud[:, 1:]])
-    # Real matrix products on the real and imaginary parts: twice as fast as complex ones.
-    forcing = rec.forcing.real @ stacked + 1j * (rec.forcing.imag @ stacked)
-    z = np.zeros((rec.mu.size, u.shape[1]), dtype=complex)
+    stacked = np.hstack([u[:, :-1].T, u[:, 1:].T, hud[:, :-1].T, hud[:, 1:].T])  # (n-1, 16)
+    forcing = (stacked @ rec.forcing).view(complex)  # (n-1, n_modes)
+    z = np.empty((u.shape[1], rec.mu.size), dtype=complex)
+    z[0] = 0.0  # the bogie starts at rest: the smoothed track is flat at x = 0
     for i, mu in enumerate(rec.mu):
-        z[i, 1:] = scipy.signal.lfilter([1.0], [1.0, -mu], forcing[i])
-    return rec.output.real @ z.real - rec.output.imag @ z.imag + rec.feedthrough @ u
+        z[1:, i] = scipy.signal.lfilter([1.0], [1.0, -mu], forcing[:, i])
+    return (z.view(float) @ rec.output).T + rec.feedthrough @ u
 
 
 def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.integrate
@@ -333,17 +334,18 @@ class TrackProfile:
     def _grid_sum(self, coeffs: np.ndarray, x0: float, dx: float, n: int) -> np.ndarray:
         """``Re sum_p coeffs[:, p] exp(i Omega_p (x0 + m dx))`` for m < n, via a chirp-z.
 
-        The wavenumbers are equally spaced, so the sum is a chirp-z transform;
-        it is evaluated in blocks to keep the chirp's phase error near 1e-12.
+        The wavenumbers are equally spaced, so the sum is a chirp-z transform.
+        It runs in blocks short enough that the chirp's phase error stays
+        below about 1e-11 rad (it grows as ``eps * m^2 * dOmega dx``).
         """
-        block = 4096
         w = self.wavenumbers
+        step = (w[1] - w[0]) * dx
+        block = int(min(n, max(256, math.sqrt(1e-11 / (2.2e-16 * abs(step) + 1e-300)))))
         n_blocks = -(-n // block)
         starts = x0 + dx * block * np.arange(n_blocks)
-        # Coefficients of each block (rails, blocks, P), shifted to the block start.
+        # Coefficients of each block (rows, blocks, P), shifted to the block start.
         d = coeffs[:, None, :] * np.exp(1j * np.outer(starts, w))[None]
-        transform = scipy.signal.CZT(w.size, m=block, w=np.exp(1j * (w[1] - w[0]) * dx))
-        sums = transform(d, axis=-1) * np.exp(1j * w[0] * dx * np.arange(block))
+        sums = _chirp_z(w.size, block, step)(d, axis=-1) * _carrier(w[0] * dx, block)
         return sums.real.reshape(coeffs.shape[0], -1)[:, :n]
 
     def wheel_inputs(self, time: np.ndarray, speed: float, wheelbase: float
@@ -372,17 +374,32 @@ class TrackProfile:
         dx = speed * dt
         u = np.empty((4, n))
         udot = np.empty((4, n))
-        coeffs = self.rails
-        dcoeffs = coeffs * (1j * self.wavenumbers)
+        # With both rails alike (no cross-level) one rail is computed and copied.
+        coeffs = self.rails if np.any(self.cross_level) else self.vertical[None]
+        rows = np.vstack([coeffs, coeffs * (1j * self.wavenumbers)])
+        k = coeffs.shape[0]
         for j in range(2):
             x0 = speed * time[0] - j * wheelbase
-            x = x0 + dx * np.arange(n)
-            f, df = smoothing(x, self.settings.smoothing_length)
-            sums = self._grid_sum(np.vstack([coeffs, dcoeffs]), x0, dx, n)
-            s, ds = sums[:2], sums[2:]
+            f, df = smoothing(x0 + dx * np.arange(n), self.settings.smoothing_length)
+            sums = self._grid_sum(rows, x0, dx, n)
+            s, ds = sums[:k], sums[k:]
             u[2 * j:2 * j + 2] = f * s
             udot[2 * j:2 * j + 2] = speed * (df * s + f * ds)
         return u, udot
+
+
+@lru_cache(maxsize=32)
+def _chirp_z(n_components: int, block: int, step: float) -> scipy.signal.CZT:
+    """The chirp-z transform ``X_m = sum_p d_p exp(i p step m)``, m < block (cached)."""
+    return scipy.signal.CZT(n_components, m=block, w=np.exp(1j * step))
+
+
+@lru_cache(maxsize=32)
+def _carrier(phase_step: float, block: int) -> np.ndarray:
+    """``exp(i phase_step m)`` for m < block (cached, read-only)."""
+    out = np.exp(1j * phase_step * np.arange(block))
+    out.flags.writeable = False
+    return out
 
 
 def synthesise(settings: TrackSettings | None = None, seed: int | None = 0) -> TrackProfile:
