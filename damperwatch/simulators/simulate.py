@@ -89,7 +89,7 @@ class _ModalRecurrence:
 
     dt: float
     mu: np.ndarray  # (n_modes,) discrete eigenvalues exp(lambda dt)
-    forcing: np.ndarray  # (16, 2 n_modes): [u0, u1, dt du0, dt du1] -> interleaved V^-1 [G0 G1 H0 H1]
+    forcing: np.ndarray  # (16, 2 n_modes): inputs -> interleaved V^-1 [G0 G1 H0 H1]
     output: np.ndarray  # (2 n_modes, 5): interleaved modal state -> accelerations, Re(w C V z)
     feedthrough: np.ndarray  # (5, 4)
     decay_rate: float  # slowest -Re(lambda) [1/s]
