@@ -30,7 +30,7 @@ from damperwatch.records import Record
 from damperwatch.simulators.dofs import POINTS
 from damperwatch.simulators.frequency_response import track_response
 from damperwatch.simulators.parameters import BogieParameters, DamperState
-from damperwatch.simulators.state_space import discretise, state_space
+from damperwatch.simulators.state_space import state_space
 from damperwatch.simulators.track import TrackProfile, TrackSettings, synthesise
 
 __all__ = [
@@ -92,37 +92,81 @@ class _ModalRecurrence:
     forcing: np.ndarray  # (16, 2 n_modes): inputs -> interleaved V^-1 [G0 G1 H0 H1]
     output: np.ndarray  # (2 n_modes, 5): interleaved modal state -> accelerations, Re(w C V z)
     feedthrough: np.ndarray  # (5, 4)
-    decay_rate: float  # slowest -Re(lambda) [1/s]
 
 
-@lru_cache(maxsize=64)
+def _phi_functions(a: np.ndarray, order: int = 4) -> np.ndarray:
+    """``phi_k(a) = int_0^1 exp(a (1 - s)) s^(k-1) / (k-1)! ds`` for k = 1..order.
+
+    The exponential-integrator functions: ``phi_0 = exp(a)`` and
+    ``phi_(k+1) = (phi_k - 1/k!) / a``.  The recursion cancels badly for small
+    ``|a|``, where the Taylor series ``sum_j a^j / (j + k)!`` is used instead.
+
+    Returns
+    -------
+    ndarray, shape (order, n), complex
+    """
+    a = np.asarray(a, dtype=complex)
+    out = np.empty((order, a.size), dtype=complex)
+    small = np.abs(a) < 1.0
+    phi = np.exp(a)
+    for k in range(order):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            phi = (phi - 1.0 / math.factorial(k)) / a
+        out[k] = phi
+    if np.any(small):
+        s = a[small]
+        for k in range(1, order + 1):
+            terms = s ** np.arange(25)[:, None] / np.array(
+                [math.factorial(j + k) for j in range(25)], dtype=float)[:, None]
+            out[k - 1, small] = terms.sum(axis=0)
+    return out
+
+
+@lru_cache(maxsize=256)
 def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _ModalRecurrence:
+    """Exact cubic-hold discretisation, directly in modal coordinates.
+
+    With ``A = V diag(lambda) V^-1``, every block of the enlarged matrix
+    exponential of :func:`~damperwatch.simulators.state_space.discretise` is
+    diagonal: ``E_k = dt phi_(k+1)(lambda dt) V^-1 B``.  This avoids a 38 x 38
+    matrix exponential per damper state (tests compare both).
+    """
     model = state_space(params, damper)
-    disc = discretise(model, dt)
     lam, V = np.linalg.eig(model.A)
-    if np.linalg.cond(V) > 1e10:
+    cond = np.linalg.cond(V)
+    if cond > 1e10:
         raise ParameterError(
             "the model is too close to a defective one for the modal recurrence "
-            f"(eigenvector condition number {np.linalg.cond(V):.1e}); perturb the damper state"
+            f"(eigenvector condition number {cond:.1e}); perturb the damper state"
         )
     keep = lam.imag >= 0
+    lam, V_keep = lam[keep], V[:, keep]
+    modal_B = (np.linalg.inv(V) @ model.B)[keep]
+    phi1, phi2, phi3, phi4 = dt * _phi_functions(lam * dt)
+    # Hermite cubic: beta = [p0, p1, 2 p2, 6 p3] mapped onto u0, u1, dt du0, dt du1.
+    gains = [phi1 - 6 * phi3 + 12 * phi4, 6 * phi3 - 12 * phi4,
+             phi2 - 4 * phi3 + 6 * phi4, -2 * phi3 + 6 * phi4]
+    forcing = np.hstack([g[:, None] * modal_B for g in gains])  # (n_modes, 16)
     # A conjugate pair contributes twice the real part of one member.
-    weight = np.where(lam.imag > 0, 2.0, 1.0)[keep]
-    forcing = (np.linalg.inv(V) @ np.hstack([disc.G0, disc.G1, disc.H0, disc.H1]))[keep]
-    output = (model.C @ V)[:, keep] * weight
-    n_modes = int(keep.sum())
+    output = (model.C @ V_keep) * np.where(lam.imag > 0, 2.0, 1.0)
+    n_modes = lam.size
     forcing_int = np.empty((forcing.shape[1], 2 * n_modes))
     forcing_int[:, 0::2], forcing_int[:, 1::2] = forcing.real.T, forcing.imag.T
     output_int = np.empty((2 * n_modes, output.shape[0]))
     output_int[0::2], output_int[1::2] = output.real.T, -output.imag.T
     return _ModalRecurrence(
         dt=dt,
-        mu=np.exp(lam[keep] * dt),
+        mu=np.exp(lam * dt),
         forcing=forcing_int,
         output=output_int,
         feedthrough=model.D,
-        decay_rate=float(np.min(-lam.real)),
     )
+
+
+@lru_cache(maxsize=256)
+def _slowest_decay_rate(params: BogieParameters, damper: DamperState) -> float:
+    """Smallest ``-Re(lambda)`` of the model [1/s]."""
+    return float(np.min(-np.linalg.eigvals(state_space(params, damper).A).real))
 
 
 def lead_in_time(speed_kmh: float, params: BogieParameters | None = None,
@@ -134,7 +178,7 @@ def lead_in_time(speed_kmh: float, params: BogieParameters | None = None,
     """
     p, d, t = params or BogieParameters(), damper or DamperState(), track or TrackSettings()
     _check_speed(speed_kmh)
-    rate = _recurrence(p, d, 1e-3).decay_rate
+    rate = _slowest_decay_rate(p, d)
     if rate <= 0:
         raise ParameterError("the model has an undamped mode, so its transient never decays")
     return (t.smoothing_length + 2 * p.a_b) / kmh_to_ms(speed_kmh) + math.log(
