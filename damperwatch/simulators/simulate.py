@@ -23,6 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.signal
+from threadpoolctl import ThreadpoolController
 
 from damperwatch import __version__
 from damperwatch.exceptions import ParameterError, SamplingRateError
@@ -92,6 +93,11 @@ class _ModalRecurrence:
     forcing: np.ndarray  # (16, 2 n_modes): inputs -> interleaved V^-1 [G0 G1 H0 H1]
     output: np.ndarray  # (2 n_modes, 5): interleaved modal state -> accelerations, Re(w C V z)
     feedthrough: np.ndarray  # (5, 4)
+
+
+@lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()
 
 
 def _phi_functions(a: np.ndarray, order: int = 4) -> np.ndarray:
@@ -263,8 +269,10 @@ def simulate(
     dt = 1.0 / (fs * substeps)
     rec = _recurrence(p, d, dt)
     time = np.arange((n - 1) * substeps + 1) * dt
-    u, udot = profile.wheel_inputs(time, v, 2 * p.a_b)
-    acc = _run(rec, u, udot)[:, ::substeps]
+    # The products are thin (n x 16 by 16 x 22): BLAS threads only add overhead.
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        u, udot = profile.wheel_inputs(time, v, 2 * p.a_b)
+        acc = _run(rec, u, udot)[:, ::substeps]
     return Record(acc, float(fs), POINTS, float(speed_kmh), float(start),
                   _metadata(speed_kmh, p, d, profile, fs))
 
