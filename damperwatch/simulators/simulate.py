@@ -84,8 +84,7 @@ class _ModalRecurrence:
     """Cached discrete model in modal coordinates (one mode per conjugate pair).
 
     The complex gains are stored as real matrices with interleaved real and
-    imaginary parts, so that every product is one real BLAS call whose result
-    can be viewed as complex without a copy.
+    imaginary parts, so that every product is one real BLAS call.
     """
 
     dt: float
@@ -278,15 +277,28 @@ def simulate(
 
 
 def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray) -> np.ndarray:
-    """Outputs (5, n) of the recurrence from rest, for inputs u, udot of shape (4, n)."""
+    """Outputs (5, n) of the recurrence from rest, for inputs u, udot of shape (4, n).
+
+    Each complex mode ``z[n+1] = mu z[n] + f[n]`` is run as a real recursion on
+    its real and imaginary parts: ``z = (1 - conj(mu) q^-1) f / (1 - 2 Re(mu) q^-1
+    + |mu|^2 q^-2)``, which real ``lfilter`` does three times faster than complex.
+    """
     hud = rec.dt * udot
-    stacked = np.hstack([u[:, :-1].T, u[:, 1:].T, hud[:, :-1].T, hud[:, 1:].T])  # (n-1, 16)
-    forcing = (stacked @ rec.forcing).view(complex)  # (n-1, n_modes)
-    z = np.empty((u.shape[1], rec.mu.size), dtype=complex)
-    z[0] = 0.0  # the bogie starts at rest: the smoothed track is flat at x = 0
+    stacked = np.vstack([u[:, :-1], u[:, 1:], hud[:, :-1], hud[:, 1:]])  # (16, n-1)
+    f = rec.forcing.T @ stacked  # (2 n_modes, n-1): Re f_0, Im f_0, Re f_1, ...
+    n = u.shape[1]
+    z = np.zeros((2 * rec.mu.size, n))  # the bogie starts at rest on a flat track
     for i, mu in enumerate(rec.mu):
-        z[1:, i] = scipy.signal.lfilter([1.0], [1.0, -mu], forcing[:, i])
-    return (z.view(float) @ rec.output).T + rec.feedthrough @ u
+        fr, fi = f[2 * i], f[2 * i + 1]
+        if mu.imag == 0.0:  # a real (overdamped) mode: first order, real forcing
+            z[2 * i, 1:] = scipy.signal.lfilter([1.0], [1.0, -mu.real], fr)
+            continue
+        g = f[2 * i:2 * i + 2].copy()
+        g[0, 1:] -= mu.real * fr[:-1] + mu.imag * fi[:-1]
+        g[1, 1:] -= mu.real * fi[:-1] - mu.imag * fr[:-1]
+        z[2 * i:2 * i + 2, 1:] = scipy.signal.lfilter(
+            [1.0], [1.0, -2.0 * mu.real, abs(mu) ** 2], g, axis=-1)
+    return rec.output.T @ z + rec.feedthrough @ u
 
 
 def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,
