@@ -62,6 +62,11 @@ _INDEX = {name: i for i, name in enumerate(DOFS)}
 def dof(name: str) -> int:
     """Index of a degree of freedom in ``DOFS``.
 
+    Parameters
+    ----------
+    name : str
+        A name of ``DOFS``, e.g. ``"phi_b"``.
+
     Raises
     ------
     KeyError
@@ -74,10 +79,22 @@ def dof(name: str) -> int:
 
 
 def wheelset_sign(corner: str) -> int:
-    """+1 for the leading wheelset (j = 1), -1 for the trailing one (j = 2)."""
+    """+1 for the leading wheelset (j = 1), -1 for the trailing one (j = 2).
+
+    Parameters
+    ----------
+    corner : str
+        Corner or wheel name ``"jk"``.
+    """
     return 1 if corner[0] == "1" else -1
 
 
 def side_sign(corner: str) -> int:
-    """-1 for side k = 1, +1 for side k = 2 (sign of the lateral coordinate)."""
+    """-1 for side k = 1, +1 for side k = 2 (sign of the lateral coordinate).
+
+    Parameters
+    ----------
+    corner : str
+        Corner or wheel name ``"jk"``.
+    """
     return -1 if corner[1] == "1" else 1

@@ -178,6 +178,11 @@ def assemble(params: BogieParameters | None = None, damper: DamperState | None =
 def point_vectors(params: BogieParameters | None = None) -> np.ndarray:
     """Kinematic vectors of the reference points: ``z_P = h_P . q``.
 
+    Parameters
+    ----------
+    params : BogieParameters, optional
+        Geometry (``a_b``, ``b``); Table 1 by default.
+
     Returns
     -------
     ndarray, shape (5, 11)

@@ -94,7 +94,13 @@ def modes(params: BogieParameters | None = None, damper: DamperState | None = No
 
 
 def format_modes(mode_list: list[Mode]) -> str:
-    """The modal table as aligned text (one line per mode)."""
+    """The modal table as aligned text (one line per mode).
+
+    Parameters
+    ----------
+    mode_list : list of Mode
+        As returned by :func:`modes`.
+    """
     lines = [f"{'mode':<16} {'f_n [Hz]':>10} {'f_d [Hz]':>10} {'zeta [-]':>9}  energy share"]
     for m in mode_list:
         share = ", ".join(f"{g} {v:.0%}" for g, v in

@@ -118,6 +118,11 @@ class BogieParameters:
     def with_changes(self, **changes: float) -> BogieParameters:
         """Return a copy with some parameters replaced (validated again).
 
+        Parameters
+        ----------
+        **changes : float
+            New values by parameter name, SI units.
+
         Raises
         ------
         ParameterError
@@ -139,6 +144,11 @@ class BogieParameters:
         """Damping ratio of the suspension, eq. (45) of the paper.
 
         ``zeta = (c_11 + c_12 + c_21 + c_22) / (2 sqrt(4 k_b m_b))``.
+
+        Parameters
+        ----------
+        damper : DamperState, optional
+            Damping fractions of the four corners; healthy by default.
         """
         fractions = (damper or DamperState()).damping
         return self.c_b * sum(fractions) / (2.0 * math.sqrt(4.0 * self.k_b * self.m_b))

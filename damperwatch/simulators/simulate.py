@@ -58,7 +58,13 @@ TRANSIENT_DECAY = 1e-4
 
 
 def kmh_to_ms(speed_kmh: float) -> float:
-    """Convert a speed from km/h (the user interface) to m/s (the model)."""
+    """Convert a speed from km/h (the user interface) to m/s (the model).
+
+    Parameters
+    ----------
+    speed_kmh : float
+        Speed [km/h].
+    """
     return speed_kmh / 3.6
 
 
@@ -72,6 +78,13 @@ def excitation_band(speed_kmh: float, track: TrackSettings | None = None) -> tup
     """Frequency band [Hz] excited by the synthesised track at a speed.
 
     ``f = V / wavelength`` for the longest and the shortest wavelength.
+
+    Parameters
+    ----------
+    speed_kmh : float
+        Running speed [km/h].
+    track : TrackSettings, optional
+        Wavelength range; the paper's 3-120 m by default.
     """
     _check_speed(speed_kmh)
     t = track or TrackSettings()
@@ -180,6 +193,15 @@ def lead_in_time(speed_kmh: float, params: BogieParameters | None = None,
 
     The trailing wheelset must have passed the smoothing length ``L0`` and the
     slowest mode's transient must have decayed to ``TRANSIENT_DECAY``.
+
+    Parameters
+    ----------
+    speed_kmh : float
+        Running speed [km/h].
+    params, damper : optional
+        Model; the healthy Table 1 bogie by default.
+    track : TrackSettings, optional
+        Gives the smoothing length ``L0``.
     """
     p, d, t = params or BogieParameters(), damper or DamperState(), track or TrackSettings()
     _check_speed(speed_kmh)
@@ -346,6 +368,15 @@ def steady_state_rms(
 
     The infinite-time mean square of a sum of sinusoids at distinct
     frequencies, ``sum_p |Y_p|^2 / 2``.
+
+    Parameters
+    ----------
+    profile : TrackProfile
+        The track realisation.
+    speed_kmh : float
+        Running speed [km/h].
+    damper, params : optional
+        Model; the healthy Table 1 bogie by default.
     """
     _check_speed(speed_kmh)
     Y = _phasors(profile, speed_kmh, params or BogieParameters(), damper or DamperState())
@@ -364,6 +395,15 @@ def expected_rms(
     synthesis with both rails alike this equals :func:`steady_state_rms` for
     every seed; otherwise it is the mean square over seeds.  Proportional to
     the track's ``sigma`` when there is no cross-level.
+
+    Parameters
+    ----------
+    speed_kmh : float
+        Running speed [km/h].
+    damper, params : optional
+        Model; the healthy Table 1 bogie by default.
+    track : TrackSettings, optional
+        Spectrum and quality; the paper's QN1 track by default.
     """
     _check_speed(speed_kmh)
     t = track or TrackSettings()

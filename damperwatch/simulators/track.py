@@ -91,6 +91,13 @@ def cross_level_psd(wavenumber: np.ndarray | float, A: float) -> np.ndarray:
 
     Same normalisation as :func:`vertical_psd`; ``A`` here scales the
     cross-level (rail height difference) spectrum [m^2 / (rad/m)].
+
+    Parameters
+    ----------
+    wavenumber : array_like
+        Omega [rad/m].
+    A : float
+        Level constant [m rad].
     """
     w2 = np.asarray(wavenumber, dtype=float) ** 2
     return vertical_psd(wavenumber, A) * w2 / (w2 + CROSS_LEVEL_OMEGA_S**2)
@@ -149,6 +156,13 @@ def smoothing(x: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
 
     ``f = 6 s^5 - 15 s^4 + 10 s^3`` with ``s = x / L0`` for ``0 < x < L0``, 0 before,
     1 after; ``f`` is C2-continuous, so the lead-in does not kick the model.
+
+    Parameters
+    ----------
+    x : ndarray
+        Position of the wheelset along the track [m].
+    length : float
+        Smoothing length ``L0`` [m]; 0 switches the smoothing off.
     """
     x = np.asarray(x, dtype=float)
     if length <= 0:
@@ -230,7 +244,15 @@ class TrackSettings:
 
     @classmethod
     def for_quality(cls, quality: str, **kwargs) -> TrackSettings:
-        """Settings for a UIC 518 quality index ``"QN1"`` or ``"QN2"`` (120-160 km/h)."""
+        """Settings for a UIC 518 quality index ``"QN1"`` or ``"QN2"`` (120-160 km/h).
+
+        Parameters
+        ----------
+        quality : {"QN1", "QN2"}
+            Quality index (1.4 mm or 1.7 mm).
+        **kwargs
+            Other :class:`TrackSettings` fields.
+        """
         key = quality.upper()
         if key not in QUALITY_SIGMA:
             raise ParameterError(f"unknown track quality {quality!r}; choose QN1 or QN2")
@@ -322,6 +344,11 @@ class TrackProfile:
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
         """Both rails' irregularity at positions ``x`` [m], smoothing included.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            Positions along the track [m].
 
         Returns
         -------
