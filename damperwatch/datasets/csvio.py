@@ -1,15 +1,60 @@
-"""Recorded accelerations as CSV: ``time_s,B,B11,B12,B21,B22`` (s; m/s^2)."""
+"""Recorded accelerations as CSV: ``time_s,B,B11,B12,B21,B22`` (s; m/s^2).
+
+Format: comma-separated, ``.`` as the decimal point, one header line naming
+the columns, then one row per sample.  ``time_s`` [s] is optional when the
+sampling rate is given; any subset of the points B, B11, B12, B21, B22 may be
+present; other names are mapped with ``columns=``.  Leading lines starting
+with ``#`` are comments.  :func:`read_csv` rejects a malformed file with one
+specific message per problem (see ``docs/datasets.md``).
+"""
 
 from __future__ import annotations
 
+import io
+import math
 import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 
 from damperwatch.atomic import atomic_output
+from damperwatch.exceptions import InputDataError, SamplingRateError
 from damperwatch.records import Record
 
-__all__ = ["write_csv"]
+__all__ = [
+    "FRAME_BAND_HZ",
+    "GRAVITY",
+    "MAX_ABS_ACCELERATION",
+    "MIN_DURATION",
+    "TIME_COLUMN",
+    "export_csv",
+    "read_csv",
+    "write_csv",
+]
+
+TIME_COLUMN = "time_s"
+_POINTS = ("B", "B11", "B12", "B21", "B22")
+#: Standard gravity [m/s^2], for ``units="g"``.
+GRAVITY = 9.80665
+#: Largest credible bogie-frame acceleration [m/s^2] (about 50 g); above it the
+#: units or the sensor scaling are wrong.
+MAX_ABS_ACCELERATION = 500.0
+#: A channel mean above this [m/s^2] is a static offset (gravity, sensor bias)
+#: that would dominate the RMS the detectors use.
+MAX_OFFSET = 0.5
+#: Top of the band the detectors analyse when the speed is unknown [Hz]: twice
+#: the frame pitch mode (7.5 Hz; bounce 4.8 Hz, roll 6.9 Hz).  With a speed,
+#: the track excitation up to V / 3 m counts too.
+FRAME_BAND_HZ = 15.0
+_SHORTEST_WAVELENGTH = 3.0
+#: Samples per period of the highest analysed frequency (the simulator's rule).
+_SAMPLES_PER_PERIOD = 4.0
+#: Shortest record analysed by default [s]: some 70 periods of the frame bounce.
+MIN_DURATION = 15.0
+#: Largest relative deviation of a time step from the mean step.
+_TIME_TOLERANCE = 0.01
+_UNITS = {"m/s2": 1.0, "m/s^2": 1.0, "g": GRAVITY}
 
 
 def write_csv(record: Record, path: str | os.PathLike, overwrite: bool = True) -> None:
@@ -28,3 +73,304 @@ def write_csv(record: Record, path: str | os.PathLike, overwrite: bool = True) -
     header = ",".join(("time_s", *record.channels))
     with atomic_output(path, overwrite) as tmp:
         np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt="%.9g")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_arguments(fs, columns, units, speed_kmh, min_duration, required, analysis_start):
+    if units not in _UNITS:
+        raise InputDataError(f"units must be 'm/s2' or 'g', got {units!r}")
+    for name, value in (("fs", fs), ("speed_kmh", speed_kmh)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                  or not math.isfinite(value) or value <= 0):
+            raise InputDataError(f"{name} must be a positive number, got {value!r}")
+    for name, value in (("min_duration", min_duration), ("analysis_start", analysis_start)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not math.isfinite(value) or value < 0:
+            raise InputDataError(f"{name} must be a number >= 0 s, got {value!r}")
+    columns = dict(columns or {})
+    targets = (TIME_COLUMN, *_POINTS)
+    bad = {k: v for k, v in columns.items() if v is not None and v not in targets}
+    if bad:
+        raise InputDataError(
+            f"columns= maps to unknown name(s) {bad}; targets are {list(targets)} or None "
+            "(ignore the column)")
+    required = tuple(required or ())
+    bad = [r for r in required if r not in _POINTS]
+    if bad:
+        raise InputDataError(f"required names unknown point(s) {bad}; points are {list(_POINTS)}")
+    return columns, required
+
+
+def _first_bad_cell(rows: Sequence[tuple[int, str]], names: Sequence[str]) -> str:
+    """Message naming the first line that np.loadtxt could not parse."""
+    for lineno, line in rows:
+        fields = line.split(",")
+        if len(fields) != len(names):
+            return (f"line {lineno} has {len(fields)} fields but the header has {len(names)} "
+                    f"({','.join(names)})")
+        for name, field in zip(names, fields):
+            if not field.strip():
+                return f"line {lineno}, column {name!r} is empty; every cell needs a number"
+            if not _is_number(field):
+                return f"line {lineno}, column {name!r}: {field.strip()!r} is not a number"
+    return "the data could not be parsed as numbers"
+
+
+def read_csv(
+    path: str | os.PathLike,
+    fs: float | None = None,
+    columns: Mapping[str, str | None] | None = None,
+    units: str = "m/s2",
+    speed_kmh: float | None = None,
+    min_duration: float = MIN_DURATION,
+    required: Sequence[str] | None = None,
+    analysis_start: float = 0.0,
+    remove_mean: bool = False,
+) -> Record:
+    """Read a recorded-acceleration CSV file, validating it thoroughly.
+
+    Parameters
+    ----------
+    path : path-like
+        Comma-separated file with a header line (``time_s,B,B11,B12,B21,B22``
+        or any subset; see the module docstring).
+    fs : float, optional
+        Sampling rate [Hz]; required without a ``time_s`` column, otherwise it
+        must agree with the time column (within 0.1 %).
+    columns : mapping of str to str or None, optional
+        File column name -> ``"time_s"`` or a point name, or None to ignore it,
+        e.g. ``{"t": "time_s", "acc_front_left": "B11", "temp": None}``.
+    units : {"m/s2", "g"}
+        Unit of the acceleration columns; ``"g"`` values are multiplied by 9.80665.
+    speed_kmh : float, optional
+        Running speed [km/h], stored on the record (detectors need it).
+    min_duration : float
+        Shortest accepted record [s] (default 15 s).
+    required : sequence of str, optional
+        Points that must be present, e.g. ``("B11", "B22")``.
+    analysis_start : float
+        Lead-in [s] to exclude from statistics (0 for a measured record).
+    remove_mean : bool
+        Subtract each channel's mean (gravity, sensor bias) instead of
+        rejecting a channel whose mean exceeds 0.5 m/s^2.
+
+    Returns
+    -------
+    Record
+        Accelerations [m/s^2], shape (n_points, n_samples), in file column order.
+
+    Raises
+    ------
+    InputDataError
+        Missing or empty file, no header, wrong delimiter, unknown, duplicate or
+        missing columns, non-numeric, NaN or infinite values, non-increasing or
+        unevenly spaced time, a record too short, absurd magnitudes, an offset,
+        a constant channel.
+    SamplingRateError
+        A sampling rate too low for the band analysed.
+    """
+    columns, required = _check_arguments(fs, columns, units, speed_kmh, min_duration, required,
+                                         analysis_start)
+    path = Path(path)
+    where = f"CSV file {str(path)!r}"
+    if not path.exists():
+        raise InputDataError(f"{where} does not exist")
+    if path.is_dir():
+        raise InputDataError(f"{where} is a directory, not a file")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputDataError(f"{where} is not a text file (binary content?)") from None
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise InputDataError(f"{where} is empty; expected a header line such as "
+                             f"{TIME_COLUMN},B,B11,B12,B21,B22 and one row per sample")
+    header_line, header = lines[0]
+    if "," not in header:
+        for sep, what in ((";", "semicolons"), ("\t", "tabs"), ("|", "'|'")):
+            if sep in header:
+                raise InputDataError(
+                    f"{where} separates its columns with {what} (line {header_line}); "
+                    "damperwatch reads comma-separated files with '.' as the decimal point, "
+                    "e.g. convert with pandas.read_csv(path, sep=';', decimal=',')"
+                    ".to_csv(new_path, index=False)")
+    names = [h.strip().strip('"').strip() for h in header.split(",")]
+    if all(_is_number(n) for n in names):
+        raise InputDataError(
+            f"{where} has no header: line {header_line} holds numbers; the first line must "
+            f"name the columns, e.g. {TIME_COLUMN},B,B11,B12,B21,B22")
+    if any(not n for n in names):
+        raise InputDataError(f"{where} has an empty column name in its header {header!r}")
+    not_found = sorted(set(columns) - set(names))
+    if not_found:
+        raise InputDataError(
+            f"{where}: column(s) {not_found} given in columns= are not in its header {names}")
+    mapped = [columns.get(n, n) for n in names]
+    targets = (TIME_COLUMN, *_POINTS)
+    unknown = [n for n, m in zip(names, mapped) if m is not None and m not in targets]
+    if unknown:
+        raise InputDataError(
+            f"{where} has unknown column(s) {unknown}; expected {TIME_COLUMN} and any of "
+            f"{', '.join(_POINTS)}: map other names with columns={{'{unknown[0]}': 'B11'}} "
+            f"(CLI --column {unknown[0]}=B11) or ignore them with columns={{'{unknown[0]}': None}}")
+    kept = [m for m in mapped if m is not None]
+    duplicates = sorted({m for m in kept if kept.count(m) > 1})
+    if duplicates:
+        raise InputDataError(f"{where} has more than one column for {duplicates}")
+    points = [m for m in mapped if m in _POINTS]
+    if not points:
+        raise InputDataError(
+            f"{where} has no acceleration column; expected any of {', '.join(_POINTS)}")
+    missing = [r for r in required if r not in points]
+    if missing:
+        raise InputDataError(
+            f"{where} lacks required column(s) {missing}; it has {points}")
+    has_time = TIME_COLUMN in mapped
+    if not has_time and fs is None:
+        raise InputDataError(
+            f"{where} has no {TIME_COLUMN} column; give the sampling rate with fs= (CLI --fs)")
+
+    rows = lines[1:]
+    if not rows:
+        raise InputDataError(f"{where} has a header but no data rows")
+    try:
+        data = np.loadtxt(io.StringIO("\n".join(line for _, line in rows)), delimiter=",",
+                          ndmin=2, dtype=float)
+    except ValueError:
+        raise InputDataError(f"{where}: {_first_bad_cell(rows, names)}") from None
+    if data.shape[1] != len(names):
+        raise InputDataError(f"{where}: {_first_bad_cell(rows, names)}")
+    used = [j for j, m in enumerate(mapped) if m is not None]
+    finite = np.isfinite(data[:, used])
+    if not finite.all():
+        r, c = np.argwhere(~finite)[0]
+        raise InputDataError(
+            f"{where}: line {rows[r][0]}, column {names[used[c]]!r} is "
+            f"{data[r, used[c]]!r} (NaN or infinite); fill or cut the gap before reading")
+
+    n = data.shape[0]
+    if has_time:
+        t = data[:, mapped.index(TIME_COLUMN)]
+        steps = np.diff(t)
+        if (steps <= 0).any():
+            k = int(np.flatnonzero(steps <= 0)[0])
+            raise InputDataError(
+                f"{where}: {TIME_COLUMN} is not increasing: line {rows[k + 1][0]} has "
+                f"t = {t[k + 1]:.9g} s after t = {t[k]:.9g} s")
+        if n >= 2:
+            step = (t[-1] - t[0]) / (n - 1)
+            deviation = np.max(np.abs(steps - step)) / step
+            if deviation > _TIME_TOLERANCE:
+                raise InputDataError(
+                    f"{where}: {TIME_COLUMN} is unevenly spaced: steps from "
+                    f"{steps.min():.6g} to {steps.max():.6g} s, more than "
+                    f"{_TIME_TOLERANCE:.0%} from the mean step {step:.6g} s; resample the "
+                    "record to a uniform rate first")
+            fs_file = 1.0 / step
+            if fs is not None and abs(fs_file - fs) > 1e-3 * fs:
+                raise InputDataError(
+                    f"{where}: {TIME_COLUMN} gives a sampling rate of {fs_file:.6g} Hz but "
+                    f"fs = {fs:g} Hz was given; drop fs or fix the time column")
+            fs = fs_file
+    if fs is None:
+        # A single row with a time column: no rate to infer; report it as too short.
+        raise InputDataError(f"{where} has a single data row; a record needs at least "
+                             f"{min_duration:g} s of samples")
+
+    f_top = FRAME_BAND_HZ
+    band = f"the frame modes up to {FRAME_BAND_HZ:g} Hz"
+    if speed_kmh is not None and speed_kmh / 3.6 / _SHORTEST_WAVELENGTH > f_top:
+        f_top = speed_kmh / 3.6 / _SHORTEST_WAVELENGTH
+        band = (f"the track excitation up to {f_top:.1f} Hz (3 m wavelength at "
+                f"{speed_kmh:g} km/h)")
+    if fs < _SAMPLES_PER_PERIOD * f_top:
+        raise SamplingRateError(
+            f"{where} is sampled at {fs:.6g} Hz, too low for the band analysed ({band}); "
+            f"record at {math.ceil(_SAMPLES_PER_PERIOD * f_top)} Hz or more")
+    duration = n / fs
+    if duration < min_duration:
+        raise InputDataError(
+            f"{where} lasts {duration:.3g} s ({n} samples at {fs:.6g} Hz); at least "
+            f"{min_duration:g} s are needed for stable RMS statistics (min_duration=)")
+    if analysis_start >= duration:
+        raise InputDataError(
+            f"analysis_start = {analysis_start:g} s is beyond the record's {duration:.3g} s")
+
+    point_cols = [mapped.index(p) for p in points]
+    acc = data[:, point_cols].T * _UNITS[units]
+    unit = "g" if units == "g" else "m/s^2"
+    scale = _UNITS[units]
+    peaks = np.max(np.abs(acc), axis=1)
+    if peaks.max() > MAX_ABS_ACCELERATION:
+        c = int(np.argmax(peaks))
+        r = int(np.argmax(np.abs(acc[c])))
+        raise InputDataError(
+            f"{where}: column {names[point_cols[c]]!r} reaches {acc[c, r] / scale:.4g} {unit} "
+            f"at line {rows[r][0]}, beyond {MAX_ABS_ACCELERATION / scale:.4g} {unit} "
+            f"(~{MAX_ABS_ACCELERATION / GRAVITY:.0f} g): not a bogie-frame acceleration; check "
+            "the units and the sensor scaling")
+    spread = np.std(acc, axis=1)
+    if (spread == 0).any():
+        c = int(np.flatnonzero(spread == 0)[0])
+        raise InputDataError(
+            f"{where}: column {names[point_cols[c]]!r} is constant "
+            f"({acc[c, 0] / scale:.6g} {unit}): a dead or disconnected sensor")
+    means = np.mean(acc, axis=1)
+    if not remove_mean and (np.abs(means) > MAX_OFFSET).any():
+        c = int(np.argmax(np.abs(means)))
+        name, mean = names[point_cols[c]], means[c]
+        if units != "g" and abs(abs(mean) - 1.0) < 0.1:
+            hint = ("it looks like g with gravity included although m/s^2 was declared: "
+                    "pass units='g' (CLI --units g) and remove_mean=True")
+        elif abs(abs(mean) - GRAVITY) < 1.0:
+            hint = "gravity is included: pass remove_mean=True (CLI --remove-mean)"
+        else:
+            hint = ("a static offset (sensor bias?) would dominate the RMS: pass "
+                    "remove_mean=True (CLI --remove-mean) if the mean carries no information")
+        raise InputDataError(
+            f"{where}: column {name!r} has a mean of {mean / scale:.4g} {unit}; {hint}")
+    if remove_mean:
+        acc = acc - means[:, None]
+    return Record(acc, float(fs), tuple(points), None if speed_kmh is None else float(speed_kmh),
+                  float(analysis_start),
+                  {"source": str(path), "units_in_file": unit, "columns": dict(columns),
+                   "mean_removed": bool(remove_mean)})
+
+
+def export_csv(dataset_path: str | os.PathLike, index: int, out_path: str | os.PathLike,
+               overwrite: bool = False) -> Record:
+    """Write record ``index`` of a dataset file to CSV (see :func:`write_csv`).
+
+    Parameters
+    ----------
+    dataset_path : path-like
+        HDF5 dataset file.
+    index : int
+        Record index.
+    out_path : path-like
+        CSV file to write (atomically).
+    overwrite : bool
+        Replace an existing CSV file (default False).
+
+    Returns
+    -------
+    Record
+        The record written (its speed, lead-in and labels are not in the CSV:
+        pass ``speed_kmh`` and ``analysis_start`` to :func:`read_csv`).
+    """
+    from damperwatch.atomic import check_writable
+    from damperwatch.datasets.store import open_dataset
+
+    check_writable(out_path, overwrite)
+    with open_dataset(dataset_path, allow_incomplete=True) as ds:
+        record = ds.record(index)
+    write_csv(record, out_path, overwrite=overwrite)
+    return record

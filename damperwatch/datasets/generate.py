@@ -1,0 +1,250 @@
+"""Generate a dataset: any record on its own, or all of them in parallel into HDF5.
+
+Work split: joblib workers (processes, or Dask workers through joblib's Dask
+backend) simulate a batch of records each and compress their chunks; the
+calling process is the only one that writes the file
+(:class:`~damperwatch.datasets.store.DatasetWriter`), so HDF5 needs no locking.
+Tasks are submitted in windows of a few per worker, which bounds the results
+in flight: memory stays flat whatever the number of records.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from damperwatch.atomic import check_writable
+from damperwatch.datasets.labels import LABEL_COLUMNS, noise_rng, record_draws
+from damperwatch.datasets.spec import DatasetSpec
+from damperwatch.datasets.store import COMPRESSIONS, DatasetWriter, encode_chunk
+from damperwatch.exceptions import DamperwatchError, ParameterError, SamplingRateError
+from damperwatch.records import Record
+from damperwatch.simulators.dofs import POINTS
+from damperwatch.simulators.parameters import DamperState
+from damperwatch.simulators.simulate import MIN_SAMPLES_PER_WAVE, lead_in_time, simulate
+from damperwatch.simulators.track import synthesise
+
+__all__ = ["check_feasible", "generate", "record_for"]
+
+#: Tasks in flight per worker (bounds memory; enough to hide the dispatch latency).
+TASKS_PER_WORKER = 4
+#: Largest number of records per joblib task.
+MAX_BATCH = 8
+
+
+def record_for(spec: DatasetSpec, index: int) -> Record:
+    """Simulate record ``index`` of a dataset, from ``(spec.seed, index)`` alone.
+
+    Parameters
+    ----------
+    spec : DatasetSpec
+    index : int
+        Record index, ``0 <= index < spec.n_records``.
+
+    Returns
+    -------
+    Record
+        Accelerations [m/s^2] at ``spec.channels``, shape (n_channels, n_samples),
+        float64 (the file stores them as float32), sensor noise included;
+        ``metadata["labels"]`` is the record's label row.
+    """
+    draws = record_draws(spec, index)
+    labels = dict(draws["labels"])
+    profile = synthesise(draws["track"], draws["track_seed"])
+    record = simulate(labels["speed_kmh"], draws["damper"], draws["params"], profile,
+                      fs=spec.fs)
+    acc = record.accelerations
+    if spec.noise_abs > 0 or spec.noise_rel > 0:
+        rms = np.sqrt(np.mean(record.analysed() ** 2, axis=1))
+        std = np.sqrt(spec.noise_abs**2 + (spec.noise_rel * rms) ** 2)
+        # Drawn for all five points, so the noise of a point does not depend on `channels`.
+        acc = acc + std[:, None] * noise_rng(spec, index).standard_normal(acc.shape)
+    rows = [POINTS.index(c) for c in spec.channels]
+    labels["n_samples"] = record.n_samples
+    labels["analysis_start"] = record.analysis_start
+    labels = {name: labels[name] for name in LABEL_COLUMNS}
+    metadata = dict(record.metadata)
+    metadata.update(failed=labels["failed"], labels=labels, dataset_index=int(index),
+                    dataset_seed=spec.seed)
+    return Record(acc[rows], record.fs, spec.channels, record.speed_kmh, record.analysis_start,
+                  metadata)
+
+
+def check_feasible(spec: DatasetSpec) -> None:
+    """Fail fast, before any file is touched, if some record cannot be simulated.
+
+    Checks the sampling rate against the highest speed and the track length
+    against the lead-in at the lowest speed, for every damper state.
+
+    Raises
+    ------
+    SamplingRateError, ParameterError
+    """
+    f_max = spec.max_speed_kmh / 3.6 / spec.wavelength_min
+    if spec.fs < MIN_SAMPLES_PER_WAVE * f_max:
+        raise SamplingRateError(
+            f"sampling rate {spec.fs:g} Hz does not resolve the track excitation up to "
+            f"{f_max:.2f} Hz at {spec.max_speed_kmh:g} km/h; use fs >= "
+            f"{math.ceil(MIN_SAMPLES_PER_WAVE * f_max)} Hz")
+    speed = spec.min_speed_kmh
+    track = spec.track_settings(spec.sigma[0] if isinstance(spec.sigma, tuple)
+                                else spec.sigma.low, 0.0, spec.synthesis[0])
+    duration = spec.length / (speed / 3.6)
+    for state in spec.states:
+        damper = DamperState({c: state.level for c in state.corners})
+        start = lead_in_time(speed, spec.params, damper, track)
+        if start >= 0.8 * duration:
+            raise ParameterError(
+                f"track length {spec.length:g} m is too short at {speed:g} km/h: the lead-in "
+                f"alone takes {start * speed / 3.6:.0f} m (damper state {state.failed} at "
+                f"{state.level:g}); use --length {math.ceil(start * speed / 3.6 * 1.5)} or more")
+
+
+def _compute_batch(spec: DatasetSpec, indices: list[int], compression: str
+                   ) -> tuple[list[tuple[int, bytes, tuple]], dict[str, float]]:
+    """Worker task: simulate and encode some records.
+
+    Returns ``([(index, chunk bytes, label tuple), ...], timings)`` with the
+    seconds spent simulating and compressing.
+    """
+    out, t_sim, t_enc = [], 0.0, 0.0
+    for index in indices:
+        t0 = time.perf_counter()
+        record = record_for(spec, int(index))
+        t1 = time.perf_counter()
+        chunk = encode_chunk(record.accelerations, spec.max_samples, compression)
+        t_sim += t1 - t0
+        t_enc += time.perf_counter() - t1
+        labels = record.metadata["labels"]
+        out.append((int(index), chunk, tuple(labels[name] for name in LABEL_COLUMNS)))
+    return out, {"simulate": t_sim, "encode": t_enc, "records": len(indices)}
+
+
+def _check_jobs(n_jobs) -> None:
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
+        raise ParameterError(f"n_jobs must be a non-zero integer (-1 = all cores), got {n_jobs!r}")
+
+
+def _batches(indices: np.ndarray, size: int) -> list[list[int]]:
+    return [indices[k:k + size].tolist() for k in range(0, indices.size, size)]
+
+
+def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jobs: int,
+             backend: str | None) -> Iterable[tuple[list, dict]]:
+    """Yield task results as they finish, at most a few tasks in flight per worker."""
+    if backend is None and n_jobs == 1:
+        for batch in batches:
+            yield _compute_batch(spec, batch, compression)
+        return
+    import joblib
+
+    if backend == "dask":
+        try:
+            from distributed import get_client
+
+            get_client()
+        except (ImportError, ValueError):
+            raise DamperwatchError(
+                "backend='dask' needs dask.distributed and a running Client: "
+                "pip install 'damperwatch[distributed]', then "
+                "client = distributed.Client('scheduler-address:8786') before generating"
+            ) from None
+    with joblib.parallel_config(backend=backend or "loky", n_jobs=n_jobs):
+        workers = joblib.effective_n_jobs(n_jobs)
+        window = max(1, TASKS_PER_WORKER * workers)
+        with joblib.Parallel(return_as="generator_unordered", pre_dispatch="all") as parallel:
+            task = joblib.delayed(_compute_batch)
+            for k in range(0, len(batches), window):
+                yield from parallel(task(spec, b, compression) for b in batches[k:k + window])
+
+
+def _progress_bar(total: int, progress: bool | None, desc: str):
+    from tqdm.auto import tqdm
+
+    disable = None if progress is None else not progress
+    return tqdm(total=total, disable=disable, unit="rec", desc=desc, file=sys.stderr,
+                dynamic_ncols=True)
+
+
+def generate(
+    spec: DatasetSpec,
+    path: str | os.PathLike,
+    n_jobs: int = 1,
+    overwrite: bool = False,
+    progress: bool | None = None,
+    backend: str | None = None,
+    compression: str | None = None,
+    batch_size: int | None = None,
+) -> Path:
+    """Generate every record of ``spec`` into an HDF5 file, resuming if it exists.
+
+    Parameters
+    ----------
+    spec : DatasetSpec
+    path : path-like
+        Output ``.h5`` file.  If it exists and holds the same settings, only its
+        missing records are generated (resume); other settings are an error.
+    n_jobs : int
+        Worker processes (joblib; -1 = all cores, 1 = in this process).
+    overwrite : bool
+        Start over, replacing an existing file.
+    progress : bool or None
+        Show a tqdm progress bar; None (default) shows it on a terminal only.
+    backend : {None, "loky", "dask"}
+        joblib backend; ``"dask"`` runs the workers on the current
+        ``dask.distributed`` Client's cluster (``pip install 'damperwatch[distributed]'``).
+    compression : {"gzip", "none"}, optional
+        Chunk compression of a new file (default ``"gzip"``: deflate level 1
+        after shuffle); on resume, the file's own (asking for another is an error).
+    batch_size : int, optional
+        Records per joblib task (default: up to 8, fewer for small datasets).
+
+    Returns
+    -------
+    pathlib.Path
+        The file, complete.
+
+    Raises
+    ------
+    DamperwatchError
+        Bad settings, an unwritable path, an existing file with other settings.
+    """
+    if not isinstance(spec, DatasetSpec):
+        raise ParameterError(f"spec must be a DatasetSpec, got {type(spec).__name__}")
+    _check_jobs(n_jobs)
+    if backend not in (None, "loky", "dask"):
+        raise ParameterError(f"unknown backend {backend!r}; choose None, 'loky' or 'dask'")
+    if compression is not None and compression not in COMPRESSIONS:
+        raise ParameterError(
+            f"unknown compression {compression!r}; choose one of {list(COMPRESSIONS)}")
+    if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
+        raise ParameterError(f"batch_size must be a positive integer, got {batch_size!r}")
+    check_feasible(spec)
+    path = check_writable(path, overwrite=True)
+    if path.exists() and overwrite:
+        path.unlink()
+    if path.exists():
+        writer = DatasetWriter.resume(path, spec, compression)
+    else:
+        writer = DatasetWriter.create(path, spec, compression or "gzip")
+    with writer:
+        missing = writer.missing()
+        if missing.size:
+            workers = n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
+            size = batch_size or max(1, min(MAX_BATCH, math.ceil(
+                missing.size / (TASKS_PER_WORKER * max(1, workers)))))
+            with _progress_bar(missing.size, progress, path.name) as bar:
+                for results, _ in _results(spec, _batches(missing, size), writer.compression,
+                                           n_jobs, backend):
+                    for index, chunk, labels in results:
+                        writer.write(index, chunk, labels)
+                    bar.update(len(results))
+        if not writer.finish():
+            raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
+    return path
