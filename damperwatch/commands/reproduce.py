@@ -1,0 +1,50 @@
+"""``damperwatch reproduce``: the paper's figures and tables, computed from the model."""
+
+from __future__ import annotations
+
+import argparse
+
+#: Seeds per condition and synthesis, full and quick runs.
+DEFAULT_SEEDS = 20
+QUICK_SEEDS = 3
+
+
+def register(subparsers) -> None:
+    """Add the ``reproduce`` parser."""
+    p = subparsers.add_parser(
+        "reproduce", help="compute the paper's Figures 6-10 and Table 3 from the model",
+        description="Compute the paper's experiments (Figure 6, Figures 7-10, Table 3) both in "
+                    "closed form and from time-domain records over several seeds and both "
+                    "track syntheses; write one PNG per figure, one CSV per table and a "
+                    "report.md that embeds them.")
+    p.add_argument("-o", "--output", default="reproduction", metavar="DIR",
+                   help="output folder, created if needed; files in it are replaced "
+                        "(default: reproduction)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"smoke test: 3 time-domain speeds, {QUICK_SEEDS} seeds (under a "
+                        "minute)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="worker processes for the records (-1: all cores; default 1); the "
+                        "results do not depend on it")
+    p.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help=f"track realisations per condition and synthesis, >= 2 (default "
+                        f"{DEFAULT_SEEDS}, quick {QUICK_SEEDS})")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compute, write, say where."""
+    from damperwatch.experiments import ReproductionSettings, check_output_folder, reproduce
+
+    seeds = args.seeds if args.seeds is not None else (QUICK_SEEDS if args.quick
+                                                       else DEFAULT_SEEDS)
+    settings = ReproductionSettings(quick=args.quick, n_seeds=seeds, n_jobs=args.jobs)
+    folder = check_output_folder(args.output)
+    result = reproduce(settings)
+    written = result.write(folder)
+    figures = sum(p.endswith(".png") for p in written)
+    tables = sum(p.endswith(".csv") for p in written)
+    print(f"wrote {figures} figures, {tables} tables and report.md to {folder}/ "
+          f"({result.n_records} records, {result.elapsed:.0f} s)")
+    print(f"report: {folder / 'report.md'}")
+    return 0

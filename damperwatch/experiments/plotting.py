@@ -1,0 +1,86 @@
+"""Shared figure conventions: Agg backend, one colour per point, atomic PNG files.
+
+Figures are always written to files, never shown.
+"""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")  # before pyplot: no display is ever needed
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from damperwatch.atomic import atomic_output
+
+__all__ = [
+    "DPI",
+    "POINT_COLOURS",
+    "POINT_STYLES",
+    "SYNTHESIS_MARKERS",
+    "new_figure",
+    "plot_records",
+    "save",
+]
+
+#: Resolution of the written PNG files [dots per inch]; small files, readable text.
+DPI = 90
+
+#: One colour per reference point, the same in every figure.
+POINT_COLOURS = {"B": "black", "B11": "tab:blue", "B12": "tab:cyan",
+                 "B21": "tab:red", "B22": "tab:orange"}
+#: Line styles: side-2 points dashed, so that equal curves stay visible.
+POINT_STYLES = {"B": "-", "B11": "-", "B12": "--", "B21": "-", "B22": "--"}
+#: Markers of the time-domain means per synthesis.
+SYNTHESIS_MARKERS = {"paper": "o", "gaussian": "s"}
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (8.0, 5.0),
+               **kwargs):
+    """A figure and its axes (``plt.subplots``) with a light grid on every axis."""
+    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False, **kwargs)
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    return fig, axes
+
+
+def plot_records(ax, x: np.ndarray, stats: dict, point: int, colour: str,
+                 offset: float = 0.0, label: bool = True, scale: float = 1.0) -> None:
+    """Mean +/- one standard deviation over seeds, one marker style per synthesis.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    x : ndarray, shape (n,)
+        Abscissae of the conditions.
+    stats : dict of str to list of SeedStatistics
+        Per synthesis, one entry per abscissa.
+    point : int
+        Index into ``POINTS``.
+    colour : str
+    offset : float
+        Horizontal shift of the markers so that the syntheses do not hide each other.
+    label : bool
+        Put the synthesis into the legend.
+    scale : float
+        Multiplier of the plotted values.
+    """
+    for i, (name, series) in enumerate(stats.items()):
+        rms = np.array([s.rms[:, point] for s in series]) * scale
+        ax.errorbar(np.asarray(x) + (i - 0.5) * offset, rms.mean(axis=1),
+                    yerr=rms.std(axis=1, ddof=1), fmt=SYNTHESIS_MARKERS.get(name, "^"),
+                    color=colour, mfc="none" if name == "paper" else colour, ms=4,
+                    capsize=2, lw=0.8, label=f"{name} records, mean ± std" if label else None)
+
+
+def save(fig, folder: str | os.PathLike, name: str) -> str:
+    """Write ``fig`` as ``<folder>/<name>.png`` atomically, close it, return the path."""
+    path = os.path.join(folder, f"{name}.png")
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI)
+    plt.close(fig)
+    return path
