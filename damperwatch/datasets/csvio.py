@@ -254,7 +254,7 @@ def read_csv(
         r, c = np.argwhere(~finite)[0]
         raise InputDataError(
             f"{where}: line {rows[r][0]}, column {names[used[c]]!r} is "
-            f"{data[r, used[c]]!r} (NaN or infinite); fill or cut the gap before reading")
+            f"{float(data[r, used[c]])} (NaN or infinite); fill or cut the gap before reading")
 
     n = data.shape[0]
     if has_time:

@@ -131,6 +131,22 @@ def _check_jobs(n_jobs) -> None:
         raise ParameterError(f"n_jobs must be a non-zero integer (-1 = all cores), got {n_jobs!r}")
 
 
+def _check_backend(backend: str | None) -> None:
+    if backend not in (None, "loky", "dask"):
+        raise ParameterError(f"unknown backend {backend!r}; choose None, 'loky' or 'dask'")
+    if backend == "dask":
+        try:
+            from distributed import get_client
+
+            get_client()
+        except (ImportError, ValueError):
+            raise DamperwatchError(
+                "backend='dask' needs dask.distributed and a running Client: "
+                "pip install 'damperwatch[distributed]', then "
+                "client = distributed.Client('scheduler-address:8786') before generating"
+            ) from None
+
+
 def _batches(indices: np.ndarray, size: int) -> list[list[int]]:
     return [indices[k:k + size].tolist() for k in range(0, indices.size, size)]
 
@@ -144,17 +160,6 @@ def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jo
         return
     import joblib
 
-    if backend == "dask":
-        try:
-            from distributed import get_client
-
-            get_client()
-        except (ImportError, ValueError):
-            raise DamperwatchError(
-                "backend='dask' needs dask.distributed and a running Client: "
-                "pip install 'damperwatch[distributed]', then "
-                "client = distributed.Client('scheduler-address:8786') before generating"
-            ) from None
     with joblib.parallel_config(backend=backend or "loky", n_jobs=n_jobs):
         workers = joblib.effective_n_jobs(n_jobs)
         window = max(1, TASKS_PER_WORKER * workers)
@@ -218,8 +223,7 @@ def generate(
     if not isinstance(spec, DatasetSpec):
         raise ParameterError(f"spec must be a DatasetSpec, got {type(spec).__name__}")
     _check_jobs(n_jobs)
-    if backend not in (None, "loky", "dask"):
-        raise ParameterError(f"unknown backend {backend!r}; choose None, 'loky' or 'dask'")
+    _check_backend(backend)
     if compression is not None and compression not in COMPRESSIONS:
         raise ParameterError(
             f"unknown compression {compression!r}; choose one of {list(COMPRESSIONS)}")
