@@ -4,21 +4,27 @@ Records: 2 km at 140 km/h, 500 Hz, five channels (25 715 samples each), the
 default damper grid (healthy + four dampers x five levels).
 
 1. Per-record costs in this process: simulation (``record_for``), chunk
-   encoding (shuffle + deflate 1, or none), and the parent's write.
-2. End-to-end ``generate`` with 1 and 2 workers, gzip and none, including
-   writing and worker start-up ("cold") and with warm workers; IPC and
-   scheduling overhead = measured time minus the ideal ``n * (sim + enc) / jobs``.
-3. The baseline a researcher would write: a loop calling ``simulate`` and
-   assigning ``dset[i] = acc`` to an h5py dataset with h5py's own gzip filter.
-4. Peak memory (RSS of the process tree, sampled from /proc) for 100 and 2000
+   encoding (shuffle + deflate, or none), and the parent's write.
+2. The baseline a researcher would write: a loop calling ``simulate`` and
+   assigning ``dset[i] = acc`` to an h5py dataset with h5py's gzip filter.
+3. End-to-end generation with 1 and 2 workers, gzip and none, including
+   writing; "cold" includes starting the workers (importing scipy in each).
+   The worker-side simulate and encode seconds are summed, so the rest --
+   writing, IPC, scheduling, idle workers -- is measured, not guessed.
+4. The storage pipeline alone: workers re-encode a real record instead of
+   simulating, so the rate shows what encoding + IPC + writing sustain once
+   the simulator is faster.
+5. Peak memory (RSS of the process tree, sampled from /proc) for 100 and 2000
    records: flat memory means the same peak for both.
 
-Usage: ``python benchmarks/bench_generate.py [--quick]``.
+Usage: ``python benchmarks/bench_generate.py [--quick] [--json FILE]``.  The
+figures depend on the machine's load: run it on an otherwise idle machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -30,7 +36,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from damperwatch.datasets import DatasetSpec, generate, record_for
+from damperwatch.datasets import DatasetSpec, record_for
+from damperwatch.datasets.generate import fill
 from damperwatch.datasets.store import DatasetWriter, encode_chunk
 from damperwatch.simulators import DamperState, TrackSettings, simulate
 
@@ -58,8 +65,7 @@ def component_costs(n: int, tmp: Path) -> dict:
         encs.append(t2 - t1)
         nones.append(t3 - t2)
         chunks.append((i, chunk, tuple(rec.metadata["labels"].values())))
-    path = tmp / "write.h5"
-    writer = DatasetWriter.create(path, spec, "gzip")
+    writer = DatasetWriter.create(tmp / "write.h5", spec, "gzip")
     t0 = time.perf_counter()
     for i, chunk, labels in chunks:
         writer.write(i, chunk, labels)
@@ -70,19 +76,6 @@ def component_costs(n: int, tmp: Path) -> dict:
     return {"simulate": float(np.median(sims)), "encode_gzip": float(np.median(encs)),
             "encode_none": float(np.median(nones)), "write": t_write,
             "gzip_ratio": float(np.mean([len(c[1]) for c in chunks]) / raw)}
-
-
-def end_to_end(n: int, jobs: int, compression: str, tmp: Path, warm: bool) -> dict:
-    spec = spec_for(n)
-    path = tmp / f"e2e_{jobs}_{compression}_{warm}.h5"
-    if warm and jobs > 1:  # start the worker pool and import the simulator in it
-        generate(spec_for(21, seed=99), tmp / "warm.h5", n_jobs=jobs, overwrite=True,
-                 progress=False)
-    t0 = time.perf_counter()
-    generate(spec, path, n_jobs=jobs, overwrite=True, progress=False, compression=compression)
-    elapsed = time.perf_counter() - t0
-    return {"records": spec.n_records, "seconds": elapsed, "rate": spec.n_records / elapsed,
-            "bytes_per_record": path.stat().st_size / spec.n_records}
 
 
 def baseline(n: int, tmp: Path) -> dict:
@@ -101,6 +94,43 @@ def baseline(n: int, tmp: Path) -> dict:
             dset[i, :, :rec.n_samples] = rec.accelerations
     elapsed = time.perf_counter() - t0
     return {"records": spec.n_records, "seconds": elapsed, "rate": spec.n_records / elapsed}
+
+
+def _timed_fill(spec: DatasetSpec, path: Path, jobs: int, compression: str, task=None) -> dict:
+    path.unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    with DatasetWriter.create(path, spec, compression) as writer:
+        totals = fill(writer, n_jobs=jobs, task=task)
+        writer.finish()
+    elapsed = time.perf_counter() - t0
+    busy = (totals["simulate"] + totals["encode"]) / jobs
+    return {"records": spec.n_records, "seconds": elapsed, "rate": spec.n_records / elapsed,
+            "simulate_s": totals["simulate"], "encode_s": totals["encode"],
+            "other_s": elapsed - busy, "bytes_per_record": path.stat().st_size / spec.n_records}
+
+
+def _stand_in(spec, indices, compression, template, labels):
+    """Worker task without simulation: the chunk work of a real record."""
+    out, t_enc = [], 0.0
+    for index in indices:
+        t0 = time.perf_counter()
+        acc = template * np.float32(1.0 + 1e-6 * index)
+        out.append((int(index), encode_chunk(acc, spec.max_samples, compression), labels))
+        t_enc += time.perf_counter() - t0
+    return out, {"simulate": 0.0, "encode": t_enc, "records": len(indices)}
+
+
+def pipeline_capacity(n: int, jobs: int, compression: str, tmp: Path) -> dict:
+    """Records/s of encode + IPC + write when the simulation costs nothing."""
+    spec = spec_for(n)
+    rec = record_for(spec, 1)
+    task = functools.partial(_stand_in_task, template=rec.accelerations.astype(np.float32),
+                             labels=tuple(rec.metadata["labels"].values()))
+    return _timed_fill(spec, tmp / f"pipe_{jobs}_{compression}.h5", jobs, compression, task)
+
+
+def _stand_in_task(spec, indices, compression, *, template, labels):
+    return _stand_in(spec, indices, compression, template, labels)
 
 
 def _tree_rss(root: int) -> tuple[int, int]:
@@ -144,6 +174,7 @@ generate(spec, path, n_jobs=jobs, overwrite=True, progress=False)
 def peak_memory(n: int, jobs: int, tmp: Path) -> dict:
     """Run a generation in a child process and sample its process tree's RSS."""
     out = tmp / f"mem_{n}.h5"
+    t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(n), str(jobs), str(out)])
     peak_parent = peak_total = 0
     while proc.poll() is None:
@@ -152,19 +183,24 @@ def peak_memory(n: int, jobs: int, tmp: Path) -> dict:
         time.sleep(0.05)
     if proc.returncode != 0:
         raise RuntimeError(f"memory child failed with exit code {proc.returncode}")
-    return {"records": 21 * max(1, round(n / 21)), "parent_mb": peak_parent / 1e6,
-            "tree_mb": peak_total / 1e6}
+    records = 21 * max(1, round(n / 21))
+    return {"records": records, "parent_mb": peak_parent / 1e6, "tree_mb": peak_total / 1e6,
+            "rate": records / (time.perf_counter() - t0)}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer records (about 1 minute)")
+    parser.add_argument("--quick", action="store_true", help="fewer records (a few minutes)")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     args = parser.parse_args(argv)
     n = 84 if args.quick else 210
     mem_sizes = (105, 420) if args.quick else (105, 2016)
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = float("nan")
     print(f"damperwatch dataset generation, 2 km at 140 km/h, 500 Hz, 5 channels; "
-          f"{os.cpu_count()} CPU(s)")
+          f"{os.cpu_count()} CPU(s), load average {load:.1f} at start")
     results: dict = {}
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
@@ -172,46 +208,57 @@ def main(argv: list[str] | None = None) -> int:
         results["components"] = c
         print("\nper record, in one process (median):")
         print(f"  simulate (record_for)          {c['simulate'] * 1e3:7.1f} ms")
-        print(f"  encode: shuffle + deflate 1    {c['encode_gzip'] * 1e3:7.1f} ms "
+        print(f"  encode: shuffle + deflate      {c['encode_gzip'] * 1e3:7.1f} ms "
               f"(chunk {c['gzip_ratio']:.0%} of raw float32)")
         print(f"  encode: none                   {c['encode_none'] * 1e3:7.1f} ms")
         print(f"  write in the parent            {c['write'] * 1e3:7.2f} ms")
-        print(f"  -> ideal rate, 2 workers: gzip {2 / (c['simulate'] + c['encode_gzip']):.0f} "
-              f"rec/s, none {2 / (c['simulate'] + c['encode_none']):.0f} rec/s "
-              "(the simulator alone caps it at "
-              f"{2 / c['simulate']:.0f} rec/s)")
+        print(f"  -> ceiling on 2 cores: gzip {2 / (c['simulate'] + c['encode_gzip']):.0f} "
+              f"rec/s, none {2 / (c['simulate'] + c['encode_none']):.0f} rec/s; the simulator "
+              f"alone caps it at {2 / c['simulate']:.0f} rec/s")
 
         base = baseline(n, tmp)
         results["baseline"] = base
         print(f"\nbaseline loop (simulate + h5py gzip assignment, 1 process): "
               f"{base['rate']:6.1f} rec/s ({base['records']} records)")
-        print(f"\n{'generate':<32}{'records':>8}{'seconds':>9}{'rec/s':>8}{'x baseline':>12}"
-              f"{'kB/rec':>8}{'overhead':>10}")
-        results["generate"] = []
-        for jobs, compression, warm in ((1, "gzip", True), (2, "gzip", False),
-                                        (2, "gzip", True), (2, "none", True)):
-            r = end_to_end(n, jobs, compression, tmp, warm)
-            ideal = r["records"] * (c["simulate"] + c[f"encode_{compression}"]) / jobs
-            r.update(jobs=jobs, compression=compression, warm=warm,
-                     overhead=r["seconds"] / ideal - 1)
-            results["generate"].append(r)
-            label = f"{jobs} worker(s), {compression}, {'warm' if warm else 'cold'}"
-            print(f"  {label:<30}{r['records']:>8}{r['seconds']:>9.2f}{r['rate']:>8.1f}"
-                  f"{r['rate'] / base['rate']:>12.2f}{r['bytes_per_record'] / 1e3:>8.0f}"
-                  f"{r['overhead']:>10.0%}")
-        print("  overhead = time beyond n * (simulate + encode) / workers: writing, IPC, "
-              "scheduling, start-up")
 
-        print("\npeak memory, 2 workers (RSS sampled every 50 ms):")
+        print(f"\n{'generate':<28}{'records':>8}{'s':>7}{'rec/s':>7}{'x base':>8}{'kB/rec':>8}"
+              f"{'sim s':>7}{'enc s':>7}{'other s':>9}")
+        results["generate"] = []
+        runs = [(1, "gzip", "in-process"), (2, "gzip", "cold"), (2, "gzip", "warm"),
+                (2, "none", "warm")]
+        for jobs, compression, note in runs:
+            r = _timed_fill(spec_for(n), tmp / f"e2e_{jobs}_{compression}.h5", jobs, compression)
+            r.update(jobs=jobs, compression=compression, note=note)
+            results["generate"].append(r)
+            label = f"{jobs} worker(s), {compression}, {note}"
+            print(f"  {label:<26}{r['records']:>8}{r['seconds']:>7.1f}{r['rate']:>7.1f}"
+                  f"{r['rate'] / base['rate']:>8.2f}{r['bytes_per_record'] / 1e3:>8.0f}"
+                  f"{r['simulate_s']:>7.1f}{r['encode_s']:>7.1f}{r['other_s']:>9.1f}")
+        print("  sim s / enc s: worker seconds summed; other s = wall - (sim + enc) / workers "
+              "(writing, IPC, scheduling, start-up, idle)")
+
+        print("\nstorage pipeline alone (no simulation; encode + IPC + write of real chunks):")
+        results["pipeline"] = []
+        for jobs, compression in ((2, "gzip"), (2, "none")):
+            r = pipeline_capacity(4 * n, jobs, compression, tmp)
+            r.update(jobs=jobs, compression=compression)
+            results["pipeline"].append(r)
+            print(f"  {jobs} workers, {compression:<4}: {r['rate']:7.0f} rec/s "
+                  f"({r['records']} records in {r['seconds']:.1f} s)")
+
+        print("\npeak memory, 2 workers, gzip (RSS sampled every 50 ms):")
         results["memory"] = []
         for size in mem_sizes:
             m = peak_memory(size, 2, tmp)
             results["memory"].append(m)
             print(f"  {m['records']:>5} records: writer process {m['parent_mb']:6.0f} MB, "
-                  f"whole process tree {m['tree_mb']:6.0f} MB")
-        target = max(r["rate"] for r in results["generate"] if r["jobs"] == 2)
-        print(f"\nissue target: >= 200 rec/s on 2 cores including writing; best measured "
-              f"{target:.0f} rec/s")
+                  f"whole process tree {m['tree_mb']:6.0f} MB ({m['rate']:.0f} rec/s incl. "
+                  "start-up)")
+        best = max(r["rate"] for r in results["generate"] if r["jobs"] == 2)
+        print(f"\nissue target: >= 200 rec/s on 2 cores including writing; measured "
+              f"{best:.0f} rec/s end to end, bounded by the simulator's "
+              f"{c['simulate'] * 1e3:.0f} ms per record; the storage pipeline alone sustains "
+              f"{results['pipeline'][0]['rate']:.0f} rec/s (gzip)")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0

@@ -14,7 +14,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -30,12 +30,17 @@ from damperwatch.simulators.parameters import DamperState
 from damperwatch.simulators.simulate import MIN_SAMPLES_PER_WAVE, lead_in_time, simulate
 from damperwatch.simulators.track import synthesise
 
-__all__ = ["check_feasible", "generate", "record_for"]
+__all__ = ["check_feasible", "fill", "generate", "record_for"]
 
-#: Tasks in flight per worker (bounds memory; enough to hide the dispatch latency).
-TASKS_PER_WORKER = 4
-#: Largest number of records per joblib task.
-MAX_BATCH = 8
+#: Tasks per worker in one submission window: enough that the wait for a window's
+#: last task (half a task per worker on average) costs a few percent.
+TASKS_PER_WORKER = 8
+#: Largest number of records per joblib task (a task then takes ~0.1 s).
+MAX_BATCH = 4
+#: Most records computed but not yet written (about 200 MB of 2 km records):
+#: with many Dask workers the single writer is the bottleneck, and this bound
+#: keeps memory flat instead of letting results pile up.
+MAX_IN_FLIGHT = 512
 
 
 def record_for(spec: DatasetSpec, index: int) -> Record:
@@ -151,22 +156,33 @@ def _batches(indices: np.ndarray, size: int) -> list[list[int]]:
     return [indices[k:k + size].tolist() for k in range(0, indices.size, size)]
 
 
+def _window(workers: int, batch: int) -> int:
+    """Tasks per submission window: a few per worker, at most MAX_IN_FLIGHT records."""
+    return max(workers, min(TASKS_PER_WORKER * workers, MAX_IN_FLIGHT // batch))
+
+
 def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jobs: int,
-             backend: str | None) -> Iterable[tuple[list, dict]]:
-    """Yield task results as they finish, at most a few tasks in flight per worker."""
+             backend: str | None, task: Callable | None = None
+             ) -> Iterable[tuple[list, dict]]:
+    """Yield task results as they finish, with a bounded number of tasks in flight.
+
+    ``task(spec, indices, compression)`` defaults to :func:`_compute_batch`
+    (the benchmark substitutes a stand-in to measure the storage pipeline alone).
+    """
+    task = task or _compute_batch
     if backend is None and n_jobs == 1:
         for batch in batches:
-            yield _compute_batch(spec, batch, compression)
+            yield task(spec, batch, compression)
         return
     import joblib
 
     with joblib.parallel_config(backend=backend or "loky", n_jobs=n_jobs):
         workers = joblib.effective_n_jobs(n_jobs)
-        window = max(1, TASKS_PER_WORKER * workers)
+        window = _window(workers, max(len(b) for b in batches))
         with joblib.Parallel(return_as="generator_unordered", pre_dispatch="all") as parallel:
-            task = joblib.delayed(_compute_batch)
+            delayed = joblib.delayed(task)
             for k in range(0, len(batches), window):
-                yield from parallel(task(spec, b, compression) for b in batches[k:k + window])
+                yield from parallel(delayed(spec, b, compression) for b in batches[k:k + window])
 
 
 def _progress_bar(total: int, progress: bool | None, desc: str):
@@ -238,17 +254,46 @@ def generate(
     else:
         writer = DatasetWriter.create(path, spec, compression or "gzip")
     with writer:
-        missing = writer.missing()
-        if missing.size:
-            workers = n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
-            size = batch_size or max(1, min(MAX_BATCH, math.ceil(
-                missing.size / (TASKS_PER_WORKER * max(1, workers)))))
-            with _progress_bar(missing.size, progress, path.name) as bar:
-                for results, _ in _results(spec, _batches(missing, size), writer.compression,
-                                           n_jobs, backend):
-                    for index, chunk, labels in results:
-                        writer.write(index, chunk, labels)
-                    bar.update(len(results))
+        fill(writer, n_jobs=n_jobs, backend=backend, progress=progress, batch_size=batch_size)
         if not writer.finish():
             raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
     return path
+
+
+def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
+         progress: bool | None = False, batch_size: int | None = None,
+         task: Callable | None = None) -> dict[str, float]:
+    """Compute the writer's missing records in parallel and write them as they finish.
+
+    Parameters
+    ----------
+    writer : DatasetWriter
+        The open file; only this process writes to it.
+    n_jobs, backend, progress, batch_size
+        As in :func:`generate`.
+    task : callable, optional
+        ``task(spec, indices, compression) -> (results, timings)`` run by the
+        workers; default :func:`_compute_batch` (simulate and encode).
+
+    Returns
+    -------
+    dict
+        Worker-side seconds spent simulating and encoding, summed over records,
+        and the number of records written.
+    """
+    missing = writer.missing()
+    totals = {"simulate": 0.0, "encode": 0.0, "records": 0}
+    if not missing.size:
+        return totals
+    workers = n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
+    size = batch_size or max(1, min(MAX_BATCH, math.ceil(
+        missing.size / (TASKS_PER_WORKER * max(1, workers)))))
+    with _progress_bar(missing.size, progress, writer.path.name) as bar:
+        for results, timings in _results(writer.spec, _batches(missing, size),
+                                          writer.compression, n_jobs, backend, task):
+            for index, chunk, labels in results:
+                writer.write(index, chunk, labels)
+            bar.update(len(results))
+            for key in totals:
+                totals[key] += timings[key]
+    return totals
