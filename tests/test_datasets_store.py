@@ -180,3 +180,34 @@ def test_uncompressed_file_holds_the_same_data(dataset_file, tmp_path):
         assert a.compression == "none"
         assert np.array_equal(a.arrays()[0], b.arrays()[0], equal_nan=True)
     assert raw.stat().st_size > dataset_file.stat().st_size
+
+
+def _doc():
+    from pathlib import Path
+
+    return (Path(__file__).resolve().parents[1] / "docs" / "datasets.md").read_text()
+
+
+def test_the_documented_h5py_snippet_runs_on_a_real_file(dataset_file, tmp_path, monkeypatch):
+    text = _doc()
+    start = text.index("h5py:\n\n```python\n") + len("h5py:\n\n```python\n")
+    snippet = text[start:text.index("```", start)]
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "faults.h5").symlink_to(dataset_file)
+    scope: dict = {}
+    exec(snippet, scope)  # the reader's code, without damperwatch
+    with open_dataset(dataset_file) as ds:
+        rec = ds.record(7)
+    assert np.array_equal(scope["acc"], rec.accelerations.astype(np.float32))
+    assert scope["failed"] == rec.metadata["labels"]["failed"]
+    assert scope["lead_in"] == int(rec.analysis_start * ds.fs)
+
+
+def test_every_label_column_is_documented():
+    from damperwatch.datasets.labels import LABEL_COLUMNS
+
+    text = _doc()
+    for name in LABEL_COLUMNS:
+        family = name.split("_", 1)[0] + "_" if name.startswith(
+            ("damping_", "spring_", "param_")) else name
+        assert f"`{name}`" in text or f"`{family}" in text, name

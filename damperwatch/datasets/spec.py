@@ -286,10 +286,15 @@ class DatasetSpec:
             raise ParameterError(f"combinations repeat: {list(combos)}")
         set_("combinations", combos)
         set_("speeds", _axis("speeds", self.speeds, "km/h", low=0.0, high=500.0, low_open=True))
-        set_("sigma", _axis("sigma", self.sigma, "m", low=0.0, high=0.05, low_open=True,
-                            named=QUALITY_SIGMA))
-        set_("cross_level", _axis("cross_level", self.cross_level, "m", low=0.0, high=0.05,
-                                  low_open=False))
+        for name, named in (("sigma", QUALITY_SIGMA), ("cross_level", None)):
+            try:
+                set_(name, _axis(name, getattr(self, name), "m", low=0.0, high=0.05,
+                                 low_open=name == "sigma", named=named))
+            except ParameterError as exc:
+                if "<= 0.05" in str(exc):
+                    raise ParameterError(f"{exc}: track irregularities are 1-3 mm; give them "
+                                         "in metres, e.g. 1.4e-3") from None
+                raise
         synth = (self.synthesis,) if isinstance(self.synthesis, str) else tuple(self.synthesis)
         if synth == ("both",):
             synth = SYNTHESES
