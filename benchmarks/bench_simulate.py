@@ -1,10 +1,11 @@
 """Benchmark: damperwatch.simulate against scipy.integrate.solve_ivp on the same record.
 
 One record (default 2 km at 140 km/h, 500 Hz output) of the 22-state model is
-computed three ways, in one run:
+computed four ways, in one run:
 
 * ``damperwatch.simulators.simulate`` (exact cubic-hold modal recurrence);
-* ``solve_ivp(method="LSODA")`` and ``solve_ivp(method="RK45")`` with rtol 1e-6,
+* ``solve_ivp(method="LSODA")`` as typed (finite-difference Jacobian), LSODA with the
+  exact Jacobian ``A``, and ``solve_ivp(method="RK45")``, all with rtol 1e-6,
   on the same ``A, B, C, D`` and the same track realisation, the irregularity
   under each wheel evaluated at arbitrary t by direct summation of the
   profile's 300 cosines (eq. 43), with the smoothing of eq. (44) and the rear
