@@ -1,0 +1,543 @@
+"""RMS at two frame points against model references: the paper's proposed method.
+
+The paper (section 4) proposes to detect a failed damper from the RMS
+acceleration at two frame reference points, compared with reference values
+for the same speed.  This detector makes that work when the track quality is
+unknown.
+
+What scales and what does not
+    The model is linear, so every mean square is a sum of the vertical level's
+    and the cross-level's contributions, ``ms = s_v^2 V_h + s_c^2 X_h`` (plus
+    sensor noise ``n^2 W``), where ``V_h`` and ``X_h`` are the unit-sigma mean
+    squares under hypothesis ``h``.  An unknown ``s_v`` multiplies both points
+    alike, so the broadband RMS at two points carries one sigma-free number, their
+    ratio, and one number cannot tell four dampers and their severity apart.
+    The detector therefore uses the RMS of each point in a few **wavelength
+    bands** (3-4 m, ..., 20-120 m by default: the same track wavelengths at every
+    speed).  The long-wavelength bands, where the frame follows the track
+    whatever its damping, pin the track intensity down; the short ones, around
+    the frame modes, carry the damper signature.  For each hypothesis the
+    intensities ``(s_v^2, s_c^2, n^2) >= 0`` are fitted to the record (non-negative
+    least squares in relative terms, cross-level at most ``max_cross_level``
+    times the level), so the verdict is invariant to the track's sigma.
+
+References
+    Closed form (the frequency response through
+    :func:`~damperwatch.simulators.track_response`, summed over the ORE B176
+    spectrum in each band, as :func:`~damperwatch.simulators.expected_rms` does
+    for the whole band) for the nominal bogie and each damper at each level of
+    ``levels``.  Built lazily on a speed grid (``speed_step``) and interpolated
+    in log between nodes.  No training data is needed; ``fit(healthy_records)``
+    also learns a per-band correction of the healthy reference and the scatter.
+
+Noise model (log mean squares, covariance ``Sigma`` per hypothesis)
+    * finite record length: for a Gaussian track, ``Cov(ms_p, ms_q) = (1/T) int
+      |G_pq(f)|^2 df`` over the band, from the model's cross-spectra (the paper's
+      fixed-amplitude synthesis scatters less: conservative there);
+    * manufacturing tolerance: ``J diag(t^2 / 3) J'`` with ``J`` the sensitivity of
+      the log mean squares to each corner's damping and stiffness fraction and
+      ``t`` the half-width of a uniform tolerance;
+    * ``model_error``: an independent relative error floor per band.
+    The log-likelihood ``-chi^2 / 2 - log det Sigma / 2`` of each hypothesis gives
+    a posterior (uniform over the five classes); the severity is the posterior
+    mean of the failed damper's level.
+
+What two points cannot do
+    A damper and its diagonal opposite (11 and 22, 12 and 21) raise the same two
+    corners; they differ only through the trailing wheelset's delay (the front of
+    the bogie is excited first), so these pairs are the hard ones and the margin
+    shrinks at some speeds.  ``analysis/choose_points.py`` measures, for every
+    pair of points, how far apart the hypotheses stay after the track
+    intensities are fitted out; ``docs/detectors.md`` gives the numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.optimize
+
+from damperwatch.detectors.base import LABELS, DamperDetector, check_records
+from damperwatch.detectors.hypotheses import (
+    Hypothesis,
+    class_posterior,
+    hypothesis_grid,
+    severity,
+)
+from damperwatch.exceptions import InputDataError, ParameterError
+from damperwatch.records import Record
+from damperwatch.simulators import (
+    CORNERS,
+    POINTS,
+    BogieParameters,
+    DamperState,
+    TrackSettings,
+    track_response,
+)
+from damperwatch.simulators.simulate import kmh_to_ms
+
+__all__ = ["DEFAULT_BAND_EDGES", "DEFAULT_POINTS", "RMSDetector", "ReferenceTable",
+           "band_mean_squares", "reference_table"]
+
+#: Default points (see ``analysis/choose_points.py`` and ``docs/detectors.md``).
+DEFAULT_POINTS = ("B11", "B12")
+#: Default band edges as track wavelengths [m], shortest first.
+DEFAULT_BAND_EDGES = (3.0, 4.0, 5.0, 6.5, 8.5, 12.0, 20.0, 120.0)
+#: Reference sigma of the unit tables [m].
+_SIGMA_REF = 1e-3
+#: Spectral components of the reference integration over 3-120 m.
+_N_COMPONENTS = 1500
+
+
+def _band_masks(wavenumbers: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(n_bands, n_components): component in the band [lambda_i, lambda_{i+1})."""
+    lam = 2 * math.pi / wavenumbers
+    return np.stack([(lam >= lo) & (lam < hi) for lo, hi in zip(edges[:-1], edges[1:])])
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceTable:
+    """Unit-sigma band mean squares of every hypothesis at one speed.
+
+    Attributes
+    ----------
+    vertical : ndarray, shape (n_hyp, n_features)
+        Mean square per (point, band) for a vertical level of sigma 1 mm
+        [(m/s^2)^2]; features ordered point-major.
+    cross : ndarray, shape (n_hyp, n_features)
+        Same for a cross-level of sigma 1 mm.
+    finite : ndarray, shape (n_hyp, 3, n_features, n_features)
+        ``int |G_pq|^2 df`` per band [(m/s^2)^4 / Hz], split as the coefficients of
+        ``a_v^2``, ``a_c^2`` and ``a_v a_c`` (``a`` the intensities relative to
+        1 mm): times ``1/T`` the covariance of the mean squares of a record of
+        duration T (block diagonal by band).  The cross-level term matters: for
+        a healthy bogie, B11 and B12 differ by the record's chance correlation
+        between bounce-pitch (from the level) and roll (from the cross-level).
+    jacobian : ndarray, shape (n_features, 8)
+        d log(ms) / d(fraction) of each corner's damping then stiffness, nominal bogie.
+    """
+
+    vertical: np.ndarray
+    cross: np.ndarray
+    finite: np.ndarray
+    jacobian: np.ndarray
+
+
+def _responses(params, damper, speed, wavenumbers, rows):
+    v, c = track_response(wavenumbers, speed, params, damper)
+    return v[:, rows], c[:, rows]
+
+
+@lru_cache(maxsize=256)
+def reference_table(params: BogieParameters, speed_kmh: float, points: tuple[str, ...],
+                    band_edges: tuple[float, ...], hypotheses: tuple[Hypothesis, ...]
+                    ) -> ReferenceTable:
+    """Closed-form band mean squares of each hypothesis at one speed (cached).
+
+    Parameters
+    ----------
+    params : BogieParameters
+    speed_kmh : float
+        [km/h].
+    points : tuple of str
+    band_edges : tuple of float
+        Wavelength band edges [m], increasing.
+    hypotheses : tuple of Hypothesis
+
+    Returns
+    -------
+    ReferenceTable
+    """
+    speed = kmh_to_ms(speed_kmh)
+    edges = np.asarray(band_edges, dtype=float)
+    track = TrackSettings(sigma=_SIGMA_REF, cross_level_sigma=_SIGMA_REF,
+                          n_components=_N_COMPONENTS, wavelength_min=float(edges[0]),
+                          wavelength_max=float(edges[-1]))
+    w = track.wavenumbers
+    u2, c2 = track.amplitudes**2, track.cross_level_amplitudes**2
+    masks = _band_masks(w, edges).astype(float)  # (nb, nc)
+    df = speed * (w[1] - w[0]) / (2 * math.pi)  # component spacing [Hz]
+    rows = [POINTS.index(p) for p in points]
+    n_p, n_b = len(rows), masks.shape[0]
+
+    def features(damper):
+        hv, hc = _responses(params, damper, speed, w, rows)
+        ms_v = 0.5 * (masks @ (np.abs(hv) ** 2 * u2[:, None])).T.ravel()
+        ms_c = 0.5 * (masks @ (np.abs(hc) ** 2 * c2[:, None])).T.ravel()
+        return (hv, hc), ms_v, ms_c
+
+    def block(per_band):
+        out = np.zeros((n_p * n_b, n_p * n_b))
+        for b in range(n_b):
+            idx = np.arange(n_p) * n_b + b
+            out[np.ix_(idx, idx)] = per_band[b]
+        return out
+
+    vertical, cross, finite = [], [], []
+    for h in hypotheses:
+        (hv, hc), ms_v, ms_c = features(h.damper)
+        vertical.append(ms_v)
+        cross.append(ms_c)
+        # Cross-spectral contribution of each component, c_pq = U^2/2 Hp conj(Hq).
+        cv = 0.5 * u2[:, None, None] * hv[:, :, None] * np.conj(hv[:, None, :])
+        cc = 0.5 * c2[:, None, None] * hc[:, :, None] * np.conj(hc[:, None, :])
+        terms = (np.abs(cv) ** 2, np.abs(cc) ** 2, 2 * (cv * np.conj(cc)).real)
+        finite.append([block(np.einsum("bc,cpq->bpq", masks, t) / df) for t in terms])
+    base = np.log(features(DamperState())[1])
+    step = 0.02
+    jac = []
+    for kind in ("damping", "stiffness"):
+        for corner in CORNERS:
+            change = {corner: 1 + step}
+            d = (DamperState(change, allow_above_one=True) if kind == "damping"
+                 else DamperState(stiffness=change))
+            jac.append((np.log(features(d)[1]) - base) / step)
+    return ReferenceTable(np.array(vertical), np.array(cross), np.array(finite),
+                          np.array(jac).T)
+
+
+def band_mean_squares(record: Record, points: Sequence[str], band_edges: Sequence[float]
+                      ) -> tuple[np.ndarray, float]:
+    """Mean square acceleration per point and wavelength band after the lead-in.
+
+    From the periodogram of the analysed part (mean removed): the bins with
+    ``V / lambda_hi <= f < V / lambda_lo`` of each band.
+
+    Parameters
+    ----------
+    record : Record
+    points : sequence of str
+    band_edges : sequence of float
+        Wavelength edges [m], increasing.
+
+    Returns
+    -------
+    ms : ndarray, shape (len(points) * n_bands,)
+        [(m/s^2)^2], point-major.
+    duration : float
+        Analysed duration T [s].
+    """
+    x = record.select(tuple(points)).analysed()
+    n = x.shape[1]
+    if n < 16:
+        raise InputDataError(
+            f"record has only {n} samples after its lead-in; it needs a longer run to be scored"
+        )
+    x = x - x.mean(axis=1, keepdims=True)
+    spec = np.abs(np.fft.rfft(x, axis=1)) ** 2 * (2.0 / n**2)
+    spec[:, 0] *= 0.5
+    if n % 2 == 0:
+        spec[:, -1] *= 0.5
+    f = np.fft.rfftfreq(n, 1.0 / record.fs)
+    v = kmh_to_ms(record.speed_kmh)
+    edges = np.asarray(band_edges, dtype=float)
+    if v / edges[0] >= record.fs / 2:
+        raise InputDataError(
+            f"sampling rate {record.fs:g} Hz does not resolve the {edges[0]:g} m wavelength at "
+            f"{record.speed_kmh:g} km/h; record at >= {math.ceil(2 * v / edges[0]) + 1} Hz"
+        )
+    lam_f = np.divide(v, f, out=np.full_like(f, np.inf), where=f > 0)
+    masks = np.stack([(lam_f >= lo) & (lam_f < hi) for lo, hi in zip(edges[:-1], edges[1:])])
+    return (spec @ masks.T.astype(float)).ravel(), n / record.fs
+
+
+def _check_positive(name: str, value, unit: str, allow_zero: bool = False) -> None:
+    ok = isinstance(value, (int, float, np.floating)) and math.isfinite(value) and (
+        value >= 0 if allow_zero else value > 0)
+    if not ok:
+        raise ParameterError(f"{name} must be {'>=' if allow_zero else '>'} 0 {unit}, "
+                             f"got {value!r}")
+
+
+class RMSDetector(DamperDetector):
+    """Failed damper from band RMS at two frame points against closed-form references.
+
+    Parameters
+    ----------
+    points : tuple of str
+        The two (or more) frame points used, names from ``POINTS``.  Default
+        ("B11", "B12"), both sides above the leading wheelset: the pair that
+        separates the four dampers best (``analysis/choose_points.py``).
+    levels : sequence of float
+        Remaining damping fractions of the failure hypotheses, in [0, 1).
+    params : BogieParameters, optional
+        The detector's bogie model (Table 1 by default).
+    band_edges : sequence of float
+        Wavelength band edges [m], increasing; one band gives the plain RMS.
+    tolerance : float
+        Half-width of the uniform manufacturing tolerance of every healthy
+        spring and damper (fraction), in the noise model.
+    model_error : float
+        Relative error floor of every band mean square (model and speed error).
+    record_scatter : float
+        Factor on the Gaussian finite-record variance.  2 by default: a 2 km
+        record of the simulator's Gaussian synthesis (300 components over 3-120 m,
+        spacing ``2 pi / 920 m``) holds about half the independent spectral
+        components of a continuous process over the same run (``L dW / 2 pi`` =
+        2.2), and a real line is not stationary either.
+    max_cross_level : float
+        Largest cross-level sigma, as a multiple of the vertical sigma, the fit
+        may use (cross-level makes a healthy bogie roll; unbounded, it could
+        explain away a damper's roll).
+    speed_step : float
+        Spacing of the reference speed grid [km/h]; references are interpolated
+        between nodes.
+    prior_none : float
+        Prior probability of a healthy bogie; the rest is shared by the four
+        dampers.  0.5 by default: the band RMS likelihood is broad, and with a
+        uniform prior over the five classes an uninformative record would get a
+        fault score of 0.8.
+    threshold : float
+        Fault score ``1 - P(none)`` above which a damper is declared failed.
+
+    Attributes
+    ----------
+    points_ : tuple of str
+    band_edges_ : ndarray, shape (n_bands + 1,)
+    hypothesis_labels_, hypothesis_corners_ : ndarray of str, shape (n_hypotheses,)
+    hypothesis_levels_ : ndarray, shape (n_hypotheses,)
+    log_correction_ : ndarray, shape (n_features,)
+        Learned log correction of every reference (0 without training records).
+    scatter_scale_ : float
+        Learned factor on the noise covariance (1 without training records).
+    n_training_records_ : int
+    """
+
+    name = "rms"
+
+    def __init__(self, points: Sequence[str] = DEFAULT_POINTS,
+                 levels: Sequence[float] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
+                 params: BogieParameters | None = None,
+                 band_edges: Sequence[float] = DEFAULT_BAND_EDGES, tolerance: float = 0.05,
+                 model_error: float = 0.02, record_scatter: float = 2.0,
+                 max_cross_level: float = 1.0,
+                 speed_step: float = 2.0, prior_none: float = 0.5,
+                 threshold: float = 0.5) -> None:
+        self.points = points
+        self.levels = levels
+        self.params = params
+        self.band_edges = band_edges
+        self.tolerance = tolerance
+        self.model_error = model_error
+        self.record_scatter = record_scatter
+        self.max_cross_level = max_cross_level
+        self.speed_step = speed_step
+        self.prior_none = prior_none
+        self.threshold = threshold
+
+    # fitting ---------------------------------------------------------------------------
+
+    def _validate(self) -> None:
+        pts = tuple(self.points)
+        bad = [p for p in pts if p not in POINTS]
+        if len(pts) < 1 or bad or len(set(pts)) != len(pts):
+            raise ParameterError(f"points must be distinct names from {list(POINTS)}, "
+                                 f"got {self.points!r}")
+        if self.params is not None and not isinstance(self.params, BogieParameters):
+            raise ParameterError("params must be a BogieParameters or None")
+        try:
+            edges = np.asarray(self.band_edges, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"band_edges must be wavelengths in m, got {self.band_edges!r}"
+                                 ) from None
+        if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0) or edges[0] <= 0:
+            raise ParameterError(f"band_edges must be increasing wavelengths > 0 m, "
+                                 f"got {self.band_edges!r}")
+        _check_positive("tolerance", self.tolerance, "", allow_zero=True)
+        _check_positive("model_error", self.model_error, "", allow_zero=True)
+        _check_positive("record_scatter", self.record_scatter, "")
+        _check_positive("max_cross_level", self.max_cross_level, "", allow_zero=True)
+        _check_positive("speed_step", self.speed_step, "km/h")
+        if not 0.0 < self.threshold < 1.0:
+            raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
+        if not 0.0 < self.prior_none < 1.0:
+            raise ParameterError(f"prior_none must be in (0, 1), got {self.prior_none!r}")
+        hypothesis_grid(self.levels)
+
+    def fit(self, records: Sequence[Record] | None = None,
+            y: Sequence[str] | None = None) -> RMSDetector:
+        """Set up the references; optionally calibrate them on healthy records.
+
+        Parameters
+        ----------
+        records : sequence of Record, optional
+            Healthy records (or labelled records with ``y``; only those labelled
+            "none" are used).  None or empty: model references only.
+        y : sequence of str, optional
+            Labels of ``records``.
+
+        Returns
+        -------
+        self
+        """
+        self._validate()
+        hyps = hypothesis_grid(self.levels)
+        self.points_ = tuple(self.points)
+        self.band_edges_ = np.asarray(self.band_edges, dtype=float)
+        self.hypothesis_labels_ = np.array([h.label for h in hyps])
+        self.hypothesis_corners_ = np.array([h.corner for h in hyps])
+        self.hypothesis_levels_ = np.array([h.level for h in hyps])
+        n_feat = len(self.points_) * (self.band_edges_.size - 1)
+        self.log_correction_ = np.zeros(n_feat)
+        self.scatter_scale_ = 1.0
+        self.n_training_records_ = 0
+        if records is None or len(records) == 0:
+            return self
+        records = check_records(records, self.points_)
+        if y is not None:
+            y = list(y)
+            if len(y) != len(records):
+                raise InputDataError(f"{len(y)} labels for {len(records)} records")
+            records = [r for r, lab in zip(records, y) if lab == "none"]
+        if len(records) < 3:
+            raise InputDataError(
+                f"calibrating the healthy reference needs at least 3 healthy records, got "
+                f"{len(records)}; call fit() without records to use the model references"
+            )
+        residuals, chi2 = [], []
+        for rec in records:
+            ms, duration = band_mean_squares(rec, self.points_, self.band_edges_)
+            r, c2 = self._fit_hypotheses(ms, duration, rec.speed_kmh, only_nominal=True)
+            residuals.append(r[0])
+            chi2.append(c2[0])
+        self.log_correction_ = np.mean(residuals, axis=0)
+        # Scatter left once the correction is applied, per degree of freedom.
+        dof = max(n_feat - 3, 1)
+        chi2_after = [self._fit_hypotheses(*band_mean_squares(r, self.points_, self.band_edges_),
+                                           r.speed_kmh, only_nominal=True)[1][0]
+                      for r in records]
+        self.scatter_scale_ = float(max(np.median(chi2_after) / dof, 0.25))
+        self.n_training_records_ = len(records)
+        return self
+
+    # references ------------------------------------------------------------------------
+
+    def _hypotheses(self) -> tuple[Hypothesis, ...]:
+        return tuple(Hypothesis(str(lab), str(c), float(lev)) for lab, c, lev in
+                     zip(self.hypothesis_labels_, self.hypothesis_corners_,
+                         self.hypothesis_levels_))
+
+    def references(self, speed_kmh: float) -> ReferenceTable:
+        """Reference table at a speed [km/h], interpolated between grid nodes."""
+        step = float(self.speed_step)
+        lo = math.floor(speed_kmh / step) * step
+        frac = (speed_kmh - lo) / step
+        p = self.params or BogieParameters()
+        key = (p, self.points_, tuple(float(e) for e in self.band_edges_), self._hypotheses())
+        a = reference_table(p, max(lo, step), *key[1:])
+        if frac < 1e-9:
+            return a
+        b = reference_table(p, lo + step, *key[1:])
+
+        def mix(x, y, log=False):
+            return np.exp((1 - frac) * np.log(x) + frac * np.log(y)) if log else (
+                (1 - frac) * x + frac * y)
+
+        return ReferenceTable(mix(a.vertical, b.vertical, True), mix(a.cross, b.cross, True),
+                              mix(a.finite, b.finite), mix(a.jacobian, b.jacobian))
+
+    # scoring ---------------------------------------------------------------------------
+
+    def _fit_hypotheses(self, ms: np.ndarray, duration: float, speed_kmh: float,
+                        only_nominal: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Log residuals (n_hyp, n_feat) and chi^2 (n_hyp,) after fitting the intensities.
+
+        Also stores the log-determinant per hypothesis in ``self._logdet`` (scratch).
+        """
+        if np.any(ms <= 0):
+            raise InputDataError("a band of the record has no energy (constant signal?)")
+        ref = self.references(speed_kmh)
+        corr = np.exp(self.log_correction_)
+        n_feat = ms.size
+        tol_var = self.tolerance**2 / 3.0  # uniform on [-t, t]
+        sig_tol = tol_var * ref.jacobian @ ref.jacobian.T
+        # Sensor noise: white over [0, fs/2]; the band width relative to that is unknown
+        # here (fs is per record), so use the band width in Hz per unit noise density.
+        v = kmh_to_ms(speed_kmh)
+        edges = self.band_edges_
+        width = np.tile(v / edges[:-1] - v / edges[1:], len(self.points_))
+        r2 = self.max_cross_level**2
+        n_hyp = 1 if only_nominal else ref.vertical.shape[0]
+        resid = np.empty((n_hyp, n_feat))
+        chi2 = np.empty(n_hyp)
+        logdet = np.empty(n_hyp)
+        floor = sig_tol + self.model_error**2 * np.eye(n_feat)
+        for h in range(n_hyp):
+            V = ref.vertical[h] * corr
+            X = ref.cross[h] * corr
+            # Columns: level, cross-level (bounded by r2 x level), sensor noise.
+            design = np.column_stack([V, X + V / r2 if r2 > 0 else V, width])
+            fvv, fcc, fvc = ref.finite[h]
+            log_ms = np.log(ms)
+            theta = np.array([np.exp(np.mean(log_ms - np.log(V))), 0.0, 0.0])
+            for _ in range(4):
+                # Gauss-Newton on log residuals, each step a non-negative least squares
+                # around the current model mu: log(D theta) ~ log(mu) + D (theta - theta_k) / mu.
+                a_c = theta[1] if r2 > 0 else 0.0
+                a_v = theta[0] + (theta[1] / r2 if r2 > 0 else theta[1])
+                mu = design @ theta
+                fin = (a_v**2 * fvv + a_c**2 * fcc + a_v * a_c * fvc) * corr[:, None] * corr
+                signal = a_v * V + a_c * X
+                rel_fin = self.record_scatter * fin / (duration * np.outer(signal, signal))
+                L = np.linalg.cholesky((rel_fin + floor) * self.scatter_scale_)
+                A = np.linalg.solve(L, design / mu[:, None])
+                b = np.linalg.solve(L, log_ms - np.log(mu) + 1.0)
+                theta, _ = scipy.optimize.nnls(A, b)
+                if not np.any(theta > 0):
+                    theta = np.array([np.exp(np.mean(log_ms - np.log(V))), 0.0, 0.0])
+                    break
+            resid[h] = log_ms - np.log(np.maximum(design @ theta, 1e-300))  # log(data / model)
+            w = np.linalg.solve(L, resid[h])
+            chi2[h] = w @ w
+            logdet[h] = 2 * np.sum(np.log(np.diag(L)))
+        self._logdet = logdet
+        return resid, chi2
+
+    def log_likelihood(self, records: Sequence[Record]) -> np.ndarray:
+        """Log-likelihood of each hypothesis for each record.
+
+        Returns
+        -------
+        ndarray, shape (n_records, n_hypotheses)
+        """
+        from sklearn.utils.validation import check_is_fitted
+        from threadpoolctl import threadpool_limits
+
+        check_is_fitted(self)
+        records = check_records(records, self.points_)
+        out = []
+        # Small matrices: threaded BLAS only adds overhead.
+        with threadpool_limits(limits=1, user_api="blas"):
+            for rec in records:
+                ms, duration = band_mean_squares(rec, self.points_, self.band_edges_)
+                _, chi2 = self._fit_hypotheses(ms, duration, rec.speed_kmh)
+                out.append(-0.5 * chi2 - 0.5 * self._logdet)
+        return np.array(out)
+
+    def _posterior(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray]:
+        ll = self.log_likelihood(records)
+        return class_posterior(ll, self._hypotheses(), self.prior_none)
+
+    def class_scores(self, records: Sequence[Record]) -> np.ndarray:
+        """Posterior over ``LABELS``, shape (n_records, 5); rows sum to 1."""
+        return self._posterior(records)[1]
+
+    def remaining_fraction(self, records: Sequence[Record], labels: Sequence[str]) -> np.ndarray:
+        """Posterior-mean remaining damping of the damper in ``labels`` (1.0 for "none").
+
+        Returns
+        -------
+        ndarray, shape (n_records,)
+        """
+        post = self._posterior(records)[0]
+        labels = list(labels)
+        if len(labels) != post.shape[0]:
+            raise InputDataError(f"{len(labels)} labels for {post.shape[0]} records")
+        bad = [lab for lab in labels if lab not in LABELS]
+        if bad:
+            raise InputDataError(f"unknown damper label(s) {bad}; valid: {list(LABELS)}")
+        return severity(post, self._hypotheses(), labels)
