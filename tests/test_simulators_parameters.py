@@ -174,7 +174,7 @@ def test_docstring_parser_sees_what_it_should():
     assert _undocumented(sample) == ["c"]
 
 
-def test_public_api_docstrings_document_every_parameter_LEAD_TO_FIX():
+def test_public_api_docstrings_document_every_parameter():
     """Every public function, class and method of damperwatch.simulators documents each
     parameter of its signature in a numpydoc "Parameters" section (classes: "Parameters"
     or "Attributes").  A failure lists what is missing: fix the docstrings, not this test."""

@@ -1,12 +1,17 @@
 """Simulation of a bogie run: time domain (exact recurrence) and closed-form steady state.
 
 Time domain
-    The model is discretised once per (parameters, damper state, step) with the
-    cubic-hold matrix exponential of :func:`~damperwatch.simulators.state_space.discretise`,
-    then the recurrence ``x[n+1] = Phi x[n] + g[n]`` runs in modal coordinates,
-    where it splits into 22 scalar first-order recursions evaluated by
-    :func:`scipy.signal.lfilter`.  No general-purpose ODE solver is involved,
-    and the stiff contact modes cost nothing extra.
+    The input under each wheel is held as a cubic over each step (Hermite
+    interpolation of the irregularity and its rate, both known analytically),
+    for which the discretisation is exact.  It is computed once per
+    (parameters, damper state, step) directly in modal coordinates, where the
+    enlarged matrix exponential of
+    :func:`~damperwatch.simulators.state_space.discretise` is diagonal and
+    reduces to the exponential-integrator functions ``phi_1 .. phi_4`` of each
+    eigenvalue.  The recurrence ``z[n+1] = mu z[n] + f[n]`` then runs as one
+    real second-order :func:`scipy.signal.lfilter` per complex-conjugate mode
+    pair.  No general-purpose ODE solver is involved, and the stiff contact
+    modes cost nothing extra.
 
 Closed form
     For the discrete spectrum of eq. (42)-(43) the steady-state response is a
