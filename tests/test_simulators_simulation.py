@@ -196,7 +196,7 @@ def test_simulate_equals_the_plain_discretised_recurrence():
     damper = DamperState({"11": 0.2}, stiffness={"22": 0.95})
     profile = synthesise(TrackSettings(length=300.0, cross_level_sigma=0.5e-3), seed=9)
     fs = 500.0
-    record = simulate(SPEED, damper, track=profile, fs=fs)
+    record = simulate(SPEED, damper, track=profile, fs=fs, method="recurrence")
     model = state_space(BogieParameters(), damper)
     disc = discretise(model, 1 / fs)
     u, udot = profile.wheel_inputs(record.time, V, 2 * 1.25)
@@ -210,3 +210,22 @@ def test_simulate_equals_the_plain_discretised_recurrence():
         out[:, n + 1] = model.C @ x + model.D @ u[:, n + 1]
     np.testing.assert_allclose(record.accelerations, out, rtol=0,
                                atol=1e-8 * np.abs(out).max())
+
+
+@pytest.mark.parametrize("fs", [120.0, 500.0])
+def test_superposition_agrees_with_the_recurrence(fs):
+    """Lead-in by recurrence, then closed form plus modal transient, against the
+    recurrence over the whole record: two exact solutions, equal to the cubic hold's
+    accuracy, with no jump where one hands over to the other."""
+    damper = DamperState({"21": 0.3}, stiffness={"12": 1.04})
+    profile = synthesise(TrackSettings(length=500.0, cross_level_sigma=0.6e-3,
+                                       synthesis="gaussian"), seed=4)
+    fast = simulate(SPEED, damper, track=profile, fs=fs)
+    slow = simulate(SPEED, damper, track=profile, fs=fs, method="recurrence")
+    scale = np.sqrt(np.mean(slow.analysed() ** 2, axis=1, keepdims=True))
+    assert np.max(np.abs(fast.accelerations - slow.accelerations) / scale) < 1e-4
+
+
+def test_unknown_method_is_rejected():
+    with pytest.raises(ParameterError, match="method"):
+        simulate(SPEED, track=SHORT, method="euler")

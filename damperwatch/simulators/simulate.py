@@ -36,6 +36,7 @@ from damperwatch.records import Record
 from damperwatch.simulators.dofs import POINTS
 from damperwatch.simulators.frequency_response import track_response
 from damperwatch.simulators.parameters import BogieParameters, DamperState
+from damperwatch.simulators.sinusoids import cosine_sum
 from damperwatch.simulators.state_space import state_space
 from damperwatch.simulators.track import TrackProfile, TrackSettings, synthesise
 
@@ -110,6 +111,10 @@ class _ModalRecurrence:
     forcing: np.ndarray  # (16, 2 n_modes): inputs -> interleaved V^-1 [G0 G1 H0 H1]
     output: np.ndarray  # (2 n_modes, 5): interleaved modal state -> accelerations, Re(w C V z)
     feedthrough: np.ndarray  # (5, 4)
+    lam: np.ndarray  # (n_modes,) continuous eigenvalues [rad/s]
+    modal_B: np.ndarray  # (n_modes, 4) rows of V^-1 B
+    modal_C: np.ndarray  # (5, n_modes) columns of C V (no pair weight)
+    paired: np.ndarray  # (n_modes,) True where the mode stands for a conjugate pair
 
 
 @lru_cache(maxsize=1)
@@ -183,6 +188,10 @@ def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _Mod
         forcing=forcing_int,
         output=output_int,
         feedthrough=model.D,
+        lam=lam,
+        modal_B=modal_B,
+        modal_C=model.C @ V_keep,
+        paired=lam.imag > 0,
     )
 
 
@@ -238,6 +247,7 @@ def simulate(
     track: TrackSettings | TrackProfile | None = None,
     seed: int | None = 0,
     fs: float = DEFAULT_FS,
+    method: str = "superposition",
 ) -> Record:
     """Simulate a run of the bogie over a synthesised track.
 
@@ -257,6 +267,13 @@ def simulate(
     fs : float
         Sampling rate of the record [Hz].  Internally the model may take
         several exact steps per sample to keep the input's cubic hold accurate.
+    method : {"superposition", "recurrence"}
+        ``"recurrence"`` runs the exact cubic-hold recurrence over the whole
+        record.  ``"superposition"`` (default, about three times faster) runs it
+        over the lead-in only; once both wheelsets are past the smoothing the
+        input is a pure sum of sinusoids, and the response is the closed-form
+        steady state plus the modal transient from the state reached.  Both are
+        exact solutions of the model; they agree to the cubic hold's accuracy.
 
     Returns
     -------
@@ -271,6 +288,10 @@ def simulate(
     ParameterError
         If the record is shorter than the lead-in, or a parameter is invalid.
     """
+    if method not in ("superposition", "recurrence"):
+        raise ParameterError(
+            f"unknown simulation method {method!r}; choose 'superposition' or 'recurrence'"
+        )
     p, d = params or BogieParameters(), damper or DamperState()
     profile = track if isinstance(track, TrackProfile) else synthesise(track, seed)
     settings = profile.settings
@@ -292,19 +313,73 @@ def simulate(
             f"{math.ceil(start * v * 1.2)} m"
         )
     substeps = max(1, math.ceil(2 * math.pi * f_max / (MAX_PHASE_STEP * fs)))
-    dt = 1.0 / (fs * substeps)
-    rec = _recurrence(p, d, dt)
-    time = np.arange((n - 1) * substeps + 1) * dt
+    rec = _recurrence(p, d, 1.0 / (fs * substeps))
+    # Sample from which both wheelsets are past the smoothing: the input is then
+    # exactly the sum of sinusoids and the closed form takes over.
+    junction = math.ceil((settings.smoothing_length + 2 * p.a_b) / v * fs)
+    if method == "recurrence" or junction >= n - 1:
+        junction = n - 1
     # The products are thin (n x 16 by 16 x 22): BLAS threads only add overhead.
     with _blas_controller().limit(limits=1, user_api="blas"):
+        time = np.arange(junction * substeps + 1) * rec.dt
         u, udot = profile.wheel_inputs(time, v, 2 * p.a_b)
-        acc = _run(rec, u, udot)[:, ::substeps]
+        lead, z_junction = _run(rec, u, udot)
+        acc = np.empty((len(POINTS), n))
+        acc[:, :junction + 1] = lead[:, ::substeps]
+        if junction < n - 1:
+            acc[:, junction:] = _superpose(rec, profile, v, 2 * p.a_b, junction / fs, fs,
+                                           n - junction, z_junction)
     return Record(acc, float(fs), POINTS, float(speed_kmh), float(start),
                   _metadata(speed_kmh, p, d, profile, fs))
 
 
-def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray) -> np.ndarray:
-    """Outputs (5, n) of the recurrence from rest, for inputs u, udot of shape (4, n).
+def _wheel_phasors(profile: TrackProfile, wheelbase: float) -> np.ndarray:
+    """Complex amplitudes (P, 4) of the input under each wheel, trailing delay included.
+
+    ``u_jk(t) = Re sum_p W[p, jk] exp(i omega_p t)`` once the smoothing is over.
+    """
+    rails = profile.rails.T  # (P, 2)
+    delay = np.exp(-1j * profile.wavenumbers * wheelbase)[:, None]
+    return np.hstack([rails, rails * delay])
+
+
+def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheelbase: float,
+               t0: float, fs: float, count: int, z0: np.ndarray) -> np.ndarray:
+    """Exact response (5, count) from ``t0`` on: steady state plus the modal transient.
+
+    For a sum of sinusoids the solution is ``x = x_ss + exp(A (t - t0)) (x(t0) - x_ss(t0))``.
+    In modal coordinates, with ``u = Re sum_p W_p exp(i omega_p t)`` and a complex
+    mode ``zdot = lambda z + b . u``, the steady state is
+    ``z_ss = 1/2 sum_p [b.W_p e^{i omega t} / (i omega - lambda) + b.conj(W_p) e^{-i omega t}
+    / (-i omega - lambda)]``.
+    """
+    omega = speed * profile.wavenumbers  # the one spatial -> temporal step of the closed form
+    W = _wheel_phasors(profile, wheelbase)
+    lam, b, c = rec.lam, rec.modal_B, rec.modal_C
+    bw, bw_conj = W @ b.T, W.conj() @ b.T  # (P, n_modes)
+    iw = 1j * omega[:, None]
+    phase = np.exp(iw * t0)
+    z_ss = 0.5 * np.sum(bw * phase / (iw - lam) + bw_conj / phase / (-iw - lam), axis=0)
+    # Output phasors: each kept mode plus its conjugate partner, plus the feedthrough.
+    modal = bw / (iw - lam)
+    partner = np.where(rec.paired, 1.0, 0.0) * bw_conj.conj() / (iw - lam.conj())
+    Y = modal @ c.T + partner @ c.conj().T + W @ rec.feedthrough.T  # (P, 5)
+    out = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
+    # The transient decays: evaluate it only until it is far below round-off.
+    decay = float(np.min(-lam.real))
+    m = min(count, math.ceil(40.0 / decay * fs) if decay > 0 else count)
+    weight = np.where(rec.paired, 2.0, 1.0)
+    amplitude = c * (weight * (z0 - z_ss))  # (5, n_modes)
+    tau = np.arange(m) / fs
+    out[:, :m] += (amplitude @ np.exp(lam[:, None] * tau[None])).real
+    return out
+
+
+def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """Recurrence from rest for inputs u, udot of shape (4, n).
+
+    Returns the outputs (5, n) and the complex modal state (n_modes,) at the last step.
 
     Each complex mode ``z[n+1] = mu z[n] + f[n]`` is run as a real recursion on
     its real and imaginary parts: ``z = (1 - conj(mu) q^-1) f / (1 - 2 Re(mu) q^-1
@@ -325,7 +400,7 @@ def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray) -> np.ndarray:
         g[1, 1:] -= mu.real * fi[:-1] - mu.imag * fr[:-1]
         z[2 * i:2 * i + 2, 1:] = scipy.signal.lfilter(
             [1.0], [1.0, -2.0 * mu.real, abs(mu) ** 2], g, axis=-1)
-    return rec.output.T @ z + rec.feedthrough @ u
+    return rec.output.T @ z + rec.feedthrough @ u, z[0::2, -1] + 1j * z[1::2, -1]
 
 
 def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,

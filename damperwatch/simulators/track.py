@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 import scipy.integrate
-import scipy.signal
 
 from damperwatch.exceptions import ParameterError
+from damperwatch.simulators.sinusoids import cosine_sum
 
 __all__ = [
     "CROSS_LEVEL_OMEGA_S",
@@ -358,23 +357,6 @@ class TrackProfile:
         f, _ = smoothing(x, self.settings.smoothing_length)
         return f * self.unsmoothed(x)
 
-    def _grid_sum(self, coeffs: np.ndarray, x0: float, dx: float, n: int) -> np.ndarray:
-        """``Re sum_p coeffs[:, p] exp(i Omega_p (x0 + m dx))`` for m < n, via a chirp-z.
-
-        The wavenumbers are equally spaced, so the sum is a chirp-z transform.
-        It runs in blocks short enough that the chirp's phase error stays
-        below about 1e-11 rad (it grows as ``eps * m^2 * dOmega dx``).
-        """
-        w = self.wavenumbers
-        step = (w[1] - w[0]) * dx
-        block = int(min(n, max(256, math.sqrt(1e-11 / (2.2e-16 * abs(step) + 1e-300)))))
-        n_blocks = -(-n // block)
-        starts = x0 + dx * block * np.arange(n_blocks)
-        # Coefficients of each block (rows, blocks, P), shifted to the block start.
-        d = coeffs[:, None, :] * np.exp(1j * np.outer(starts, w))[None]
-        sums = _chirp_z(w.size, block, step)(d, axis=-1) * _carrier(w[0] * dx, block)
-        return sums.real.reshape(coeffs.shape[0], -1)[:, :n]
-
     def wheel_inputs(self, time: np.ndarray, speed: float, wheelbase: float
                      ) -> tuple[np.ndarray, np.ndarray]:
         """Irregularity under each wheel and its time derivative.
@@ -408,25 +390,11 @@ class TrackProfile:
         for j in range(2):
             x0 = speed * time[0] - j * wheelbase
             f, df = smoothing(x0 + dx * np.arange(n), self.settings.smoothing_length)
-            sums = self._grid_sum(rows, x0, dx, n)
+            sums = cosine_sum(rows, self.wavenumbers, x0, dx, n)
             s, ds = sums[:k], sums[k:]
             u[2 * j:2 * j + 2] = f * s
             udot[2 * j:2 * j + 2] = speed * (df * s + f * ds)
         return u, udot
-
-
-@lru_cache(maxsize=32)
-def _chirp_z(n_components: int, block: int, step: float) -> scipy.signal.CZT:
-    """The chirp-z transform ``X_m = sum_p d_p exp(i p step m)``, m < block (cached)."""
-    return scipy.signal.CZT(n_components, m=block, w=np.exp(1j * step))
-
-
-@lru_cache(maxsize=32)
-def _carrier(phase_step: float, block: int) -> np.ndarray:
-    """``exp(i phase_step m)`` for m < block (cached, read-only)."""
-    out = np.exp(1j * phase_step * np.arange(block))
-    out.flags.writeable = False
-    return out
 
 
 def synthesise(settings: TrackSettings | None = None, seed: int | None = 0) -> TrackProfile:
