@@ -13,6 +13,11 @@ Time domain
     pair.  No general-purpose ODE solver is involved, and the stiff contact
     modes cost nothing extra.
 
+    By default (``method="superposition"``) the recurrence covers the lead-in
+    only.  Once both wheelsets are past the smoothing length the input is a
+    pure sum of sinusoids, so the exact response is the closed-form steady
+    state plus the free modal transient from the state the recurrence reached.
+
 Closed form
     For the discrete spectrum of eq. (42)-(43) the steady-state response is a
     sum of sinusoids: at each wavenumber the output phasor is the frequency
