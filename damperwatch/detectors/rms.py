@@ -279,6 +279,9 @@ class RMSDetector(DamperDetector):
         spacing ``2 pi / 920 m``) holds about half the independent spectral
         components of a continuous process over the same run (``L dW / 2 pi`` =
         2.2), and a real line is not stationary either.
+    cross_level_ratio : float
+        Cross-level sigma, as a multiple of the vertical sigma, assumed at least
+        in the scatter model (0.5: a 0.7 mm cross-level on a 1.4 mm line).
     max_cross_level : float
         Largest cross-level sigma, as a multiple of the vertical sigma, the fit
         may use (cross-level makes a healthy bogie roll; unbounded, it could
@@ -314,7 +317,7 @@ class RMSDetector(DamperDetector):
                  params: BogieParameters | None = None,
                  band_edges: Sequence[float] = DEFAULT_BAND_EDGES, tolerance: float = 0.05,
                  model_error: float = 0.02, record_scatter: float = 2.0,
-                 max_cross_level: float = 1.0,
+                 cross_level_ratio: float = 0.5, max_cross_level: float = 1.0,
                  speed_step: float = 2.0, prior_none: float = 0.5,
                  threshold: float = 0.5) -> None:
         self.points = points
@@ -324,6 +327,7 @@ class RMSDetector(DamperDetector):
         self.tolerance = tolerance
         self.model_error = model_error
         self.record_scatter = record_scatter
+        self.cross_level_ratio = cross_level_ratio
         self.max_cross_level = max_cross_level
         self.speed_step = speed_step
         self.prior_none = prior_none
@@ -350,6 +354,7 @@ class RMSDetector(DamperDetector):
         _check_positive("tolerance", self.tolerance, "", allow_zero=True)
         _check_positive("model_error", self.model_error, "", allow_zero=True)
         _check_positive("record_scatter", self.record_scatter, "")
+        _check_positive("cross_level_ratio", self.cross_level_ratio, "", allow_zero=True)
         _check_positive("max_cross_level", self.max_cross_level, "", allow_zero=True)
         _check_positive("speed_step", self.speed_step, "km/h")
         if not 0.0 < self.threshold < 1.0:
@@ -473,12 +478,16 @@ class RMSDetector(DamperDetector):
             design = np.column_stack([V, X + V / r2 if r2 > 0 else V, width])
             fvv, fcc, fvc = ref.finite[h]
             log_ms = np.log(ms)
-            theta = np.array([np.exp(np.mean(log_ms - np.log(V))), 0.0, 0.0])
+            scale0 = np.exp(np.mean(log_ms - np.log(V)))
+            theta = np.array([scale0, 0.0, 0.0])
             for _ in range(4):
                 # Gauss-Newton on log residuals, each step a non-negative least squares
                 # around the current model mu: log(D theta) ~ log(mu) + D (theta - theta_k) / mu.
-                a_c = theta[1] if r2 > 0 else 0.0
-                a_v = theta[0] + (theta[1] / r2 if r2 > 0 else theta[1])
+                a_v = max(theta[0] + (theta[1] / r2 if r2 > 0 else theta[1]), 1e-3 * scale0)
+                # The cross-level's share of the mean squares is small and poorly fitted,
+                # but its chance correlation with the level sets how far B11 and B12 of a
+                # healthy bogie differ: at least the nominal ratio enters the scatter.
+                a_c = max(theta[1] if r2 > 0 else 0.0, self.cross_level_ratio**2 * a_v)
                 mu = design @ theta
                 fin = (a_v**2 * fvv + a_c**2 * fcc + a_v * a_c * fvc) * corr[:, None] * corr
                 signal = a_v * V + a_c * X
@@ -488,7 +497,7 @@ class RMSDetector(DamperDetector):
                 b = np.linalg.solve(L, log_ms - np.log(mu) + 1.0)
                 theta, _ = scipy.optimize.nnls(A, b)
                 if not np.any(theta > 0):
-                    theta = np.array([np.exp(np.mean(log_ms - np.log(V))), 0.0, 0.0])
+                    theta = np.array([scale0, 0.0, 0.0])
                     break
             resid[h] = log_ms - np.log(np.maximum(design @ theta, 1e-300))  # log(data / model)
             w = np.linalg.solve(L, resid[h])
