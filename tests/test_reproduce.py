@@ -7,7 +7,9 @@ or from the paper's definitions (eq. 45, Table 1), never copied from output.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import math
 import re
 
@@ -36,16 +38,9 @@ EXPECTED_FILES = {
 def run(tmp_path_factory):
     """Run the quick reproduction once; return (folder, stdout)."""
     folder = tmp_path_factory.mktemp("repro") / "out"
-    capture = pytest.MonkeyPatch()
-    import io
-    import sys
-
     out = io.StringIO()
-    capture.setattr(sys, "stdout", out)
-    try:
+    with contextlib.redirect_stdout(out):
         code = main(["reproduce", "--quick", "-o", str(folder)])
-    finally:
-        capture.undo()
     assert code == 0
     return folder, out.getvalue()
 
@@ -289,3 +284,43 @@ def test_bad_output_or_options_exit_2_with_one_line(tmp_path, capsys, make_args)
     assert "Traceback" not in err and "error" in err
     assert (tmp_path / "a_file").read_text() == "not a folder"
     assert not (tmp_path / "out").exists()
+
+
+def test_fast_realisation_rms_is_steady_state_rms():
+    """The many-realisation shortcut gives what the simulator's closed form gives per seed."""
+    from damperwatch.experiments.ensemble import Condition
+    from damperwatch.experiments.record_length import realisation_rms
+    from damperwatch.simulators import TrackSettings, steady_state_rms, synthesise
+
+    track = TrackSettings(synthesis="gaussian", cross_level_sigma=0.5e-3)
+    damper = DamperState({"12": 0.3})
+    fast = realisation_rms(Condition("x", 120.0, damper, track=track), [3, 4])
+    for row, seed in zip(fast, (3, 4)):
+        ref = steady_state_rms(synthesise(track, seed), 120.0, damper)
+        np.testing.assert_allclose(row, [ref[p] for p in POINTS], rtol=1e-12)
+
+
+def test_many_gaussian_realisations_centre_on_the_closed_form(run):
+    folder, _ = run
+    for r in read(folder, "agreement_closed_form_vs_records"):
+        n = num(r, "n_many_realisations")
+        std = num(r, "many_realisations_std_percent")
+        # E|a_p|^2 = U_p^2: the ensemble mean square is the closed form; RMS mean within 4 s.e.
+        assert abs(num(r, "many_realisations_mean_minus_closed_form_percent")) < 4 * std / n**0.5
+        # and the spread is the chi-square prediction sqrt(sum W^2) / (2 sum W) (within 20 %)
+        assert std == pytest.approx(num(r, "gaussian_realisations_predicted_std_percent"),
+                                    rel=0.2)
+
+
+def test_front_rear_asymmetry_needs_dissipation():
+    """docs/reproduction.md: the fore-aft contrast is a phase effect of the damping."""
+    from damperwatch.simulators import BogieParameters
+
+    def contrast(scale: float) -> float:
+        p = BogieParameters(c_b=9.05e3 * scale, c_r=60e3 * scale)
+        r = expected_rms(140.0, params=p)
+        return (r["B11"] ** 2 - r["B21"] ** 2) / (r["B11"] ** 2 + r["B21"] ** 2)
+
+    values = [abs(contrast(s)) for s in (1.0, 0.1, 0.01)]
+    assert values[0] > 0.15 and values[2] < 0.01
+    assert values[0] > values[1] > values[2]

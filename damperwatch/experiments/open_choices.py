@@ -93,14 +93,15 @@ class OpenChoices:
                              r["rms_closed_form_m_s2"], f"{r['change_from_default_percent']:+.3f}",
                              f"{r['increase_over_healthy_percent']:.2f}"])
         l0 = []
+        syntheses = [s for s in ("paper", "gaussian")
+                     if f"rms_{s}_records_mean_m_s2" in self.l0_rows[0]]
         for r in self.l0_rows:
             if r["point"] == "B21":
                 cells = [f"{r['smoothing_length_m']:g}", f"{r['analysed_length_m']:.0f}",
                          f"{r['analysed_periods']:.3f}"]
-                for s in ("paper", "gaussian"):
-                    if f"rms_{s}_records_mean_m_s2" in r:
-                        cells.append(f"{r[f'rms_{s}_records_mean_m_s2']:.4f} ± "
-                                     f"{r[f'rms_{s}_records_std_m_s2']:.4f}")
+                for s in syntheses:
+                    cells.append(f"{r[f'rms_{s}_records_mean_m_s2']:.4f} ± "
+                                 f"{r[f'rms_{s}_records_std_m_s2']:.4f}")
                 cells.append(f"{r['paper_predicted_std_m_s2']:.4f}")
                 l0.append(cells)
         return "\n\n".join([
@@ -109,8 +110,9 @@ class OpenChoices:
             markdown_table(["choice", "value", "dampers", "point", "RMS [m/s²]",
                             "change from default [%]", "increase over healthy [%]"], rows),
             "Smoothing length L0 (B21; closed form does not depend on it):",
-            markdown_table(["L0 [m]", "analysed [m]", "periods", "paper records [m/s²]",
-                            "gaussian records [m/s²]", "paper predicted std [m/s²]"], l0),
+            markdown_table(["L0 [m]", "analysed [m]", "periods",
+                            *[f"{s} records [m/s²]" for s in syntheses],
+                            "paper predicted std [m/s²]"], l0),
         ])
 
 

@@ -5,6 +5,7 @@ Figures are always written to files, never shown.
 
 from __future__ import annotations
 
+import io
 import os
 
 import matplotlib
@@ -18,6 +19,7 @@ from damperwatch.atomic import atomic_output
 
 __all__ = [
     "DPI",
+    "PALETTE_COLOURS",
     "POINT_COLOURS",
     "POINT_STYLES",
     "SYNTHESIS_MARKERS",
@@ -28,6 +30,9 @@ __all__ = [
 
 #: Resolution of the written PNG files [dots per inch]; small files, readable text.
 DPI = 90
+
+#: Colours of the written PNG palette.
+PALETTE_COLOURS = 128
 
 #: One colour per reference point, the same in every figure.
 POINT_COLOURS = {"B": "black", "B11": "tab:blue", "B12": "tab:cyan",
@@ -77,10 +82,22 @@ def plot_records(ax, x: np.ndarray, stats: dict, point: int, colour: str,
 
 
 def save(fig, folder: str | os.PathLike, name: str) -> str:
-    """Write ``fig`` as ``<folder>/<name>.png`` atomically, close it, return the path."""
+    """Write ``fig`` as ``<folder>/<name>.png`` atomically, close it, return the path.
+
+    The image is reduced to a palette of ``PALETTE_COLOURS`` colours (Pillow,
+    which matplotlib depends on): a third of the size, no visible change for
+    line plots.
+    """
+    from PIL import Image
+
     path = os.path.join(folder, f"{name}.png")
     fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI)
     plt.close(fig)
+    buffer.seek(0)
+    image = Image.open(buffer).convert("RGB").quantize(
+        colors=PALETTE_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    with atomic_output(path) as tmp:
+        image.save(tmp, format="PNG", optimize=True)
     return path

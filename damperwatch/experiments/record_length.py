@@ -45,6 +45,7 @@ __all__ = [
     "compute",
     "mean_square_spread",
     "output_weights",
+    "realisation_rms",
     "track_period",
     "window_gain",
 ]
@@ -81,8 +82,8 @@ def window_gain(omega: np.ndarray, n: int, dt: float) -> np.ndarray:
     return np.where(np.abs(np.sin(half)) < 1e-15, 1.0, gain)
 
 
-def mean_square_spread(weights: np.ndarray, omega: np.ndarray, n: int, dt: float,
-                       gaussian: bool) -> tuple[np.ndarray, np.ndarray]:
+def mean_square_spread(weights: np.ndarray, omega: np.ndarray, n: int | np.ndarray,
+                       dt: float, gaussian: bool) -> tuple[np.ndarray, np.ndarray]:
     """Standard deviation over realisations of a record's mean square.
 
     Parameters
@@ -91,26 +92,34 @@ def mean_square_spread(weights: np.ndarray, omega: np.ndarray, n: int, dt: float
         ``W_p = E|Y_p|^2`` per component and output [(m/s^2)^2].
     omega : ndarray, shape (P,)
         Component angular frequencies [rad/s].
-    n, dt : int, float
-        Analysed samples and step [s].
+    n : int or ndarray of int, shape (m,)
+        Analysed samples (one or several window lengths).
+    dt : float
+        Sample step [s].
     gaussian : bool
         Gaussian amplitudes (adds the realisation term) or fixed (paper).
 
     Returns
     -------
-    window, realisation : ndarray, shape (k,)
-        Standard deviations [(m/s^2)^2] of the finite-window cross terms and of
-        the realisation (zero for fixed amplitudes); they add in quadrature.
+    window : ndarray, shape (k,) or (m, k)
+        Standard deviation [(m/s^2)^2] of the finite-window cross terms, per window.
+    realisation : ndarray, shape (k,)
+        Standard deviation [(m/s^2)^2] of the realisation term (zero for fixed
+        amplitudes); it adds to ``window`` in quadrature.
     """
     W = np.asarray(weights, dtype=float)
-    diff = window_gain(omega[:, None] - omega[None, :], n, dt) ** 2
-    summ = window_gain(omega[:, None] + omega[None, :], n, dt) ** 2
-    kernel = np.triu(diff + summ, k=1) / 2
-    pairs = np.einsum("pk,pq,qk->k", W, kernel, W)
-    diagonal = (0.25 if gaussian else 0.125) * np.sum(
-        W**2 * window_gain(2 * omega, n, dt)[:, None] ** 2, axis=0)
+    omega = np.asarray(omega, dtype=float)
+    p, q = np.triu_indices(omega.size, k=1)
+    products = W[p] * W[q] / 2  # (pairs, k)
+    window = []
+    for length in np.atleast_1d(n):
+        pairs = (window_gain(omega[p] - omega[q], int(length), dt) ** 2
+                 + window_gain(omega[p] + omega[q], int(length), dt) ** 2) @ products
+        diagonal = (0.25 if gaussian else 0.125) * (
+            window_gain(2 * omega, int(length), dt) ** 2 @ W**2)
+        window.append(np.sqrt(pairs + diagonal))
     realisation = np.sqrt(0.25 * np.sum(W**2, axis=0)) if gaussian else np.zeros(W.shape[1])
-    return np.sqrt(pairs + diagonal), realisation
+    return (window[0] if np.ndim(n) == 0 else np.array(window)), realisation
 
 
 def output_weights(condition: Condition) -> tuple[np.ndarray, np.ndarray]:
@@ -127,6 +136,28 @@ def output_weights(condition: Condition) -> tuple[np.ndarray, np.ndarray]:
     v = kmh_to_ms(condition.speed_kmh)
     vertical, _ = track_response(t.wavenumbers, v, condition.params, condition.damper)
     return np.abs(vertical) ** 2 * (t.amplitudes**2)[:, None], v * t.wavenumbers
+
+
+def realisation_rms(condition: Condition, seeds) -> np.ndarray:
+    """Closed-form steady-state RMS of many track realisations, without records.
+
+    The same as :func:`~damperwatch.simulators.steady_state_rms` per seed, with
+    the frequency response computed once for all seeds.
+
+    Returns
+    -------
+    ndarray, shape (n_seeds, 5)
+        [m/s^2] at ``POINTS``.
+    """
+    t = condition.track
+    vertical, cross = track_response(t.wavenumbers, kmh_to_ms(condition.speed_kmh),
+                                     condition.params, condition.damper)
+    out = []
+    for seed in seeds:
+        profile = synthesise(t, seed)
+        Y = vertical * profile.vertical[:, None] + cross * profile.cross_level[:, None]
+        out.append(np.sqrt(0.5 * np.sum(np.abs(Y) ** 2, axis=0)))
+    return np.array(out)
 
 
 @dataclass(frozen=True)
@@ -330,11 +361,11 @@ def _long_study(settings: ReproductionSettings, condition: Condition, closed: np
                 SHOWN_POINT]
             vs_own.append(100 * (np.sqrt(ms) / own - 1))
         weights, omega = output_weights(cond)
-        spreads = [mean_square_spread(weights[:, i:i + 1], omega, int(L / v * settings.fs),
-                                      1 / settings.fs, synthesis == "gaussian")
-                   for L in lengths]
-        window = np.array([w[0] for w, _ in spreads]) / (2 * closed[i] ** 2) * 100
-        real = float(spreads[0][1][0]) / (2 * closed[i] ** 2) * 100
+        spread, real = mean_square_spread(weights[:, i:i + 1], omega,
+                                          (lengths / v * settings.fs).astype(int),
+                                          1 / settings.fs, synthesis == "gaussian")
+        window = spread[:, 0] / (2 * closed[i] ** 2) * 100
+        real = float(real[0]) / (2 * closed[i] ** 2) * 100
         measured[synthesis] = np.std(vs_closed, axis=0, ddof=1)
         predicted[synthesis] = np.hypot(window, real)
         if synthesis == "gaussian":
@@ -369,10 +400,8 @@ def compute(settings: ReproductionSettings,
                                                              lengths)
     many = np.empty((0, len(POINTS)))
     if "gaussian" in settings.syntheses:
-        track = settings.track_for("gaussian")
         n_many = 200 if settings.quick else MANY_REALISATIONS
-        many = np.array([[r[p] for p in POINTS] for r in (
-            steady_state_rms(synthesise(track, seed), condition.speed_kmh, params=settings.params)
-            for seed in range(settings.first_seed, settings.first_seed + n_many))])
+        many = realisation_rms(replace(condition, track=settings.track_for("gaussian")),
+                               range(settings.first_seed, settings.first_seed + n_many))
     return RecordLength(condition, closed, chosen, predicted, period, lengths, measured_long,
                         predicted_long, realisation, settings.n_seeds, many)

@@ -198,5 +198,6 @@ def reproduce(settings: ReproductionSettings | None = None, progress: bool = Tru
         "records": record_length.compute(s, full, key=figure6.KEY),
         "open_choices": open_choices.compute(s, full),
     }
-    return Reproduction(s, results, total + len(s.syntheses) * s.n_seeds,
-                        time.perf_counter() - start)
+    # records: the pool's, the record-length study's and Figure 6's plotted one
+    n_records = total + len(s.syntheses) * s.n_seeds + 1
+    return Reproduction(s, results, n_records, time.perf_counter() - start)

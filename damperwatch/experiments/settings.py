@@ -7,13 +7,13 @@ described by it (and printed at the top of ``report.md``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators.parameters import BogieParameters
-from damperwatch.simulators.track import TrackSettings
+from damperwatch.simulators.track import SYNTHESES, TrackSettings
 
 __all__ = [
     "DAMPING_LEVELS",
@@ -62,7 +62,7 @@ class ReproductionSettings:
         The track (QN1, 2 km, 300 components); its ``synthesis`` is replaced
         by each of ``syntheses`` in turn.
     syntheses : tuple of str
-        Track syntheses compared in the time domain.
+        Track syntheses compared in the time domain; must include ``"paper"``.
     fs : float
         Sampling rate of the records [Hz].
     """
@@ -103,8 +103,11 @@ class ReproductionSettings:
             default = (40.0, 100.0, 160.0) if self.quick else tuple(
                 float(v) for v in np.arange(lo, hi + 1e-9, 10.0))
             object.__setattr__(self, "time_domain_speeds_kmh", default)
-        if not self.syntheses:
-            raise ParameterError("at least one track synthesis is needed")
+        unknown = sorted(set(self.syntheses) - set(SYNTHESES))
+        if unknown or "paper" not in self.syntheses:
+            raise ParameterError(
+                f"syntheses must include 'paper' (the paper's experiments use it) and be among "
+                f"{list(SYNTHESES)}, got {list(self.syntheses)}")
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -120,6 +123,4 @@ class ReproductionSettings:
 
     def track_for(self, synthesis: str) -> TrackSettings:
         """The run's track with one synthesis."""
-        from dataclasses import replace
-
         return replace(self.track, synthesis=synthesis)

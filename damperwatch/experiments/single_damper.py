@@ -235,20 +235,18 @@ def compute(settings: ReproductionSettings,
             stats: dict[tuple[str, str], SeedStatistics]) -> SingleDamper:
     """Experiments 4 and 5 from the run's records."""
     p = settings.params
-    closed, ratios = [], []
-    for case, corner in SINGLE_DAMPER_CASES.items():
-        conds = [Condition(_key(case, f), settings.speed_kmh, single_damper(corner, f), p,
-                           settings.track) for f in DAMPING_LEVELS]
-        closed.append([closed_form(c) for c in conds])
-        ratios.append([p.damping_ratio(c.damper) for c in conds])
+    conds = conditions(settings)  # case-major, DAMPING_LEVELS within a case
+    n = len(DAMPING_LEVELS)
+    closed = np.array([closed_form(c) for c in conds]).reshape(len(SINGLE_DAMPER_CASES), n, -1)
+    ratios = np.array([p.damping_ratio(c.damper) for c in conds]).reshape(-1, n)
     uniform = [closed_form(Condition("uniform", settings.speed_kmh,
                                      uniform_damper(1 - (1 - f) / 4), p, settings.track))
                for f in DAMPING_LEVELS]
     return SingleDamper(
         levels=np.array(DAMPING_LEVELS),
-        ratios=np.array(ratios),
+        ratios=ratios,
         zeta_b=p.damping_ratio(),
-        closed=np.array(closed),
+        closed=closed,
         uniform_closed=np.array(uniform),
         stats={s: [[stats[(_key(case, f), s)] for f in DAMPING_LEVELS]
                    for case in SINGLE_DAMPER_CASES] for s in settings.syntheses},
