@@ -31,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zlib
 from pathlib import Path
 
 import h5py
@@ -38,7 +39,8 @@ import numpy as np
 
 from damperwatch.datasets import DatasetSpec, record_for
 from damperwatch.datasets.generate import fill
-from damperwatch.datasets.store import DatasetWriter, encode_chunk
+from damperwatch.datasets.schema import encode_chunk
+from damperwatch.datasets.writer import DatasetWriter
 from damperwatch.simulators import DamperState, TrackSettings, simulate
 
 
@@ -68,7 +70,7 @@ def component_costs(n: int, tmp: Path) -> dict:
     writer = DatasetWriter.create(tmp / "write.h5", spec, "gzip")
     t0 = time.perf_counter()
     for i, chunk, labels in chunks:
-        writer.write(i, chunk, labels)
+        writer.write(i, chunk, labels, zlib.crc32(chunk))
     writer.commit()
     t_write = (time.perf_counter() - t0) / n
     writer.close()
@@ -115,7 +117,8 @@ def _stand_in(spec, indices, compression, template, labels):
     for index in indices:
         t0 = time.perf_counter()
         acc = template * np.float32(1.0 + 1e-6 * index)
-        out.append((int(index), encode_chunk(acc, spec.max_samples, compression), labels))
+        chunk = encode_chunk(acc, spec.max_samples, compression)
+        out.append((int(index), chunk, labels, zlib.crc32(chunk)))
         t_enc += time.perf_counter() - t0
     return out, {"simulate": 0.0, "encode": t_enc, "records": len(indices)}
 

@@ -51,8 +51,11 @@ def test_sigkill_then_rerun_completes_the_file_identically(tmp_path, capsys):
     assert 0 < n_done < n_total
     with pytest.raises(InputDataError, match=f"incomplete: {n_done} of {n_total} records"):
         open_dataset(out)
+    with open_dataset(out, allow_incomplete=True) as ds:
+        assert ds.killed  # the next run recovers the file before writing on
     assert main(["dataset", "info", str(out)]) == 1
-    assert f"INCOMPLETE: {n_done} of {n_total}" in capsys.readouterr().out
+    assert f"INCOMPLETE: {n_done} of {n_total} records written (the generation was killed)" \
+        in capsys.readouterr().out
 
     assert main(["generate", "-o", str(out), *ARGS]) == 0
     assert f"resumed: {n_done} were already done" in capsys.readouterr().out

@@ -9,7 +9,7 @@ import pytest
 from damperwatch import __version__
 from damperwatch.datasets import DatasetSpec, generate, open_dataset, record_for
 from damperwatch.datasets.generate import _compute_batch
-from damperwatch.datasets.store import DatasetWriter
+from damperwatch.datasets.writer import DatasetWriter
 from damperwatch.exceptions import DamperwatchError, InputDataError
 
 SPEC = DatasetSpec(corners=("11", "21"), levels=(0.6, 0.0), speeds=(120.0, 160.0),
@@ -114,8 +114,8 @@ def test_the_context_manager_closes_the_file(dataset_file):
 def _partial(path, spec, indices):
     writer = DatasetWriter.create(path, spec)
     results, _ = _compute_batch(spec, list(indices), writer.compression)
-    for index, chunk, labels in results:
-        writer.write(index, chunk, labels)
+    for index, chunk, labels, crc in results:
+        writer.write(index, chunk, labels, crc)
     writer.close()  # no finish(): an interrupted run
 
 
@@ -211,3 +211,31 @@ def test_every_label_column_is_documented():
         family = name.split("_", 1)[0] + "_" if name.startswith(
             ("damping_", "spring_", "param_")) else name
         assert f"`{name}`" in text or f"`{family}" in text, name
+
+
+def test_a_killed_writers_file_is_recovered_keeping_only_intact_records(dataset_file, tmp_path):
+    from damperwatch.datasets.writer import DatasetWriter as Writer
+
+    path = tmp_path / "killed.h5"
+    writer = Writer.create(path, SPEC)
+    results, _ = _compute_batch(SPEC, [2, 5, 6, 9], writer.compression)
+    for index, chunk, labels, crc in results:
+        writer.write(index, chunk, labels, crc)
+    writer.commit()
+    writer.file.close()  # dies without close(): writer_open stays 1
+    with h5py.File(path, "r+") as f:
+        assert f.attrs["writer_open"] == 1
+        f["chunk_crc32"][5] ^= 1  # as if record 5's chunk were damaged
+    with open_dataset(path, allow_incomplete=True) as ds:
+        assert ds.killed and ds.n_done == 4
+    resumed = Writer.resume(path, SPEC)
+    try:
+        assert resumed.recovered == 3
+        assert resumed.missing().tolist() == [i for i in range(20) if i not in (2, 6, 9)]
+    finally:
+        resumed.close()
+    generate(SPEC, path)
+    with open_dataset(path) as a, open_dataset(dataset_file) as b:
+        assert not a.killed and a.complete
+        assert np.array_equal(a.arrays()[0], b.arrays()[0], equal_nan=True)
+    assert not list(tmp_path.glob(".*recovering"))

@@ -40,8 +40,9 @@ def _info(path: str) -> int:
     with open_dataset(path, allow_incomplete=True) as ds:
         n, done = len(ds), ds.n_done
         size = Path(path).stat().st_size
+        how = "was killed" if ds.killed else "was interrupted"
         status = "complete" if ds.complete else (
-            f"INCOMPLETE: {done} of {n} records written (the generation was interrupted); run "
+            f"INCOMPLETE: {done} of {n} records written (the generation {how}); run "
             "the same generate command again to finish it")
         print(f"{path}: {status}")
         print(f"format {FORMAT} v{ds._file.attrs['format_version']}, written by damperwatch "

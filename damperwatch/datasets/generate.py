@@ -3,7 +3,7 @@
 Work split: joblib workers (processes, or Dask workers through joblib's Dask
 backend) simulate a batch of records each and compress their chunks; the
 calling process is the only one that writes the file
-(:class:`~damperwatch.datasets.store.DatasetWriter`), so HDF5 needs no locking.
+(:class:`~damperwatch.datasets.writer.DatasetWriter`), so HDF5 needs no locking.
 Tasks are submitted in windows of a few per worker, which bounds the results
 in flight: memory stays flat whatever the number of records.
 """
@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import time
+import zlib
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -21,8 +22,9 @@ import numpy as np
 
 from damperwatch.atomic import check_writable
 from damperwatch.datasets.labels import LABEL_COLUMNS, noise_rng, record_draws
+from damperwatch.datasets.schema import COMPRESSIONS, encode_chunk
 from damperwatch.datasets.spec import DatasetSpec
-from damperwatch.datasets.store import COMPRESSIONS, DatasetWriter, encode_chunk
+from damperwatch.datasets.writer import DatasetWriter
 from damperwatch.exceptions import DamperwatchError, ParameterError, SamplingRateError
 from damperwatch.records import Record
 from damperwatch.simulators.dofs import POINTS
@@ -115,8 +117,8 @@ def _compute_batch(spec: DatasetSpec, indices: list[int], compression: str
                    ) -> tuple[list[tuple[int, bytes, tuple]], dict[str, float]]:
     """Worker task: simulate and encode some records.
 
-    Returns ``([(index, chunk bytes, label tuple), ...], timings)`` with the
-    seconds spent simulating and compressing.
+    Returns ``([(index, chunk bytes, label tuple, crc32), ...], timings)`` with
+    the seconds spent simulating and compressing.
     """
     out, t_sim, t_enc = [], 0.0, 0.0
     for index in indices:
@@ -127,7 +129,8 @@ def _compute_batch(spec: DatasetSpec, indices: list[int], compression: str
         t_sim += t1 - t0
         t_enc += time.perf_counter() - t1
         labels = record.metadata["labels"]
-        out.append((int(index), chunk, tuple(labels[name] for name in LABEL_COLUMNS)))
+        out.append((int(index), chunk, tuple(labels[name] for name in LABEL_COLUMNS),
+                    zlib.crc32(chunk)))
     return out, {"simulate": t_sim, "encode": t_enc, "records": len(indices)}
 
 
@@ -291,8 +294,8 @@ def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
     with _progress_bar(missing.size, progress, writer.path.name) as bar:
         for results, timings in _results(writer.spec, _batches(missing, size),
                                           writer.compression, n_jobs, backend, task):
-            for index, chunk, labels in results:
-                writer.write(index, chunk, labels)
+            for index, chunk, labels, crc in results:
+                writer.write(index, chunk, labels, crc)
             bar.update(len(results))
             for key in totals:
                 totals[key] += timings[key]
