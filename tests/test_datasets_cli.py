@@ -121,3 +121,16 @@ def test_info_export_verify(made, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "already exists" in err and "integers in [0, 6)" in err and "does not exist" in err
     assert "Traceback" not in err
+
+
+def test_verify_detects_a_damaged_record(made, tmp_path, capsys):
+    import shutil
+
+    import h5py
+
+    copy = tmp_path / "damaged.h5"
+    shutil.copy(made, copy)
+    with h5py.File(copy, "r+") as f:
+        f["chunk_crc32"][4] ^= 1
+    assert main(["dataset", "verify", str(copy)]) == 2
+    assert "record(s) [4] do not match their checksums" in capsys.readouterr().err

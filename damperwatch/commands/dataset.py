@@ -22,8 +22,8 @@ def register(subparsers) -> None:
     export.add_argument("--index", type=int, required=True, metavar="I", help="record index")
     export.add_argument("-o", "--output", required=True, metavar="FILE.csv")
     export.add_argument("--overwrite", action="store_true", help="replace an existing CSV file")
-    verify = sub.add_parser("verify", help="regenerate some records from their seed and index "
-                                           "and compare them with the file")
+    verify = sub.add_parser("verify", help="check every record's checksum and regenerate some "
+                                           "records from their seed and index")
     verify.add_argument("file", metavar="FILE.h5")
     verify.add_argument("--records", type=int, default=5, metavar="N",
                         help="how many records, spread over the file (default 5)")
@@ -85,6 +85,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    import zlib
+
     import numpy as np
 
     from damperwatch.datasets.generate import record_for
@@ -106,7 +108,16 @@ def _verify(args: argparse.Namespace) -> int:
                 raise DamperwatchError(
                     f"record {i} of {args.file} differs from its regeneration (another "
                     "simulator version, or a damaged file)")
-        print(f"{args.file}: {picks.size} record(s) {picks.tolist()} regenerate exactly from "
+        crcs = ds._file["chunk_crc32"][()]
+        acc = ds._file["accelerations"].id
+        damaged = [int(i) for i in done
+                   if zlib.crc32(acc.read_direct_chunk((int(i), 0, 0))[1]) != int(crcs[i])]
+        if damaged:
+            raise DamperwatchError(
+                f"{args.file}: the stored bytes of record(s) {damaged[:10]} do not match their "
+                "checksums (a damaged file); regenerate it with --overwrite")
+        print(f"{args.file}: the checksums of all {done.size} records match; "
+              f"{picks.size} record(s) {picks.tolist()} regenerate exactly from "
               f"seed {ds.spec.seed} and their index")
     return 0
 
