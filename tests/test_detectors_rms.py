@@ -117,7 +117,7 @@ def test_broadband_rms_alone_cannot_tell_the_dampers_apart():
 
 def test_calibration_on_healthy_records():
     recs = [_record(seed=s, synthesis="gaussian", length=700.0) for s in range(4)]
-    det = RMSDetector().fit(recs + [_record(DamperState({"11": 0.0}))],
+    det = RMSDetector().fit([*recs, _record(DamperState({"11": 0.0}))],
                             y=["none"] * 4 + ["11"])
     assert det.n_training_records_ == 4
     assert det.log_correction_.shape == (len(det.points_) * (det.band_edges_.size - 1),)

@@ -53,6 +53,7 @@ What two points cannot do
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -96,7 +97,7 @@ _N_COMPONENTS = 1500
 def _band_masks(wavenumbers: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(n_bands, n_components): component in the band [lambda_i, lambda_{i+1})."""
     lam = 2 * math.pi / wavenumbers
-    return np.stack([(lam >= lo) & (lam < hi) for lo, hi in zip(edges[:-1], edges[1:])])
+    return np.stack([(lam >= lo) & (lam < hi) for lo, hi in itertools.pairwise(edges)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,7 +242,7 @@ def band_mean_squares(record: Record, points: Sequence[str], band_edges: Sequenc
             f"{record.speed_kmh:g} km/h; record at >= {math.ceil(2 * v / edges[0]) + 1} Hz"
         )
     lam_f = np.divide(v, f, out=np.full_like(f, np.inf), where=f > 0)
-    masks = np.stack([(lam_f >= lo) & (lam_f < hi) for lo, hi in zip(edges[:-1], edges[1:])])
+    masks = np.stack([(lam_f >= lo) & (lam_f < hi) for lo, hi in itertools.pairwise(edges)])
     return (spec @ masks.T.astype(float)).ravel(), n / record.fs
 
 
