@@ -311,6 +311,13 @@ class KalmanDetector(DamperDetector):
         self.method = method
         self.threshold = threshold
 
+    def __getstate__(self) -> dict:
+        """Pickled/persisted state without the scratch of the last scoring call."""
+        state = super().__getstate__()
+        for key in ("_memo",):
+            state.pop(key, None)
+        return state
+
     # fitting ---------------------------------------------------------------------------
 
     def _validate(self) -> None:

@@ -334,6 +334,13 @@ class RMSDetector(DamperDetector):
         self.prior_none = prior_none
         self.threshold = threshold
 
+    def __getstate__(self) -> dict:
+        """Pickled/persisted state without the scratch of the last scoring call."""
+        state = super().__getstate__()
+        for key in ("_logdet",):
+            state.pop(key, None)
+        return state
+
     # fitting ---------------------------------------------------------------------------
 
     def _validate(self) -> None:
