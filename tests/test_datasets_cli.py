@@ -25,12 +25,13 @@ def made(tmp_path_factory):
 
 def test_generate_writes_a_complete_file_and_prints_a_summary(made, capsys):
     with open_dataset(made) as ds:
-        assert len(ds) == 6 and ds.counts() == {"21": 4, "none": 2}
+        # Five healthy copies per cell by default: as many healthy records as per damper.
+        assert len(ds) == 14 and ds.counts() == {"21": 4, "none": 10}
         assert set(ds.labels["speed_kmh"]) == {140.0, 160.0}
     assert main(["generate", "-o", str(made), *SMALL]) == 0  # same settings: nothing to do
     out = capsys.readouterr().out
-    assert "6 records (already complete)" in out
-    assert "records per failed damper: 21 4, none 2" in out
+    assert "14 records (already complete)" in out
+    assert "records per failed damper: 21 4, none 10" in out
 
 
 def test_other_settings_on_an_existing_file_exit_2_and_leave_it_untouched(made, capsys):
@@ -104,7 +105,7 @@ def test_unwritable_or_foreign_output_exits_2(tmp_path, capsys):
 def test_info_export_verify(made, tmp_path, capsys):
     assert main(["dataset", "info", str(made)]) == 0
     out = capsys.readouterr().out
-    assert "complete" in out and "records per failed: 21: 4, none: 2" in out
+    assert "complete" in out and "records per failed: 21: 4, none: 10" in out
     csv = tmp_path / "rec.csv"
     assert main(["dataset", "export", str(made), "--index", "3", "-o", str(csv)]) == 0
     rec = read_csv(csv, min_duration=5.0)
@@ -119,7 +120,7 @@ def test_info_export_verify(made, tmp_path, capsys):
     assert main(["dataset", "verify", str(made), "--records", "3"]) == 0
     assert main(["dataset", "info", str(tmp_path / "missing.h5")]) == 2
     err = capsys.readouterr().err
-    assert "already exists" in err and "integers in [0, 6)" in err and "does not exist" in err
+    assert "already exists" in err and "integers in [0, 14)" in err and "does not exist" in err
     assert "Traceback" not in err
 
 

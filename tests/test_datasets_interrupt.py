@@ -16,6 +16,7 @@ from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.exceptions import InputDataError
 
 ARGS = ["--speeds", "160", "--length", "400", "--realisations", "30", "--seed", "5",
+        "--healthy-repeats", "1",
         "--jobs", "1", "--no-progress"]
 
 

@@ -80,8 +80,9 @@ def register(subparsers) -> None:
     g.add_argument("--pairs", nargs="*", metavar="JK+JK",
                    help="also degrade two dampers at once (each at every level); no value = "
                         "all six pairs, or e.g. --pairs 11+22 12+21")
-    g.add_argument("--healthy-repeats", type=int, default=1, metavar="N",
-                   help="healthy records per cell (e.g. 5 to balance them against each damper)")
+    g.add_argument("--healthy-repeats", type=int, default=5, metavar="N",
+                   help="healthy records per cell (default 5: as many healthy records as "
+                        "records of each damper at the five default levels)")
     g.add_argument("--no-healthy", action="store_true", help="leave the healthy bogie out")
     g = p.add_argument_group("running conditions")
     g.add_argument("--speeds", nargs="+", default=list(DEFAULT_SPEEDS), metavar="KMH",

@@ -110,11 +110,12 @@ def check_feasible(spec: DatasetSpec) -> None:
             raise ParameterError(
                 f"track length {spec.length:g} m is too short at {speed:g} km/h: the lead-in "
                 f"alone takes {start * speed / 3.6:.0f} m (damper state {state.failed} at "
-                f"{state.level:g}); use --length {math.ceil(start * speed / 3.6 * 1.5)} or more")
+                f"{state.level:g}); use a length of {math.ceil(start * speed / 3.6 * 1.5)} m or "
+                "more (--length)")
 
 
 def _compute_batch(spec: DatasetSpec, indices: list[int], compression: str
-                   ) -> tuple[list[tuple[int, bytes, tuple]], dict[str, float]]:
+                   ) -> tuple[list[tuple[int, bytes, tuple, int]], dict[str, float]]:
     """Worker task: simulate and encode some records.
 
     Returns ``([(index, chunk bytes, label tuple, crc32), ...], timings)`` with

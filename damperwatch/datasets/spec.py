@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 
@@ -366,10 +367,14 @@ class DatasetSpec:
             (index within the cell, counting the healthy copies), ``environment``
             (flat index of the cell without the damper state, for ``paired``).
         """
-        if isinstance(index, bool) or not isinstance(index, int) or not \
-                0 <= index < self.n_records:
+        try:
+            position = -1 if isinstance(index, bool) else operator.index(index)
+        except TypeError:
+            position = -1
+        if not 0 <= position < self.n_records:
             raise ParameterError(
                 f"record index must be an integer in [0, {self.n_records}), got {index!r}")
+        index = position
         s, v, g, y, c, r = _unravel(index, self.shape)
         state = self.states[s]
         realisation = state.repeat * self.realisations + r
