@@ -89,6 +89,11 @@ def check_feasible(spec: DatasetSpec) -> None:
     Checks the sampling rate against the highest speed and the track length
     against the lead-in at the lowest speed, for every damper state.
 
+    Parameters
+    ----------
+    spec : DatasetSpec
+        The settings to check.
+
     Raises
     ------
     SamplingRateError, ParameterError

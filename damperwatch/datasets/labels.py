@@ -58,7 +58,15 @@ def _streams(spec: DatasetSpec, index: int, environment: int) -> list[np.random.
 
 
 def noise_rng(spec: DatasetSpec, index: int) -> np.random.Generator:
-    """Generator of record ``index``'s sensor noise (stream 3, never shared)."""
+    """Generator of record ``index``'s sensor noise (stream 3, never shared).
+
+    Parameters
+    ----------
+    spec : DatasetSpec
+        The dataset's settings.
+    index : int
+        Record index, ``0 <= index < spec.n_records``.
+    """
     return np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(0, index, 3)))
 
 
@@ -69,6 +77,13 @@ def _pick(axis, position: int, rng: np.random.Generator) -> float:
 
 def record_draws(spec: DatasetSpec, index: int) -> dict:
     """Everything that produces record ``index``, drawn from ``(spec.seed, index)``.
+
+    Parameters
+    ----------
+    spec : DatasetSpec
+        The dataset's settings.
+    index : int
+        Record index, ``0 <= index < spec.n_records``.
 
     Returns
     -------
@@ -124,6 +139,18 @@ def labels_for(spec: DatasetSpec, index: int) -> dict:
     ``analysis_start`` comes from :func:`~damperwatch.simulators.lead_in_time`,
     ``n_samples`` from the simulator's sampling rule: the same values the
     simulated record carries.
+
+    Parameters
+    ----------
+    spec : DatasetSpec
+        The dataset's settings.
+    index : int
+        Record index, ``0 <= index < spec.n_records``.
+
+    Returns
+    -------
+    dict
+        Column name -> value, in :data:`LABEL_COLUMNS` order.
     """
     draws = record_draws(spec, index)
     labels = dict(draws["labels"])

@@ -80,7 +80,15 @@ def early_dcpl() -> h5py.h5p.PropDCID:
 
 
 def open_h5(path: Path, mode: str) -> h5py.File:
-    """Open a file, turning HDF5's errors into messages that say what to do."""
+    """Open a file, turning HDF5's errors into messages that say what to do.
+
+    Parameters
+    ----------
+    path : Path
+        The HDF5 file.
+    mode : str
+        h5py mode ("r", "r+").
+    """
     try:
         return h5py.File(path, mode)
     except FileNotFoundError:
@@ -99,7 +107,15 @@ def open_h5(path: Path, mode: str) -> h5py.File:
 
 
 def check_format(f: h5py.File, path: Path) -> None:
-    """Raise InputDataError unless ``f`` is a dataset file of this format version."""
+    """Raise InputDataError unless ``f`` is a dataset file of this format version.
+
+    Parameters
+    ----------
+    f : h5py.File
+        The open file.
+    path : Path
+        Its path, for the message.
+    """
     if f.attrs.get("format") != FORMAT:
         raise InputDataError(f"{str(path)!r} is not a damperwatch dataset (no format "
                              f"attribute {FORMAT!r})")

@@ -359,6 +359,11 @@ class DatasetSpec:
     def cell(self, index: int) -> dict:
         """Grid coordinates of record ``index``.
 
+        Parameters
+        ----------
+        index : int
+            Record index, ``0 <= index < n_records``.
+
         Returns
         -------
         dict
@@ -394,7 +399,13 @@ class DatasetSpec:
         return _axis_min(self.speeds)
 
     def n_samples(self, speed_kmh: float) -> int:
-        """Samples per channel of a record at ``speed_kmh`` (the simulator's rule)."""
+        """Samples per channel of a record at ``speed_kmh`` (the simulator's rule).
+
+        Parameters
+        ----------
+        speed_kmh : float
+            Running speed [km/h].
+        """
         return round(self.length / (speed_kmh / 3.6) * self.fs) + 1
 
     @property
@@ -403,7 +414,16 @@ class DatasetSpec:
         return self.n_samples(self.min_speed_kmh)
 
     def track_settings(self, sigma: float, cross_level: float, synthesis: str) -> TrackSettings:
-        """The :class:`TrackSettings` of one record."""
+        """The :class:`TrackSettings` of one record.
+
+        Parameters
+        ----------
+        sigma : float
+            Standard deviation of the vertical level over 3-25 m [m].
+        cross_level : float
+            Standard deviation of the cross-level over 3-25 m [m].
+        synthesis : {"paper", "gaussian"}
+        """
         return TrackSettings(length=self.length, sigma=sigma, synthesis=synthesis,
                              n_components=self.n_components,
                              wavelength_min=self.wavelength_min,
@@ -430,6 +450,11 @@ class DatasetSpec:
     def from_dict(cls, data: Mapping) -> DatasetSpec:
         """Inverse of :meth:`to_dict`; unknown keys are an error.
 
+        Parameters
+        ----------
+        data : mapping
+            As returned by :meth:`to_dict` (lists for tuples).
+
         Raises
         ------
         ParameterError
@@ -450,7 +475,13 @@ class DatasetSpec:
         return cls(**kwargs)
 
     def differences(self, other: DatasetSpec) -> list[str]:
-        """Human-readable list of the settings that differ from ``other``."""
+        """Human-readable list of the settings that differ from ``other``.
+
+        Parameters
+        ----------
+        other : DatasetSpec
+            The settings to compare with (shown second).
+        """
         a, b = self.to_dict(), other.to_dict()
         return [f"{k}: {a[k]!r} vs {b[k]!r}" for k in a if a[k] != b[k]]
 

@@ -42,6 +42,13 @@ def _decode_labels(table: np.ndarray, done: np.ndarray) -> dict[str, np.ndarray]
 class Dataset:
     """A dataset file opened for reading; use :func:`open_dataset`.
 
+    Parameters
+    ----------
+    path : path-like
+        The dataset file.
+    allow_incomplete : bool
+        Accept a file whose generation did not finish.
+
     Attributes
     ----------
     path : Path
@@ -165,7 +172,13 @@ class Dataset:
         return idx.astype(np.int64)
 
     def label_row(self, index: int) -> dict:
-        """Labels of one record as plain Python values."""
+        """Labels of one record as plain Python values.
+
+        Parameters
+        ----------
+        index : int
+            Record index.
+        """
         return {name: col[index].item() for name, col in self.labels.items()}
 
     # ------------------------------------------------------------ reading
@@ -174,6 +187,11 @@ class Dataset:
 
         ``metadata`` holds ``labels`` (the label row), ``failed``, ``index`` and
         ``dataset`` (the file path).
+
+        Parameters
+        ----------
+        index : int
+            Record index (a done record).
         """
         if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
             raise InputDataError(f"record index must be an integer, got {index!r}")
@@ -185,7 +203,13 @@ class Dataset:
                        "dataset": str(self.path)})
 
     def records(self, indices=None) -> Iterator[Record]:
-        """Records lazily, one at a time (all done records by default)."""
+        """Records lazily, one at a time (all done records by default).
+
+        Parameters
+        ----------
+        indices : array_like of int or bool mask, optional
+            Records to read, in that order.
+        """
         for i in self._indices(indices):
             yield self.record(int(i))
 
@@ -218,7 +242,13 @@ class Dataset:
         return X, {name: col[idx] for name, col in self.labels.items()}
 
     def counts(self, column: str = "failed") -> dict:
-        """Number of done records per value of a label column."""
+        """Number of done records per value of a label column.
+
+        Parameters
+        ----------
+        column : str
+            A label column, e.g. ``"failed"`` or ``"speed_kmh"``.
+        """
         if column not in self.labels:
             raise InputDataError(
                 f"unknown label column {column!r}; columns are {sorted(self.labels)}")

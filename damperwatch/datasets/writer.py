@@ -96,6 +96,13 @@ class DatasetWriter:
     (commits happen by themselves about once a second), :meth:`finish` at the
     end, and :meth:`close` (or a ``with`` block).
 
+    Parameters
+    ----------
+    file : h5py.File
+        The dataset file, open for writing (use :meth:`create` or :meth:`resume`).
+    spec : DatasetSpec
+        Its settings.
+
     Attributes
     ----------
     recovered : int or None
@@ -127,7 +134,17 @@ class DatasetWriter:
     @classmethod
     def create(cls, path: str | os.PathLike, spec: DatasetSpec,
                compression: str = "gzip") -> DatasetWriter:
-        """Create a new, empty dataset file for ``spec`` (the file must not exist)."""
+        """Create a new, empty dataset file for ``spec`` (the file must not exist).
+
+        Parameters
+        ----------
+        path : path-like
+            The file to create.
+        spec : DatasetSpec
+            The settings; they size the datasets and go into the attributes.
+        compression : {"gzip", "none"}
+            Chunk compression.
+        """
         if compression not in COMPRESSIONS:
             raise DamperwatchError(
                 f"unknown compression {compression!r}; choose one of {list(COMPRESSIONS)}")
@@ -140,6 +157,15 @@ class DatasetWriter:
 
         If its last writer was killed, first recover its done records into a
         fresh file (see the module docstring); ``recovered`` then says how many.
+
+        Parameters
+        ----------
+        path : path-like
+            The existing file.
+        spec : DatasetSpec
+            The settings; they must equal the file's.
+        compression : {"gzip", "none"}, optional
+            If given, must equal the file's.
 
         Raises
         ------
