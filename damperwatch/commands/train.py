@@ -1,0 +1,110 @@
+"""``damperwatch train``: fit a detector on a dataset and save it as a skops model file."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["register", "run", "split_points"]
+
+
+def split_points(text: str | None) -> tuple[str, ...] | None:
+    """``"B21,B22"`` -> ``("B21", "B22")``; None stays None."""
+    if text is None:
+        return None
+    return tuple(p.strip() for p in text.split(",") if p.strip())
+
+
+def register(subparsers) -> None:
+    """Add the ``train`` parser."""
+    p = subparsers.add_parser(
+        "train", help="fit a detector on a dataset file and save it (skops)",
+        description="Fit a detector on the records of a dataset written by damperwatch "
+                    "generate and save it as a skops model file.  The classifier learns from "
+                    "healthy and single-failure records (records with two failed dampers are "
+                    "left out); rms and kalman are model-based and are calibrated on (or only "
+                    "checked against) the healthy records.")
+    p.add_argument("dataset", metavar="DATASET.h5")
+    p.add_argument("--detector", choices=["rms", "kalman", "classifier"], default="classifier",
+                   help="detector to fit (default classifier)")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL",
+                   help="model file to write (e.g. model.skops)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing model file")
+    p.add_argument("--points", metavar="P1,P2,...",
+                   help="measured points the detector uses (default: the detector's own)")
+    p.add_argument("--model", choices=["hgb", "forest", "logistic"],
+                   help="classifier family (default: the classifier's default)")
+    p.add_argument("--max-healthy", type=int, default=200, metavar="N",
+                   help="rms/kalman: at most this many healthy records (default 200)")
+    p.add_argument("--cv", type=int, default=0, metavar="FOLDS",
+                   help="classifier: first print a cross-validation of the classifier "
+                        "families that holds out track realisations and speeds")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="seed of the classifier's models (default 0)")
+    p.set_defaults(run=run)
+
+
+def _check_output(args) -> None:
+    from damperwatch.atomic import check_writable
+
+    check_writable(args.output, overwrite=args.overwrite)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Fit, report, save."""
+    import time
+
+    import numpy as np
+
+    from damperwatch.datasets.store import open_dataset
+    from damperwatch.detectors.base import LABELS
+    from damperwatch.detectors.persistence import save_detector
+    from damperwatch.detectors.registry import make_detector
+    from damperwatch.exceptions import ParameterError
+
+    _check_output(args)
+    params = {}
+    points = split_points(args.points)
+    if points is not None:
+        params["points"] = points
+    if args.detector == "classifier":
+        params["random_state"] = args.seed
+        if args.model:
+            params["model"] = args.model
+    elif args.model:
+        raise ParameterError("--model chooses the classifier family; it applies only to "
+                             "--detector classifier")
+    detector = make_detector(args.detector, **params)
+    start = time.perf_counter()
+    with open_dataset(args.dataset) as ds:
+        if args.detector == "classifier":
+            use = ds.select(failed=list(LABELS))
+            left_out = len(ds) - len(use)
+            print(f"{args.dataset}: {len(use)} records for training"
+                  + (f" ({left_out} with two failed dampers left out)" if left_out else ""))
+            if args.cv:
+                from damperwatch.detectors.classifiers import MODELS, cross_validate_models
+
+                cv = cross_validate_models(ds.records(use), n_splits=args.cv,
+                                           points=detector.points, groups=detector.groups,
+                                           random_state=args.seed)
+                print(f"cross-validation, {args.cv} folds holding out realisations and speeds:")
+                for model in MODELS:
+                    r = cv[model]
+                    levels = ", ".join(f"{k}: {100 * v:.1f}%"
+                                       for k, v in r["isolation_by_level"].items())
+                    print(f"  {model:9s} accuracy {100 * r['accuracy']:.1f}%, false alarms "
+                          f"{100 * r['false_alarm_rate']:.1f}%, right damper by level "
+                          f"{levels}, severity MAE {r['severity_mae']:.3f} "
+                          f"({r['n_test']} held-out records, fits {r['fit_seconds']:.1f} s)")
+            detector.fit(ds.records(use))
+        else:
+            healthy = ds.select(failed="none")
+            if len(healthy) > args.max_healthy:
+                rng = np.random.default_rng(args.seed)
+                healthy = np.sort(rng.choice(healthy, args.max_healthy, replace=False))
+            print(f"{args.dataset}: calibrating {args.detector} on {len(healthy)} healthy "
+                  "records")
+            detector.fit(list(ds.records(healthy)) if len(healthy) else None)
+    save_detector(detector, args.output, overwrite=args.overwrite)
+    print(f"fitted {args.detector} in {time.perf_counter() - start:.1f} s; wrote {args.output}")
+    return 0

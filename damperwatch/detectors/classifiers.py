@@ -1,0 +1,470 @@
+"""Learned detectors: features -> scaler -> classifier for the failed damper, plus a
+regressor for its remaining damping.
+
+The feature step (:class:`~damperwatch.detectors.features.RecordFeatures`)
+turns records into a matrix; everything after it is a plain scikit-learn
+:class:`~sklearn.pipeline.Pipeline` on arrays (``make_classifier`` /
+``make_regressor``), which passes scikit-learn's estimator checks.
+
+Cross-validation holds out track realisations *and* speeds at once
+(:class:`RealisationSpeedSplit`): a fold tests on realisations and speeds that
+the training part never saw, so a model that memorised one track or one
+speed is found out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+
+import numpy as np
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.ensemble import (
+    HistGradientBoostingClassifier,
+    HistGradientBoostingRegressor,
+    RandomForestClassifier,
+)
+from sklearn.linear_model import LogisticRegression
+from sklearn.model_selection import GroupKFold
+from sklearn.pipeline import Pipeline
+from sklearn.preprocessing import StandardScaler
+from sklearn.utils.validation import check_is_fitted
+
+try:
+    from sklearn.utils.validation import validate_data
+except ImportError:  # scikit-learn < 1.6
+
+    def validate_data(estimator, X, reset=True):
+        return estimator._validate_data(X, reset=reset)
+
+from damperwatch.detectors.base import FAULT_LABELS, LABELS, DamperDetector
+from damperwatch.detectors.features import CORNER_POINTS, RecordFeatures
+from damperwatch.exceptions import InputDataError, ParameterError
+from damperwatch.records import Record
+
+__all__ = [
+    "MODELS",
+    "ClassifierDetector",
+    "RealisationSpeedSplit",
+    "SpeedInteractions",
+    "cross_validate_models",
+    "cv_groups",
+    "make_classifier",
+    "make_regressor",
+]
+
+#: Classifier families ``make_classifier`` knows.
+MODELS: tuple[str, ...] = ("logistic", "hgb", "forest")
+
+
+class SpeedInteractions(TransformerMixin, BaseEstimator):
+    """Append every feature times the (standardised) speed and its square.
+
+    Every feature's relation to the damper state changes with speed (the
+    wheelbase filter sets how much bounce and pitch the track excites, and the
+    excited band ends at ``V / 3 m``); a linear model sees that through these
+    products.
+
+    Parameters
+    ----------
+    column : int or None
+        Index of the speed column; None passes the features through unchanged.
+    degree : int
+        Highest power of the speed multiplying the features (0, 1 or 2).
+
+    Attributes
+    ----------
+    n_features_in_ : int
+    """
+
+    def __init__(self, column: int | None = -1, degree: int = 2) -> None:
+        self.column = column
+        self.degree = degree
+
+    def fit(self, X, y=None):
+        """Check the input; returns ``self``."""
+        X = validate_data(self, X)
+        if self.degree not in (0, 1, 2):
+            raise ParameterError(f"degree must be 0, 1 or 2, got {self.degree!r}")
+        if self.column is not None and not -X.shape[1] <= self.column < X.shape[1]:
+            raise ParameterError(f"speed column {self.column} is outside the "
+                                 f"{X.shape[1]} features")
+        return self
+
+    def transform(self, X):
+        """Features, then features times speed, then times speed squared.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+
+        Returns
+        -------
+        ndarray, shape (n_samples, n_features * (1 + degree))
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False)
+        if self.column is None or self.degree == 0:
+            return X
+        s = X[:, [self.column]]
+        return np.hstack([X * s**k for k in range(self.degree + 1)])
+
+
+def make_classifier(model: str = "logistic", random_state: int | None = 0,
+                    speed_column: int | None = -1) -> Pipeline:
+    """The array part of the classifier: ``StandardScaler``, then the model.
+
+    Parameters
+    ----------
+    model : {"logistic", "hgb", "forest"}
+        Multinomial logistic regression on the features and their products
+        with the speed (:class:`SpeedInteractions`); histogram gradient
+        boosting; or a random forest.  All with balanced class weights.
+    random_state : int or None
+        Seed of the model's randomness (the logistic regression has none).
+    speed_column : int or None
+        Column of the speed among the features, for the logistic model's
+        speed interactions (None: no speed feature).
+    """
+    if model == "logistic":
+        return Pipeline([
+            ("scale", StandardScaler()),
+            ("speed", SpeedInteractions(column=speed_column, degree=2)),
+            ("model", LogisticRegression(C=1.0, max_iter=5000, class_weight="balanced")),
+        ])
+    if model == "hgb":
+        est = HistGradientBoostingClassifier(max_iter=200, learning_rate=0.1,
+                                             l2_regularization=1.0, class_weight="balanced",
+                                             random_state=random_state)
+    elif model == "forest":
+        est = RandomForestClassifier(n_estimators=300, min_samples_leaf=2,
+                                     class_weight="balanced", n_jobs=1,
+                                     random_state=random_state)
+    else:
+        raise ParameterError(f"unknown classifier model {model!r}; choose one of {list(MODELS)}")
+    return Pipeline([("scale", StandardScaler()), ("model", est)])
+
+
+def make_regressor(random_state: int | None = 0) -> Pipeline:
+    """The array part of the severity estimate: ``StandardScaler`` then gradient
+    boosting on the absolute error (the issue's metric is a mean absolute error)."""
+    return Pipeline([
+        ("scale", StandardScaler()),
+        ("model", HistGradientBoostingRegressor(loss="absolute_error", max_iter=300,
+                                                learning_rate=0.1,
+                                                random_state=random_state)),
+    ])
+
+
+def _codes(labels: Sequence[str]) -> np.ndarray:
+    """Labels as indices into ``LABELS``: the estimators see integer classes (string
+    classes that look like numbers trip scikit-learn 1.9's class-weight code)."""
+    return np.asarray([LABELS.index(lab) for lab in labels], dtype=int)
+
+
+def _one_hot(labels: Sequence[str]) -> np.ndarray:
+    labels = np.asarray(labels, dtype=object)
+    return (labels[:, None] == np.asarray(FAULT_LABELS, dtype=object)[None, :]).astype(float)
+
+
+class RealisationSpeedSplit:
+    """Cross-validation that holds out track realisations and speeds together.
+
+    Realisations and speeds are each spread over ``n_splits`` folds with
+    :class:`~sklearn.model_selection.GroupKFold`; fold k tests on the records
+    whose realisation *and* speed fall in fold k and trains on those whose
+    realisation and speed both fall elsewhere (records mixing the two are left
+    out of that fold).
+
+    Parameters
+    ----------
+    n_splits : int
+        Number of folds (>= 2); needs at least that many distinct realisations
+        and speeds.
+    """
+
+    def __init__(self, n_splits: int = 3) -> None:
+        self.n_splits = n_splits
+
+    def get_n_splits(self, X=None, y=None, groups=None) -> int:
+        """Number of folds."""
+        return self.n_splits
+
+    def split(self, X, y=None, groups=None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Train and test indices per fold.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, ...)
+        y : ignored
+        groups : array-like, shape (n_samples, 2)
+            Realisation (or track seed) and speed of each record.
+        """
+        if not (isinstance(self.n_splits, int) and self.n_splits >= 2):
+            raise ParameterError(f"n_splits must be an integer >= 2, got {self.n_splits!r}")
+        groups = np.asarray(groups)
+        if groups.ndim != 2 or groups.shape[1] != 2 or len(groups) != len(X):
+            raise ParameterError("groups must have shape (n_samples, 2): realisation and speed")
+        folds = []
+        for column, what in ((groups[:, 0], "track realisations"), (groups[:, 1], "speeds")):
+            n_distinct = len(np.unique(column))
+            if n_distinct < self.n_splits:
+                raise ParameterError(f"cross-validation over {self.n_splits} folds needs at "
+                                     f"least {self.n_splits} {what}; the data has {n_distinct}")
+            fold = np.empty(len(column), dtype=int)
+            for k, (_, test) in enumerate(GroupKFold(self.n_splits).split(column, groups=column)):
+                fold[test] = k
+            folds.append(fold)
+        for k in range(self.n_splits):
+            test = np.flatnonzero((folds[0] == k) & (folds[1] == k))
+            train = np.flatnonzero((folds[0] != k) & (folds[1] != k))
+            yield train, test
+
+
+class ClassifierDetector(DamperDetector):
+    """Failed damper from record features with a scikit-learn classifier, and its
+    remaining damping from a regressor.
+
+    Parameters
+    ----------
+    points : sequence of str or str
+        Measured points the features use (default the four corners).
+    groups : "auto" or sequence of str
+        Feature groups, see :mod:`damperwatch.detectors.features`.
+    model : {"logistic", "hgb", "forest"}
+        Classifier family (see :func:`make_classifier`); logistic regression
+        with speed interactions by default, chosen on held-out data
+        (``docs/evaluation.md``).
+    threshold : float
+        Fault score ``1 - P(none)`` above which a damper is declared failed.
+    random_state : int or None
+        Seed of the models.
+
+    Attributes
+    ----------
+    features_ : RecordFeatures
+        The fitted feature step.
+    classifier_ : Pipeline
+        Scaler and classifier on the feature matrix.
+    regressor_ : Pipeline
+        Scaler and regressor on the features plus the one-hot failed damper;
+        predicts the remaining damping fraction of that damper.
+    n_training_records_ : int
+    classes_ : ndarray of str
+        ``LABELS``: the column order of :meth:`class_scores` (the inner
+        classifier's classes are indices into it).
+    """
+
+    name = "classifier"
+
+    def __init__(self, points: Sequence[str] | str = CORNER_POINTS,
+                 groups: str | Sequence[str] = "auto", model: str = "logistic",
+                 threshold: float = 0.5, random_state: int | None = 0) -> None:
+        self.points = points
+        self.groups = groups
+        self.model = model
+        self.threshold = threshold
+        self.random_state = random_state
+
+    def fit(self, records: Iterable[Record], y=None) -> ClassifierDetector:
+        """Learn the classifier and the severity regressor.
+
+        Parameters
+        ----------
+        records : iterable of Record
+            Training records, healthy and with one failed damper each; read one
+            at a time (a lazy ``Dataset.records()`` keeps memory flat).
+        y : optional
+            Labels: a table ``{"failed": ..., "damping_11": ..., ...}`` (as
+            ``Dataset.labels``), a sequence of such dicts, or a sequence of
+            label strings (the remaining fractions then come from the records'
+            metadata).  Default: each record's ``metadata["labels"]`` (or the
+            simulator's metadata).
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        InputDataError
+            Missing points, labels that are not one of ``LABELS`` (two failed
+            dampers), or no healthy or no failed record.
+        """
+        from damperwatch.detectors.evaluation import label_rows, record_labels
+
+        if not (isinstance(self.threshold, (int, float)) and 0.0 < self.threshold < 1.0):
+            raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
+        make_classifier(self.model)  # validates the name before any work
+        features = RecordFeatures(points=self.points, groups=self.groups).fit()
+        rows, found = [], []
+        for rec, row in features.iter_transform(records):
+            rows.append(row)
+            found.append(record_labels(rec))
+        X = np.vstack(rows)
+        truth = label_rows(found, y)
+        failed, remaining = truth["failed"], truth["remaining"]
+        other = sorted(set(failed) - set(LABELS))
+        if other:
+            raise InputDataError(
+                f"the classifier learns one failed damper at a time ({', '.join(LABELS)}); the "
+                f"training labels also hold {', '.join(other)}: leave those records out"
+            )
+        if "none" not in failed or not np.any(failed != "none"):
+            raise InputDataError("the classifier needs both healthy and failed records to learn "
+                                 f"from; the training labels are only {sorted(set(failed))}")
+        faulty = failed != "none"
+        if np.any(~np.isfinite(remaining[faulty])):
+            raise InputDataError("the severity regressor needs the remaining damping fraction "
+                                 "of each failed damper; give labels with damping_jk columns")
+        self.features_ = features
+        self.classifier_ = make_classifier(self.model, self.random_state,
+                                           features.speed_column_).fit(X, _codes(failed))
+        X_fault = np.hstack([X[faulty], _one_hot(failed[faulty])])
+        self.regressor_ = make_regressor(self.random_state).fit(X_fault, remaining[faulty])
+        self.classes_ = np.asarray(LABELS, dtype=object)
+        self.n_training_records_ = len(X)
+        return self
+
+    def _features(self, records: Iterable[Record]) -> np.ndarray:
+        check_is_fitted(self)
+        return self.features_.transform(records)
+
+    def class_scores(self, records: Sequence[Record]) -> np.ndarray:
+        """Class probabilities over ``LABELS``, shape (n_records, 5); rows sum to 1.
+
+        Classes absent from the training data get probability 0.
+        """
+        X = self._features(records)
+        proba = self.classifier_.predict_proba(X)
+        scores = np.zeros((len(X), len(LABELS)))
+        scores[:, self.classifier_.classes_] = proba
+        return scores
+
+    def remaining_fraction(self, records: Sequence[Record], labels: Sequence[str]) -> np.ndarray:
+        """Remaining damping fraction of the damper named per record, shape (n_records,).
+
+        1.0 where the label is "none"; otherwise the regressor's estimate,
+        clipped to [0, 1].
+        """
+        labels = np.asarray(labels, dtype=object)
+        X = self._features(records)
+        if len(labels) != len(X):
+            raise InputDataError(f"{len(labels)} labels given for {len(X)} records")
+        unknown = sorted(set(labels) - set(LABELS))
+        if unknown:
+            raise InputDataError(f"unknown damper label(s) {unknown}; use one of {list(LABELS)}")
+        out = np.ones(len(X))
+        fault = labels != "none"
+        if np.any(fault):
+            est = self.regressor_.predict(np.hstack([X[fault], _one_hot(labels[fault])]))
+            out[fault] = np.clip(est, 0.0, 1.0)
+        return out
+
+
+def cv_groups(truth: dict[str, np.ndarray], n_splits: int,
+              speed_bin: float = 10.0) -> np.ndarray:
+    """Groups for :class:`RealisationSpeedSplit`, shape (n_records, 2).
+
+    Column 0: the realisation index when it has at least ``n_splits`` distinct
+    values, else the track seed (each record its own track).  Column 1: the
+    speed, binned to ``speed_bin`` km/h when speeds are drawn from a range.
+    """
+    realisation = truth["realisation"]
+    if len(np.unique(realisation)) < n_splits:
+        realisation = truth["seed"]
+    speed = truth["speed_kmh"]
+    if len(np.unique(speed)) > 3 * n_splits:
+        speed = np.floor(speed / speed_bin) * speed_bin
+    return np.column_stack([realisation, speed])
+
+
+def cross_validate_models(records: Iterable[Record], y=None, models: Sequence[str] = MODELS,
+                          n_splits: int = 3, points: Sequence[str] | str = CORNER_POINTS,
+                          groups: str | Sequence[str] = "auto", threshold: float = 0.5,
+                          random_state: int | None = 0) -> dict[str, dict]:
+    """Grouped cross-validation of the classifier families on the same features.
+
+    Each fold holds out track realisations and speeds together
+    (:class:`RealisationSpeedSplit`, groups from :func:`cv_groups`); records
+    with two failed dampers are left out.
+
+    Parameters
+    ----------
+    records : iterable of Record
+        Labelled records (read once, one at a time).
+    y : optional
+        Labels, as for :meth:`ClassifierDetector.fit`.
+    models : sequence of str
+        Families to compare (``MODELS``).
+    n_splits : int
+    points, groups, threshold, random_state
+        As for :class:`ClassifierDetector`.
+
+    Returns
+    -------
+    dict
+        Per model: ``accuracy`` (right label, held-out records),
+        ``isolation_accuracy`` (right damper, failed records),
+        ``isolation_by_level`` (per remaining fraction, rounded to 0.1),
+        ``false_alarm_rate`` (healthy records called failed), ``severity_mae``
+        (given the true damper), ``n_test`` (held-out records over all folds),
+        ``fit_seconds`` (classifier fits, all folds).
+    """
+    import time
+
+    from damperwatch.detectors.evaluation import label_rows, record_labels
+
+    for model in models:
+        make_classifier(model)
+    features = RecordFeatures(points=points, groups=groups).fit()
+    rows, found = [], []
+    for rec, row in features.iter_transform(records):
+        rows.append(row)
+        found.append(record_labels(rec))
+    truth = label_rows(found, y)
+    keep = np.isin(truth["failed"], LABELS)
+    X = np.vstack(rows)[keep]
+    truth = {k: v[keep] for k, v in truth.items()}
+    failed, remaining = truth["failed"], truth["remaining"]
+    splits = list(RealisationSpeedSplit(n_splits).split(X, groups=cv_groups(truth, n_splits)))
+    decider = ClassifierDetector(threshold=threshold)
+    level = np.round(remaining, 1)
+    results = {}
+    for model in models:
+        pred, true, err, lev, seconds = [], [], [], [], 0.0
+        for train, test in splits:
+            if len(test) == 0 or len(set(failed[train])) < 2:
+                continue
+            start = time.perf_counter()
+            clf = make_classifier(model, random_state, features.speed_column_).fit(
+                X[train], _codes(failed[train]))
+            seconds += time.perf_counter() - start
+            proba = np.zeros((len(test), len(LABELS)))
+            proba[:, clf.classes_] = clf.predict_proba(X[test])
+            pred.append(decider._decide(proba))
+            true.append(failed[test])
+            lev.append(level[test])
+            tr = train[failed[train] != "none"]
+            te = test[failed[test] != "none"]
+            reg = make_regressor(random_state).fit(
+                np.hstack([X[tr], _one_hot(failed[tr])]), remaining[tr])
+            est = np.clip(reg.predict(np.hstack([X[te], _one_hot(failed[te])])), 0, 1)
+            err.append(np.abs(est - remaining[te]))
+        if not pred:
+            raise InputDataError("no cross-validation fold has both training and test records; "
+                                 "use a dataset with more realisations and speeds")
+        pred, true, lev = np.concatenate(pred), np.concatenate(true), np.concatenate(lev)
+        healthy = true == "none"
+        right = pred == true
+        results[model] = {
+            "accuracy": float(np.mean(right)),
+            "isolation_accuracy": float(np.mean(right[~healthy])),
+            "isolation_by_level": {f"{v:.1f}": float(np.mean(right[~healthy & (lev == v)]))
+                                   for v in sorted(set(lev[~healthy].tolist()))},
+            "false_alarm_rate": float(np.mean(pred[healthy] != "none")) if healthy.any()
+            else None,
+            "severity_mae": float(np.mean(np.concatenate(err))),
+            "n_test": len(true),
+            "fit_seconds": seconds,
+        }
+    return results

@@ -1,0 +1,98 @@
+"""Figures of an evaluation, written to files (matplotlib, Agg backend, never shown)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["plot_accuracy_vs_severity", "plot_accuracy_vs_speed", "plot_confusion"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | os.PathLike) -> None:
+    fig.savefig(path, format="png", dpi=110, bbox_inches="tight")
+    _pyplot().close(fig)
+
+
+def plot_confusion(result: dict, path: str | os.PathLike) -> None:
+    """Confusion matrices (rows true, columns predicted, row-normalised), one per detector.
+
+    Parameters
+    ----------
+    result : dict
+        Output of :func:`damperwatch.detectors.evaluation.evaluate`.
+    path : path-like
+        PNG file to write.
+    """
+    plt = _pyplot()
+    names = list(result["detectors"])
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.0), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        conf = result["detectors"][name]["confusion"]
+        counts = np.asarray(conf["matrix"], dtype=float)
+        share = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
+        ax.imshow(share, vmin=0, vmax=1, cmap="Blues")
+        labels = conf["labels"]
+        ax.set_xticks(range(len(labels)), labels)
+        ax.set_yticks(range(len(labels)), labels)
+        ax.set_xlabel("predicted")
+        ax.set_ylabel("true")
+        ax.set_title(name)
+        for i in range(len(labels)):
+            for j in range(len(labels)):
+                if counts[i, j]:
+                    ax.text(j, i, f"{int(counts[i, j])}", ha="center", va="center",
+                            color="white" if share[i, j] > 0.5 else "black", fontsize=8)
+    fig.suptitle("confusion (counts; colour = share of the true class)")
+    _save(fig, path)
+
+
+def _curve(ax, table: dict, label: str, marker: str) -> None:
+    keys = [k for k, v in table.items() if v["value"] is not None]
+    x = [float(k) for k in keys]
+    y = [100 * table[k]["value"] for k in keys]
+    ax.plot(x, y, marker=marker, label=label)
+
+
+def plot_accuracy_vs_severity(result: dict, path: str | os.PathLike) -> None:
+    """Right-damper rate [%] against the remaining damping fraction, with the targets."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, marker in zip(result["detectors"], "osd^v"):
+        _curve(ax, result["detectors"][name]["isolation_by_level"], name, marker)
+    ax.plot([0.0, 0.2, 0.4, 0.6, 0.8], [99, 99, 99, 95, 80], color="grey", linestyle="--",
+            marker="x", label="target (minimum)")
+    ax.set_xlabel("remaining damping of the failed damper [fraction of c_b]")
+    ax.set_ylabel("right damper [%]")
+    ax.set_ylim(0, 102)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def plot_accuracy_vs_speed(result: dict, path: str | os.PathLike) -> None:
+    """Right-damper rate and false-alarm rate [%] against the speed [km/h]."""
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    for name, marker in zip(result["detectors"], "osd^v"):
+        metrics = result["detectors"][name]
+        _curve(ax1, metrics["isolation_by_speed"], name, marker)
+        _curve(ax2, metrics["false_alarm_by_speed"], name, marker)
+    ax1.set_ylabel("right damper, failed records [%]")
+    ax1.set_ylim(0, 102)
+    ax2.set_ylabel("false alarms, healthy records [%]")
+    ax2.axhline(1.0, color="grey", linestyle="--", label="target")
+    for ax in (ax1, ax2):
+        ax.set_xlabel("speed [km/h]")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    _save(fig, path)
