@@ -24,7 +24,6 @@ figures depend on the machine's load: run it on an otherwise idle machine.
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import os
 import subprocess
@@ -111,29 +110,40 @@ def _timed_fill(spec: DatasetSpec, path: Path, jobs: int, compression: str, task
             "other_s": elapsed - busy, "bytes_per_record": path.stat().st_size / spec.n_records}
 
 
-def _stand_in(spec, indices, compression, template, labels):
-    """Worker task without simulation: the chunk work of a real record."""
+def _stand_in(spec, indices, compression):
+    """Worker task without simulation: Gaussian data of a record's size, then the real
+    chunk work (encode, checksum, return).  Only the encoding is timed."""
     out, t_enc = [], 0.0
+    n = spec.n_samples(140.0)
     for index in indices:
+        acc = np.random.default_rng(index).standard_normal((len(spec.channels), n),
+                                                          dtype=np.float32)
         t0 = time.perf_counter()
-        acc = template * np.float32(1.0 + 1e-6 * index)
         chunk = encode_chunk(acc, spec.max_samples, compression)
-        out.append((int(index), chunk, labels, zlib.crc32(chunk)))
+        out.append((int(index), chunk, STAND_IN_LABELS, zlib.crc32(chunk)))
         t_enc += time.perf_counter() - t0
     return out, {"simulate": 0.0, "encode": t_enc, "records": len(indices)}
 
 
-def pipeline_capacity(n: int, jobs: int, compression: str, tmp: Path) -> dict:
+#: A label row for the stand-in records (any valid row will do).
+STAND_IN_LABELS = tuple(0 if kind[0] in "fi" else b"none"
+                        for kind, _, _ in __import__("damperwatch.datasets.labels", fromlist=["x"])
+                        .LABEL_COLUMNS.values())
+
+
+def pipeline_capacity(n: int, jobs: int, compression: str, tmp: Path,
+                      batch_size: int | None = None) -> dict:
     """Records/s of encode + IPC + write when the simulation costs nothing."""
     spec = spec_for(n)
-    rec = record_for(spec, 1)
-    task = functools.partial(_stand_in_task, template=rec.accelerations.astype(np.float32),
-                             labels=tuple(rec.metadata["labels"].values()))
-    return _timed_fill(spec, tmp / f"pipe_{jobs}_{compression}.h5", jobs, compression, task)
-
-
-def _stand_in_task(spec, indices, compression, *, template, labels):
-    return _stand_in(spec, indices, compression, template, labels)
+    path = tmp / f"pipe_{jobs}_{compression}.h5"
+    path.unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    with DatasetWriter.create(path, spec, compression) as writer:
+        totals = fill(writer, n_jobs=jobs, task=_stand_in, batch_size=batch_size)
+        writer.finish()
+    elapsed = time.perf_counter() - t0
+    return {"records": spec.n_records, "seconds": elapsed, "rate": spec.n_records / elapsed,
+            "encode_ms": 1e3 * totals["encode"] / totals["records"]}
 
 
 def _tree_rss(root: int) -> tuple[int, int]:

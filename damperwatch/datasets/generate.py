@@ -35,8 +35,8 @@ from damperwatch.simulators.track import synthesise
 __all__ = ["check_feasible", "fill", "generate", "record_for"]
 
 #: Tasks per worker in one submission window: enough that the wait for a window's
-#: last task (half a task per worker on average) costs a few percent.
-TASKS_PER_WORKER = 8
+#: last task (half a task per worker on average) costs about 3 %.
+TASKS_PER_WORKER = 16
 #: Largest number of records per joblib task (a task then takes ~0.1 s).
 MAX_BATCH = 4
 #: Most records computed but not yet written (about 200 MB of 2 km records):
