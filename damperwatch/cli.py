@@ -34,7 +34,12 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser, with every available command registered."""
-    parser = _Parser(prog="damperwatch", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="damperwatch",
+        description="Find failed primary-suspension dampers of a two-axle railway bogie: "
+                    "simulate the bogie-track model, generate labelled datasets, train and "
+                    "evaluate detectors, score recorded accelerations.",
+        epilog="Run 'damperwatch COMMAND --help' for a command's options.")
     parser.add_argument("--version", action="version", version=f"damperwatch {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
