@@ -1,10 +1,15 @@
-"""Every public function, class and method of damperwatch.datasets documents its parameters."""
+"""The public API documents itself: every module has ``__all__``, and every public
+function, class and method documents each parameter of its signature in a numpydoc
+"Parameters" section (classes: "Parameters" or "Attributes")."""
 
 import importlib
 import inspect
 import pkgutil
 
-import damperwatch.datasets as datasets
+import pytest
+
+#: Subpackages whose public API is checked.
+PACKAGES = ["damperwatch.simulators", "damperwatch.datasets"]
 
 
 def _documented_names(doc: str) -> set[str]:
@@ -16,19 +21,23 @@ def _documented_names(doc: str) -> set[str]:
             body = lines[i + 2:]
             for k, entry in enumerate(body):
                 if k + 1 < len(body) and body[k + 1].strip() and set(body[k + 1].strip()) == {"-"}:
-                    break
+                    break  # ``entry`` is the next section's title
                 if entry and not entry.startswith(" "):
                     head = entry.split(" : ")[0]
                     names.update(n.strip().lstrip("*") for n in head.split(","))
     return names
 
 
-def _public_api():
+def _modules(package: str):
+    pkg = importlib.import_module(package)
+    for info in pkgutil.iter_modules(pkg.__path__):
+        yield importlib.import_module(f"{package}.{info.name}")
+
+
+def _public_api(package: str) -> dict:
     seen = {}
-    for info in pkgutil.iter_modules(datasets.__path__):
-        module = importlib.import_module(f"damperwatch.datasets.{info.name}")
-        assert hasattr(module, "__all__"), module.__name__
-        for name in module.__all__:
+    for module in _modules(package):
+        for name in getattr(module, "__all__", ()):
             obj = getattr(module, name)
             if (inspect.isfunction(obj) or inspect.isclass(obj)) and \
                     obj.__module__ == module.__name__:
@@ -51,10 +60,38 @@ def _undocumented(obj) -> list[str]:
     wanted = [n for n in signature.parameters if n not in ("self", "cls")]
     if not wanted:
         return [] if doc else ["<no docstring>"]
-    return [n for n in wanted if n not in _documented_names(doc)]
+    documented = _documented_names(doc)
+    return [n for n in wanted if n not in documented]
 
 
-def test_public_api_docstrings_document_every_parameter():
-    gaps = {q: m for q, obj in _public_api().items() if (m := _undocumented(obj))}
+def test_docstring_parser_sees_what_it_should():
+    def sample(a, b, c=1, **kwargs):
+        """Sample.
+
+        Parameters
+        ----------
+        a, b : float
+            Two.
+        **kwargs
+            Rest.
+
+        Returns
+        -------
+        c : float
+        """
+
+    assert _documented_names(sample.__doc__) == {"a", "b", "kwargs"}
+    assert _undocumented(sample) == ["c"]
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_module_has_all(package):
+    missing = [m.__name__ for m in _modules(package) if not hasattr(m, "__all__")]
+    assert not missing
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_public_api_docstrings_document_every_parameter(package):
+    gaps = {q: m for q, obj in _public_api(package).items() if (m := _undocumented(obj))}
     assert not gaps, "undocumented parameters:\n" + "\n".join(
         f"  {k}: {', '.join(v)}" for k, v in sorted(gaps.items()))
