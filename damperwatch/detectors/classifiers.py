@@ -17,24 +17,21 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
-from sklearn.base import BaseEstimator, TransformerMixin
-from sklearn.ensemble import (
-    HistGradientBoostingClassifier,
-    HistGradientBoostingRegressor,
-    RandomForestClassifier,
-)
-from sklearn.linear_model import LogisticRegression
+from sklearn.base import BaseEstimator, ClassifierMixin, RegressorMixin, TransformerMixin
+from sklearn.ensemble import HistGradientBoostingClassifier, RandomForestClassifier
+from sklearn.linear_model import LogisticRegression, Ridge
 from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
+from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted
 
 try:
     from sklearn.utils.validation import validate_data
 except ImportError:  # scikit-learn < 1.6
 
-    def validate_data(estimator, X, reset=True):
-        return estimator._validate_data(X, reset=reset)
+    def validate_data(estimator, X, y="no_validation", reset=True, **kwargs):
+        return estimator._validate_data(X, y, reset=reset, **kwargs)
 
 from damperwatch.detectors.base import FAULT_LABELS, LABELS, DamperDetector
 from damperwatch.detectors.features import CORNER_POINTS, RecordFeatures
@@ -44,7 +41,10 @@ from damperwatch.records import Record
 __all__ = [
     "MODELS",
     "ClassifierDetector",
+    "DamperBlocks",
+    "DamperClassifier",
     "RealisationSpeedSplit",
+    "SeverityRegressor",
     "SpeedInteractions",
     "cross_validate_models",
     "cv_groups",
@@ -57,7 +57,7 @@ MODELS: tuple[str, ...] = ("logistic", "hgb", "forest")
 
 
 class SpeedInteractions(TransformerMixin, BaseEstimator):
-    """Append every feature times the (standardised) speed and its square.
+    """Append every feature times the standardised speed and its square.
 
     Every feature's relation to the damper state changes with speed (the
     wheelbase filter sets how much bounce and pitch the track excites, and the
@@ -74,6 +74,9 @@ class SpeedInteractions(TransformerMixin, BaseEstimator):
     Attributes
     ----------
     n_features_in_ : int
+    speed_mean_, speed_scale_ : float
+        Mean and standard deviation of the speed column in the training data;
+        the products use ``s = (speed - speed_mean_) / speed_scale_``.
     """
 
     def __init__(self, column: int | None = -1, degree: int = 2) -> None:
@@ -81,17 +84,20 @@ class SpeedInteractions(TransformerMixin, BaseEstimator):
         self.degree = degree
 
     def fit(self, X, y=None):
-        """Check the input; returns ``self``."""
+        """Learn the speed's mean and scale; returns ``self``."""
         X = validate_data(self, X)
         if self.degree not in (0, 1, 2):
             raise ParameterError(f"degree must be 0, 1 or 2, got {self.degree!r}")
         if self.column is not None and not -X.shape[1] <= self.column < X.shape[1]:
             raise ParameterError(f"speed column {self.column} is outside the "
                                  f"{X.shape[1]} features")
+        speed = X[:, self.column] if self.column is not None else np.zeros(1)
+        self.speed_mean_ = float(np.mean(speed))
+        self.speed_scale_ = float(np.std(speed)) or 1.0
         return self
 
     def transform(self, X):
-        """Features, then features times speed, then times speed squared.
+        """Features, then features times ``s``, then times ``s**2``.
 
         Parameters
         ----------
@@ -105,20 +111,62 @@ class SpeedInteractions(TransformerMixin, BaseEstimator):
         X = validate_data(self, X, reset=False)
         if self.column is None or self.degree == 0:
             return X
-        s = X[:, [self.column]]
+        s = (X[:, [self.column]] - self.speed_mean_) / self.speed_scale_
         return np.hstack([X * s**k for k in range(self.degree + 1)])
+
+
+class DamperBlocks(TransformerMixin, BaseEstimator):
+    """A shared block of features plus one block per failed damper, so a linear model
+    becomes a shared model plus one deviation per damper.
+
+    The first ``n_groups`` input columns are the one-hot failed damper ``W``;
+    the output is ``[W, Z, Z * W_1, ..., Z * W_g]`` with ``Z`` the other
+    columns.  The four dampers sit at mirror-image corners, so the same
+    feature (say the roll-bounce coupling) grows with the severity with
+    opposite signs for two of them: a single linear model could not fit both.
+    A ridge penalty shrinks each damper's deviation towards the shared model.
+
+    Parameters
+    ----------
+    n_groups : int
+        Number of leading one-hot columns.
+
+    Attributes
+    ----------
+    n_features_in_ : int
+    """
+
+    def __init__(self, n_groups: int = 4) -> None:
+        self.n_groups = n_groups
+
+    def fit(self, X, y=None):
+        """Check the input; returns ``self``."""
+        X = validate_data(self, X)
+        if not (isinstance(self.n_groups, int) and 1 <= self.n_groups < X.shape[1]):
+            raise ValueError(f"n_groups must be an integer in [1, n_features), got "
+                             f"{self.n_groups!r} for {X.shape[1]} feature(s)")
+        return self
+
+    def transform(self, X):
+        """``[W, Z, Z * W_1, ..., Z * W_g]``, shape (n_samples, g + (g + 1) (n_features - g))."""
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False)
+        W, Z = X[:, :self.n_groups], X[:, self.n_groups:]
+        return np.hstack([W, Z, (Z[:, None, :] * W[:, :, None]).reshape(len(X), -1)])
 
 
 def make_classifier(model: str = "logistic", random_state: int | None = 0,
                     speed_column: int | None = -1) -> Pipeline:
-    """The array part of the classifier: ``StandardScaler``, then the model.
+    """The array part of the classifier: scaling, then the model.
 
     Parameters
     ----------
     model : {"logistic", "hgb", "forest"}
-        Multinomial logistic regression on the features and their products
-        with the speed (:class:`SpeedInteractions`); histogram gradient
-        boosting; or a random forest.  All with balanced class weights.
+        Multinomial logistic regression on the standardised features and
+        their products with the speed (:class:`SpeedInteractions`); histogram
+        gradient boosting; or a random forest.  All with balanced class
+        weights, so the healthy class weighs as much as each damper whatever
+        the dataset's proportions.
     random_state : int or None
         Seed of the model's randomness (the logistic regression has none).
     speed_column : int or None
@@ -136,7 +184,7 @@ def make_classifier(model: str = "logistic", random_state: int | None = 0,
                                              l2_regularization=1.0, class_weight="balanced",
                                              random_state=random_state)
     elif model == "forest":
-        est = RandomForestClassifier(n_estimators=300, min_samples_leaf=2,
+        est = RandomForestClassifier(n_estimators=100, min_samples_leaf=2,
                                      class_weight="balanced", n_jobs=1,
                                      random_state=random_state)
     else:
@@ -144,21 +192,133 @@ def make_classifier(model: str = "logistic", random_state: int | None = 0,
     return Pipeline([("scale", StandardScaler()), ("model", est)])
 
 
-def make_regressor(random_state: int | None = 0) -> Pipeline:
-    """The array part of the severity estimate: ``StandardScaler`` then gradient
-    boosting on the absolute error (the issue's metric is a mean absolute error)."""
+def make_regressor(speed_column: int | None = -1, alpha: float = 1.0,
+                   n_groups: int = 4) -> Pipeline:
+    """The severity pipeline: one ridge regression per failed damper on the
+    features and their speed products.
+
+    Input: ``[one-hot failed damper (n_groups columns), features]``.  Steps:
+    :class:`SpeedInteractions`, :class:`DamperBlocks`, ``StandardScaler``,
+    ``Ridge``.
+
+    Parameters
+    ----------
+    speed_column : int or None
+        Column of the speed in the input (one-hot columns included).
+    alpha : float
+        Ridge penalty.
+    n_groups : int
+        Number of leading one-hot columns.
+    """
     return Pipeline([
+        ("speed", SpeedInteractions(column=speed_column, degree=2)),
+        ("blocks", DamperBlocks(n_groups=n_groups)),
         ("scale", StandardScaler()),
-        ("model", HistGradientBoostingRegressor(loss="absolute_error", max_iter=300,
-                                                learning_rate=0.1,
-                                                random_state=random_state)),
+        ("model", Ridge(alpha=alpha)),
     ])
+
+
+class DamperClassifier(ClassifierMixin, BaseEstimator):
+    """The array part of :class:`ClassifierDetector`: feature matrix -> failed damper.
+
+    A scikit-learn classifier whose parameters are plain values; ``fit``
+    builds the pipeline of :func:`make_classifier` afresh (so it passes
+    scikit-learn's estimator checks, which a bare ``Pipeline`` mutating its
+    ``steps`` would not).
+
+    Parameters
+    ----------
+    model : {"logistic", "hgb", "forest"}
+    speed_column : int or None
+        Column of the speed among the features (for the logistic model).
+    random_state : int or None
+
+    Attributes
+    ----------
+    pipeline_ : Pipeline
+    classes_ : ndarray
+    n_features_in_ : int
+    """
+
+    def __init__(self, model: str = "logistic", speed_column: int | None = -1,
+                 random_state: int | None = 0) -> None:
+        self.model = model
+        self.speed_column = speed_column
+        self.random_state = random_state
+
+    def fit(self, X, y):
+        """Fit the pipeline; returns ``self``.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+        y : array-like, shape (n_samples,)
+        """
+        X, y = validate_data(self, X, y)
+        check_classification_targets(y)
+        self.pipeline_ = make_classifier(self.model, self.random_state,
+                                         self.speed_column).fit(X, y)
+        self.classes_ = self.pipeline_.classes_
+        return self
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities, shape (n_samples, n_classes) in ``classes_`` order."""
+        check_is_fitted(self)
+        return self.pipeline_.predict_proba(validate_data(self, X, reset=False))
+
+    def predict(self, X) -> np.ndarray:
+        """Most probable class, shape (n_samples,)."""
+        check_is_fitted(self)
+        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+
+
+class SeverityRegressor(RegressorMixin, BaseEstimator):
+    """The severity part of :class:`ClassifierDetector`: ``[one-hot damper, features]``
+    -> remaining damping fraction, with one ridge regression per damper
+    (:func:`make_regressor`).
+
+    Parameters
+    ----------
+    n_groups : int
+        Leading one-hot columns (4 dampers).
+    speed_column : int or None
+        Column of the speed in the input (one-hot columns included).
+    alpha : float
+        Ridge penalty.
+
+    Attributes
+    ----------
+    pipeline_ : Pipeline
+    n_features_in_ : int
+    """
+
+    def __init__(self, n_groups: int = 4, speed_column: int | None = -1,
+                 alpha: float = 1.0) -> None:
+        self.n_groups = n_groups
+        self.speed_column = speed_column
+        self.alpha = alpha
+
+    def fit(self, X, y):
+        """Fit the pipeline; returns ``self``."""
+        X, y = validate_data(self, X, y, y_numeric=True)
+        self.pipeline_ = make_regressor(self.speed_column, self.alpha, self.n_groups).fit(X, y)
+        return self
+
+    def predict(self, X) -> np.ndarray:
+        """Estimated remaining fraction (not clipped), shape (n_samples,)."""
+        check_is_fitted(self)
+        return self.pipeline_.predict(validate_data(self, X, reset=False))
 
 
 def _codes(labels: Sequence[str]) -> np.ndarray:
     """Labels as indices into ``LABELS``: the estimators see integer classes (string
     classes that look like numbers trip scikit-learn 1.9's class-weight code)."""
     return np.asarray([LABELS.index(lab) for lab in labels], dtype=int)
+
+
+def _shifted(speed_column: int | None) -> int | None:
+    """The speed column once the one-hot failed damper is put in front."""
+    return None if speed_column is None else speed_column + len(FAULT_LABELS)
 
 
 def _one_hot(labels: Sequence[str]) -> np.ndarray:
@@ -236,6 +396,11 @@ class ClassifierDetector(DamperDetector):
         (``docs/evaluation.md``).
     threshold : float
         Fault score ``1 - P(none)`` above which a damper is declared failed.
+        0.8 by default: the classes are weighted equally in training, so the
+        healthy class has a prior of 1/5 against 4/5 for "some damper failed";
+        a threshold of 0.8 declares a failure when the record's likelihood
+        ratio favours it, i.e. the decision at even prior odds of a healthy
+        and a failed bogie.
     random_state : int or None
         Seed of the models.
 
@@ -243,11 +408,14 @@ class ClassifierDetector(DamperDetector):
     ----------
     features_ : RecordFeatures
         The fitted feature step.
-    classifier_ : Pipeline
-        Scaler and classifier on the feature matrix.
-    regressor_ : Pipeline
-        Scaler and regressor on the features plus the one-hot failed damper;
-        predicts the remaining damping fraction of that damper.
+    points_ : tuple of str
+        The points the detector reads.
+    classifier_ : DamperClassifier
+        Scaler and classifier on the feature matrix (classes are indices
+        into ``LABELS``).
+    regressor_ : SeverityRegressor
+        One ridge regression per damper on the one-hot failed damper and the
+        features: the remaining damping fraction of that damper.
     n_training_records_ : int
     classes_ : ndarray of str
         ``LABELS``: the column order of :meth:`class_scores` (the inner
@@ -258,7 +426,7 @@ class ClassifierDetector(DamperDetector):
 
     def __init__(self, points: Sequence[str] | str = CORNER_POINTS,
                  groups: str | Sequence[str] = "auto", model: str = "logistic",
-                 threshold: float = 0.5, random_state: int | None = 0) -> None:
+                 threshold: float = 0.8, random_state: int | None = 0) -> None:
         self.points = points
         self.groups = groups
         self.model = model
@@ -317,10 +485,12 @@ class ClassifierDetector(DamperDetector):
             raise InputDataError("the severity regressor needs the remaining damping fraction "
                                  "of each failed damper; give labels with damping_jk columns")
         self.features_ = features
-        self.classifier_ = make_classifier(self.model, self.random_state,
-                                           features.speed_column_).fit(X, _codes(failed))
-        X_fault = np.hstack([X[faulty], _one_hot(failed[faulty])])
-        self.regressor_ = make_regressor(self.random_state).fit(X_fault, remaining[faulty])
+        self.points_ = features.points_
+        self.classifier_ = DamperClassifier(self.model, features.speed_column_,
+                                            self.random_state).fit(X, _codes(failed))
+        X_fault = np.hstack([_one_hot(failed[faulty]), X[faulty]])
+        self.regressor_ = SeverityRegressor(
+            speed_column=_shifted(features.speed_column_)).fit(X_fault, remaining[faulty])
         self.classes_ = np.asarray(LABELS, dtype=object)
         self.n_training_records_ = len(X)
         return self
@@ -356,7 +526,7 @@ class ClassifierDetector(DamperDetector):
         out = np.ones(len(X))
         fault = labels != "none"
         if np.any(fault):
-            est = self.regressor_.predict(np.hstack([X[fault], _one_hot(labels[fault])]))
+            est = self.regressor_.predict(np.hstack([_one_hot(labels[fault]), X[fault]]))
             out[fault] = np.clip(est, 0.0, 1.0)
         return out
 
@@ -380,7 +550,7 @@ def cv_groups(truth: dict[str, np.ndarray], n_splits: int,
 
 def cross_validate_models(records: Iterable[Record], y=None, models: Sequence[str] = MODELS,
                           n_splits: int = 3, points: Sequence[str] | str = CORNER_POINTS,
-                          groups: str | Sequence[str] = "auto", threshold: float = 0.5,
+                          groups: str | Sequence[str] = "auto", threshold: float = 0.8,
                           random_state: int | None = 0) -> dict[str, dict]:
     """Grouped cross-validation of the classifier families on the same features.
 
@@ -436,7 +606,7 @@ def cross_validate_models(records: Iterable[Record], y=None, models: Sequence[st
             if len(test) == 0 or len(set(failed[train])) < 2:
                 continue
             start = time.perf_counter()
-            clf = make_classifier(model, random_state, features.speed_column_).fit(
+            clf = DamperClassifier(model, features.speed_column_, random_state).fit(
                 X[train], _codes(failed[train]))
             seconds += time.perf_counter() - start
             proba = np.zeros((len(test), len(LABELS)))
@@ -446,9 +616,9 @@ def cross_validate_models(records: Iterable[Record], y=None, models: Sequence[st
             lev.append(level[test])
             tr = train[failed[train] != "none"]
             te = test[failed[test] != "none"]
-            reg = make_regressor(random_state).fit(
-                np.hstack([X[tr], _one_hot(failed[tr])]), remaining[tr])
-            est = np.clip(reg.predict(np.hstack([X[te], _one_hot(failed[te])])), 0, 1)
+            reg = SeverityRegressor(speed_column=_shifted(features.speed_column_)).fit(
+                np.hstack([_one_hot(failed[tr]), X[tr]]), remaining[tr])
+            est = np.clip(reg.predict(np.hstack([_one_hot(failed[te]), X[te]])), 0, 1)
             err.append(np.abs(est - remaining[te]))
         if not pred:
             raise InputDataError("no cross-validation fold has both training and test records; "

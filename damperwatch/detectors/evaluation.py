@@ -33,6 +33,7 @@ from damperwatch.records import Record
 from damperwatch.simulators.dofs import CORNERS
 
 __all__ = [
+    "SPEED_BIN",
     "TARGETS",
     "TARGET_SPEEDS",
     "evaluate",
@@ -46,6 +47,9 @@ __all__ = [
 
 #: Speed range [km/h] over which the issue's targets apply.
 TARGET_SPEEDS: tuple[float, float] = (60.0, 160.0)
+#: Width [km/h] of the speed bins of the per-speed results when speeds are drawn
+#: from a range (more than 12 distinct values).
+SPEED_BIN = 10.0
 #: The issue's targets: (name, metric, bound, direction).
 TARGETS: tuple[tuple[str, str, float, str], ...] = (
     ("right damper at <= 40 % remaining", "isolation_le_0.4", 0.99, ">="),
@@ -242,7 +246,7 @@ def _metrics(out: dict, truth: dict[str, np.ndarray], speeds: tuple[float, float
     pred = out["label"]
     healthy, faulty = failed == "none", failed != "none"
     right = pred == failed
-    in_range = (speed >= speeds[0] - 1e-9) & (speed <= speeds[1] + 1e-9)
+    in_range = (speed >= speeds[0] - 1e-9) & (speed <= speeds[1] + 1e-9)  # before binning
     level = np.round(remaining, 1)
     matrix = np.zeros((len(LABELS), len(LABELS)), dtype=int)
     for t, p in zip(failed, pred):
@@ -250,6 +254,9 @@ def _metrics(out: dict, truth: dict[str, np.ndarray], speeds: tuple[float, float
     sev_err = np.abs(out["remaining_given_truth"] - remaining)
     detected_right = faulty & right
     levels = sorted(set(level[faulty].tolist()))
+    # Speeds drawn from a range: 10 km/h bins, keyed by their centre.
+    if len(set(speed.tolist())) > 12:
+        speed = (np.floor(speed / SPEED_BIN) + 0.5) * SPEED_BIN
     speed_values = sorted(set(speed.tolist()))
     result = {
         "n_records": len(failed),
@@ -379,15 +386,21 @@ def evaluate(
                              "evaluate on")
     use = chosen[single]
     truth = {k: v[single] for k, v in truth.items()}
+    # Records in order of speed: model-based detectors cache their models per
+    # speed, so neighbouring records in a batch (and in a worker) share them.
+    order = np.argsort(truth["speed_kmh"], kind="stable")
+    inverse = np.empty_like(order)
+    inverse[order] = np.arange(len(order))
+    failed_sorted = truth["failed"][order]
     bounds = np.arange(0, len(use), batch_size)
     result = {"n_records": len(use), "n_excluded": int((~single).sum()),
               "label_counts": {lab: int(np.sum(truth["failed"] == lab)) for lab in LABELS},
               "detectors": {}}
     for name, det in named.items():
         parts = Parallel(n_jobs=n_jobs)(
-            delayed(_run_batch)(det, batch, truth["failed"][b:b + batch_size])
-            for b, batch in zip(bounds, _batches(data, use, batch_size)))
-        out = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]
+            delayed(_run_batch)(det, batch, failed_sorted[b:b + batch_size])
+            for b, batch in zip(bounds, _batches(data, use[order], batch_size)))
+        out = {key: np.concatenate([p[key] for p in parts])[inverse] for key in parts[0]
                if key != "seconds"}
         out["seconds"] = sum(p["seconds"] for p in parts)
         result["detectors"][name] = _metrics(out, truth, speeds)

@@ -362,7 +362,9 @@ class RecordFeatures(TransformerMixin, BaseEstimator):
         n = len(points)
         freqs, S = cross_spectra(rec, points, self.segment_s, (bands[0, 0], bands[-1, 1]))
         df = freqs[1] - freqs[0]
-        in_band = [(freqs >= lo) & (freqs < hi) for lo, hi in bands]
+        # Bands are [low, high), the last one [low, high]: together the analysis band.
+        in_band = [(freqs >= lo) & ((freqs < hi) | (k == len(bands) - 1) & (freqs <= hi))
+                   for k, (lo, hi) in enumerate(bands)]
         var = S[np.arange(n), np.arange(n)].real.sum(axis=1) * df
         if not np.all(var > 0):
             raise InputDataError("a record has zero acceleration at some point over the "

@@ -31,6 +31,10 @@ FORMAT_VERSION = 1
 TRUSTED_TYPES: tuple[str, ...] = (
     "damperwatch.detectors.classifiers.ClassifierDetector",
     "damperwatch.detectors.features.RecordFeatures",
+    "damperwatch.detectors.classifiers.SpeedInteractions",
+    "damperwatch.detectors.classifiers.DamperBlocks",
+    "damperwatch.detectors.classifiers.DamperClassifier",
+    "damperwatch.detectors.classifiers.SeverityRegressor",
     "damperwatch.detectors.rms.RMSDetector",
     "damperwatch.detectors.kalman.KalmanDetector",
     "damperwatch.simulators.parameters.BogieParameters",
