@@ -1,0 +1,139 @@
+"""Time to score one 2 km record with each detector, and the feature step against the
+baseline a researcher would write.
+
+1. Scoring: one 2 km record at 140 km/h, 500 Hz, under the hard conditions
+   (Gaussian track, cross-level, tolerances, perturbed bogie, noise) with
+   damper 21 at 0.4 of c_b; ``detect`` on it with each registered detector.
+   "cold" is the first call in the process (model-based detectors build and
+   cache their models for the speed); "warm" the median of repeated calls on
+   records at the same speed.  The classifier is trained first on a small
+   hard-conditions dataset (its training time is printed too).
+2. Features: :class:`~damperwatch.detectors.features.RecordFeatures` takes one
+   short-time Fourier transform of all points and forms every cross-spectrum
+   from it.  The baseline computes the same Welch cross-spectral matrix with
+   ``scipy.signal.csd`` pair by pair (the usual way); both are checked equal
+   (relative difference printed) before they are timed.
+
+Usage: ``python benchmarks/bench_detectors.py [--repeats N] [--json FILE]``.
+The figures depend on the machine's load: run it on an otherwise idle machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+import scipy.signal
+
+from damperwatch.datasets.generate import record_for
+from damperwatch.detectors.evaluation import hard_conditions_spec
+from damperwatch.detectors.features import RecordFeatures, cross_spectra
+from damperwatch.detectors.registry import available_detectors, make_detector
+from damperwatch.simulators.dofs import POINTS
+
+
+def _records(speed: float, n: int, seed: int):
+    """n hard-condition records at one speed, the first with damper 21 at 0.4."""
+    spec = hard_conditions_spec(speeds=(speed,), realisations=n, seed=seed)
+    first = next(i for i in range(spec.n_records)
+                 if spec.cell(i)["state"].failed == "21" and spec.cell(i)["state"].level == 0.4)
+    return [record_for(spec, first + k) for k in range(n)]
+
+
+def _timed(fn, repeats: int) -> tuple[float, float]:
+    start = time.perf_counter()
+    fn(0)
+    cold = time.perf_counter() - start
+    warm = []
+    for k in range(1, repeats + 1):
+        start = time.perf_counter()
+        fn(k)
+        warm.append(time.perf_counter() - start)
+    return cold, statistics.median(warm)
+
+
+def _csd_baseline(record, points, segment_s=4.0, band=(0.5, 20.0)):
+    """The Welch cross-spectral matrix, one ``scipy.signal.csd`` call per pair."""
+    x = record.analysed()
+    idx = [record.channels.index(p) for p in points]
+    nperseg = round(segment_s * record.fs)
+    n = len(points)
+    S = None
+    for a in range(n):
+        for b in range(a, n):
+            f, s = scipy.signal.csd(x[idx[a]], x[idx[b]], fs=record.fs, window="hann",
+                                    nperseg=nperseg, noverlap=nperseg // 2, detrend="constant")
+            if S is None:
+                keep = (f >= band[0]) & (f <= band[1])
+                S = np.zeros((n, n, keep.sum()), dtype=complex)
+            # csd gives E[conj(X_a) X_b]; damperwatch's convention is E[X_a conj(X_b)].
+            S[a, b] = np.conj(s[keep])
+            S[b, a] = s[keep]
+    return f[keep], S
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5, help="warm calls (default 5)")
+    parser.add_argument("--json", help="also write the figures to this JSON file")
+    args = parser.parse_args(argv)
+    out: dict = {"detectors": {}}
+
+    records = _records(140.0, args.repeats + 1, seed=7)
+    rec = records[0]
+    print(f"record: {rec.duration:.1f} s at {rec.fs:g} Hz ({rec.n_samples} samples x "
+          f"{len(rec.channels)} points), {rec.speed_kmh:g} km/h, damper 21 at 0.4 of c_b")
+
+    # 1. Scoring one record with each detector.
+    print(f"\n{'detector':12s} {'cold [s]':>10s} {'warm [s]':>10s}  verdict on the first record")
+    for name in available_detectors():
+        extra = ""
+        if name == "classifier":
+            spec = hard_conditions_spec(speeds=(100.0, 120.0, 140.0, 160.0), realisations=4,
+                                        seed=8)
+            train = [record_for(spec, i) for i in range(spec.n_records)]
+            start = time.perf_counter()
+            det = make_detector(name).fit(train)
+            fit_s = time.perf_counter() - start
+            extra = f"  (trained on {len(train)} records in {fit_s:.1f} s)"
+            out["classifier_fit_seconds"] = fit_s
+        else:
+            det = make_detector(name).fit(None)
+        cold, warm = _timed(lambda k, d=det: d.detect([records[k]]), args.repeats)
+        verdict = det.detect([rec])[0]
+        print(f"{name:12s} {cold:10.3f} {warm:10.3f}  {verdict.damper} "
+              f"({verdict.remaining_fraction:.2f} of c_b, fault score "
+              f"{verdict.fault_score:.2f}){extra}")
+        out["detectors"][name] = {"cold_s": cold, "warm_s": warm, "damper": verdict.damper,
+                                  "remaining_fraction": verdict.remaining_fraction}
+
+    # 2. The feature step against the pair-by-pair scipy baseline, at equal accuracy.
+    f_ours, S_ours = cross_spectra(rec, POINTS)
+    f_base, S_base = _csd_baseline(rec, POINTS)
+    rel = float(np.max(np.abs(S_ours - S_base)) / np.max(np.abs(S_base)))
+    if not (np.allclose(f_ours, f_base) and rel < 1e-10):
+        raise SystemExit(f"cross-spectra differ from scipy.signal.csd (relative {rel:.1e})")
+    _, t_ours = _timed(lambda k: cross_spectra(records[k], POINTS), args.repeats)
+    _, t_base = _timed(lambda k: _csd_baseline(records[k], POINTS), args.repeats)
+    features = RecordFeatures().fit()
+    _, t_feat = _timed(lambda k: features.transform([records[k]]), args.repeats)
+    print(f"\ncross-spectral matrix of the 5 points (15 spectra), equal to scipy.signal.csd "
+          f"within {rel:.1e}:")
+    print(f"  one STFT, all pairs     {1e3 * t_ours:8.2f} ms")
+    print(f"  scipy.signal.csd x 15   {1e3 * t_base:8.2f} ms   ratio {t_base / t_ours:.1f}x")
+    print(f"all {features.n_features_out_} classifier features of a record: "
+          f"{1e3 * t_feat:.2f} ms")
+    out["cross_spectra"] = {"ours_s": t_ours, "scipy_csd_s": t_base, "ratio": t_base / t_ours,
+                            "max_relative_difference": rel}
+    out["features_s"] = t_feat
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+    return out
+
+
+if __name__ == "__main__":
+    main()
