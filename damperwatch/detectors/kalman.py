@@ -60,7 +60,7 @@ from damperwatch.simulators import POINTS, BogieParameters, DamperState, state_s
 from damperwatch.simulators.simulate import kmh_to_ms
 
 __all__ = ["METHODS", "FilterModel", "KalmanDetector", "SteadyStateFilter", "filter_model",
-           "steady_state_filter"]
+           "solve_riccati", "steady_state_filter"]
 
 #: Ways of computing the innovations.
 METHODS = ("steady-state", "filterpy")
@@ -97,7 +97,8 @@ class FilterModel:
 @lru_cache(maxsize=512)
 def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float, fs: float,
                  points: tuple[str, ...], sigma: float, cross_level_sigma: float,
-                 measurement_noise: float, pade_order: int) -> FilterModel:
+                 measurement_noise: float, pade_order: int,
+                 wavelength_min: float | None = None, lowpass_order: int = 4) -> FilterModel:
     """Discretise the bogie plus track-input model of one hypothesis (cached).
 
     Parameters
@@ -118,6 +119,11 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
         Standard deviation of the sensor noise at the nominal sigma [m/s^2].
     pade_order : int
         Order of the trailing wheelset's delay approximant.
+    wavelength_min : float, optional
+        Shortest track wavelength [m]: the track spectra are low-passed there
+        (:func:`~damperwatch.detectors.shaping.track_input_model`).
+    lowpass_order : int
+        Order of that low-pass.
 
     Returns
     -------
@@ -125,7 +131,7 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
     """
     ss = state_space(params, damper)
     track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma, 2 * params.a_b,
-                              pade_order)
+                              pade_order, wavelength_min, lowpass_order)
     nb, nt = ss.A.shape[0], track.A.shape[0]
     A = np.block([[ss.A, ss.B @ track.E], [np.zeros((nt, nb)), track.A]])
     G = np.vstack([np.zeros((nb, 2)), track.G])
@@ -203,6 +209,48 @@ class SteadyStateFilter:
         return y - (self.output.real @ z.real - self.output.imag @ z.imag)
 
 
+def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                  tol: float = 1e-13, max_iter: int = 64) -> np.ndarray:
+    """Steady-state prior covariance of the Kalman filter: the stabilising solution of
+
+        P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q,
+
+    by the structured doubling algorithm (Chu, Fan, Lin 2005; quadratic
+    convergence, each step a few n x n solves), falling back on
+    :func:`scipy.linalg.solve_discrete_are` if it does not converge.  About 50
+    times faster than that Schur method for these models, and it does not
+    share its failure on ill-conditioned pencils (``ordqz`` "reordering
+    failed", seen at 112 km/h with damper 21 at 0.7).
+
+    Parameters
+    ----------
+    F : ndarray, shape (n, n)
+    H : ndarray, shape (m, n)
+    Q : ndarray, shape (n, n)
+    R : ndarray, shape (m, m)
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    A = F.T.copy()
+    G = H.T @ np.linalg.solve(R, H)
+    X = Q.copy()
+    eye = np.eye(F.shape[0])
+    for _ in range(max_iter):
+        W = eye + G @ X
+        WA, WG = np.linalg.solve(W, A), np.linalg.solve(W, G)
+        X_new = X + A.T @ X @ WA
+        G = G + A @ WG @ A.T
+        A = A @ WA
+        done = np.abs(X_new - X).max() <= tol * np.abs(X_new).max()
+        X = X_new
+        if done and np.all(np.isfinite(X)):
+            return 0.5 * (X + X.T)
+    X = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
+    return 0.5 * (X + X.T)
+
+
 @lru_cache(maxsize=512)
 def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
     """Solve the Riccati equation and diagonalise the closed-loop predictor.
@@ -213,8 +261,7 @@ def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
         If the closed loop is too close to a defective matrix to diagonalise.
     """
     F, H, Q, R = model.F, model.H, model.Q, model.R
-    P = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
-    P = 0.5 * (P + P.T)
+    P = solve_riccati(F, H, Q, R)
     S = H @ P @ H.T + R
     K = np.linalg.solve(S, H @ P).T
     closed = F @ (np.eye(F.shape[0]) - K @ H)

@@ -98,22 +98,46 @@ def _lyapunov(A: np.ndarray, W: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def _from_poles(poles: list[float], gain: float, zero_at_origin: bool) -> tuple:
-    num = [gain, 0.0] if zero_at_origin else [gain]
+def _from_poles(poles: list[float], gain: float, zero_at_origin: bool,
+                wavelength_min: float | None = None, lowpass_order: int = 4) -> tuple:
+    num = np.array([gain, 0.0] if zero_at_origin else [gain])
     den = np.poly(-np.asarray(poles))
+    if wavelength_min is not None:
+        # Butterworth low-pass in the wavenumber, -3 dB at 2 pi / wavelength_min.
+        b, a = scipy.signal.butter(lowpass_order, 2 * math.pi / wavelength_min, analog=True)
+        num, den = np.polymul(num, b), np.polymul(den, a)
     A, B, C, _ = scipy.signal.tf2ss(num, den)
     return A, B, C
 
 
-def vertical_filter(sigma: float) -> ShapingFilter:
+def _check_band(wavelength_min: float | None, lowpass_order: int) -> None:
+    if wavelength_min is None:
+        return
+    if not (isinstance(wavelength_min, (int, float, np.floating)) and math.isfinite(wavelength_min)
+            and wavelength_min > 0):
+        raise ParameterError(f"wavelength_min must be > 0 m or None, got {wavelength_min!r}")
+    if not (isinstance(lowpass_order, (int, np.integer)) and 1 <= lowpass_order <= 8):
+        raise ParameterError(f"lowpass_order must be an integer in [1, 8], got {lowpass_order!r}")
+
+
+def vertical_filter(sigma: float, wavelength_min: float | None = None,
+                    lowpass_order: int = 4) -> ShapingFilter:
     """Shaping filter of the ORE B176 vertical level (eq. 39) for a UIC 518 sigma.
 
     Parameters
     ----------
     sigma : float
-        Standard deviation of the level over 3-25 m [m].
+        Standard deviation of the level over 3-25 m [m] (of the unfiltered spectrum).
+    wavelength_min : float, optional
+        If given, the spectrum is also low-passed in the wavenumber (Butterworth
+        of ``lowpass_order``, -3 dB at ``2 pi / wavelength_min``) [m]: a track
+        whose irregularity holds no wavelengths much shorter than that (the
+        synthesis of :mod:`damperwatch.simulators.track` stops at 3 m).
+    lowpass_order : int
+        Order of that low-pass.
     """
-    A, B, C = _from_poles([OMEGA_R, OMEGA_C], OMEGA_C, zero_at_origin=False)
+    _check_band(wavelength_min, lowpass_order)
+    A, B, C = _from_poles([OMEGA_R, OMEGA_C], OMEGA_C, False, wavelength_min, lowpass_order)
     return ShapingFilter(A, B, C, 0.5 * quality_constant(sigma))
 
 
@@ -124,9 +148,15 @@ def cross_level_constant(sigma: float) -> float:
     return 2 * math.pi * sigma**2 / integral
 
 
-def cross_level_filter(sigma: float) -> ShapingFilter:
-    """Shaping filter of the ERRI B176 cross-level (rail 2 minus rail 1) for a 3-25 m sigma [m]."""
-    A, B, C = _from_poles([OMEGA_R, OMEGA_C, CROSS_LEVEL_OMEGA_S], OMEGA_C, zero_at_origin=True)
+def cross_level_filter(sigma: float, wavelength_min: float | None = None,
+                       lowpass_order: int = 4) -> ShapingFilter:
+    """Shaping filter of the ERRI B176 cross-level (rail 2 minus rail 1) for a 3-25 m sigma [m].
+
+    ``wavelength_min`` and ``lowpass_order`` as in :func:`vertical_filter`.
+    """
+    _check_band(wavelength_min, lowpass_order)
+    A, B, C = _from_poles([OMEGA_R, OMEGA_C, CROSS_LEVEL_OMEGA_S], OMEGA_C, True,
+                          wavelength_min, lowpass_order)
     return ShapingFilter(A, B, C, 0.5 * cross_level_constant(sigma) if sigma > 0 else 0.0)
 
 
@@ -177,11 +207,13 @@ class TrackInputModel:
 
 
 def track_input_model(speed: float, sigma: float, cross_level_sigma: float, wheelbase: float,
-                      pade_order: int = 6) -> TrackInputModel:
+                      pade_order: int = 6, wavelength_min: float | None = None,
+                      lowpass_order: int = 4) -> TrackInputModel:
     """The irregularity under each wheel as a state-space model at speed V.
 
-    States: vertical-level filter (2), cross-level filter (3), Pade delay of
-    the level (n) and of the cross-level (n).  Rail 1 carries ``v - c/2``,
+    States: vertical-level filter (2), cross-level filter (3) (each plus
+    ``lowpass_order`` with ``wavelength_min``), Pade delay of the level (n) and
+    of the cross-level (n).  Rail 1 carries ``v - c/2``,
     rail 2 ``v + c/2`` (the convention of :mod:`damperwatch.simulators.track`).
 
     Parameters
@@ -196,6 +228,11 @@ def track_input_model(speed: float, sigma: float, cross_level_sigma: float, whee
         ``2 a_b`` [m].
     pade_order : int
         Order of the delay approximant.
+    wavelength_min : float, optional
+        Shortest wavelength of the irregularity [m]: both spectra low-passed
+        there (see :func:`vertical_filter`); None keeps the plain ORE B176 shape.
+    lowpass_order : int
+        Order of that low-pass.
 
     Returns
     -------
@@ -203,7 +240,8 @@ def track_input_model(speed: float, sigma: float, cross_level_sigma: float, whee
     """
     if not speed > 0:
         raise ParameterError(f"speed must be > 0 m/s, got {speed!r}")
-    v, c = vertical_filter(sigma), cross_level_filter(cross_level_sigma)
+    v = vertical_filter(sigma, wavelength_min, lowpass_order)
+    c = cross_level_filter(cross_level_sigma, wavelength_min, lowpass_order)
     Ad, Bd, Cd, Dd = pade_delay(pade_order)
     tau = wheelbase / speed
     Ad, Bd = Ad / tau, Bd / tau
