@@ -266,3 +266,10 @@ def test_cross_validation_reports_each_model(train):
                       "false_alarm_rate", "severity_mae"}
     # A damper at 0 c_b is unmistakable even at a speed the fold never trained on.
     assert r["isolation_by_level"]["0.0"] >= 0.9
+
+
+def test_speed_outside_the_training_range_warns(detector):
+    assert detector.speed_range_ == (100.0, 160.0)
+    slow = simulate(70.0, DamperState(), track=TrackSettings(length=800.0), seed=1)
+    with pytest.warns(UserWarning, match="outside the training range 100-160 km/h"):
+        detector.class_scores([slow])

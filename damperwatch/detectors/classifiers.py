@@ -2,9 +2,10 @@
 regressor for its remaining damping.
 
 The feature step (:class:`~damperwatch.detectors.features.RecordFeatures`)
-turns records into a matrix; everything after it is a plain scikit-learn
-:class:`~sklearn.pipeline.Pipeline` on arrays (``make_classifier`` /
-``make_regressor``), which passes scikit-learn's estimator checks.
+turns records into a matrix; everything after it is a scikit-learn estimator
+on arrays (:class:`DamperClassifier` and :class:`SeverityRegressor`, wrapping
+the pipelines of :func:`make_classifier` and :func:`make_regressor`), which
+pass scikit-learn's estimator checks.
 
 Cross-validation holds out track realisations *and* speeds at once
 (:class:`RealisationSpeedSplit`): a fold tests on realisations and speeds that
@@ -14,6 +15,7 @@ speed is found out.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
@@ -40,6 +42,7 @@ from damperwatch.records import Record
 
 __all__ = [
     "MODELS",
+    "SPEED_MARGIN",
     "ClassifierDetector",
     "DamperBlocks",
     "DamperClassifier",
@@ -52,6 +55,8 @@ __all__ = [
     "make_regressor",
 ]
 
+#: Speeds further than this [km/h] outside the training range draw a warning.
+SPEED_MARGIN = 5.0
 #: Classifier families ``make_classifier`` knows.
 MODELS: tuple[str, ...] = ("logistic", "hgb", "forest")
 
@@ -77,6 +82,10 @@ class SpeedInteractions(TransformerMixin, BaseEstimator):
     speed_mean_, speed_scale_ : float
         Mean and standard deviation of the speed column in the training data;
         the products use ``s = (speed - speed_mean_) / speed_scale_``.
+    s_range_ : (float, float)
+        Range of ``s`` in the training data; ``s`` is clipped to it, so the
+        model extrapolates flat beyond the trained speeds instead of along a
+        parabola.
     """
 
     def __init__(self, column: int | None = -1, degree: int = 2) -> None:
@@ -94,6 +103,8 @@ class SpeedInteractions(TransformerMixin, BaseEstimator):
         speed = X[:, self.column] if self.column is not None else np.zeros(1)
         self.speed_mean_ = float(np.mean(speed))
         self.speed_scale_ = float(np.std(speed)) or 1.0
+        s = (speed - self.speed_mean_) / self.speed_scale_
+        self.s_range_ = (float(np.min(s)), float(np.max(s)))
         return self
 
     def transform(self, X):
@@ -111,7 +122,7 @@ class SpeedInteractions(TransformerMixin, BaseEstimator):
         X = validate_data(self, X, reset=False)
         if self.column is None or self.degree == 0:
             return X
-        s = (X[:, [self.column]] - self.speed_mean_) / self.speed_scale_
+        s = np.clip((X[:, [self.column]] - self.speed_mean_) / self.speed_scale_, *self.s_range_)
         return np.hstack([X * s**k for k in range(self.degree + 1)])
 
 
@@ -417,6 +428,9 @@ class ClassifierDetector(DamperDetector):
         One ridge regression per damper on the one-hot failed damper and the
         features: the remaining damping fraction of that damper.
     n_training_records_ : int
+    speed_range_ : (float, float)
+        Lowest and highest training speed [km/h]; records more than
+        ``SPEED_MARGIN`` outside it draw a warning (the model extrapolates).
     classes_ : ndarray of str
         ``LABELS``: the column order of :meth:`class_scores` (the inner
         classifier's classes are indices into it).
@@ -493,11 +507,24 @@ class ClassifierDetector(DamperDetector):
             speed_column=_shifted(features.speed_column_)).fit(X_fault, remaining[faulty])
         self.classes_ = np.asarray(LABELS, dtype=object)
         self.n_training_records_ = len(X)
+        speeds = np.array([r.get("speed_kmh", np.nan) for r in found], dtype=float)
+        self.speed_range_ = ((float(np.nanmin(speeds)), float(np.nanmax(speeds)))
+                             if np.any(np.isfinite(speeds)) else (0.0, float("inf")))
         return self
 
     def _features(self, records: Iterable[Record]) -> np.ndarray:
         check_is_fitted(self)
-        return self.features_.transform(records)
+        X = self.features_.transform(records)
+        column = self.features_.speed_column_
+        if column is not None:
+            lo, hi = self.speed_range_
+            outside = (X[:, column] < lo - SPEED_MARGIN) | (X[:, column] > hi + SPEED_MARGIN)
+            if np.any(outside):
+                warnings.warn(
+                    f"{int(outside.sum())} record(s) at speeds outside the training range "
+                    f"{lo:g}-{hi:g} km/h: the classifier extrapolates; train it on a dataset "
+                    "that covers these speeds", UserWarning, stacklevel=3)
+        return X
 
     def class_scores(self, records: Sequence[Record]) -> np.ndarray:
         """Class probabilities over ``LABELS``, shape (n_records, 5); rows sum to 1.
