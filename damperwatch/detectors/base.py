@@ -75,6 +75,15 @@ def check_records(records: Sequence[Record], points: Sequence[str] = (),
                   need_speed: bool = True) -> list[Record]:
     """Validate detector input: a sequence of records having ``points`` and a speed.
 
+    Parameters
+    ----------
+    records : sequence of Record (or one Record)
+        Detector input.
+    points : sequence of str
+        Points every record must have, e.g. ``("B11", "B12")``.
+    need_speed : bool
+        Require ``speed_kmh`` on every record.
+
     Raises
     ------
     InputDataError
@@ -115,25 +124,59 @@ class DamperDetector(BaseEstimator):
     name: str = "detector"
 
     def fit(self, records: Sequence[Record], y: Sequence[str] | None = None) -> DamperDetector:
-        """Learn what the detector needs; returns ``self``."""
+        """Learn what the detector needs; returns ``self``.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Training (or calibration) records.
+        y : sequence of str, optional
+            Labels over ``LABELS``; from ``record.metadata["labels"]`` when omitted.
+        """
         raise NotImplementedError
 
     def class_scores(self, records: Sequence[Record]) -> np.ndarray:
-        """Per-class scores, shape (n_records, 5) over ``LABELS``; rows sum to 1."""
+        """Per-class scores, shape (n_records, 5) over ``LABELS``; rows sum to 1.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+        """
         raise NotImplementedError
 
     def remaining_fraction(self, records: Sequence[Record], labels: Sequence[str]) -> np.ndarray:
-        """Remaining damping fraction of the damper in ``labels`` (1.0 for "none")."""
+        """Remaining damping fraction of the damper in ``labels`` (1.0 for "none").
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+        labels : sequence of str
+            The damper whose severity is wanted, per record.
+        """
         raise NotImplementedError
 
     # Shared decision rule -------------------------------------------------------------
 
     def predict_proba(self, records: Sequence[Record]) -> np.ndarray:
-        """Alias of :meth:`class_scores` (scikit-learn naming)."""
+        """Alias of :meth:`class_scores` (scikit-learn naming).
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+        """
         return self.class_scores(records)
 
     def fault_score(self, records: Sequence[Record]) -> np.ndarray:
-        """``1 - P(none)`` per record, shape (n_records,): higher = more faulty."""
+        """``1 - P(none)`` per record, shape (n_records,): higher = more faulty.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+        """
         return 1.0 - self.class_scores(records)[:, 0]
 
     def _decide(self, scores: np.ndarray) -> np.ndarray:
@@ -144,11 +187,23 @@ class DamperDetector(BaseEstimator):
         return np.where(1.0 - scores[:, 0] >= threshold, best_fault, "none").astype(object)
 
     def predict(self, records: Sequence[Record]) -> np.ndarray:
-        """Failed damper per record: "none", "11", "12", "21" or "22", shape (n_records,)."""
+        """Failed damper per record: "none", "11", "12", "21" or "22", shape (n_records,).
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+        """
         return self._decide(self.class_scores(records))
 
     def detect(self, records: Sequence[Record]) -> list[Detection]:
-        """Full verdicts (label, remaining fraction, scores) for each record."""
+        """Full verdicts (label, remaining fraction, scores) for each record.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+        """
         check_is_fitted(self)
         records = check_records(records)
         scores = self.class_scores(records)
