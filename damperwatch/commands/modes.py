@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+__all__ = ["register", "run"]
+
 import argparse
 
 from damperwatch.commands._common import add_damper_arguments, damper_from_args
