@@ -93,7 +93,15 @@ class SpeedInteractions(TransformerMixin, BaseEstimator):
         self.degree = degree
 
     def fit(self, X, y=None):
-        """Learn the speed's mean and scale; returns ``self``."""
+        """Learn the speed's mean and scale; returns ``self``.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+            Feature matrix; column ``column`` holds the speed [km/h].
+        y : None
+            Ignored; present for scikit-learn compatibility.
+        """
         X = validate_data(self, X)
         if self.degree not in (0, 1, 2):
             raise ParameterError(f"degree must be 0, 1 or 2, got {self.degree!r}")
@@ -151,7 +159,15 @@ class DamperBlocks(TransformerMixin, BaseEstimator):
         self.n_groups = n_groups
 
     def fit(self, X, y=None):
-        """Check the input; returns ``self``."""
+        """Check the input; returns ``self``.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+            One-hot damper columns (the first ``n_groups``) followed by the features.
+        y : None
+            Ignored; present for scikit-learn compatibility.
+        """
         X = validate_data(self, X)
         if not (isinstance(self.n_groups, int) and 1 <= self.n_groups < X.shape[1]):
             raise ValueError(f"n_groups must be an integer in [1, n_features), got "
@@ -159,7 +175,13 @@ class DamperBlocks(TransformerMixin, BaseEstimator):
         return self
 
     def transform(self, X):
-        """``[W, Z, Z * W_1, ..., Z * W_g]``, shape (n_samples, g + (g + 1) (n_features - g))."""
+        """``[W, Z, Z * W_1, ..., Z * W_g]``, shape (n_samples, g + (g + 1) (n_features - g)).
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+            One-hot damper columns (the first ``n_groups``) followed by the features.
+        """
         check_is_fitted(self)
         X = validate_data(self, X, reset=False)
         W, Z = X[:, :self.n_groups], X[:, self.n_groups:]
@@ -273,12 +295,24 @@ class DamperClassifier(ClassifierMixin, BaseEstimator):
         return self
 
     def predict_proba(self, X) -> np.ndarray:
-        """Class probabilities, shape (n_samples, n_classes) in ``classes_`` order."""
+        """Class probabilities, shape (n_samples, n_classes) in ``classes_`` order.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+            Feature matrix, columns as in ``fit``.
+        """
         check_is_fitted(self)
         return self.pipeline_.predict_proba(validate_data(self, X, reset=False))
 
     def predict(self, X) -> np.ndarray:
-        """Most probable class, shape (n_samples,)."""
+        """Most probable class, shape (n_samples,).
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+            Feature matrix, columns as in ``fit``.
+        """
         check_is_fitted(self)
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
 
@@ -310,13 +344,27 @@ class SeverityRegressor(RegressorMixin, BaseEstimator):
         self.alpha = alpha
 
     def fit(self, X, y):
-        """Fit the pipeline; returns ``self``."""
+        """Fit the pipeline; returns ``self``.
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+            One-hot failed damper (the first ``n_groups`` columns) followed by the features.
+        y : array-like, shape (n_samples,)
+            Remaining damping fraction of the failed damper (fraction of c_b).
+        """
         X, y = validate_data(self, X, y, y_numeric=True)
         self.pipeline_ = make_regressor(self.speed_column, self.alpha, self.n_groups).fit(X, y)
         return self
 
     def predict(self, X) -> np.ndarray:
-        """Estimated remaining fraction (not clipped), shape (n_samples,)."""
+        """Estimated remaining fraction (not clipped), shape (n_samples,).
+
+        Parameters
+        ----------
+        X : array-like, shape (n_samples, n_features)
+            One-hot failed damper (the first ``n_groups`` columns) followed by the features.
+        """
         check_is_fitted(self)
         return self.pipeline_.predict(validate_data(self, X, reset=False))
 
@@ -357,7 +405,13 @@ class RealisationSpeedSplit:
         self.n_splits = n_splits
 
     def get_n_splits(self, X=None, y=None, groups=None) -> int:
-        """Number of folds."""
+        """Number of folds.
+
+        Parameters
+        ----------
+        X, y, groups : object
+            Ignored; present for scikit-learn compatibility.
+        """
         return self.n_splits
 
     def split(self, X, y=None, groups=None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -530,6 +584,12 @@ class ClassifierDetector(DamperDetector):
         """Class probabilities over ``LABELS``, shape (n_records, 5); rows sum to 1.
 
         Classes absent from the training data get probability 0.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records to score, each with the points and speed the detector was fitted on
+            (accelerations in m/s^2).
         """
         X = self._features(records)
         proba = self.classifier_.predict_proba(X)
@@ -542,6 +602,14 @@ class ClassifierDetector(DamperDetector):
 
         1.0 where the label is "none"; otherwise the regressor's estimate,
         clipped to [0, 1].
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records to score, each with the points and speed the detector was fitted on
+            (accelerations in m/s^2).
+        labels : sequence of str, length n_records
+            Damper whose remaining damping is wanted, per record: one of ``LABELS``.
         """
         labels = np.asarray(labels, dtype=object)
         X = self._features(records)
@@ -565,6 +633,16 @@ def cv_groups(truth: dict[str, np.ndarray], n_splits: int,
     Column 0: the realisation index when it has at least ``n_splits`` distinct
     values, else the track seed (each record its own track).  Column 1: the
     speed, binned to ``speed_bin`` km/h when speeds are drawn from a range.
+
+    Parameters
+    ----------
+    truth : dict of str to ndarray
+        Ground truth from :func:`~damperwatch.detectors.evaluation.label_rows`; uses the
+        ``"realisation"``, ``"seed"`` and ``"speed_kmh"`` arrays, each shape (n_records,).
+    n_splits : int
+        Number of cross-validation folds.
+    speed_bin : float
+        Width of the speed bins [km/h] used when speeds are drawn from a range.
     """
     realisation = truth["realisation"]
     if len(np.unique(realisation)) < n_splits:
