@@ -65,7 +65,13 @@ TARGETS: tuple[tuple[str, str, float, str], ...] = (
 
 def record_labels(record: Record) -> dict:
     """The label dict of one record: ``metadata["labels"]`` (datasets), else one made
-    from the simulator's metadata, else an empty dict."""
+    from the simulator's metadata, else an empty dict.
+
+    Parameters
+    ----------
+    record : Record
+        The record whose ``metadata`` carries the labels.
+    """
     meta = record.metadata or {}
     if isinstance(meta.get("labels"), Mapping):
         return dict(meta["labels"])
@@ -96,6 +102,14 @@ def label_rows(rows: Sequence[Mapping], y=None) -> dict[str, np.ndarray]:
     """Ground truth from per-record label dicts (``record_labels``) and/or ``y``.
 
     See :func:`truth_table`; ``rows`` are used where ``y`` does not say.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Per-record label dicts, as from :func:`record_labels`.
+    y : optional
+        ``None``, a table mapping column to array, a sequence of label dicts or a
+        sequence of label strings; see :func:`truth_table`.
     """
     rows = [dict(r) for r in rows]
     if y is None:
@@ -417,6 +431,16 @@ def write_evaluation(result: dict, output_dir: str | os.PathLike,
     """Write ``evaluation.json``, ``confusion.png``, ``accuracy_vs_severity.png`` and
     ``accuracy_vs_speed.png`` into ``output_dir`` (created if missing), each atomically.
 
+    Parameters
+    ----------
+    result : dict
+        Result of :func:`evaluate` (JSON-compatible, one entry per detector under
+        ``"detectors"``).
+    output_dir : str or os.PathLike
+        Folder to write into; created if missing.
+    overwrite : bool
+        Replace existing files; if False, an existing file is an error.
+
     Returns
     -------
     list of Path
@@ -453,7 +477,14 @@ def _pct(value) -> str:
 
 
 def format_report(result: dict) -> str:
-    """A short text report of an :func:`evaluate` result."""
+    """A short text report of an :func:`evaluate` result.
+
+    Parameters
+    ----------
+    result : dict
+        Result of :func:`evaluate` (JSON-compatible, one entry per detector under
+        ``"detectors"``).
+    """
     lines = [f"{result['n_records']} records ("
              + ", ".join(f"{k} {v}" for k, v in result["label_counts"].items()) + ")"]
     if result.get("n_excluded"):
