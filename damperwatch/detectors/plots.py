@@ -64,7 +64,16 @@ def _curve(ax, table: dict, label: str, marker: str) -> None:
 
 
 def plot_accuracy_vs_severity(result: dict, path: str | os.PathLike) -> None:
-    """Right-damper rate [%] against the remaining damping fraction, with the targets."""
+    """Right-damper rate [%] against the remaining damping fraction, with the targets.
+
+    Parameters
+    ----------
+    result : dict
+        Result of :func:`~damperwatch.detectors.evaluation.evaluate` (JSON-compatible,
+        one entry per detector under ``"detectors"``).
+    path : str or os.PathLike
+        PNG file to write.
+    """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, marker in zip(result["detectors"], "osd^v"):
@@ -80,7 +89,16 @@ def plot_accuracy_vs_severity(result: dict, path: str | os.PathLike) -> None:
 
 
 def plot_accuracy_vs_speed(result: dict, path: str | os.PathLike) -> None:
-    """Right-damper rate and false-alarm rate [%] against the speed [km/h]."""
+    """Right-damper rate and false-alarm rate [%] against the speed [km/h].
+
+    Parameters
+    ----------
+    result : dict
+        Result of :func:`~damperwatch.detectors.evaluation.evaluate` (JSON-compatible,
+        one entry per detector under ``"detectors"``).
+    path : str or os.PathLike
+        PNG file to write.
+    """
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     for name, marker in zip(result["detectors"], "osd^v"):
