@@ -40,6 +40,11 @@ def available_detectors() -> tuple[str, ...]:
 def detector_class(name: str) -> type:
     """The detector class registered under ``name``.
 
+    Parameters
+    ----------
+    name : str
+        Registered detector name, a key of ``DETECTORS``.
+
     Raises
     ------
     ParameterError
@@ -55,5 +60,13 @@ def detector_class(name: str) -> type:
 
 
 def make_detector(name: str, **params):
-    """A new, unfitted detector ``name`` with the given parameters."""
+    """A new, unfitted detector ``name`` with the given parameters.
+
+    Parameters
+    ----------
+    name : str
+        Registered detector name, a key of ``DETECTORS``.
+    **params
+        Keyword arguments passed to the detector's constructor.
+    """
     return detector_class(name)(**params)
