@@ -107,6 +107,13 @@ def resolve_groups(groups: str | Sequence[str], points: Sequence[str]) -> tuple[
     ``"auto"`` is ``DEFAULT_GROUPS`` with ``modal`` instead of ``coherency``
     when all four corners are among ``points``, and without ``modal`` otherwise.
 
+    Parameters
+    ----------
+    groups : str or sequence of str
+        ``"auto"`` or names from ``ALL_GROUPS``.
+    points : sequence of str
+        Measured points, names from ``POINTS`` (e.g. ``"B"``, ``"B11"``).
+
     Raises
     ------
     ParameterError
@@ -311,7 +318,14 @@ class RecordFeatures(TransformerMixin, BaseEstimator):
         return self
 
     def get_feature_names_out(self, input_features=None) -> np.ndarray:
-        """Names of the output columns, shape (n_features,)."""
+        """Names of the output columns, shape (n_features,).
+
+        Parameters
+        ----------
+        input_features : None
+            Ignored (the inputs are records, not columns); present for scikit-learn
+            compatibility.
+        """
         check_is_fitted(self)
         return self.feature_names_.copy()
 
@@ -337,7 +351,14 @@ class RecordFeatures(TransformerMixin, BaseEstimator):
         return np.vstack([row for _, row in self.iter_transform(records)])
 
     def iter_transform(self, records: Iterable[Record]) -> Iterator[tuple[Record, np.ndarray]]:
-        """Yield ``(record, feature row)`` one record at a time (rows shape (n_features,))."""
+        """Yield ``(record, feature row)`` one record at a time (rows shape (n_features,)).
+
+        Parameters
+        ----------
+        records : Record or iterable of Record
+            Records with the fitted points and a speed; accelerations in m/s^2, shape
+            (n_channels, n_samples).
+        """
         check_is_fitted(self)
         if isinstance(records, Record):
             records = [records]
