@@ -32,7 +32,13 @@ RATIO_STEPS: tuple[float, ...] = tuple(1 - (1 - f) / 4 for f in DAMPING_LEVELS)
 
 
 def uniform_damper(ratio_fraction: float) -> DamperState:
-    """All four dampers at ``ratio_fraction`` of c_b (zeta = ratio_fraction zeta_b)."""
+    """All four dampers at ``ratio_fraction`` of c_b (zeta = ratio_fraction zeta_b).
+
+    Parameters
+    ----------
+    ratio_fraction : float
+        Damping of every damper as a fraction of c_b (0 to 1).
+    """
     return DamperState(dict.fromkeys(CORNERS, ratio_fraction))
 
 
@@ -41,7 +47,13 @@ def _key(fraction: float) -> str:
 
 
 def conditions(settings: ReproductionSettings) -> list[Condition]:
-    """One condition per damping ratio step at the reference speed."""
+    """One condition per damping ratio step at the reference speed.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    """
     return [Condition(_key(f), settings.speed_kmh, uniform_damper(f), settings.params,
                       settings.track) for f in RATIO_STEPS]
 
@@ -86,7 +98,13 @@ class DampingRatio:
                       f"{self.speed_kmh:g} km/h and increase over zeta_b", rows)]
 
     def plot(self, folder: str) -> str:
-        """Write ``figure8_damping_ratio.png``; return its path."""
+        """Write ``figure8_damping_ratio.png``; return its path.
+
+        Parameters
+        ----------
+        folder : str
+            Existing folder to write the figure into.
+        """
         from damperwatch.experiments.plotting import (
             POINT_COLOURS,
             POINT_STYLES,
@@ -135,7 +153,15 @@ class DampingRatio:
 
 def compute(settings: ReproductionSettings,
             stats: dict[tuple[str, str], SeedStatistics]) -> DampingRatio:
-    """Experiment 3 from the run's records."""
+    """Experiment 3 from the run's records.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    stats : dict of (str, str) to SeedStatistics
+        Per-seed record results of the run, keyed by (condition key, synthesis).
+    """
     p: BogieParameters = settings.params
     conds = conditions(settings)
     return DampingRatio(
