@@ -95,7 +95,13 @@ class SeedStatistics:
 
 
 def closed_form(condition: Condition) -> np.ndarray:
-    """Ensemble closed-form RMS of a condition at ``POINTS`` [m/s^2], shape (5,)."""
+    """Ensemble closed-form RMS of a condition at ``POINTS`` [m/s^2], shape (5,).
+
+    Parameters
+    ----------
+    condition : Condition
+        The operating point (speed, dampers, bogie, track).
+    """
     rms = expected_rms(condition.speed_kmh, condition.damper, condition.params, condition.track)
     return np.array([rms[p] for p in POINTS])
 
@@ -205,6 +211,15 @@ def increase_columns(closed: float, closed_ref: float, stats: dict[str, SeedStat
 
     The record values are per seed (same seed, same track, for the condition
     and its reference), then averaged: ``100 (rms / rms_ref - 1)``.
+
+    Parameters
+    ----------
+    closed, closed_ref : float
+        Closed-form RMS [m/s^2] of the condition and of its reference at ``point``.
+    stats, ref : dict of str to SeedStatistics
+        Per-seed record results of the condition and of its reference, per synthesis.
+    point : int
+        Index of the point in ``POINTS``.
 
     Returns
     -------
