@@ -25,7 +25,13 @@ KEY = "figure6"
 
 
 def conditions(settings: ReproductionSettings) -> list[Condition]:
-    """The one condition: healthy bogie at the reference speed."""
+    """The one condition: healthy bogie at the reference speed.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    """
     return [Condition(KEY, settings.speed_kmh, params=settings.params, track=settings.track)]
 
 
@@ -64,7 +70,13 @@ class Figure6:
                       f"{self.record.speed_kmh:g} km/h (lead-in excluded)", rows)]
 
     def plot(self, folder: str) -> str:
-        """Write ``figure6_time_histories.png``; return its path."""
+        """Write ``figure6_time_histories.png``; return its path.
+
+        Parameters
+        ----------
+        folder : str
+            Existing folder to write the figure into.
+        """
         from damperwatch.experiments.plotting import POINT_COLOURS, new_figure, save
 
         rec = self.record
@@ -114,7 +126,15 @@ class Figure6:
 
 def compute(settings: ReproductionSettings,
             stats: dict[tuple[str, str], SeedStatistics]) -> Figure6:
-    """Experiment 1 from the run's records (and one record re-simulated for plotting)."""
+    """Experiment 1 from the run's records (and one record re-simulated for plotting).
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    stats : dict of (str, str) to SeedStatistics
+        Per-seed record results of the run, keyed by (condition key, synthesis).
+    """
     cond = conditions(settings)[0]
     profile = synthesise(settings.track_for("paper"), settings.first_seed)
     record = simulate(cond.speed_kmh, cond.damper, cond.params, profile, fs=settings.fs)
