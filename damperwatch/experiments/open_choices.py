@@ -48,7 +48,13 @@ def _l0_key(value: float) -> str:
 
 
 def conditions(settings: ReproductionSettings) -> list[Condition]:
-    """Healthy bogie at the reference speed for every smoothing length."""
+    """Healthy bogie at the reference speed for every smoothing length.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    """
     return [Condition(_l0_key(L0), settings.speed_kmh, params=settings.params,
                       track=replace(settings.track, smoothing_length=L0)) for L0 in L0_VALUES]
 
@@ -80,7 +86,16 @@ class OpenChoices:
         ]
 
     def largest_change(self, choice: str, damper: str) -> float:
-        """Largest |change from the default| [%] over points and values of a choice."""
+        """Largest |change from the default| [%] over points and values of a choice.
+
+        Parameters
+        ----------
+        choice : str
+            The open choice: ``"track_factor"`` or ``"J_w"``.
+        damper : str
+            Damper state label of the rows (``"none"`` for the healthy bogie, else the
+            failed corner).
+        """
         return max(abs(r["change_from_default_percent"]) for r in self.closed_rows
                    if r["choice"] == choice and r["damper_state"] == damper)
 
@@ -142,7 +157,15 @@ def _closed_rows(settings: ReproductionSettings) -> list[dict]:
 
 def compute(settings: ReproductionSettings,
             stats: dict[tuple[str, str], SeedStatistics]) -> OpenChoices:
-    """The sensitivity study from the run's records."""
+    """The sensitivity study from the run's records.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    stats : dict of (str, str) to SeedStatistics
+        Per-seed record results of the run, keyed by (condition key, synthesis).
+    """
     rows = []
     period = track_period(settings.track)
     for cond in conditions(settings):
