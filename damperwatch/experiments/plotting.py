@@ -45,7 +45,17 @@ SYNTHESIS_MARKERS = {"paper": "o", "gaussian": "s"}
 
 def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (8.0, 5.0),
                **kwargs):
-    """A figure and its axes (``plt.subplots``) with a light grid on every axis."""
+    """A figure and its axes (``plt.subplots``) with a light grid on every axis.
+
+    Parameters
+    ----------
+    nrows, ncols : int
+        Number of rows and columns of axes.
+    size : (float, float)
+        Figure width and height [inch].
+    **kwargs
+        Passed on to ``plt.subplots``.
+    """
     fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False, **kwargs)
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
@@ -87,6 +97,15 @@ def save(fig, folder: str | os.PathLike, name: str) -> str:
     The image is reduced to a palette of ``PALETTE_COLOURS`` colours (Pillow,
     which matplotlib depends on): a third of the size, no visible change for
     line plots.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure to write; closed afterwards.
+    folder : str or os.PathLike
+        Existing folder to write into.
+    name : str
+        File name without the ``.png`` suffix.
     """
     from PIL import Image
 
