@@ -59,7 +59,13 @@ SHOWN_POINT = "B21"
 
 
 def track_period(track: TrackSettings) -> float:
-    """Period ``2 pi / dOmega`` [m] of a track synthesised with equally spaced wavenumbers."""
+    """Period ``2 pi / dOmega`` [m] of a track synthesised with equally spaced wavenumbers.
+
+    Parameters
+    ----------
+    track : TrackSettings
+        Track settings with equally spaced wavenumbers.
+    """
     w = track.wavenumbers
     return 2 * math.pi / (w[1] - w[0])
 
@@ -125,6 +131,11 @@ def mean_square_spread(weights: np.ndarray, omega: np.ndarray, n: int | np.ndarr
 def output_weights(condition: Condition) -> tuple[np.ndarray, np.ndarray]:
     """``W_p = |H(Omega_p)|^2 U_p^2`` at ``POINTS`` and ``omega_p = V Omega_p``.
 
+    Parameters
+    ----------
+    condition : Condition
+        The operating point (speed, dampers, bogie, track).
+
     Returns
     -------
     weights : ndarray, shape (P, 5)
@@ -143,6 +154,13 @@ def realisation_rms(condition: Condition, seeds) -> np.ndarray:
 
     The same as :func:`~damperwatch.simulators.steady_state_rms` per seed, with
     the frequency response computed once for all seeds.
+
+    Parameters
+    ----------
+    condition : Condition
+        The operating point (speed, dampers, bogie, track).
+    seeds : iterable of int
+        Track seeds, one realisation each.
 
     Returns
     -------
@@ -250,7 +268,13 @@ class RecordLength:
         ]
 
     def plot(self, folder: str) -> str:
-        """Write ``record_length.png``; return its path."""
+        """Write ``record_length.png``; return its path.
+
+        Parameters
+        ----------
+        folder : str
+            Existing folder to write the figure into.
+        """
         from damperwatch.experiments.plotting import new_figure, save
 
         fig, axes = new_figure(1, 2, size=(12.0, 4.8))
@@ -378,7 +402,17 @@ def _long_study(settings: ReproductionSettings, condition: Condition, closed: np
 def compute(settings: ReproductionSettings,
             stats: dict[tuple[str, str], SeedStatistics], key: str = "figure6"
             ) -> RecordLength:
-    """The study on the healthy reference condition (records of ``key``)."""
+    """The study on the healthy reference condition (records of ``key``).
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    stats : dict of (str, str) to SeedStatistics
+        Per-seed record results of the run, keyed by (condition key, synthesis).
+    key : str
+        Key of the condition whose records are studied.
+    """
     from damperwatch.experiments.ensemble import closed_form
 
     condition = Condition("record length", settings.speed_kmh, params=settings.params,
