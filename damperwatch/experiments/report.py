@@ -49,6 +49,11 @@ def check_output_folder(folder: str | os.PathLike) -> Path:
 
     The folder may exist (files in it are replaced) or not (it will be created,
     so its nearest existing parent must be a writable folder).
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The output folder to check.
     """
     path = Path(folder)
     if path.exists() and not path.is_dir():
@@ -113,7 +118,13 @@ class Reproduction:
         return lines
 
     def write(self, folder: str | os.PathLike) -> list[str]:
-        """Write every PNG, CSV and ``report.md`` into ``folder``; return the paths."""
+        """Write every PNG, CSV and ``report.md`` into ``folder``; return the paths.
+
+        Parameters
+        ----------
+        folder : str or os.PathLike
+            Output folder; created if missing, existing files in it replaced.
+        """
         folder = check_output_folder(folder)
         folder.mkdir(parents=True, exist_ok=True)
         written: list[str] = []
