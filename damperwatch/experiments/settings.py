@@ -122,5 +122,11 @@ class ReproductionSettings:
         return np.linspace(lo, lo + n * self.closed_form_step_kmh, n + 1)
 
     def track_for(self, synthesis: str) -> TrackSettings:
-        """The run's track with one synthesis."""
+        """The run's track with one synthesis.
+
+        Parameters
+        ----------
+        synthesis : str
+            Track synthesis: ``"paper"`` or ``"gaussian"``.
+        """
         return replace(self.track, synthesis=synthesis)
