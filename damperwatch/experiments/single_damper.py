@@ -38,7 +38,15 @@ FRAME_POINTS = (1, 2, 3, 4)
 
 
 def single_damper(corner: str, fraction: float) -> DamperState:
-    """Damper ``corner`` at ``fraction`` of c_b, the other three healthy."""
+    """Damper ``corner`` at ``fraction`` of c_b, the other three healthy.
+
+    Parameters
+    ----------
+    corner : str
+        The reduced damper, one of ``CORNERS`` (``"11"``, ``"12"``, ``"21"``, ``"22"``).
+    fraction : float
+        Its damping as a fraction of c_b (0 to 1).
+    """
     return DamperState({corner: fraction})
 
 
@@ -47,7 +55,13 @@ def _key(case: str, level: float) -> str:
 
 
 def conditions(settings: ReproductionSettings) -> list[Condition]:
-    """Every case and level at the reference speed (level 1 is the healthy bogie)."""
+    """Every case and level at the reference speed (level 1 is the healthy bogie).
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    """
     return [Condition(_key(case, f), settings.speed_kmh, single_damper(corner, f),
                       settings.params, settings.track)
             for case, corner in SINGLE_DAMPER_CASES.items() for f in DAMPING_LEVELS]
@@ -125,13 +139,27 @@ class SingleDamper:
         ]
 
     def largest_rises(self, c: int, j: int = -1) -> list[tuple[str, float]]:
-        """Frame points of case ``c`` at level ``j`` by decreasing closed-form increase [%]."""
+        """Frame points of case ``c`` at level ``j`` by decreasing closed-form increase [%].
+
+        Parameters
+        ----------
+        c : int
+            Index of the case in ``SINGLE_DAMPER_CASES`` (0 for case I, damper 11).
+        j : int
+            Index of the damping level in ``levels``; -1 is the lowest.
+        """
         inc = [(POINTS[i], 100 * (self.closed[c, j, i] / self.closed[c, 0, i] - 1))
                for i in FRAME_POINTS]
         return sorted(inc, key=lambda t: -t[1])
 
     def plot(self, folder: str) -> list[str]:
-        """Write ``figure9_single_damper_frame.png`` and ``figure10_single_damper_centre.png``."""
+        """Write ``figure9_single_damper_frame.png`` and ``figure10_single_damper_centre.png``.
+
+        Parameters
+        ----------
+        folder : str
+            Existing folder to write the figures into.
+        """
         from damperwatch.experiments.plotting import (
             POINT_COLOURS,
             POINT_STYLES,
@@ -233,7 +261,15 @@ class SingleDamper:
 
 def compute(settings: ReproductionSettings,
             stats: dict[tuple[str, str], SeedStatistics]) -> SingleDamper:
-    """Experiments 4 and 5 from the run's records."""
+    """Experiments 4 and 5 from the run's records.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    stats : dict of (str, str) to SeedStatistics
+        Per-seed record results of the run, keyed by (condition key, synthesis).
+    """
     p = settings.params
     conds = conditions(settings)  # case-major, DAMPING_LEVELS within a case
     n = len(DAMPING_LEVELS)
