@@ -73,6 +73,15 @@ def bounce_pitch_parts(speed_kmh: float, params: BogieParameters, track) -> tupl
     ``a_b``), ``MS_front = MS_B + MS_P + 2 X`` and ``MS_rear = MS_B + MS_P - 2 X``
     for equal dampers (ensemble averages over the track phases).
 
+    Parameters
+    ----------
+    speed_kmh : float
+        Running speed [km/h].
+    params : BogieParameters
+        The bogie.
+    track : TrackSettings
+        The track (spectrum); only its wavenumbers and amplitudes are used.
+
     Returns
     -------
     ms_bounce, ms_pitch, cross : float
@@ -96,6 +105,15 @@ def cross_term_centroid(speed_kmh: float, params: BogieParameters, track) -> flo
     ``omega_p = V Omega_p`` is the frequency whose wavelength ``V / f`` decides the
     sign of X: front higher while ``2 a_b`` lies between half and one such
     wavelength, rear higher once ``2 a_b`` is below half of it.
+
+    Parameters
+    ----------
+    speed_kmh : float
+        Running speed [km/h].
+    params : BogieParameters
+        The bogie.
+    track : TrackSettings
+        The track (spectrum); only its wavenumbers and amplitudes are used.
     """
     v = kmh_to_ms(speed_kmh)
     H = wheel_response(v * track.wavenumbers, params)  # (P, 5, 4)
@@ -115,6 +133,15 @@ def filter_speeds(frequency: float, wheelbase: float, speed_range: tuple[float, 
     bounce passes in full); k odd, an odd number of half-waves (bounce cancelled,
     pitch doubled).  The front-rear cross term changes sign at every such speed.
 
+    Parameters
+    ----------
+    frequency : float
+        Frequency [Hz].
+    wheelbase : float
+        Wheelbase ``2 a_b`` [m].
+    speed_range : (float, float)
+        Lowest and highest speed [km/h].
+
     Returns
     -------
     list of (k, speed_kmh)
@@ -132,7 +159,13 @@ def filter_speeds(frequency: float, wheelbase: float, speed_range: tuple[float, 
 
 
 def conditions(settings: ReproductionSettings) -> list[Condition]:
-    """Healthy bogie at each time-domain speed."""
+    """Healthy bogie at each time-domain speed.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    """
     return [Condition(f"figure7 {v:g}", float(v), params=settings.params, track=settings.track)
             for v in settings.time_domain_speeds_kmh]
 
@@ -248,7 +281,13 @@ class SpeedSweep:
         ]
 
     def plot(self, folder: str) -> str:
-        """Write ``figure7_rms_vs_speed.png``; return its path."""
+        """Write ``figure7_rms_vs_speed.png``; return its path.
+
+        Parameters
+        ----------
+        folder : str
+            Existing folder to write the figure into.
+        """
         from damperwatch.experiments.plotting import (
             POINT_COLOURS,
             POINT_STYLES,
@@ -373,7 +412,15 @@ def _swaps(speeds: np.ndarray, rms: np.ndarray, params: BogieParameters, track
 
 def compute(settings: ReproductionSettings,
             stats: dict[tuple[str, str], SeedStatistics]) -> SpeedSweep:
-    """Experiment 2: closed-form sweep plus the run's records."""
+    """Experiment 2: closed-form sweep plus the run's records.
+
+    Parameters
+    ----------
+    settings : ReproductionSettings
+        The run's settings.
+    stats : dict of (str, str) to SeedStatistics
+        Per-seed record results of the run, keyed by (condition key, synthesis).
+    """
     p, t = settings.params, settings.track
     speeds = settings.closed_form_speeds_kmh
     rms = np.array([[r[q] for q in POINTS]
