@@ -44,7 +44,13 @@ class Table:
         return list(self.rows[0]) if self.rows else []
 
     def write_csv(self, folder: str | os.PathLike) -> str:
-        """Write ``<folder>/<name>.csv`` atomically (full float precision); return its path."""
+        """Write ``<folder>/<name>.csv`` atomically (full float precision); return its path.
+
+        Parameters
+        ----------
+        folder : str or os.PathLike
+            Existing folder to write into.
+        """
         path = os.path.join(folder, f"{self.name}.csv")
         with atomic_output(path) as tmp, open(tmp, "w", newline="") as handle:
             writer = csv.writer(handle)
