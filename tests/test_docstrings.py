@@ -9,7 +9,7 @@ import pkgutil
 import pytest
 
 #: Subpackages whose public API is checked.
-PACKAGES = ["damperwatch.simulators", "damperwatch.datasets"]
+PACKAGES = ["damperwatch.simulators", "damperwatch.datasets", "damperwatch.experiments"]
 
 
 def _documented_names(doc: str) -> set[str]:
