@@ -10,7 +10,16 @@ from sklearn.base import clone
 
 from damperwatch.detectors.base import LABELS
 from damperwatch.detectors.filterpy_adapter import run_filterpy
-from damperwatch.detectors.kalman import KalmanDetector, filter_model, steady_state_filter
+from damperwatch.detectors.hypotheses import Hypothesis
+from damperwatch.detectors.kalman import (
+    REDUCED_NUISANCE,
+    KalmanDetector,
+    _box_qp,
+    filter_model,
+    nuisance_design,
+    solve_riccati,
+    steady_state_filter,
+)
 from damperwatch.detectors.shaping import (
     cross_level_constant,
     cross_level_filter,
@@ -26,9 +35,10 @@ SPEED = 120.0
 FS = 200.0
 
 
-def _record(damper: DamperState | None = None, seed: int = 3, sigma: float = 1.4e-3):
-    track = TrackSettings(length=700.0, sigma=sigma, synthesis="gaussian")
-    return simulate(SPEED, damper, track=track, seed=seed, fs=FS)
+def _record(damper: DamperState | None = None, seed: int = 3, sigma: float = 1.4e-3,
+            params: BogieParameters | None = None, speed: float = SPEED, length: float = 700.0):
+    track = TrackSettings(length=length, sigma=sigma, synthesis="gaussian")
+    return simulate(speed, damper, params, track=track, seed=seed, fs=FS)
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +73,23 @@ def test_shaping_filter_sigma_over_the_uic_band():
     A = quality_constant(1.7e-3)
     assert f.variance == pytest.approx(A * OMEGA_C / (4 * OMEGA_R * (OMEGA_R + OMEGA_C)),
                                        rel=1e-8)
+
+
+def test_lowpassed_spectra_are_the_ore_b176_times_a_butterworth():
+    """Above the shortest wavelength the model must expect (almost) no track."""
+    w = np.geomspace(0.05, 10.0, 30)
+    wc = 2 * math.pi / 3.0
+    for order in (2, 4):
+        butterworth = 1.0 / (1.0 + (w / wc) ** (2 * order))  # |B(iW)|^2, independent formula
+        level = vertical_filter(1.4e-3, wavelength_min=3.0, lowpass_order=order)
+        np.testing.assert_allclose(level.psd(w), vertical_psd(w, quality_constant(1.4e-3))
+                                   * butterworth, rtol=1e-8)
+        cross = cross_level_filter(0.8e-3, wavelength_min=3.0, lowpass_order=order)
+        np.testing.assert_allclose(
+            cross.psd(w), cross_level_psd(w, cross_level_constant(0.8e-3)) * butterworth,
+            rtol=1e-8)
+    with pytest.raises(ParameterError, match="wavelength_min"):
+        vertical_filter(1.4e-3, wavelength_min=-1.0)
 
 
 @pytest.mark.parametrize("order, tol", [(5, 5e-3), (6, 3e-4)])
@@ -116,6 +143,34 @@ def test_steady_state_innovations_match_filterpy_after_convergence():
     assert ll_fast[1500:].sum() == pytest.approx(ref.log_likelihood[1500:].sum(), rel=1e-4)
 
 
+@pytest.mark.parametrize("speed, damper", [(60.0, DamperState()),
+                                           (140.0, DamperState({"12": 0.0}))])
+def test_doubling_riccati_solution_matches_scipy(speed, damper):
+    model = filter_model(BogieParameters(), damper, speed, 100.0, ("B11", "B12", "B21", "B22"),
+                         1.4e-3, 0.7e-3, 0.02, 6, 3.0, 4)
+    P = solve_riccati(model.F, model.H, model.Q, model.R)
+    import scipy.linalg
+
+    ref = scipy.linalg.solve_discrete_are(model.F.T, model.H.T, model.Q, model.R)
+    np.testing.assert_allclose(P, ref, atol=2e-5 * np.abs(ref).max())
+    F, H, Q, R = model.F, model.H, model.Q, model.R
+    residual = F @ P @ F.T - F @ P @ H.T @ np.linalg.solve(H @ P @ H.T + R, H @ P @ F.T) + Q - P
+    assert np.abs(residual).max() < 3e-6 * np.abs(P).max()  # scipy's own: 1e-8 to 1e-6
+
+
+def test_doubling_riccati_solves_the_case_the_schur_method_fails_on():
+    """scipy's ordqz fails on this pencil; the doubling solution satisfies the DARE."""
+    F, H, Q, R = (getattr(filter_model(BogieParameters(), DamperState({"21": 0.7}), 112.0,
+                                       100.0, ("B11", "B12", "B21", "B22"), 1.4e-3, 0.7e-3,
+                                       0.02, 6, 3.0, 4), k) for k in "FHQR")
+    P = solve_riccati(F, H, Q, R)
+    S = H @ P @ H.T + R
+    residual = F @ P @ F.T - F @ P @ H.T @ np.linalg.solve(S, H @ P @ F.T) + Q - P
+    assert np.abs(residual).max() < 1e-6 * np.abs(P).max()
+    closed = F @ (np.eye(F.shape[0]) - P @ H.T @ np.linalg.solve(S, H))
+    assert np.abs(np.linalg.eigvals(closed)).max() < 1.0  # the stabilising solution
+
+
 def test_filterpy_started_at_the_riccati_solution_agrees_from_the_first_sample():
     y = _record().accelerations[1:, ::2][:, :400]
     model = _one_model(DamperState({"12": 0.0}))
@@ -128,13 +183,110 @@ def test_filterpy_started_at_the_riccati_solution_agrees_from_the_first_sample()
 
 def test_both_methods_of_the_detector_give_the_same_likelihoods():
     rec = _record(DamperState({"11": 0.0}))
-    kw = dict(levels=(0.0,), tolerance=0.0)
+    kw = dict(levels=(0.0,), tolerance=0.0, mismatch=0.0)
     fast = KalmanDetector(**kw).fit().log_likelihood([rec])[0]
     slow = KalmanDetector(method="filterpy", **kw).fit().log_likelihood([rec])[0]
-    # filterpy starts from P0 = Q and is still converging early after the lead-in.
-    np.testing.assert_allclose(fast, slow, rtol=2e-3)
+    # filterpy starts from P0 = Q and is still converging early after the lead-in: the
+    # wrong (nominal) model's likelihood differs by a transient of about 20.
+    np.testing.assert_allclose(fast, slow, rtol=6e-3)
     assert np.argmax(fast) == np.argmax(slow)
     np.testing.assert_allclose(fast - fast.max(), slow - slow.max(), atol=2e-3 * np.ptp(fast))
+
+
+# nuisance profile ----------------------------------------------------------------------
+
+def test_box_qp_matches_scipy_bounded_least_squares():
+    import scipy.optimize
+
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        M = rng.standard_normal((20, 9))
+        M[:, 0] = M[:, 1:5].sum(axis=1)  # redundant, like the common + per-corner changes
+        A, u = M.T @ M, 5 * rng.standard_normal(9)
+        lo = -rng.uniform(0.01, 0.1, 9)
+        x = _box_qp(A, u, lo, -lo)
+        w, V = np.linalg.eigh(A)
+        w = np.maximum(w, 1e-12 * w.max())
+        ref = scipy.optimize.lsq_linear(np.sqrt(w)[:, None] * V.T, -(V.T @ u) / np.sqrt(w),
+                                        bounds=(lo, -lo), method="bvls").x
+        f = 0.5 * x @ A @ x + u @ x
+        f_ref = 0.5 * ref @ A @ ref + u @ ref
+        assert np.all(x >= lo - 1e-15) and np.all(x <= -lo + 1e-15)
+        assert f <= f_ref + 1e-9 * abs(f_ref)
+
+
+def test_nuisance_bounds_keep_a_healthy_bogie_healthy():
+    """Healthy: each corner 1 + g + e, |g| <= mismatch, |e| <= tolerance; a failed
+    damper moves only within its interval, without the common change."""
+    t, m = 0.05, 0.03
+    healthy = nuisance_design(Hypothesis("none", "", 1.0), (1.0, 1.0), t, m)
+    corners = healthy.T[:4]  # damping of each corner from the free reduced parameters
+    lo, hi = healthy.lower, healthy.upper
+    # Extremes of a corner's damping and of the asymmetry between two corners.
+    for x, bound in ((np.where(corners[0] > 0, lo, 0.0), -(t + m)),
+                     (np.where(corners[0] > 0, hi, 0.0), t + m)):
+        assert corners[0] @ x == pytest.approx(bound)
+    x = np.where(corners[0] - corners[1] > 0, hi, np.where(corners[0] - corners[1] < 0, lo, 0))
+    assert (corners[0] - corners[1]) @ x == pytest.approx(2 * t)  # not 2 (t + m)
+    fault = nuisance_design(Hypothesis("21", "21", 0.6), (0.5, 0.7), t, m)
+    row = fault.T[2]  # damping of corner 21: (0.6 + delta) (1 + g_d), linearised
+    assert fault.free[0] and fault.free[-1]  # g_d is the first free column, delta the last
+    common, delta = 0, fault.T.shape[1] - 1
+    assert row[common] == pytest.approx(0.6) and row[delta] == 1.0
+    assert np.count_nonzero(row) == 2  # no own tolerance change
+    assert (fault.lower[delta], fault.upper[delta]) == pytest.approx((-0.1, 0.1))
+    assert np.count_nonzero(fault.T[0]) == 2  # corner 11: common + own change
+    held = nuisance_design(Hypothesis("none", "", 1.0), (1.0, 1.0), t, m, hold="12")
+    assert np.count_nonzero(held.T[1]) == 1  # corner 12 only follows the common change
+
+
+def test_profile_absorbs_a_mismatched_healthy_bogie():
+    """A healthy bogie 4 % heavier and 4 % softer than the model: the plain bank finds
+    a failed damper fits it better; the profiled bank calls it healthy and sees the
+    frame mass and the springs move the right way."""
+    bogie = BogieParameters().with_changes(m_b=2700.0 * 1.04, k_b=0.616e6 * 0.96)
+    rec = _record(params=bogie, seed=4, speed=80.0, length=1000.0)
+    plain = KalmanDetector(tolerance=0.0, mismatch=0.0).fit()
+    profiled = KalmanDetector().fit()
+
+    def gap(det):
+        ll = det.log_likelihood([rec])[0]
+        labels = det.hypothesis_labels_
+        return ll[labels != "none"].max() - ll[labels == "none"].max()
+
+    assert gap(plain) > 0 and plain.predict([rec])[0] != "none"
+    assert gap(profiled) < 0 and profiled.predict([rec])[0] == "none"
+    theta = profiled.nuisance_estimates([rec])[0, 0]
+    est = dict(zip(REDUCED_NUISANCE, theta))
+    assert est["m_b"] > 0.02 and est["k_b"] < -0.02
+
+
+def test_severity_is_relative_to_the_bogie_own_damping():
+    """All dampers 8 % above the model's c_b, damper 12 at half of that: 0.5 of the
+    bogie's own c_b, not 0.54 of the model's."""
+    damping = {"11": 1.08, "12": 0.5 * 1.08, "21": 1.08, "22": 1.08}
+    rec = _record(DamperState(damping, allow_above_one=True), seed=6, length=1000.0)
+    det = KalmanDetector().fit()
+    assert det.predict([rec])[0] == "12"
+    assert det.remaining_fraction([rec], ["12"])[0] == pytest.approx(0.5, abs=0.025)
+
+
+def test_fit_on_healthy_records_learns_the_margin():
+    recs = [_record(seed=s) for s in (31, 32, 33)]
+    failed = _record(DamperState({"22": 0.0}), seed=34)
+    det = KalmanDetector(false_alarm_rate=0.01).fit([*recs, failed], ["none"] * 3 + ["22"])
+    assert det.n_training_records_ == 3
+    ll = det.log_likelihood(recs)
+    labels = det.hypothesis_labels_
+    step = round(FS / det.max_fs)
+    n = np.array([math.ceil(r.n_samples / step) - math.ceil(r.analysis_start * FS / step - 1e-9)
+                  for r in recs])
+    gaps = (ll[:, labels != "none"].max(axis=1) - ll[:, labels == "none"].max(axis=1)) / n
+    assert det.margin_ == pytest.approx(gaps.max())  # 3 records: the 99 % point is the largest
+    assert KalmanDetector().fit().margin_ == KalmanDetector().margin
+    # The decision at 0.5 is "the best fault beats healthy by more than margin_".
+    scores = det.class_scores(recs)
+    np.testing.assert_array_equal(1 - scores[:, 0] >= 0.5, gaps >= det.margin_ - 1e-12)
 
 
 # detection ------------------------------------------------------------------------------
@@ -162,7 +314,7 @@ def test_intermediate_severity_is_interpolated(detector):
     rec = _record(DamperState({"22": 0.5}), seed=5)
     label = detector.predict([rec])
     assert label[0] == "22"
-    assert abs(detector.remaining_fraction([rec], label)[0] - 0.5) < 0.1
+    assert abs(detector.remaining_fraction([rec], label)[0] - 0.5) < 0.05
 
 
 def test_likelihood_differences_do_not_depend_on_the_track_sigma(detector):
@@ -195,8 +347,12 @@ def test_init_stores_only_and_fit_validates():
         det.fit()
     with pytest.raises(ParameterError, match="method"):
         KalmanDetector(method="ukf").fit()
-    with pytest.raises(ParameterError, match="1 - tolerance"):
-        KalmanDetector(levels=(0.0, 0.97)).fit()
+    with pytest.raises(ParameterError, match="1 - tolerance - mismatch"):
+        KalmanDetector(levels=(0.0, 0.92)).fit()
+    with pytest.raises(ParameterError, match="false_alarm_rate"):
+        KalmanDetector(false_alarm_rate=0.0).fit()
+    with pytest.raises(ParameterError, match="wavelength_min"):
+        KalmanDetector(wavelength_min=0.0).fit()
 
 
 def test_clone_and_params_round_trip():
@@ -210,4 +366,6 @@ def test_clone_and_params_round_trip():
     assert not hasattr(twin, "points_")
     fitted = twin.fit()
     assert fitted is twin and fitted.points_ == ("B11", "B22")
-    assert len(fitted.hypothesis_labels_) == 1 + 8 + 4 * 2
+    assert len(fitted.hypothesis_labels_) == 1 + 4 * 2
+    # The levels tile the failed range [0, 0.5]: [0, 0.25] and [0.25, 0.5].
+    np.testing.assert_allclose(fitted.hypothesis_intervals_[1:3], [[0.0, 0.25], [0.25, 0.5]])

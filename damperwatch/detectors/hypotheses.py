@@ -1,16 +1,14 @@
 """The hypothesis grid shared by the model-based detectors.
 
 A hypothesis is "damper jk keeps a fraction L of c_b", every other corner
-nominal, or the nominal bogie.  Its class label is the failed damper, or
-"none" for the nominal bogie and for *tolerance variants*: one damper off
-nominal by no more than its manufacturing tolerance (e.g. 0.95 or 1.05 of c_b).
-Without them a healthy bogie whose dampers sit anywhere in their tolerance is
-explained better by a slightly failed damper than by the exactly nominal
-model, and the sharper the likelihood (long records, the Kalman bank), the
-more often that turns into a false alarm.  The model-based detectors (RMS references, Kalman bank)
-compare a record with the model under each hypothesis; class scores sum the
-posterior over the hypotheses of one label, and the severity is read from the
-levels of the best damper.
+nominal, or the nominal bogie (class "none").  The model-based detectors (RMS
+references, Kalman bank) compare a record with the model under each
+hypothesis.  A real bogie is never exactly one of them (tolerances, a test
+bogie off the model): the RMS detector carries that as scatter in its noise
+model, the Kalman bank profiles it out of each hypothesis
+(:func:`damperwatch.detectors.kalman.nuisance_design`).  Class scores gather
+the hypotheses of one label, and the severity is read from the levels of the
+best damper.
 """
 
 from __future__ import annotations
@@ -29,7 +27,7 @@ __all__ = [
     "check_levels",
     "class_posterior",
     "hypothesis_grid",
-    "interpolated_level",
+    "parabola_vertex",
     "severity",
 ]
 
@@ -85,40 +83,26 @@ def check_levels(levels: Sequence[float], name: str = "levels") -> np.ndarray:
     return arr
 
 
-def hypothesis_grid(levels: Sequence[float], tolerance: float = 0.0) -> list[Hypothesis]:
-    """Nominal bogie first, tolerance variants, then each damper at each level.
+def hypothesis_grid(levels: Sequence[float]) -> list[Hypothesis]:
+    """The nominal bogie first, then each damper at each level.
 
     Parameters
     ----------
     levels : sequence of float
         Remaining damping fractions of the failed damper, in [0, 1).
-    tolerance : float
-        Relative manufacturing tolerance of a healthy damper, in [0, 0.5).  If
-        > 0, the class "none" also holds each damper at ``1 - tolerance`` and
-        ``1 + tolerance``; fault levels must then lie below ``1 - tolerance``.
 
     Returns
     -------
     list of Hypothesis
-        ``1 + 8 * (tolerance > 0) + 4 * len(levels)`` hypotheses.
+        ``1 + 4 * len(levels)`` hypotheses.
 
     Raises
     ------
     ParameterError
     """
     lv = check_levels(levels)
-    if not (isinstance(tolerance, (int, float, np.floating)) and 0 <= tolerance < 0.5):
-        raise ParameterError(f"tolerance must be a fraction in [0, 0.5), got {tolerance!r}")
-    if tolerance > 0 and lv.max() >= 1 - tolerance:
-        raise ParameterError(
-            f"fault levels must lie below 1 - tolerance = {1 - tolerance:g} (a damper within "
-            f"its tolerance is healthy), got a level of {lv.max():g}"
-        )
-    grid = [Hypothesis("none", "", 1.0)]
-    if tolerance > 0:
-        grid += [Hypothesis("none", c, float(1 + s * tolerance))
-                 for c in FAULT_LABELS for s in (-1, 1)]
-    return grid + [Hypothesis(c, c, float(level)) for c in FAULT_LABELS for level in lv]
+    return [Hypothesis("none", "", 1.0)] + [Hypothesis(c, c, float(level))
+                                            for c in FAULT_LABELS for level in lv]
 
 
 def _prior(hypotheses: Sequence[Hypothesis], prior_none: float) -> np.ndarray:
@@ -198,47 +182,30 @@ def severity(posterior: np.ndarray, hypotheses: Sequence[Hypothesis],
     return out
 
 
-def interpolated_level(log_likelihood: np.ndarray, hypotheses: Sequence[Hypothesis],
-                       labels: Sequence[str]) -> np.ndarray:
-    """Remaining fraction of the damper in ``labels``: vertex of a parabola in log-likelihood.
+def parabola_vertex(x: np.ndarray, y: np.ndarray) -> float:
+    """Where a parabola through the best point of a sampled curve and its neighbours peaks.
 
-    The hypotheses that vary the damper (faults and tolerance variants) and
-    the nominal bogie (its level 1.0) form one curve ``LL(level)``; a
-    parabola through the best point and its two neighbours gives the level
-    between grid points, clipped to [0, 1].
-    Suited to a sharp likelihood (the Kalman bank), where the posterior mean
-    would snap to the grid.
+    Used to read a level between grid points from a sharp log-likelihood
+    curve ``y(x)`` (a posterior mean would snap to the grid).  At an end of the
+    grid, or where the three points do not bend down, the best grid point.
 
     Parameters
     ----------
-    log_likelihood : ndarray, shape (n_records, n_hypotheses)
-    hypotheses : sequence of Hypothesis
-    labels : sequence of str, length n_records
+    x : ndarray, shape (n,)
+        Grid (any order).
+    y : ndarray, shape (n,)
+        Values (e.g. log-likelihoods) at ``x``.
 
     Returns
     -------
-    ndarray, shape (n_records,)
+    float
+        Within the neighbours of the best point.
     """
-    ll = np.atleast_2d(log_likelihood)
-    corners = np.array([h.corner for h in hypotheses])
-    levels = np.array([h.level for h in hypotheses])
-    nominal = int(np.flatnonzero(corners == "")[0])
-    out = np.ones(ll.shape[0])
-    for i, lab in enumerate(labels):
-        if lab == "none":
-            continue
-        if lab not in FAULT_LABELS:
-            raise ParameterError(f"unknown damper label {lab!r}; valid: {list(LABELS)}")
-        idx = np.append(np.flatnonzero(corners == lab), nominal)
-        idx = idx[np.argsort(levels[idx])]
-        x, y = levels[idx], ll[i, idx]
-        k = int(np.argmax(y))
-        if x.size < 3:
-            out[i] = x[k]
-            continue
-        k = min(max(k, 1), x.size - 2)
-        xs, ys = x[k - 1:k + 2], y[k - 1:k + 2]
-        a, b, _ = np.polyfit(xs, ys, 2)
-        best = x[int(np.argmax(y))]
-        out[i] = float(np.clip(-b / (2 * a), xs[0], xs[-1])) if a < 0 else best
-    return np.clip(out, 0.0, 1.0)
+    order = np.argsort(x)
+    x, y = np.asarray(x, dtype=float)[order], np.asarray(y, dtype=float)[order]
+    k = int(np.argmax(y))
+    if x.size < 3:
+        return float(x[k])
+    j = min(max(k, 1), x.size - 2)
+    a, b, _ = np.polyfit(x[j - 1:j + 2], y[j - 1:j + 2], 2)
+    return float(np.clip(-b / (2 * a), x[j - 1], x[j + 1])) if a < 0 else float(x[k])

@@ -49,17 +49,18 @@ import scipy.signal
 from damperwatch.detectors.base import LABELS, DamperDetector, check_records
 from damperwatch.detectors.hypotheses import (
     Hypothesis,
-    class_posterior,
+    check_levels,
     hypothesis_grid,
-    interpolated_level,
+    parabola_vertex,
 )
 from damperwatch.detectors.shaping import track_input_model
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
-from damperwatch.simulators import POINTS, BogieParameters, DamperState, state_space
+from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["METHODS", "FilterModel", "KalmanDetector", "SteadyStateFilter", "filter_model",
+__all__ = ["METHODS", "NUISANCE", "REDUCED_NUISANCE", "FilterModel", "KalmanDetector",
+           "NuisanceDesign", "SteadyStateFilter", "filter_model", "nuisance_design",
            "solve_riccati", "steady_state_filter"]
 
 #: Ways of computing the innovations.
@@ -216,7 +217,7 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
         P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q,
 
     by the structured doubling algorithm (Chu, Fan, Lin 2005; quadratic
-    convergence, each step a few n x n solves), falling back on
+    convergence, each step a few n x n solves) and one Newton step, falling back on
     :func:`scipy.linalg.solve_discrete_are` if it does not converge.  About 50
     times faster than that Schur method for these models, and it does not
     share its failure on ill-conditioned pencils (``ordqz`` "reordering
@@ -246,6 +247,10 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
         done = np.abs(X_new - X).max() <= tol * np.abs(X_new).max()
         X = X_new
         if done and np.all(np.isfinite(X)):
+            # One Newton (Kleinman) step, a Stein equation with the closed loop: the
+            # doubling's rounding error left in the residual falls about fivefold.
+            L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
+            X = scipy.linalg.solve_discrete_lyapunov(F - L @ H, L @ R @ L.T + Q)
             return 0.5 * (X + X.T)
     X = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
     return 0.5 * (X + X.T)
@@ -286,15 +291,213 @@ def _positive(name: str, value: float, unit: str, allow_zero: bool = False) -> f
     return float(value)
 
 
+# Nuisance profile -----------------------------------------------------------------------
+
+#: Nuisance directions whose innovation sensitivities the bank computes at the nominal
+#: bogie: each corner's damping, each corner's stiffness, then the frame's mass and pitch
+#: inertia (relative changes).  The other parameters (J_bphi, m_w, k_r, c_r, k_H) move the
+#: healthy-versus-fault log-likelihood gap by less than 0.01 per sample at +/-5 %.
+NUISANCE: tuple[str, ...] = (*(f"damping {c}" for c in CORNERS),
+                             *(f"stiffness {c}" for c in CORNERS), "m_b", "J_btheta")
+#: Relative step of the finite-difference sensitivities.
+_SENSITIVITY_STEP = 0.03
+
+
+def _sensitivity_states(params: BogieParameters) -> list[tuple[BogieParameters, DamperState]]:
+    """(bogie, damper state) of each ``NUISANCE`` direction, one step off nominal."""
+    up = 1.0 + _SENSITIVITY_STEP
+    out = [(params, DamperState({c: up}, allow_above_one=True)) for c in CORNERS]
+    out += [(params, DamperState(stiffness={c: up})) for c in CORNERS]
+    out += [(params.with_changes(**{name: getattr(params, name) * up}), DamperState())
+            for name in ("m_b", "J_btheta")]
+    return out
+
+
+@dataclass(frozen=True)
+class NuisanceDesign:
+    """How one hypothesis may move off its grid point, in the ``NUISANCE`` coordinates.
+
+    The reduced parameters ``r`` are, in order: a common damping change ``g_d``
+    (the test bogie's c_b), per-corner damping changes ``e_d`` (tolerance), a
+    common stiffness change ``g_s`` (k_b), per-corner stiffness changes ``e_s``,
+    the relative changes of m_b and J_btheta, and ``delta``, the failed damper's
+    damping off its grid level [fraction of c_b].  ``theta = T r`` gives the
+    change along each ``NUISANCE`` direction.  The common terms are what keeps
+    a healthy bogie's asymmetry within the tolerance: each healthy corner is
+    ``1 + g_d + e_d``, with ``|g_d| <= mismatch`` and ``|e_d| <= tolerance``.
+
+    Attributes
+    ----------
+    T : ndarray, shape (len(NUISANCE), n_free)
+        Columns of the reduced parameters that are free for this hypothesis.
+    lower, upper : ndarray, shape (n_free,)
+        Their bounds.
+    free : ndarray of bool, shape (13,)
+        Which reduced parameters are free.
+    """
+
+    T: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    free: np.ndarray
+
+
+#: The reduced nuisance parameters of :class:`NuisanceDesign`, in order (fractions).
+REDUCED_NUISANCE: tuple[str, ...] = (
+    "c_b", *(f"damping {c}" for c in CORNERS), "k_b", *(f"stiffness {c}" for c in CORNERS),
+    "m_b", "J_btheta", "failed damper")
+_N_REDUCED = len(REDUCED_NUISANCE)
+
+
+def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], tolerance: float,
+                    mismatch: float, hold: str = "") -> NuisanceDesign:
+    """Bounds of the nuisance profile of one hypothesis.
+
+    Parameters
+    ----------
+    hypothesis : Hypothesis
+    interval : (float, float)
+        Range of the failed damper's damping, as a fraction of the bogie's own
+        c_b (ignored for "none").  Its damping is ``(level + delta) (1 + g_d)``:
+        a level is relative to the test bogie's c_b, like its healthy dampers.
+    tolerance, mismatch : float
+        Half-widths of the per-corner and of the common (whole-bogie) changes.
+    hold : str
+        For "none": a corner whose own damping change is held at 0 (that corner
+        exactly at the bogie's c_b); "" holds none.
+
+    Returns
+    -------
+    NuisanceDesign
+    """
+    full = np.zeros((len(NUISANCE), _N_REDUCED))
+    full[0:4, 0] = 1.0
+    full[0:4, 1:5] = np.eye(4)
+    full[4:8, 5] = 1.0
+    full[4:8, 6:10] = np.eye(4)
+    full[8:10, 10:12] = np.eye(2)
+    t, m = tolerance, mismatch
+    lower = np.array([-m, -t, -t, -t, -t, -m, -t, -t, -t, -t, -m, -m, 0.0])
+    upper = -lower
+    if hypothesis.corner:
+        i = CORNERS.index(hypothesis.corner)
+        full[i] = 0.0
+        full[i, 0] = hypothesis.level  # linearised (level + delta) (1 + g_d)
+        full[i, 12] = 1.0
+        lower[1 + i] = upper[1 + i] = 0.0
+        lower[12], upper[12] = interval[0] - hypothesis.level, interval[1] - hypothesis.level
+    elif hold:
+        i = CORNERS.index(hold)
+        lower[1 + i] = upper[1 + i] = 0.0
+    free = upper > lower
+    return NuisanceDesign(T=full[:, free], lower=lower[free], upper=upper[free], free=free)
+
+
+def _box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+            max_iter: int = 100) -> np.ndarray:
+    """Minimise ``x'Ax / 2 + u'x`` over ``lower <= x <= upper`` (A symmetric PSD).
+
+    Projected Newton with an epsilon-active set (Bertsekas 1982): each step
+    solves the Newton system on the variables not held at a bound, then
+    backtracks along the projected arc; where that does not descend (a
+    singular A, as the redundant common + per-corner changes make it), a
+    projected steepest-descent step is taken instead.  A few steps for these
+    8-12 variables.
+    """
+    n = u.size
+    x = np.clip(np.zeros(n), lower, upper)
+
+    def objective(z):
+        return 0.5 * z @ A @ z + u @ z
+
+    def search(x, f, g, d):
+        s = 1.0
+        while s > 1e-12:
+            z = np.clip(x + s * d, lower, upper)
+            fz = objective(z)
+            if fz <= f + 1e-4 * g @ (z - x):
+                return z, fz
+            s *= 0.5
+        return x, f
+
+    f = objective(x)
+    ridge = 1e-10 * max(np.trace(A) / max(n, 1), 1e-300)
+    for _ in range(max_iter):
+        g = A @ x + u
+        step = x - np.clip(x - g, lower, upper)
+        if np.abs(step).max() <= 1e-13 * (np.abs(x).max() + np.abs(upper - lower).max()):
+            break
+        eps = min(float(np.linalg.norm(step)), 1e-3 * float(np.min(upper - lower)))
+        move = ~(((x <= lower + eps) & (g > 0)) | ((x >= upper - eps) & (g < 0)))
+        x_new, f_new = x, f
+        if move.any():
+            d = np.zeros(n)
+            Af = A[np.ix_(move, move)]
+            d[move] = -np.linalg.solve(Af + ridge * np.eye(int(move.sum())), g[move])
+            x_new, f_new = search(x, f, g, d)
+        if f_new >= f:
+            curvature = float(g @ A @ g)
+            x_new, f_new = search(x, f, g, -g * (float(g @ g) / curvature if curvature > 0
+                                                  else 1.0))
+        if f_new >= f:
+            break
+        x, f = x_new, f_new
+    return x
+
+
+def _profiled_ll(q: float, logdet_sum: float, n: int, m: int) -> float:
+    """Gaussian log-likelihood of ``n`` innovations of dimension ``m`` with the intensity
+    scale profiled out: ``q`` is their sum of ``nu' S^-1 nu``, ``logdet_sum`` of ``log det S``."""
+    alpha = q / (n * m)  # ML estimate of the common track/sensor intensity scale
+    return -0.5 * (n * m * math.log(2 * math.pi * alpha) + logdet_sum + n * m)
+
+
+@dataclass(frozen=True)
+class _Profile:
+    """Profiled bank of one record (or, stacked, of several: a leading record axis).
+
+    ``ll``/``theta``: the failed damper free within its interval; ``ll_grid``/
+    ``theta_grid``: held at its grid level (the nominal bogie as in ``ll``);
+    ``ll_held``/``theta_held``: the healthy bogie with each corner in turn held at
+    the bogie's own c_b.  ``n``: innovations scored.
+    """
+
+    ll: np.ndarray
+    theta: np.ndarray
+    ll_grid: np.ndarray
+    theta_grid: np.ndarray
+    ll_held: np.ndarray
+    theta_held: np.ndarray
+    n: int
+
+
+@dataclass(frozen=True)
+class _Innovations:
+    """Innovations of one model after the lead-in, with their covariance."""
+
+    nu: np.ndarray  # (m, n)
+    S: np.ndarray  # (m, m), steady state
+    logdet_sum: float  # sum over the n steps of log det S_k
+
+
 class KalmanDetector(DamperDetector):
     """Bank of Kalman filters, one per damper hypothesis, scored by innovation likelihood.
+
+    Each hypothesis's log-likelihood is *profiled* over the nuisance of a real
+    bogie (``NUISANCE``: every corner's damping and stiffness within
+    ``tolerance``, the whole bogie's c_b, k_b, m_b and J_btheta within
+    ``mismatch``): the innovations are linear in small parameter changes, with
+    sensitivities from one filter per direction at the nominal bogie, and the
+    best bounded change is a small box-constrained least-squares problem.
 
     Parameters
     ----------
     points : tuple of str
         Measured frame points fed to the filters (names from ``POINTS``).
     levels : sequence of float
-        Remaining damping fractions of the failed-damper hypotheses, in [0, 1).
+        Remaining damping fractions of the failed-damper hypotheses, in [0, 1);
+        each covers the damping range up to halfway to its neighbours (the top
+        one up to halfway to the healthy band ``1 - tolerance - mismatch``).
     params : BogieParameters, optional
         The detector's model of the bogie (Table 1 by default).
     sigma : float
@@ -306,10 +509,21 @@ class KalmanDetector(DamperDetector):
     measurement_noise : float
         Sensor noise standard deviation at the nominal sigma [m/s^2].
     tolerance : float
-        Manufacturing tolerance of a healthy damper (fraction of c_b): the
-        class "none" also holds each damper at ``1 -/+ tolerance``, so a
-        healthy bogie off nominal is not taken for a slightly failed one.  0
-        keeps the nominal model alone.
+        Half-width of each healthy corner's damping and stiffness off the
+        bogie's own (fraction), profiled out.
+    mismatch : float
+        Half-width of the test bogie's c_b, k_b, m_b and J_btheta off the
+        model's (fraction), profiled out.  ``tolerance = mismatch = 0`` runs the
+        plain bank.
+    wavelength_min : float or None
+        Shortest track wavelength [m]: the track spectra are low-passed there
+        (:func:`~damperwatch.detectors.shaping.track_input_model`).  3 m, where
+        the paper's synthesis (and so every record of this package) stops;
+        without it the model expects frame vibration the track does not excite
+        and a slightly failed damper, which transmits less of it, fits a healthy
+        record better.  None keeps the ORE B176 spectrum at all wavelengths.
+    lowpass_order : int
+        Order of that Butterworth low-pass.
     pade_order : int
         Order of the Pade approximant of the trailing wheelset's delay.
     max_fs : float
@@ -322,6 +536,17 @@ class KalmanDetector(DamperDetector):
         Models are built (and cached) at the speed rounded to this step [km/h].
     method : {"steady-state", "filterpy"}
         Fast constant-gain path, or filterpy's time-varying filter (reference).
+    margin : float
+        Log-likelihood per sample by which the best failed damper must beat the
+        healthy bogie for a fault score of 0.5, without training records.  The
+        default is the 99 % point of 200 healthy hard-condition records of
+        ``analysis/hard_conditions.py`` (seed 1, not the evaluation seed).
+    false_alarm_rate : float
+        Target false-alarm rate of ``fit(healthy_records)``: the learned margin
+        is that quantile of the healthy records' gaps.
+    temperature : float
+        Log-likelihood per sample that changes the class log-odds by 1 (how
+        soft the class scores are; does not move the decision at 0.5).
     threshold : float
         Fault score ``1 - P(none)`` above which a damper is declared failed.
 
@@ -333,7 +558,13 @@ class KalmanDetector(DamperDetector):
     hypothesis_corners_ : ndarray of str, shape (n_hypotheses,)
         The corner whose damping it varies ("" for the nominal bogie).
     hypothesis_levels_ : ndarray, shape (n_hypotheses,)
-        That corner's damping fraction.
+        That corner's damping fraction (grid point).
+    hypothesis_intervals_ : ndarray, shape (n_hypotheses, 2)
+        Damping range each fault hypothesis covers (1, 1 for "none").
+    margin_ : float
+        The margin in use: learned from healthy records, else ``margin``.
+    n_training_records_ : int
+        Healthy records the margin was learned from (0: the default).
     """
 
     name = "kalman"
@@ -342,9 +573,12 @@ class KalmanDetector(DamperDetector):
                  levels: Sequence[float] = (0.0, 0.2, 0.4, 0.6, 0.8),
                  params: BogieParameters | None = None, sigma: float = 1.4e-3,
                  cross_level_sigma: float = 0.7e-3, measurement_noise: float = 0.02,
-                 tolerance: float = 0.05, pade_order: int = 6, max_fs: float = 100.0,
-                 speed_resolution: float = 1.0,
-                 method: str = "steady-state", threshold: float = 0.5) -> None:
+                 tolerance: float = 0.05, mismatch: float = 0.05,
+                 wavelength_min: float | None = 3.0, lowpass_order: int = 4,
+                 pade_order: int = 6, max_fs: float = 100.0, speed_resolution: float = 1.0,
+                 method: str = "steady-state", margin: float = 0.0034,
+                 false_alarm_rate: float = 0.01, temperature: float = 0.005,
+                 threshold: float = 0.5) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -352,10 +586,16 @@ class KalmanDetector(DamperDetector):
         self.cross_level_sigma = cross_level_sigma
         self.measurement_noise = measurement_noise
         self.tolerance = tolerance
+        self.mismatch = mismatch
+        self.wavelength_min = wavelength_min
+        self.lowpass_order = lowpass_order
         self.pade_order = pade_order
         self.max_fs = max_fs
         self.speed_resolution = speed_resolution
         self.method = method
+        self.margin = margin
+        self.false_alarm_rate = false_alarm_rate
+        self.temperature = temperature
         self.threshold = threshold
 
     def __getstate__(self) -> dict:
@@ -380,31 +620,81 @@ class KalmanDetector(DamperDetector):
         _positive("measurement_noise", self.measurement_noise, "m/s^2")
         _positive("speed_resolution", self.speed_resolution, "km/h")
         _positive("max_fs", self.max_fs, "Hz")
+        _positive("temperature", self.temperature, "per sample")
+        if not (isinstance(self.margin, (int, float, np.floating)) and math.isfinite(self.margin)):
+            raise ParameterError(f"margin must be a finite log-likelihood per sample, "
+                                 f"got {self.margin!r}")
+        for name in ("tolerance", "mismatch"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float, np.floating)) and 0 <= value < 0.25):
+                raise ParameterError(f"{name} must be a fraction in [0, 0.25), got {value!r}")
+        if not (isinstance(self.false_alarm_rate, (int, float, np.floating))
+                and 0 < self.false_alarm_rate < 1):
+            raise ParameterError(f"false_alarm_rate must be in (0, 1), "
+                                 f"got {self.false_alarm_rate!r}")
         if self.method not in METHODS:
             raise ParameterError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
         if not 0.0 < self.threshold < 1.0:
             raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
-        hypothesis_grid(self.levels, self.tolerance)
+        healthy = 1.0 - self.tolerance - self.mismatch
+        lv = check_levels(self.levels)
+        if lv.max() >= healthy:
+            raise ParameterError(
+                f"fault levels must lie below 1 - tolerance - mismatch = {healthy:g} (a damper "
+                f"within the healthy band is not failed), got a level of {lv.max():g}")
+        if self.wavelength_min is not None:
+            track_input_model(10.0, self.sigma, self.cross_level_sigma, 2.5, self.pade_order,
+                              self.wavelength_min, self.lowpass_order)
 
     def fit(self, records: Sequence[Record] | None = None,
             y: Sequence[str] | None = None) -> KalmanDetector:
-        """Validate the parameters and set up the hypothesis grid.
+        """Set up the hypothesis grid; with healthy records, learn the decision margin.
 
-        The bank is model-based: no training data is needed, and records, if
-        given, are only checked for the points this detector needs.
+        Parameters
+        ----------
+        records : sequence of Record, optional
+            Healthy records of the line and bogie type (or labelled records with
+            ``y``; only those labelled "none" are used).  The margin becomes the
+            ``1 - false_alarm_rate`` quantile of their gaps (best failed damper
+            minus healthy, log-likelihood per sample); meaningful with at least
+            about ``1 / false_alarm_rate`` records.  None or empty: ``margin``.
+        y : sequence of str, optional
+            Labels of ``records``.
 
         Returns
         -------
         self
         """
         self._validate()
-        if records is not None and len(records):
-            check_records(records, tuple(self.points))
-        hyps = hypothesis_grid(self.levels, self.tolerance)
+        hyps = hypothesis_grid(self.levels)
+        lv = check_levels(self.levels)
+        top = lv[-1]
+        edges = np.concatenate([[0.0], 0.5 * (lv[1:] + lv[:-1]), [top]])
         self.points_ = tuple(self.points)
         self.hypothesis_labels_ = np.array([h.label for h in hyps])
         self.hypothesis_corners_ = np.array([h.corner for h in hyps])
         self.hypothesis_levels_ = np.array([h.level for h in hyps])
+        self.hypothesis_intervals_ = np.array(
+            [(1.0, 1.0) if not h.corner else
+             (edges[np.searchsorted(lv, h.level)], edges[np.searchsorted(lv, h.level) + 1])
+             for h in hyps])
+        self.margin_ = float(self.margin)
+        self.n_training_records_ = 0
+        if records is None or len(records) == 0:
+            return self
+        records = check_records(records, self.points_)
+        if y is not None:
+            y = list(y)
+            if len(y) != len(records):
+                raise InputDataError(f"{len(y)} labels for {len(records)} records")
+            records = [r for r, lab in zip(records, y) if lab == "none"]
+        if not records:
+            return self
+        prof = self._scan(records)
+        cls = self._class_ll(prof.ll)
+        gaps = (cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
+        self.margin_ = float(np.quantile(gaps, 1.0 - self.false_alarm_rate, method="higher"))
+        self.n_training_records_ = len(records)
         return self
 
     # scoring ---------------------------------------------------------------------------
@@ -413,8 +703,24 @@ class KalmanDetector(DamperDetector):
         return [Hypothesis(str(lab), str(c), float(lev)) for lab, c, lev in
                 zip(self.hypothesis_labels_, self.hypothesis_corners_, self.hypothesis_levels_)]
 
+    def _profiled(self) -> bool:
+        return self.tolerance > 0 or self.mismatch > 0
+
+    def _model(self, params: BogieParameters, damper: DamperState, speed: float,
+               fs: float) -> FilterModel:
+        return filter_model(params, damper, speed, float(fs), self.points_, float(self.sigma),
+                            float(self.cross_level_sigma), float(self.measurement_noise),
+                            int(self.pade_order), self.wavelength_min, int(self.lowpass_order))
+
     def filter_models(self, speed_kmh: float, fs: float) -> list[FilterModel]:
-        """The bank's discrete models at a speed [km/h] and sampling rate [Hz] (cached)."""
+        """The bank's discrete models at a speed [km/h] and sampling rate [Hz] (cached).
+
+        Returns
+        -------
+        list of FilterModel
+            One per hypothesis (order of ``hypothesis_labels_``), then, when the
+            nuisance is profiled, one per ``NUISANCE`` direction.
+        """
         from sklearn.utils.validation import check_is_fitted
 
         check_is_fitted(self)
@@ -422,11 +728,27 @@ class KalmanDetector(DamperDetector):
         if v <= 0:
             raise InputDataError(f"speed {speed_kmh!r} km/h is not a running speed")
         p = self.params or BogieParameters()
-        return [filter_model(p, h.damper, float(v), float(fs), self.points_, float(self.sigma),
-                             float(self.cross_level_sigma), float(self.measurement_noise),
-                             int(self.pade_order)) for h in self._hypotheses()]
+        models = [self._model(p, h.damper, float(v), fs) for h in self._hypotheses()]
+        if self._profiled():
+            models += [self._model(q, d, float(v), fs) for q, d in _sensitivity_states(p)]
+        return models
 
-    def _record_ll(self, rec: Record) -> np.ndarray:
+    def _innovations(self, model: FilterModel, y: np.ndarray, start: int) -> _Innovations:
+        if self.method == "steady-state":
+            filt = steady_state_filter(model)
+            nu = filt.innovations(y)[:, start:]
+            return _Innovations(nu, filt.S, filt.logdet_S * nu.shape[1])
+        from damperwatch.detectors.filterpy_adapter import run_filterpy
+
+        run = run_filterpy(model.F, model.H, model.Q, model.R, y.T)
+        m = y.shape[0]
+        # log det S_k from filterpy's per-step log-likelihood.
+        logdet = float(np.sum(-2 * run.log_likelihood[start:] - run.mahalanobis_sq[start:]
+                              - m * math.log(2 * math.pi)))
+        return _Innovations(run.innovations[start:].T, run.S, logdet)
+
+    def _record_profile(self, rec: Record) -> _Profile:
+        """Profile every hypothesis of the bank over the nuisance, for one record."""
         step = max(1, math.floor(rec.fs / self.max_fs + 1e-9))
         y = rec.select(self.points_).accelerations[:, ::step]
         fs = rec.fs / step
@@ -436,73 +758,147 @@ class KalmanDetector(DamperDetector):
                 f"record has {y.shape[1]} samples but its lead-in ends at sample {start}; "
                 "it needs samples after the lead-in to be scored"
             )
-        m = y.shape[0]
-        out = []
-        for model in self.filter_models(rec.speed_kmh, fs):
-            if self.method == "steady-state":
-                filt = steady_state_filter(model)
-                nu = filt.innovations(y)[:, start:]
-                quad = np.einsum("in,ij,jn->", nu, np.linalg.inv(filt.S), nu)
-                logdet = filt.logdet_S * nu.shape[1]
+        m, n = y.shape[0], y.shape[1] - start
+        models = self.filter_models(rec.speed_kmh, fs)
+        n_hyp = self.hypothesis_labels_.size
+        runs = [self._innovations(model, y, start) for model in models]
+        bank, sens = runs[:n_hyp], runs[n_hyp:]
+        out = _Profile(ll=np.empty(n_hyp), theta=np.zeros((n_hyp, _N_REDUCED)),
+                       ll_grid=np.empty(n_hyp), theta_grid=np.zeros((n_hyp, _N_REDUCED)),
+                       ll_held=np.empty(len(CORNERS)),
+                       theta_held=np.zeros((len(CORNERS), _N_REDUCED)), n=n)
+        if sens:
+            nominal = bank[int(np.flatnonzero(self.hypothesis_corners_ == "")[0])]
+            J = np.stack([(s.nu - nominal.nu) / _SENSITIVITY_STEP for s in sens])  # (p, m, n)
+            g = np.array([(s.logdet_sum - nominal.logdet_sum) / (n * _SENSITIVITY_STEP)
+                          for s in sens])
+            p = J.shape[0]
+            Jr = J.reshape(p * m, n)
+            JJ = (Jr @ Jr.T).reshape(p, m, p, m)
+        for h, (run, hyp) in enumerate(zip(bank, self._hypotheses())):
+            Si = np.linalg.inv(run.S)
+            c = float(np.sum((run.nu @ run.nu.T) * Si))
+            if not sens:
+                out.ll[h] = out.ll_grid[h] = _profiled_ll(c, run.logdet_sum, n, m)
+                if not hyp.corner:
+                    out.ll_held[:] = out.ll[h]
+                continue
+            A = np.einsum("iajb,ab->ij", JJ, Si)
+            b = np.einsum("iab,ab->i", (Jr @ run.nu.T).reshape(p, m, m), Si)
+            # Classification: the failed damper anywhere in its interval.  Severity curve:
+            # the failed damper held at its grid level, and the healthy bogie with each
+            # corner held at the bogie's own c_b (the curve's point at 1).
+            jobs = [(out.ll, out.theta, h, hyp, tuple(self.hypothesis_intervals_[h]), "")]
+            if hyp.corner:
+                jobs.append((out.ll_grid, out.theta_grid, h, hyp, (hyp.level, hyp.level), ""))
             else:
-                from damperwatch.detectors.filterpy_adapter import run_filterpy
+                jobs += [(out.ll_held, out.theta_held, k, hyp, (1.0, 1.0), corner)
+                         for k, corner in enumerate(CORNERS)]
+            for ll, theta, row, hyp_, interval, hold in jobs:
+                design = nuisance_design(hyp_, interval, self.tolerance, self.mismatch, hold)
+                At, bt, gt = design.T.T @ A @ design.T, design.T.T @ b, design.T.T @ g
+                # One majorise-minimise step of (n m / 2) log q + (n / 2) g' theta, with
+                # q(theta) = c + 2 b' theta + theta' A theta (innovations linear in theta).
+                r = _box_qp(At, bt + gt * c / (2 * m), design.lower, design.upper)
+                q = max(c + 2 * bt @ r + r @ At @ r, 1e-12 * c)
+                ll[row] = _profiled_ll(q, run.logdet_sum + n * float(gt @ r), n, m)
+                theta[row, design.free] = r
+        return out
 
-                run = run_filterpy(model.F, model.H, model.Q, model.R, y.T)
-                quad = run.mahalanobis_sq[start:].sum()
-                # log det S_k from filterpy's per-step log-likelihood.
-                logdet = float(np.sum(-2 * run.log_likelihood[start:] - run.mahalanobis_sq[start:]
-                                      - m * math.log(2 * math.pi)))
-            n = y.shape[1] - start
-            alpha = quad / (n * m)  # profiled track/sensor intensity scale
-            out.append(-0.5 * (n * m * math.log(2 * math.pi * alpha) + logdet + n * m))
-        return np.array(out)
+    def _scan(self, records: Sequence[Record]) -> _Profile:
+        from threadpoolctl import threadpool_limits
+
+        # Small matrices: threaded BLAS only adds overhead (4x slower on 2 busy cores).
+        with threadpool_limits(limits=1, user_api="blas"):
+            out = [self._record_profile(r) for r in records]
+        return _Profile(*(np.stack([getattr(o, f) for o in out]) for f in _Profile.__annotations__))
+
+    def nuisance_estimates(self, records: Sequence[Record]) -> np.ndarray:
+        """The profiled nuisance of every hypothesis: how the bogie differs from the model.
+
+        Returns
+        -------
+        ndarray, shape (n_records, n_hypotheses, len(REDUCED_NUISANCE))
+            Relative changes, in the order of ``REDUCED_NUISANCE``: the bogie's
+            common c_b change, each corner's damping change, the common k_b
+            change, each corner's stiffness change, m_b, J_btheta, and the
+            failed damper's offset from its grid level (fraction of c_b).  Zero
+            where a hypothesis holds a parameter fixed.
+        """
+        return self._posterior(records)[0].theta
 
     def log_likelihood(self, records: Sequence[Record]) -> np.ndarray:
-        """Profiled innovation log-likelihood of each hypothesis.
+        """Innovation log-likelihood of each hypothesis, profiled over the nuisance.
 
         Returns
         -------
         ndarray, shape (n_records, n_hypotheses)
             Hypotheses in the order of ``hypothesis_labels_`` / ``hypothesis_levels_``.
         """
+        return self._posterior(records)[0].ll
+
+    def _class_ll(self, ll: np.ndarray) -> np.ndarray:
+        """Best log-likelihood of each class, shape (n_records, 5) over ``LABELS``."""
+        return np.column_stack([ll[:, self.hypothesis_labels_ == lab].max(axis=1)
+                                for lab in LABELS])
+
+    def _posterior(self, records: Sequence[Record]) -> tuple[_Profile, np.ndarray]:
         from sklearn.utils.validation import check_is_fitted
-        from threadpoolctl import threadpool_limits
 
         check_is_fitted(self)
         records = check_records(records, self.points_)
-        # Small matrices: threaded BLAS only adds overhead (4x slower on 2 busy cores).
-        with threadpool_limits(limits=1, user_api="blas"):
-            return np.vstack([self._record_ll(r) for r in records])
-
-    def _posterior(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        records = check_records(records, getattr(self, "points_", tuple(self.points)))
         key = tuple((id(r.accelerations), r.speed_kmh, r.fs, r.analysis_start) for r in records)
         memo = getattr(self, "_memo", None)
         if memo is not None and memo[0] == key and memo[1] == self.get_params().__repr__():
             return memo[2]
-        ll = self.log_likelihood(records)
-        post, classes = class_posterior(ll, self._hypotheses())
-        result = (ll, post, classes)
+        prof = self._scan(records)
+        logit = self._class_ll(prof.ll) / (prof.n[:, None] * self.temperature)
+        logit[:, 0] += self.margin_ / self.temperature
+        logit -= logit.max(axis=1, keepdims=True)
+        classes = np.exp(logit)
+        classes /= classes.sum(axis=1, keepdims=True)
+        result = (prof, classes)
         self._memo = (key, self.get_params().__repr__(), result)
         return result
 
     def class_scores(self, records: Sequence[Record]) -> np.ndarray:
-        """Posterior over ``LABELS``, shape (n_records, 5); rows sum to 1."""
-        return self._posterior(records)[2]
+        """Class scores over ``LABELS``, shape (n_records, 5); rows sum to 1.
+
+        A softmax of each class's best profiled log-likelihood per sample, at
+        ``temperature``, with ``margin_`` added to "none".  Not a Bayesian
+        posterior: a 2 km record's likelihood is so sharp (differences of
+        thousands between hypotheses) and the model never exact, so the
+        evidence is tempered per sample and calibrated by the margin instead.
+        """
+        return self._posterior(records)[1]
 
     def remaining_fraction(self, records: Sequence[Record], labels: Sequence[str]) -> np.ndarray:
-        """Remaining damping of the damper in ``labels``, interpolated between levels.
+        """Remaining damping of the damper in ``labels``, as a fraction of the bogie's own c_b.
+
+        The vertex of a parabola through the profiled log-likelihoods of that
+        damper's grid levels (the failed damper held at each level, the healthy
+        bogie with that corner held at 1), levels being fractions of the bogie's
+        own c_b (``(level + delta) (1 + g_d)``): a bogie whose dampers all sit
+        above or below the model's c_b is measured against its own.
 
         Returns
         -------
         ndarray, shape (n_records,)
-            1.0 for "none".
+            In [0, 1]; 1.0 for "none".
         """
-        ll = self._posterior(records)[0]
+        prof = self._posterior(records)[0]
         labels = list(labels)
-        if len(labels) != ll.shape[0]:
-            raise InputDataError(f"{len(labels)} labels for {ll.shape[0]} records")
+        if len(labels) != prof.ll.shape[0]:
+            raise InputDataError(f"{len(labels)} labels for {prof.ll.shape[0]} records")
         bad = [lab for lab in labels if lab not in LABELS]
         if bad:
             raise InputDataError(f"unknown damper label(s) {bad}; valid: {list(LABELS)}")
-        return interpolated_level(ll, self._hypotheses(), labels)
+        out = np.ones(len(labels))
+        for i, lab in enumerate(labels):
+            if lab == "none":
+                continue
+            idx = np.flatnonzero(self.hypothesis_labels_ == lab)
+            out[i] = parabola_vertex(np.append(self.hypothesis_levels_[idx], 1.0),
+                                     np.append(prof.ll_grid[i, idx],
+                                               prof.ll_held[i, CORNERS.index(lab)]))
+        return np.clip(out, 0.0, 1.0)
