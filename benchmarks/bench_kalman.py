@@ -1,13 +1,14 @@
 """Time to score one 2 km record at 140 km/h (500 Hz) with the RMS and Kalman detectors.
 
-The Kalman bank (all hypotheses) on its fast steady-state path is timed side
-by side with the baseline a researcher would otherwise write: filterpy's
-``KalmanFilter`` predict/update loop over the same record, once per
-hypothesis, on the same models and the same samples (the detector subsamples
-to ``max_fs`` = 100 Hz; the model is discretised at that rate, so both paths
-compute the same innovations).  Also printed: filterpy at the record's full
-500 Hz on one hypothesis, scaled to the bank, and the log-likelihood
-agreement of the two paths.
+The Kalman bank (all hypotheses and the nuisance-sensitivity filters, then the
+profile) on its fast steady-state path is timed side by side with the
+baseline a researcher would otherwise write: filterpy's ``KalmanFilter``
+predict/update loop over the same record, once per model of the bank, on the
+same models and the same samples (the detector subsamples to ``max_fs`` =
+100 Hz; the model is discretised at that rate, so both paths compute the same
+innovations).  Also printed: filterpy at the record's full 500 Hz on one
+hypothesis, scaled to the bank, and the log-likelihood agreement of the
+detector's two methods (``method="steady-state"`` and ``"filterpy"``).
 
 Usage::
 
@@ -60,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # Kalman bank --------------------------------------------------------------------------
     kal = KalmanDetector().fit()
-    n_hyp = kal.hypothesis_labels_.size
+    n_hyp = len(kal.filter_models(rec.speed_kmh, rec.fs / 5))
     filter_model.cache_clear()
     steady_state_filter.cache_clear()
     t0 = time.perf_counter()
@@ -68,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     cold = time.perf_counter() - t0
     warm = _best(lambda: kal.log_likelihood([rec]), args.repeat)
     label = kal.predict([rec])[0]
-    print(f"\nKalman bank ({'-'.join(kal.points_)}, {n_hyp} hypotheses, steady-state path): "
+    print(f"\nKalman bank ({'-'.join(kal.points_)}, {kal.hypothesis_labels_.size} hypotheses "
+          f"+ {n_hyp - kal.hypothesis_labels_.size} sensitivity filters, steady-state path): "
           f"{cold * 1e3:.0f} ms cold (discretise + Riccati for every hypothesis), "
           f"{warm * 1e3:.1f} ms warm -> {label}")
 
@@ -82,20 +84,20 @@ def main(argv: list[str] | None = None) -> int:
         # filterpy at the record's own rate, one hypothesis, scaled to the bank.
         m500 = filter_model(BogieParameters(), DamperState(), 140.0, rec.fs, kal.points_,
                             kal.sigma, kal.cross_level_sigma, kal.measurement_noise,
-                            kal.pade_order)
+                            kal.pade_order, kal.wavelength_min, kal.lowpass_order)
         y500 = rec.select(kal.points_).accelerations
         t0 = time.perf_counter()
         run_filterpy(m500.F, m500.H, m500.Q, m500.R, y500.T)
         t_fp500 = (time.perf_counter() - t0) * n_hyp
     ll_fp = KalmanDetector(method="filterpy").fit().log_likelihood([rec])[0]
     start = math.ceil(rec.analysis_start * rec.fs / step - 1e-9)
-    print(f"filterpy predict/update loop, same {y.shape[1]} samples, {n_hyp} hypotheses: "
+    print(f"filterpy predict/update loop, same {y.shape[1]} samples, {n_hyp} models: "
           f"{t_fp:.2f} s  ->  steady-state path is {t_fp / warm:.0f}x faster warm, "
           f"{t_fp / cold:.0f}x cold")
     print(f"filterpy at the full {rec.fs:g} Hz ({y500.shape[1]} samples), scaled to the bank: "
           f"{t_fp500:.1f} s  ->  {t_fp500 / warm:.0f}x warm")
     rel = np.abs(ll_fast - ll_fp) / np.abs(ll_fp)
-    print(f"log-likelihood (after the lead-in) fast vs filterpy: max relative difference "
+    print(f"profiled log-likelihood (after the lead-in) fast vs filterpy: max relative difference "
           f"{rel.max():.1e}; max |difference| {np.abs(ll_fast - ll_fp).max():.2f} against a "
           f"spread of {np.ptp(ll_fast):.0f} between hypotheses; same best hypothesis: "
           f"{np.argmax(ll_fast) == np.argmax(ll_fp)}")

@@ -161,3 +161,44 @@ def test_clone_and_params_round_trip():
     assert not hasattr(twin, "points_")
     assert twin.fit() is twin and twin.points_ == ("B12", "B21")
     assert twin.hypothesis_labels_.size == 1 + 4 * 2
+
+
+def test_mismatch_sensitivities_add_up_to_the_closed_form_rms():
+    """The per-band log sensitivities (one-sided steps of 2 %), turned back into mean
+    squares and summed over the bands, give the step of expected_rms^2 (an independent
+    closed form over the whole band), for B11."""
+    from damperwatch.detectors.hypotheses import Hypothesis
+    from damperwatch.detectors.rms import MISMATCH_PARAMETERS
+
+    edges = (3.0, 5.0, 8.5, 20.0, 120.0)
+    p0 = BogieParameters()
+    table = reference_table(p0, SPEED, ("B11",), edges, (Hypothesis("none", "", 1.0),))
+    track = TrackSettings(sigma=1e-3, n_components=3000)
+    base = expected_rms(SPEED, DamperState(), p0, track)["B11"] ** 2
+    for name in ("m_b", "J_btheta", "k_H"):
+        j = 8 + MISMATCH_PARAMETERS.index(name)
+        predicted = table.vertical[0] @ np.expm1(0.02 * table.jacobian[:, j]) / 0.02
+        up = expected_rms(SPEED, DamperState(), p0.with_changes(**{name: getattr(p0, name)
+                                                                   * 1.02}), track)
+        measured = (up["B11"] ** 2 - base) / 0.02
+        assert predicted == pytest.approx(measured, rel=0.01, abs=1e-4 * base)
+
+
+def test_margin_shifts_the_fault_log_odds_and_is_learned_from_healthy_records():
+    recs = [_record(seed=s, synthesis="gaussian", length=700.0) for s in (40, 41, 42, 43)]
+    plain = RMSDetector(margin=0.0).fit()
+    odds0 = plain._fault_log_odds(plain.log_likelihood(recs))
+    shifted = RMSDetector(margin=1.5).fit()
+    np.testing.assert_allclose(shifted._fault_log_odds(shifted.log_likelihood(recs)),
+                               odds0 - 1.5, atol=1e-9)
+    det = RMSDetector(calibrate="margin").fit(recs)
+    assert det.margin_ == pytest.approx(odds0.max())  # 4 records: the 99 % point is the largest
+    np.testing.assert_array_equal(det.log_correction_, 0.0)
+    assert det.scatter_scale_ == 1.0
+    # At the learned margin no training record is a false alarm, the largest sits at 0.5.
+    assert np.all(det.fault_score(recs) <= 0.5 + 1e-9)
+    assert det.fault_score(recs).max() == pytest.approx(0.5)
+    with pytest.raises(ParameterError, match="calibrate"):
+        RMSDetector(calibrate="all").fit()
+    with pytest.raises(ParameterError, match="false_alarm_rate"):
+        RMSDetector(false_alarm_rate=1.0).fit()

@@ -81,13 +81,23 @@ from damperwatch.simulators import (
 )
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["DEFAULT_BAND_EDGES", "DEFAULT_POINTS", "RMSDetector", "ReferenceTable",
-           "band_mean_squares", "reference_table"]
+__all__ = [
+    "DEFAULT_BAND_EDGES",
+    "DEFAULT_POINTS",
+    "MISMATCH_PARAMETERS",
+    "RMSDetector",
+    "ReferenceTable",
+    "band_mean_squares",
+    "reference_table",
+]
 
 #: Default points (see ``analysis/choose_points.py`` and ``docs/detectors.md``).
 DEFAULT_POINTS = ("B11", "B12")
 #: Default band edges as track wavelengths [m], shortest first.
 DEFAULT_BAND_EDGES = (3.0, 4.0, 5.0, 6.5, 8.5, 12.0, 20.0, 120.0)
+#: Bogie parameters whose uncertainty (``mismatch``) enters the noise model, besides the
+#: per-corner damping and stiffness (whose sums are c_b and k_b).
+MISMATCH_PARAMETERS = ("m_b", "J_btheta", "J_bphi", "m_w", "k_r", "c_r", "k_H")
 #: Reference sigma of the unit tables [m].
 _SIGMA_REF = 1e-3
 #: Spectral components of the reference integration over 3-120 m.
@@ -118,8 +128,9 @@ class ReferenceTable:
         duration T (block diagonal by band).  The cross-level term matters: for
         a healthy bogie, B11 and B12 differ by the record's chance correlation
         between bounce-pitch (from the level) and roll (from the cross-level).
-    jacobian : ndarray, shape (n_features, 8)
-        d log(ms) / d(fraction) of each corner's damping then stiffness, nominal bogie.
+    jacobian : ndarray, shape (n_features, 8 + len(MISMATCH_PARAMETERS))
+        d log(ms) / d(fraction) of each corner's damping then stiffness, then of
+        each of ``MISMATCH_PARAMETERS`` (relative change), nominal bogie.
     """
 
     vertical: np.ndarray
@@ -165,8 +176,8 @@ def reference_table(params: BogieParameters, speed_kmh: float, points: tuple[str
     rows = [POINTS.index(p) for p in points]
     n_p, n_b = len(rows), masks.shape[0]
 
-    def features(damper):
-        hv, hc = _responses(params, damper, speed, w, rows)
+    def features(damper, bogie=params):
+        hv, hc = _responses(bogie, damper, speed, w, rows)
         ms_v = 0.5 * (masks @ (np.abs(hv) ** 2 * u2[:, None])).T.ravel()
         ms_c = 0.5 * (masks @ (np.abs(hc) ** 2 * c2[:, None])).T.ravel()
         return (hv, hc), ms_v, ms_c
@@ -197,6 +208,9 @@ def reference_table(params: BogieParameters, speed_kmh: float, points: tuple[str
             d = (DamperState(change, allow_above_one=True) if kind == "damping"
                  else DamperState(stiffness=change))
             jac.append((np.log(features(d)[1]) - base) / step)
+    for name in MISMATCH_PARAMETERS:
+        changed = params.with_changes(**{name: getattr(params, name) * (1 + step)})
+        jac.append((np.log(features(DamperState(), changed)[1]) - base) / step)
     return ReferenceTable(np.array(vertical), np.array(cross), np.array(finite),
                           np.array(jac).T)
 
@@ -272,6 +286,10 @@ class RMSDetector(DamperDetector):
     tolerance : float
         Half-width of the uniform manufacturing tolerance of every healthy
         spring and damper (fraction), in the noise model.
+    mismatch : float
+        Half-width of the uniform uncertainty of the model's bogie parameters
+        (c_b, k_b and ``MISMATCH_PARAMETERS``: masses, inertias, track), as a
+        fraction, in the noise model: the test bogie is not the model's.
     model_error : float
         Relative error floor of every band mean square (model and speed error).
     record_scatter : float
@@ -295,6 +313,20 @@ class RMSDetector(DamperDetector):
         dampers.  0.5 by default: the band RMS likelihood is broad, and with a
         uniform prior over the five classes an uninformative record would get a
         fault score of 0.8.
+    margin : float
+        Log-odds added to "none" (on top of the prior) without training
+        records: the evidence a failed damper needs beyond the model's
+        likelihood ratio, for the model is never exact.  The default is the
+        99 % point of the fault log-odds of 200 healthy hard-condition records
+        of ``analysis/hard_conditions.py`` (seed 1, not the evaluation seed).
+    false_alarm_rate : float
+        Target false-alarm rate of ``fit(healthy_records)``: the learned margin
+        is that quantile of the healthy records' fault log-odds.
+    calibrate : {"references", "margin"}
+        What ``fit(healthy_records)`` learns: the references' per-band
+        correction and the scatter scale, then the margin (default); or the
+        margin only (healthy records of a line whose references should stay the
+        model's).
     threshold : float
         Fault score ``1 - P(none)`` above which a damper is declared failed.
 
@@ -308,6 +340,8 @@ class RMSDetector(DamperDetector):
         Learned log correction of every reference (0 without training records).
     scatter_scale_ : float
         Learned factor on the noise covariance (1 without training records).
+    margin_ : float
+        Log-odds added to "none": learned from healthy records, else ``margin``.
     n_training_records_ : int
     """
 
@@ -317,21 +351,26 @@ class RMSDetector(DamperDetector):
                  levels: Sequence[float] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
                  params: BogieParameters | None = None,
                  band_edges: Sequence[float] = DEFAULT_BAND_EDGES, tolerance: float = 0.05,
-                 model_error: float = 0.02, record_scatter: float = 2.0,
+                 mismatch: float = 0.05, model_error: float = 0.02, record_scatter: float = 2.0,
                  cross_level_ratio: float = 0.5, max_cross_level: float = 1.0,
-                 speed_step: float = 2.0, prior_none: float = 0.5,
+                 speed_step: float = 2.0, prior_none: float = 0.5, margin: float = 0.72,
+                 false_alarm_rate: float = 0.01, calibrate: str = "references",
                  threshold: float = 0.5) -> None:
         self.points = points
         self.levels = levels
         self.params = params
         self.band_edges = band_edges
         self.tolerance = tolerance
+        self.mismatch = mismatch
         self.model_error = model_error
         self.record_scatter = record_scatter
         self.cross_level_ratio = cross_level_ratio
         self.max_cross_level = max_cross_level
         self.speed_step = speed_step
         self.prior_none = prior_none
+        self.margin = margin
+        self.false_alarm_rate = false_alarm_rate
+        self.calibrate = calibrate
         self.threshold = threshold
 
     def __getstate__(self) -> dict:
@@ -360,6 +399,7 @@ class RMSDetector(DamperDetector):
             raise ParameterError(f"band_edges must be increasing wavelengths > 0 m, "
                                  f"got {self.band_edges!r}")
         _check_positive("tolerance", self.tolerance, "", allow_zero=True)
+        _check_positive("mismatch", self.mismatch, "", allow_zero=True)
         _check_positive("model_error", self.model_error, "", allow_zero=True)
         _check_positive("record_scatter", self.record_scatter, "")
         _check_positive("cross_level_ratio", self.cross_level_ratio, "", allow_zero=True)
@@ -369,6 +409,15 @@ class RMSDetector(DamperDetector):
             raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
         if not 0.0 < self.prior_none < 1.0:
             raise ParameterError(f"prior_none must be in (0, 1), got {self.prior_none!r}")
+        if not (isinstance(self.margin, (int, float, np.floating)) and math.isfinite(self.margin)):
+            raise ParameterError(f"margin must be a finite log-odds, got {self.margin!r}")
+        if not (isinstance(self.false_alarm_rate, (int, float, np.floating))
+                and 0 < self.false_alarm_rate < 1):
+            raise ParameterError(f"false_alarm_rate must be in (0, 1), "
+                                 f"got {self.false_alarm_rate!r}")
+        if self.calibrate not in ("references", "margin"):
+            raise ParameterError(f"calibrate must be 'references' or 'margin', "
+                                 f"got {self.calibrate!r}")
         hypothesis_grid(self.levels)
 
     def fit(self, records: Sequence[Record] | None = None,
@@ -397,6 +446,7 @@ class RMSDetector(DamperDetector):
         n_feat = len(self.points_) * (self.band_edges_.size - 1)
         self.log_correction_ = np.zeros(n_feat)
         self.scatter_scale_ = 1.0
+        self.margin_ = float(self.margin)
         self.n_training_records_ = 0
         if records is None or len(records) == 0:
             return self
@@ -411,19 +461,23 @@ class RMSDetector(DamperDetector):
                 f"calibrating the healthy reference needs at least 3 healthy records, got "
                 f"{len(records)}; call fit() without records to use the model references"
             )
-        residuals, chi2 = [], []
-        for rec in records:
-            ms, duration = band_mean_squares(rec, self.points_, self.band_edges_)
-            r, c2 = self._fit_hypotheses(ms, duration, rec.speed_kmh, only_nominal=True)
-            residuals.append(r[0])
-            chi2.append(c2[0])
-        self.log_correction_ = np.mean(residuals, axis=0)
-        # Scatter left once the correction is applied, per degree of freedom.
-        dof = max(n_feat - 3, 1)
-        chi2_after = [self._fit_hypotheses(*band_mean_squares(r, self.points_, self.band_edges_),
-                                           r.speed_kmh, only_nominal=True)[1][0]
-                      for r in records]
-        self.scatter_scale_ = float(max(np.median(chi2_after) / dof, 0.25))
+        if self.calibrate == "references":
+            residuals = [self._fit_hypotheses(*band_mean_squares(r, self.points_,
+                                                                 self.band_edges_),
+                                              r.speed_kmh, only_nominal=True)[0][0]
+                         for r in records]
+            self.log_correction_ = np.mean(residuals, axis=0)
+            # Scatter left once the correction is applied, per degree of freedom.
+            dof = max(n_feat - 3, 1)
+            chi2_after = [self._fit_hypotheses(*band_mean_squares(r, self.points_,
+                                                                  self.band_edges_),
+                                               r.speed_kmh, only_nominal=True)[1][0]
+                          for r in records]
+            self.scatter_scale_ = float(max(np.median(chi2_after) / dof, 0.25))
+        # Margin: the healthy records' fault log-odds at the target rate.
+        self.margin_ = 0.0
+        odds = self._fault_log_odds(self.log_likelihood(records))
+        self.margin_ = float(np.quantile(odds, 1.0 - self.false_alarm_rate, method="higher"))
         self.n_training_records_ = len(records)
         return self
 
@@ -453,6 +507,20 @@ class RMSDetector(DamperDetector):
         return ReferenceTable(mix(a.vertical, b.vertical, True), mix(a.cross, b.cross, True),
                               mix(a.finite, b.finite), mix(a.jacobian, b.jacobian))
 
+    def _parameter_covariance(self, jacobian: np.ndarray) -> np.ndarray:
+        """Covariance of the log band mean squares from uncertain bogie parameters.
+
+        Uniform on [-t, t] (variance t^2 / 3) for each corner's damping and
+        stiffness (``tolerance``), and on [-m, m] for each bogie parameter
+        (``mismatch``): c_b and k_b move all four corners together, the others
+        (``MISMATCH_PARAMETERS``) have their own columns.
+        """
+        corners = jacobian[:, :8]
+        var_t, var_m = self.tolerance**2 / 3.0, self.mismatch**2 / 3.0
+        together = np.column_stack([corners[:, :4].sum(axis=1), corners[:, 4:].sum(axis=1)])
+        return (var_t * corners @ corners.T + var_m * together @ together.T
+                + var_m * jacobian[:, 8:] @ jacobian[:, 8:].T)
+
     # scoring ---------------------------------------------------------------------------
 
     def _fit_hypotheses(self, ms: np.ndarray, duration: float, speed_kmh: float,
@@ -466,8 +534,7 @@ class RMSDetector(DamperDetector):
         ref = self.references(speed_kmh)
         corr = np.exp(self.log_correction_)
         n_feat = ms.size
-        tol_var = self.tolerance**2 / 3.0  # uniform on [-t, t]
-        sig_tol = tol_var * ref.jacobian @ ref.jacobian.T
+        sig_tol = self._parameter_covariance(ref.jacobian)
         # Sensor noise: white over [0, fs/2]; the band width relative to that is unknown
         # here (fs is per record), so use the band width in Hz per unit noise density.
         v = kmh_to_ms(speed_kmh)
@@ -535,9 +602,26 @@ class RMSDetector(DamperDetector):
                 out.append(-0.5 * chi2 - 0.5 * self._logdet)
         return np.array(out)
 
+    def _prior_none(self) -> float:
+        """``prior_none`` shifted by ``margin_`` in log-odds."""
+        return float(1.0 / (1.0 + (1.0 - self.prior_none) / self.prior_none
+                            * math.exp(-self.margin_)))
+
+    def _fault_log_odds(self, ll: np.ndarray) -> np.ndarray:
+        """``log P(failed) / P(none)`` per record at the current margin, shape (n_records,)."""
+        from scipy.special import logsumexp
+
+        labels = self.hypothesis_labels_
+        healthy = labels == "none"
+        p = self._prior_none()
+        n_fault = int(np.sum(~healthy))
+        # Uniform prior within each side: (1 - p) over the fault hypotheses, p over "none".
+        return (logsumexp(ll[:, ~healthy], axis=1) + math.log((1 - p) / n_fault)
+                - logsumexp(ll[:, healthy], axis=1) - math.log(p / int(healthy.sum())))
+
     def _posterior(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray]:
         ll = self.log_likelihood(records)
-        return class_posterior(ll, self._hypotheses(), self.prior_none)
+        return class_posterior(ll, self._hypotheses(), self._prior_none())
 
     def class_scores(self, records: Sequence[Record]) -> np.ndarray:
         """Posterior over ``LABELS``, shape (n_records, 5); rows sum to 1."""
