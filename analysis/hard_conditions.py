@@ -102,6 +102,8 @@ def summarise(records: list[Record], labels: np.ndarray, remaining: np.ndarray) 
     faulty = truth != "none"
     for lv in LEVELS:
         sel = faulty & np.isclose(level, lv)
+        if not sel.any():
+            continue
         ok = labels[sel] == truth[sel]
         out["levels"][f"{lv:.1f}"] = {
             "n": int(sel.sum()),
@@ -111,7 +113,8 @@ def summarise(records: list[Record], labels: np.ndarray, remaining: np.ndarray) 
             if ok.any() else None,
         }
     right = faulty & (labels == truth)
-    out["severity_mae"] = float(np.mean(np.abs(remaining[right] - level[right])))
+    out["severity_mae"] = (float(np.mean(np.abs(remaining[right] - level[right])))
+                           if right.any() else None)
     return out
 
 
@@ -181,9 +184,10 @@ def main(argv: list[str] | None = None) -> int:
                                       "scatter_scale_")},
                    fault_score=fault.tolist(), predicted=labels.tolist())
         results[name] = res
+        mae = "-" if res["severity_mae"] is None else f"{res['severity_mae']:.3f}"
         print(f"\n{name}: {elapsed:.1f} s (fit {fit_seconds:.1f} s); false alarms "
               f"{res['false_alarm_rate']:.3f} on {res['n_healthy']} healthy; severity MAE "
-              f"{res['severity_mae']:.3f}; learned {res['learned']}")
+              f"{mae}; learned {res['learned']}")
         for lv, r in res["levels"].items():
             print(f"  level {lv}: right damper {r['isolation_accuracy']:.3f}, "
                   f"missed {r['missed']:.3f} (n={r['n']})")

@@ -64,22 +64,30 @@ def main(argv: list[str] | None = None) -> int:
     n_hyp = len(kal.filter_models(rec.speed_kmh, rec.fs / 5))
     filter_model.cache_clear()
     steady_state_filter.cache_clear()
+    def score():
+        kal.__dict__.pop("_memo", None)  # the scoring memo would make repeats free
+        return kal.detect([rec])[0]
+
     t0 = time.perf_counter()
-    ll_fast = kal.log_likelihood([rec])[0]
+    detection = score()
     cold = time.perf_counter() - t0
-    warm = _best(lambda: kal.log_likelihood([rec]), args.repeat)
-    label = kal.predict([rec])[0]
+    warm = _best(score, args.repeat)
+    ll_fast = kal.log_likelihood([rec])[0]
+    label = f"{detection.damper} at {detection.remaining_fraction:.2f}"
     print(f"\nKalman bank ({'-'.join(kal.points_)}, {kal.hypothesis_labels_.size} hypotheses "
           f"+ {n_hyp - kal.hypothesis_labels_.size} sensitivity filters, steady-state path): "
-          f"{cold * 1e3:.0f} ms cold (discretise + Riccati for every hypothesis), "
-          f"{warm * 1e3:.1f} ms warm -> {label}")
+          f"{cold * 1e3:.0f} ms cold (discretise + Riccati for every model), "
+          f"{warm * 1e3:.1f} ms warm (filters, profile, severity) -> {label}")
 
     step = math.floor(rec.fs / kal.max_fs + 1e-9)
     y = rec.select(kal.points_).accelerations[:, ::step]
     models = kal.filter_models(rec.speed_kmh, rec.fs / step)
+    # Started at the steady-state covariance, as the detector's filterpy method is (the
+    # loop costs the same from any start).
+    starts = [f.P - f.K @ f.S @ f.K.T for f in map(steady_state_filter, models)]
     with threadpool_limits(limits=1, user_api="blas"):
         t0 = time.perf_counter()
-        runs = [run_filterpy(m.F, m.H, m.Q, m.R, y.T) for m in models]
+        runs = [run_filterpy(m.F, m.H, m.Q, m.R, y.T, P0=p0) for m, p0 in zip(models, starts)]
         t_fp = time.perf_counter() - t0
         # filterpy at the record's own rate, one hypothesis, scaled to the bank.
         m500 = filter_model(BogieParameters(), DamperState(), 140.0, rec.fs, kal.points_,

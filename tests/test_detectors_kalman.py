@@ -181,16 +181,18 @@ def test_filterpy_started_at_the_riccati_solution_agrees_from_the_first_sample()
                                atol=1e-9 * np.abs(y).max())
 
 
-def test_both_methods_of_the_detector_give_the_same_likelihoods():
-    rec = _record(DamperState({"11": 0.0}))
-    kw = dict(levels=(0.0,), tolerance=0.0, mismatch=0.0)
-    fast = KalmanDetector(**kw).fit().log_likelihood([rec])[0]
-    slow = KalmanDetector(method="filterpy", **kw).fit().log_likelihood([rec])[0]
-    # filterpy starts from P0 = Q and is still converging early after the lead-in: the
-    # wrong (nominal) model's likelihood differs by a transient of about 20.
-    np.testing.assert_allclose(fast, slow, rtol=6e-3)
-    assert np.argmax(fast) == np.argmax(slow)
-    np.testing.assert_allclose(fast - fast.max(), slow - slow.max(), atol=2e-3 * np.ptp(fast))
+@pytest.mark.parametrize("kw", [dict(tolerance=0.0, mismatch=0.0), dict()],
+                         ids=["plain bank", "profiled"])
+def test_both_methods_of_the_detector_give_the_same_likelihoods(kw):
+    """filterpy's loop (started at the steady-state covariance) and the modal path run
+    the same filter: same innovations, so the same profiled likelihoods."""
+    rec = _record(DamperState({"11": 0.0}), length=500.0)
+    fast = KalmanDetector(levels=(0.0,), **kw).fit().log_likelihood([rec])[0]
+    slow = KalmanDetector(levels=(0.0,), method="filterpy", **kw).fit().log_likelihood([rec])[0]
+    # ~1e-6 apart: filterpy's covariance update accumulates rounding over the steps
+    # (the profile's sensitivities, differences over 3 % steps, amplify it a little).
+    np.testing.assert_allclose(fast, slow, rtol=1e-5)
+    assert np.argmax(fast) == np.argmax(slow) == 1
 
 
 # nuisance profile ----------------------------------------------------------------------

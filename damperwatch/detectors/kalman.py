@@ -3,11 +3,9 @@
 One Kalman filter per hypothesis (healthy; each damper at several remaining
 fractions) runs on the 22-state bogie model augmented with the track input of
 :mod:`damperwatch.detectors.shaping` (vertical level and cross-level as
-shaping filters of white noise, the trailing wheelset's delay as a Pade
-all-pass).  Each filter whitens the measured frame accelerations if, and only
-if, its model is the right one; the innovations' Gaussian log-likelihood,
-accumulated after the record's lead-in, gives a posterior over the hypotheses
-(uniform prior over the five classes).
+shaping filters of white noise, low-passed at the shortest track wavelength,
+the trailing wheelset's delay as a Pade all-pass).  Each filter whitens the
+measured frame accelerations if, and only if, its model is the right one.
 
 Unknown track quality.  Process noise (the track intensity, set by ``sigma``)
 and measurement noise are taken proportional to one unknown scale ``alpha``:
@@ -20,19 +18,26 @@ then the Kalman gain does not depend on ``alpha``, the innovations scale with
 is the same whatever the track's sigma, so ``sigma`` only fixes the nominal
 ratio of track to sensor noise.
 
+A real bogie is not the model.  Each hypothesis's log-likelihood is also
+profiled over ``NUISANCE`` (every corner's damping and stiffness within the
+tolerance, the whole bogie's c_b, k_b, m_b, J_btheta within the mismatch):
+ten more filters give the innovations' sensitivities at the nominal bogie, and
+the best bounded change is a small box-constrained least-squares problem
+(:func:`nuisance_design`).  A failed damper is declared when its best
+hypothesis beats the healthy bogie by ``margin`` log-likelihood per sample,
+calibrated on healthy records for a target false-alarm rate.
+
 Two paths compute the innovations:
 
 ``"steady-state"`` (default)
-    The discrete algebraic Riccati equation is solved once per hypothesis
-    (:func:`scipy.linalg.solve_discrete_are`), giving a constant gain ``K``.
-    The predictor ``x[k+1] = F (I - K H) x[k] + F K y[k]`` is diagonalised and
-    runs as one first-order :func:`scipy.signal.lfilter` per mode.
+    The discrete algebraic Riccati equation is solved once per model
+    (:func:`solve_riccati`), giving a constant gain ``K``.  The predictor
+    ``x[k+1] = F (I - K H) x[k] + F K y[k]`` is diagonalised and runs as one
+    first-order :func:`scipy.signal.lfilter` per mode.
 ``"filterpy"``
     filterpy's ``KalmanFilter`` predict/update loop (the reference, slow),
-    through :mod:`damperwatch.detectors.filterpy_adapter`.
-
-Both agree once filterpy's covariance has converged to the Riccati solution
-(the lead-in is longer than that).
+    through :mod:`damperwatch.detectors.filterpy_adapter`, started at the
+    steady-state covariance so that both run the same filter.
 """
 
 from __future__ import annotations
@@ -535,7 +540,8 @@ class KalmanDetector(DamperDetector):
     speed_resolution : float
         Models are built (and cached) at the speed rounded to this step [km/h].
     method : {"steady-state", "filterpy"}
-        Fast constant-gain path, or filterpy's time-varying filter (reference).
+        Fast constant-gain path, or filterpy's predict/update loop started at the
+        steady-state covariance (the reference implementation of the same filter).
     margin : float
         Log-likelihood per sample by which the best failed damper must beat the
         healthy bogie for a fault score of 0.5, without training records.  The
@@ -740,7 +746,14 @@ class KalmanDetector(DamperDetector):
             return _Innovations(nu, filt.S, filt.logdet_S * nu.shape[1])
         from damperwatch.detectors.filterpy_adapter import run_filterpy
 
-        run = run_filterpy(model.F, model.H, model.Q, model.R, y.T)
+        # Started at the steady-state posterior covariance, filterpy runs the same filter
+        # as the fast path from the first sample.  From P0 = Q it would converge only
+        # over tens of seconds (slowest closed-loop mode |mu| = 0.998 per 10 ms step,
+        # a long-wavelength track state), and the finite-difference sensitivities
+        # would amplify that start-up transient (tests check the convergence itself).
+        filt = steady_state_filter(model)
+        run = run_filterpy(model.F, model.H, model.Q, model.R, y.T,
+                           P0=filt.P - filt.K @ filt.S @ filt.K.T)
         m = y.shape[0]
         # log det S_k from filterpy's per-step log-likelihood.
         logdet = float(np.sum(-2 * run.log_likelihood[start:] - run.mahalanobis_sq[start:]
