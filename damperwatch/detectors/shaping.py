@@ -14,6 +14,13 @@ noise of intensity ``Q`` has variance ``(1 / 2 pi) int |G|^2 Q dW`` over both si
 The cross-level spectrum has one more factor ``W^2 / (W^2 + Os^2)``, hence
 ``G_c(s) = Oc s / ((s + Or)(s + Oc)(s + Os))``, a third-order filter.
 
+Band limit.  The paper's synthesis holds no wavelength below 3 m, while the
+ORE B176 spectrum runs on to every wavenumber; ``wavelength_min`` multiplies
+both spectra by a Butterworth low-pass in the wavenumber (``|B(iW)|^2 =
+1 / (1 + (W / Wc)^(2 n))``, ``Wc = 2 pi / wavelength_min``), n more states per
+filter, so that a detector does not expect frame vibration the track does not
+excite.
+
 Spatial to temporal, in one place (:func:`track_input_model`): at speed V,
 ``x = V t``, so ``d/dt = V d/dx`` (the spatial A and B are multiplied by V) and
 the spatial white noise becomes a temporal one of intensity ``Q / V``.
