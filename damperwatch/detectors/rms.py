@@ -28,19 +28,22 @@ References
     for the whole band) for the nominal bogie and each damper at each level of
     ``levels``.  Built lazily on a speed grid (``speed_step``) and interpolated
     in log between nodes.  No training data is needed; ``fit(healthy_records)``
-    also learns a per-band correction of the healthy reference and the scatter.
+    also learns a per-band correction of the healthy reference, the scatter and
+    the decision margin.
 
 Noise model (log mean squares, covariance ``Sigma`` per hypothesis)
     * finite record length: for a Gaussian track, ``Cov(ms_p, ms_q) = (1/T) int
       |G_pq(f)|^2 df`` over the band, from the model's cross-spectra (the paper's
       fixed-amplitude synthesis scatters less: conservative there);
-    * manufacturing tolerance: ``J diag(t^2 / 3) J'`` with ``J`` the sensitivity of
-      the log mean squares to each corner's damping and stiffness fraction and
-      ``t`` the half-width of a uniform tolerance;
+    * uncertain parts: ``J C J'`` with ``J`` the sensitivities of the log mean
+      squares, uniform on +/-``tolerance`` for each corner's damping and
+      stiffness and on +/-``mismatch`` for the bogie's c_b, k_b and
+      ``MISMATCH_PARAMETERS`` (a test bogie is not the model's);
     * ``model_error``: an independent relative error floor per band.
     The log-likelihood ``-chi^2 / 2 - log det Sigma / 2`` of each hypothesis gives
-    a posterior (uniform over the five classes); the severity is the posterior
-    mean of the failed damper's level.
+    a posterior (``prior_none`` on "none", shifted by a log-odds ``margin``
+    calibrated for a false-alarm rate); the severity is the posterior mean of
+    the failed damper's level.
 
 What two points cannot do
     A damper and its diagonal opposite (11 and 22, 12 and 21) raise the same two
@@ -422,13 +425,19 @@ class RMSDetector(DamperDetector):
 
     def fit(self, records: Sequence[Record] | None = None,
             y: Sequence[str] | None = None) -> RMSDetector:
-        """Set up the references; optionally calibrate them on healthy records.
+        """Set up the references; optionally calibrate on healthy records.
+
+        With healthy records (at least 3; about ``1 / false_alarm_rate`` or more
+        for the rate to mean something) the detector learns, with
+        ``calibrate="references"``, a per-band log correction of the references
+        and a scale of the noise covariance, then in any case the margin: the
+        ``1 - false_alarm_rate`` quantile of those records' fault log-odds.
 
         Parameters
         ----------
         records : sequence of Record, optional
             Healthy records (or labelled records with ``y``; only those labelled
-            "none" are used).  None or empty: model references only.
+            "none" are used).  None or empty: model references, ``margin``.
         y : sequence of str, optional
             Labels of ``records``.
 
