@@ -28,8 +28,10 @@ from sklearn.utils.validation import check_is_fitted
 
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
+from damperwatch.simulators.dofs import POINTS
 
-__all__ = ["FAULT_LABELS", "LABELS", "DamperDetector", "Detection", "check_records"]
+__all__ = ["FAULT_LABELS", "LABELS", "DamperDetector", "Detection", "check_points",
+           "check_records"]
 
 #: Class labels, in the column order of every ``class_scores`` array.
 LABELS: tuple[str, ...] = ("none", "11", "12", "21", "22")
@@ -112,6 +114,30 @@ def check_records(records: Sequence[Record], points: Sequence[str] = (),
     return records
 
 
+def check_points(points: Sequence[str]) -> tuple[str, ...]:
+    """Validate a detector's ``points`` parameter: distinct names from ``POINTS``.
+
+    Parameters
+    ----------
+    points : sequence of str
+        Measurement points, e.g. ``("B11", "B12")``.
+
+    Returns
+    -------
+    tuple of str
+
+    Raises
+    ------
+    ParameterError
+        If the sequence is empty, repeats a point or names an unknown one.
+    """
+    pts = tuple(points)
+    if not pts or any(p not in POINTS for p in pts) or len(set(pts)) != len(pts):
+        raise ParameterError(f"points must be distinct names from {list(POINTS)}, "
+                             f"got {points!r}")
+    return pts
+
+
 class DamperDetector(BaseEstimator):
     """Base class: subclasses implement ``fit``, ``class_scores`` and
     ``remaining_fraction``; the decision rule lives here.
@@ -122,6 +148,15 @@ class DamperDetector(BaseEstimator):
 
     #: Short name used in reports and JSON ("rms", "kalman", "classifier").
     name: str = "detector"
+    #: Attributes holding scratch of the last scoring call, left out of saved models.
+    _scratch: tuple[str, ...] = ()
+
+    def __getstate__(self) -> dict:
+        """Pickled/persisted state without the scratch attributes in ``_scratch``."""
+        state = super().__getstate__()
+        for key in self._scratch:
+            state.pop(key, None)
+        return state
 
     def fit(self, records: Sequence[Record], y: Sequence[str] | None = None) -> DamperDetector:
         """Learn what the detector needs; returns ``self``.

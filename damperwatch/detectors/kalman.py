@@ -51,7 +51,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from damperwatch.detectors.base import LABELS, DamperDetector, check_records
+from damperwatch.detectors.base import LABELS, DamperDetector, check_points, check_records
 from damperwatch.detectors.hypotheses import (
     Hypothesis,
     check_levels,
@@ -574,6 +574,7 @@ class KalmanDetector(DamperDetector):
     """
 
     name = "kalman"
+    _scratch = ("_memo",)
 
     def __init__(self, points: Sequence[str] = ("B11", "B12", "B21", "B22"),
                  levels: Sequence[float] = (0.0, 0.2, 0.4, 0.6, 0.8),
@@ -604,21 +605,10 @@ class KalmanDetector(DamperDetector):
         self.temperature = temperature
         self.threshold = threshold
 
-    def __getstate__(self) -> dict:
-        """Pickled/persisted state without the scratch of the last scoring call."""
-        state = super().__getstate__()
-        for key in ("_memo",):
-            state.pop(key, None)
-        return state
-
     # fitting ---------------------------------------------------------------------------
 
     def _validate(self) -> None:
-        pts = tuple(self.points)
-        bad = [p for p in pts if p not in POINTS]
-        if not pts or bad or len(set(pts)) != len(pts):
-            raise ParameterError(f"points must be distinct names from {list(POINTS)}, "
-                                 f"got {self.points!r}")
+        check_points(self.points)
         if self.params is not None and not isinstance(self.params, BogieParameters):
             raise ParameterError("params must be a BogieParameters or None")
         _positive("sigma", self.sigma, "m")

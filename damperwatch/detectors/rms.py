@@ -65,7 +65,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.optimize
 
-from damperwatch.detectors.base import LABELS, DamperDetector, check_records
+from damperwatch.detectors.base import LABELS, DamperDetector, check_points, check_records
 from damperwatch.detectors.hypotheses import (
     Hypothesis,
     class_posterior,
@@ -349,6 +349,7 @@ class RMSDetector(DamperDetector):
     """
 
     name = "rms"
+    _scratch = ("_logdet",)
 
     def __init__(self, points: Sequence[str] = DEFAULT_POINTS,
                  levels: Sequence[float] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
@@ -376,21 +377,10 @@ class RMSDetector(DamperDetector):
         self.calibrate = calibrate
         self.threshold = threshold
 
-    def __getstate__(self) -> dict:
-        """Pickled/persisted state without the scratch of the last scoring call."""
-        state = super().__getstate__()
-        for key in ("_logdet",):
-            state.pop(key, None)
-        return state
-
     # fitting ---------------------------------------------------------------------------
 
     def _validate(self) -> None:
-        pts = tuple(self.points)
-        bad = [p for p in pts if p not in POINTS]
-        if len(pts) < 1 or bad or len(set(pts)) != len(pts):
-            raise ParameterError(f"points must be distinct names from {list(POINTS)}, "
-                                 f"got {self.points!r}")
+        check_points(self.points)
         if self.params is not None and not isinstance(self.params, BogieParameters):
             raise ParameterError("params must be a BogieParameters or None")
         try:
