@@ -60,6 +60,22 @@ def _case(tmp_path, name):
         p.write_text("# speed 140 km/h\n\n")
     elif name == "binary":
         p.write_bytes(b"\x89HDF\r\n\x1a\n\xff\xfe\x00")
+    elif name == "nul_flood":
+        p.write_bytes(b"\x00" * 100_000)
+    elif name == "utf16":
+        p.write_text(HEADER + "\n" + "\n".join(_good_rows(n=10)), encoding="utf-16")
+    elif name == "utf16_no_bom":
+        p.write_text(HEADER + "\n" + "\n".join(_good_rows(n=10)), encoding="utf-16-le")
+    elif name == "latin1":
+        p.write_text("# Messfahrt \xe4\n" + HEADER + "\n" + "\n".join(_good_rows()),
+                     encoding="latin-1")
+    elif name == "device":
+        return "/dev/zero", {}
+    elif name == "long_garbage_cell":
+        _csv(p, HEADER, _good_rows(transform=_set(3, 2, "x" * 100_000)))
+    elif name == "skip_leaves_too_little":
+        _csv(p, HEADER, _good_rows())
+        return p, {"analysis_start": 15.0}
     elif name == "no_header":
         _csv(p, _good_rows()[0], _good_rows()[1:])
     elif name == "semicolons":
@@ -131,10 +147,17 @@ CASES = {
     "directory": (InputDataError, "is a directory"),
     "empty": (InputDataError, "is empty; expected a header line"),
     "comments_only": (InputDataError, "is empty; expected a header line"),
-    "binary": (InputDataError, "not a text file"),
+    "binary": (InputDataError, "holds NUL bytes: a binary file"),
+    "nul_flood": (InputDataError, "holds NUL bytes: a binary file"),
+    "utf16": (InputDataError, "is UTF-16 text; save it as UTF-8"),
+    "utf16_no_bom": (InputDataError, "is UTF-16 text; save it as UTF-8"),
+    "latin1": (InputDataError, "is not UTF-8 text .*Latin-1"),
+    "device": (InputDataError, "is not a regular file"),
+    "long_garbage_cell": (InputDataError, r"line 5, column 'B11': 'xxxx.*\.\.\.' is not a number"),
+    "skip_leaves_too_little": (InputDataError, r"only 5 s remain after the 15 s lead-in"),
     "no_header": (InputDataError, "has no header: line 1 holds numbers"),
     "semicolons": (InputDataError, "separates its columns with semicolons"),
-    "tabs": (InputDataError, "separates its columns with tabs"),
+    "tabs": (InputDataError, r"separates its columns with tabs.*sep='\\t'"),
     "unknown_column": (InputDataError, r"unknown column\(s\) \['acc_x'\]"),
     "mapping_not_in_file": (InputDataError, r"\['acc_front'\] given in columns= are not in"),
     "duplicate_column": (InputDataError, r"more than one column for \['B11'\]"),
@@ -171,6 +194,7 @@ def test_each_malformed_file_gets_its_own_message(tmp_path, name):
         read_csv(path, **kwargs)
     # The message names the problem once, on one line.
     assert "\n" not in str(info.value)
+    assert len(str(info.value)) < 400  # one readable line, whatever the file holds
     # No other case's message fits this one: each problem is told apart.
     others = [m for n, (_, m) in CASES.items() if m != message]
     assert not any(re.search(m, str(info.value)) for m in others)

@@ -26,6 +26,7 @@ __all__ = [
     "FRAME_BAND_HZ",
     "GRAVITY",
     "MAX_ABS_ACCELERATION",
+    "MAX_BYTES",
     "MIN_DURATION",
     "TIME_COLUMN",
     "export_csv",
@@ -114,101 +115,90 @@ def _first_bad_cell(rows: Sequence[tuple[int, str]], names: Sequence[str]) -> st
         fields = line.split(",")
         if len(fields) != len(names):
             return (f"line {lineno} has {len(fields)} fields but the header has {len(names)} "
-                    f"({','.join(names)})")
+                    f"({_quote(','.join(names))[1:-1]})")
         for name, field in zip(names, fields):
             if not field.strip():
                 return f"line {lineno}, column {name!r} is empty; every cell needs a number"
             if not _is_number(field):
-                return f"line {lineno}, column {name!r}: {field.strip()!r} is not a number"
+                return f"line {lineno}, column {name!r}: {_quote(field.strip())} is not a number"
     return "the data could not be parsed as numbers"
 
 
-def read_csv(
-    path: str | os.PathLike,
-    fs: float | None = None,
-    columns: Mapping[str, str | None] | None = None,
-    units: str = "m/s2",
-    speed_kmh: float | None = None,
-    min_duration: float = MIN_DURATION,
-    required: Sequence[str] | None = None,
-    analysis_start: float = 0.0,
-    remove_mean: bool = False,
-) -> Record:
-    """Read a recorded-acceleration CSV file, validating it thoroughly.
+#: Largest CSV file read [bytes] (2 GB: hours of 5 channels at 1 kHz); a bigger
+#: file, or an endless one such as /dev/zero, is refused before it is read.
+MAX_BYTES = 2 * 1024 ** 3
+#: Longest piece of file content quoted in an error message [characters].
+_QUOTE = 40
 
-    Parameters
-    ----------
-    path : path-like
-        Comma-separated file with a header line (``time_s,B,B11,B12,B21,B22``
-        or any subset; see the module docstring).
-    fs : float, optional
-        Sampling rate [Hz]; required without a ``time_s`` column, otherwise it
-        must agree with the time column (within 0.1 %).
-    columns : mapping of str to str or None, optional
-        File column name -> ``"time_s"`` or a point name, or None to ignore it,
-        e.g. ``{"t": "time_s", "acc_front_left": "B11", "temp": None}``.
-    units : {"m/s2", "g"}
-        Unit of the acceleration columns; ``"g"`` values are multiplied by 9.80665.
-    speed_kmh : float, optional
-        Running speed [km/h], stored on the record (detectors need it).
-    min_duration : float
-        Shortest accepted record [s] (default 15 s).
-    required : sequence of str, optional
-        Points that must be present, e.g. ``("B11", "B22")``.
-    analysis_start : float
-        Lead-in [s] to exclude from statistics (0 for a measured record).
-    remove_mean : bool
-        Subtract each channel's mean (gravity, sensor bias) instead of
-        rejecting a channel whose mean exceeds 0.5 m/s^2.
 
-    Returns
-    -------
-    Record
-        Accelerations [m/s^2], shape (n_points, n_samples), in file column order.
+def _quote(text: str) -> str:
+    """``repr`` of file content, cut to a readable length for a one-line message."""
+    return repr(text if len(text) <= _QUOTE else text[:_QUOTE] + "...")
 
-    Raises
-    ------
-    InputDataError
-        Missing or empty file, no header, wrong delimiter, unknown, duplicate or
-        missing columns, non-numeric, NaN or infinite values, non-increasing or
-        unevenly spaced time, a record too short, absurd magnitudes, an offset,
-        a constant channel.
-    SamplingRateError
-        A sampling rate too low for the band analysed.
-    """
-    columns, required = _check_arguments(fs, columns, units, speed_kmh, min_duration, required,
-                                         analysis_start)
-    path = Path(path)
-    where = f"CSV file {str(path)!r}"
+
+def _read_text(path: Path, where: str) -> str:
+    """The file's text, or a one-line error naming the encoding or size problem."""
     if not path.exists():
         raise InputDataError(f"{where} does not exist")
     if path.is_dir():
         raise InputDataError(f"{where} is a directory, not a file")
+    if not path.is_file():
+        raise InputDataError(f"{where} is not a regular file (a device or a pipe?); save the "
+                             "record to a file first")
+    size = path.stat().st_size
+    if size > MAX_BYTES:
+        raise InputDataError(f"{where} is {size / 1e9:.1f} GB, more than the "
+                             f"{MAX_BYTES / 1e9:.1f} GB a CSV record may have; split it")
+    with open(path, "rb") as fh:
+        raw = fh.read(MAX_BYTES + 1)
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or (len(raw) > 1 and b"\x00" in raw[:2]
+                                                      and b"\x00\x00" not in raw[:4]):
+        raise InputDataError(f"{where} is UTF-16 text; save it as UTF-8 (plain CSV) first")
+    if b"\x00" in raw:
+        raise InputDataError(f"{where} holds NUL bytes: a binary file, not CSV text")
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputDataError(f"{where} is not a text file (binary content?)") from None
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
-             if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
-        raise InputDataError(f"{where} is empty; expected a header line such as "
-                             f"{TIME_COLUMN},B,B11,B12,B21,B22 and one row per sample")
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputDataError(
+            f"{where} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}; "
+            "Latin-1 or Windows-1252?); save it as UTF-8 first") from None
+
+
+def _check_delimiter(header: str, header_line: int, where: str) -> None:
+    """Refuse a header separated by something other than commas, naming the fix."""
+    if "," in header:
+        return
+    for sep, what, code in ((";", "semicolons", "sep=';', decimal=','"),
+                            ("\t", "tabs", "sep='\\t'"), ("|", "'|'", "sep='|'")):
+        if sep in header:
+            raise InputDataError(
+                f"{where} separates its columns with {what} (line {header_line}); "
+                "damperwatch reads comma-separated files with '.' as the decimal point, "
+                f"e.g. convert with pandas.read_csv(path, {code})"
+                ".to_csv(new_path, index=False)")
+
+
+def _parse_header(lines, columns, required, fs, where):
+    """Column names and their targets from the header line.
+
+    Returns
+    -------
+    names : list of str
+        The file's column names.
+    mapped : list of str or None
+        Each column's target (``time_s``, a point, or None: ignored).
+    points : list of str
+        The points present, in file order.
+    """
     header_line, header = lines[0]
-    if "," not in header:
-        for sep, what in ((";", "semicolons"), ("\t", "tabs"), ("|", "'|'")):
-            if sep in header:
-                raise InputDataError(
-                    f"{where} separates its columns with {what} (line {header_line}); "
-                    "damperwatch reads comma-separated files with '.' as the decimal point, "
-                    "e.g. convert with pandas.read_csv(path, sep=';', decimal=',')"
-                    ".to_csv(new_path, index=False)")
+    _check_delimiter(header, header_line, where)
     names = [h.strip().strip('"').strip() for h in header.split(",")]
     if all(_is_number(n) for n in names):
         raise InputDataError(
             f"{where} has no header: line {header_line} holds numbers; the first line must "
             f"name the columns, e.g. {TIME_COLUMN},B,B11,B12,B21,B22")
     if any(not n for n in names):
-        raise InputDataError(f"{where} has an empty column name in its header {header!r}")
+        raise InputDataError(f"{where} has an empty column name in its header {_quote(header)}")
     not_found = sorted(set(columns) - set(names))
     if not_found:
         raise InputDataError(
@@ -217,10 +207,11 @@ def read_csv(
     targets = (TIME_COLUMN, *_POINTS)
     unknown = [n for n, m in zip(names, mapped) if m is not None and m not in targets]
     if unknown:
+        first = unknown[0][:_QUOTE]
         raise InputDataError(
-            f"{where} has unknown column(s) {unknown}; expected {TIME_COLUMN} and any of "
-            f"{', '.join(_POINTS)}: map other names with columns={{'{unknown[0]}': 'B11'}} "
-            f"(CLI --column {unknown[0]}=B11) or ignore them with columns={{'{unknown[0]}': None}}")
+            f"{where} has unknown column(s) {[u[:_QUOTE] for u in unknown[:6]]}; expected "
+            f"{TIME_COLUMN} and any of {', '.join(_POINTS)}: map other names with "
+            f"columns={{'{first}': 'B11'}} or ignore them with columns={{'{first}': None}}")
     kept = [m for m in mapped if m is not None]
     duplicates = sorted({m for m in kept if kept.count(m) > 1})
     if duplicates:
@@ -233,12 +224,14 @@ def read_csv(
     if missing:
         raise InputDataError(
             f"{where} lacks required column(s) {missing}; it has {points}")
-    has_time = TIME_COLUMN in mapped
-    if not has_time and fs is None:
+    if TIME_COLUMN not in mapped and fs is None:
         raise InputDataError(
             f"{where} has no {TIME_COLUMN} column; give the sampling rate with fs= (CLI --fs)")
+    return names, mapped, points
 
-    rows = lines[1:]
+
+def _parse_table(rows, names, mapped, where) -> np.ndarray:
+    """The data rows as a float array, shape (n_samples, n_columns), finite where used."""
     if not rows:
         raise InputDataError(f"{where} has a header but no data rows")
     try:
@@ -255,9 +248,17 @@ def read_csv(
         raise InputDataError(
             f"{where}: line {rows[r][0]}, column {names[used[c]]!r} is "
             f"{float(data[r, used[c]])} (NaN or infinite); fill or cut the gap before reading")
+    return data
 
+
+def _check_time(data, rows, mapped, fs, speed_kmh, min_duration, analysis_start, where):
+    """The sampling rate [Hz], from the time column or ``fs``, checked against the band.
+
+    Raises on a non-increasing or uneven time column, a rate that disagrees
+    with ``fs``, a rate too low for the analysed band, or a record too short.
+    """
     n = data.shape[0]
-    if has_time:
+    if TIME_COLUMN in mapped:
         t = data[:, mapped.index(TIME_COLUMN)]
         steps = np.diff(t)
         if (steps <= 0).any():
@@ -303,7 +304,20 @@ def read_csv(
     if analysis_start >= duration:
         raise InputDataError(
             f"analysis_start = {analysis_start:g} s is beyond the record's {duration:.3g} s")
+    if duration - analysis_start < min_duration:
+        raise InputDataError(
+            f"{where}: only {duration - analysis_start:.3g} s remain after the "
+            f"{analysis_start:g} s lead-in (analysis_start=, CLI --skip) of its "
+            f"{duration:.3g} s; at least {min_duration:g} s are needed: skip less")
+    return float(fs)
 
+
+def _check_values(data, rows, names, mapped, points, units, remove_mean, where) -> np.ndarray:
+    """Accelerations [m/s^2], shape (n_points, n_samples), after the magnitude checks.
+
+    Raises on absurd magnitudes, a constant channel, or (unless
+    ``remove_mean``) a static offset; with ``remove_mean`` the means are removed.
+    """
     point_cols = [mapped.index(p) for p in points]
     acc = data[:, point_cols].T * _UNITS[units]
     unit = "g" if units == "g" else "m/s^2"
@@ -331,15 +345,87 @@ def read_csv(
             hint = ("it looks like g with gravity included although m/s^2 was declared: "
                     "pass units='g' (CLI --units g) and remove_mean=True")
         elif abs(abs(mean) - GRAVITY) < 1.0:
-            hint = "gravity is included: pass remove_mean=True (CLI --remove-mean)"
+            hint = "gravity is included: pass remove_mean=True"
         else:
             hint = ("a static offset (sensor bias?) would dominate the RMS: pass "
-                    "remove_mean=True (CLI --remove-mean) if the mean carries no information")
+                    "remove_mean=True if the mean carries no information")
         raise InputDataError(
             f"{where}: column {name!r} has a mean of {mean / scale:.4g} {unit}; {hint}")
     if remove_mean:
         acc = acc - means[:, None]
-    return Record(acc, float(fs), tuple(points), None if speed_kmh is None else float(speed_kmh),
+    return acc
+
+
+def read_csv(
+    path: str | os.PathLike,
+    fs: float | None = None,
+    columns: Mapping[str, str | None] | None = None,
+    units: str = "m/s2",
+    speed_kmh: float | None = None,
+    min_duration: float = MIN_DURATION,
+    required: Sequence[str] | None = None,
+    analysis_start: float = 0.0,
+    remove_mean: bool = False,
+) -> Record:
+    """Read a recorded-acceleration CSV file, validating it thoroughly.
+
+    Parameters
+    ----------
+    path : path-like
+        Comma-separated file with a header line (``time_s,B,B11,B12,B21,B22``
+        or any subset; see the module docstring).
+    fs : float, optional
+        Sampling rate [Hz]; required without a ``time_s`` column, otherwise it
+        must agree with the time column (within 0.1 %).
+    columns : mapping of str to str or None, optional
+        File column name -> ``"time_s"`` or a point name, or None to ignore it,
+        e.g. ``{"t": "time_s", "acc_front_left": "B11", "temp": None}``.
+    units : {"m/s2", "g"}
+        Unit of the acceleration columns; ``"g"`` values are multiplied by 9.80665.
+    speed_kmh : float, optional
+        Running speed [km/h], stored on the record (detectors need it).
+    min_duration : float
+        Shortest accepted record [s] (default 15 s), after the lead-in.
+    required : sequence of str, optional
+        Points that must be present, e.g. ``("B11", "B22")``.
+    analysis_start : float
+        Lead-in [s] to exclude from statistics (0 for a measured record).
+    remove_mean : bool
+        Subtract each channel's mean (gravity, sensor bias) instead of
+        rejecting a channel whose mean exceeds 0.5 m/s^2.
+
+    Returns
+    -------
+    Record
+        Accelerations [m/s^2], shape (n_points, n_samples), in file column order.
+
+    Raises
+    ------
+    InputDataError
+        Missing, empty, non-UTF-8 or oversized file, no header, wrong delimiter,
+        unknown, duplicate or missing columns, non-numeric, NaN or infinite
+        values, non-increasing or unevenly spaced time, a record too short
+        (after the lead-in), absurd magnitudes, an offset, a constant channel.
+    SamplingRateError
+        A sampling rate too low for the band analysed.
+    """
+    columns, required = _check_arguments(fs, columns, units, speed_kmh, min_duration, required,
+                                         analysis_start)
+    path = Path(path)
+    where = f"CSV file {str(path)!r}"
+    text = _read_text(path, where)
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise InputDataError(f"{where} is empty; expected a header line such as "
+                             f"{TIME_COLUMN},B,B11,B12,B21,B22 and one row per sample")
+    names, mapped, points = _parse_header(lines, columns, required, fs, where)
+    rows = lines[1:]
+    data = _parse_table(rows, names, mapped, where)
+    fs = _check_time(data, rows, mapped, fs, speed_kmh, min_duration, analysis_start, where)
+    acc = _check_values(data, rows, names, mapped, points, units, remove_mean, where)
+    unit = "g" if units == "g" else "m/s^2"
+    return Record(acc, fs, tuple(points), None if speed_kmh is None else float(speed_kmh),
                   float(analysis_start),
                   {"source": str(path), "units_in_file": unit, "columns": dict(columns),
                    "mean_removed": bool(remove_mean)})
