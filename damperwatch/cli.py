@@ -59,11 +59,13 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         Arguments without the program name; ``sys.argv[1:]`` by default.
     """
+    from damperwatch.commands._common import move_positionals
     from damperwatch.exceptions import DamperwatchError
 
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(move_positionals(parser, argv))
     except SystemExit as exc:  # argparse exits on --help and on errors
         return int(exc.code or 0)
     try:

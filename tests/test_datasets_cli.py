@@ -75,7 +75,7 @@ def test_options_reach_the_spec(tmp_path):
     (["--speeds", "fast"], "'fast' is not a number"),
     (["--speeds", "80:x"], "LO:HI"),
     (["--levels", "1.5"], "levels"),
-    (["--dampers", "13"], "corners"),
+    (["--dampers", "13"], "13"),
     (["--fs", "20"], "fs >="),
     (["--length", "100"], "too short"),
     (["--sigma", "QN7"], "QN1"),

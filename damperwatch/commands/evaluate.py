@@ -9,6 +9,9 @@ __all__ = ["build_detectors", "register", "run"]
 
 def register(subparsers) -> None:
     """Add the ``evaluate`` parser."""
+    from damperwatch.commands._common import ListAction, jobs_type, positive_int, seed_type
+    from damperwatch.detectors.registry import detector_names
+
     p = subparsers.add_parser(
         "evaluate", help="measure detectors on a held-out dataset (report, JSON, PNG figures)",
         description="Run detectors on the records of a dataset and report the confusion matrix "
@@ -16,22 +19,23 @@ def register(subparsers) -> None:
                     "the false-alarm rate on healthy records and the severity error, against "
                     "the targets.  Writes evaluation.json and PNG figures to the output folder.")
     p.add_argument("dataset", metavar="DATASET.h5")
-    p.add_argument("--detector", nargs="+", choices=["rms", "kalman", "classifier"],
+    p.add_argument("--detector", action=ListAction, vocabulary=detector_names(),
                    metavar="NAME",
-                   help="detectors to run: rms, kalman (model-based) and/or classifier (needs "
-                        "--model); default rms and kalman, plus those of --model")
-    p.add_argument("--model", nargs="+", default=[], metavar="MODEL",
+                   help=f"detectors to run, any of {', '.join(detector_names())} (space- or "
+                        "comma-separated; those that need training need --model); default the "
+                        "model-based ones, plus those of --model")
+    p.add_argument("--model", action=ListAction, default=[], metavar="MODEL",
                    help="trained model file(s) from damperwatch train")
     p.add_argument("-o", "--output", metavar="DIR",
                    help="folder for evaluation.json and the figures (default "
                         "DATASET-evaluation)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace existing evaluation files in the folder")
-    p.add_argument("--max-records", type=int, metavar="N",
+    p.add_argument("--max-records", type=positive_int, metavar="N",
                    help="evaluate a random subset of N records (seeded by --seed)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
+    p.add_argument("--seed", type=seed_type, default=0, metavar="N",
                    help="seed of the --max-records subset (default 0)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=jobs_type, default=1, metavar="N",
                    help="worker processes (default 1; -1 = all cores)")
     p.set_defaults(run=run)
 
@@ -46,7 +50,12 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
         whose module is missing.
     """
     from damperwatch.detectors.persistence import load_detector
-    from damperwatch.detectors.registry import available_detectors, make_detector
+    from damperwatch.detectors.registry import (
+        check_fitted_without_data,
+        make_detector,
+        model_based_detectors,
+        needs_training,
+    )
     from damperwatch.exceptions import ParameterError
 
     loaded = {}
@@ -56,14 +65,13 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
             raise ParameterError(f"two model files hold a {det.name} detector; give one")
         loaded[det.name] = det
     if names is None:
-        names = [n for n in ("rms", "kalman") if n in available_detectors()]
+        names = list(model_based_detectors())
     out = {}
     for name in dict.fromkeys([*names, *loaded]):
         if name in loaded:
             out[name] = loaded[name]
-        elif name == "classifier":
-            raise ParameterError("the classifier needs a trained model: pass --model MODEL "
-                                 "(make one with damperwatch train)")
+        elif needs_training(name):
+            check_fitted_without_data(name)
         else:
             out[name] = make_detector(name).fit(None)
     return out

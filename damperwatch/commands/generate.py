@@ -7,8 +7,9 @@ an existing file are an error; ``--overwrite`` starts over.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-__all__ = ["parse_axis", "register", "run"]
+__all__ = ["check_dataset_size", "parse_axis", "register", "run", "spec_from_args"]
 
 #: Default speeds [km/h]: the paper's 120-160 km/h band and below.
 DEFAULT_SPEEDS = ("80", "100", "120", "140", "160")
@@ -64,6 +65,15 @@ def _noise(tokens: list[str]) -> tuple[float, float]:
 
 def register(subparsers) -> None:
     """Add the ``generate`` parser."""
+    from damperwatch.commands._common import (
+        ListAction,
+        jobs_type,
+        nonnegative_int,
+        positive_int,
+        seed_type,
+    )
+    from damperwatch.simulators.dofs import CORNERS, POINTS
+
     p = subparsers.add_parser(
         "generate", help="generate a labelled synthetic fault dataset (HDF5)",
         description="Simulate every damper state over a grid of speeds and tracks and store "
@@ -72,28 +82,30 @@ def register(subparsers) -> None:
                     "in mm, as in damperwatch simulate.")
     p.add_argument("-o", "--output", required=True, metavar="FILE.h5", help="output file")
     g = p.add_argument_group("damper states")
-    g.add_argument("--dampers", nargs="+", default=["11", "12", "21", "22"], metavar="JK",
+    g.add_argument("--dampers", action=ListAction, vocabulary=CORNERS,
+                   default=["11", "12", "21", "22"], metavar="JK",
                    help="dampers degraded one at a time (default 11 12 21 22)")
-    g.add_argument("--levels", nargs="+", type=float, default=[0.8, 0.6, 0.4, 0.2, 0.0],
+    g.add_argument("--levels", action=ListAction, item_type=float,
+                   default=[0.8, 0.6, 0.4, 0.2, 0.0],
                    metavar="F", help="remaining damping of a degraded damper, fractions of c_b "
                                      "(default 0.8 0.6 0.4 0.2 0, the paper's)")
-    g.add_argument("--pairs", nargs="*", metavar="JK+JK",
+    g.add_argument("--pairs", action=ListAction, nargs="*", metavar="JK+JK",
                    help="also degrade two dampers at once (each at every level); no value = "
                         "all six pairs, or e.g. --pairs 11+22 12+21")
-    g.add_argument("--healthy-repeats", type=int, default=5, metavar="N",
+    g.add_argument("--healthy-repeats", type=nonnegative_int, default=5, metavar="N",
                    help="healthy records per cell (default 5: as many healthy records as "
                         "records of each damper at the five default levels)")
     g.add_argument("--no-healthy", action="store_true", help="leave the healthy bogie out")
     g = p.add_argument_group("running conditions")
-    g.add_argument("--speeds", nargs="+", default=list(DEFAULT_SPEEDS), metavar="KMH",
+    g.add_argument("--speeds", action=ListAction, default=list(DEFAULT_SPEEDS), metavar="KMH",
                    help="speeds in km/h, or LO:HI drawn per record (default 80 100 120 140 160)")
-    g.add_argument("--sigma", nargs="+", default=["QN1"], metavar="MM",
+    g.add_argument("--sigma", action=ListAction, default=["QN1"], metavar="MM",
                    help="track quality: QN1, QN2, values in mm, or LO:HI mm drawn per record "
                         "(default QN1 = 1.4 mm)")
-    g.add_argument("--synthesis", nargs="+", default=["paper"],
-                   choices=["paper", "gaussian", "both"],
+    g.add_argument("--synthesis", action=ListAction, default=["paper"],
+                   vocabulary=["paper", "gaussian", "both"],
                    help="paper: fixed amplitudes; gaussian: random amplitudes (default paper)")
-    g.add_argument("--cross-level", nargs="+", default=["0"], metavar="MM",
+    g.add_argument("--cross-level", action=ListAction, default=["0"], metavar="MM",
                    help="cross-level std over 3-25 m in mm, values or LO:HI (default 0)")
     g.add_argument("--tolerance", type=float, default=0.0, metavar="FRAC",
                    help="tolerance of healthy dampers and of springs, e.g. 0.05 = +/-5%% "
@@ -105,11 +117,11 @@ def register(subparsers) -> None:
     g.add_argument("--perturb", type=float, default=0.0, metavar="FRAC",
                    help="relative perturbation of the bogie's masses, inertias, stiffnesses "
                         "and damping per record (a bogie unlike the detector's model)")
-    g.add_argument("--noise", nargs="+", default=[], metavar="LEVEL",
+    g.add_argument("--noise", action=ListAction, default=[], metavar="LEVEL",
                    help="sensor noise: a std in m/s^2 (0.02) and/or a percentage of the RMS "
                         "(2%%)")
     g = p.add_argument_group("records")
-    g.add_argument("--realisations", type=int, default=DEFAULT_REALISATIONS, metavar="N",
+    g.add_argument("--realisations", type=positive_int, default=DEFAULT_REALISATIONS, metavar="N",
                    help=f"independent tracks per cell (default {DEFAULT_REALISATIONS})")
     g.add_argument("--paired", action="store_true",
                    help="all damper states of a cell run over the same track")
@@ -117,11 +129,13 @@ def register(subparsers) -> None:
                    help="track length in m (default 2000)")
     g.add_argument("--fs", type=float, default=500.0, metavar="HZ",
                    help="sampling rate in Hz (default 500)")
-    g.add_argument("--channels", nargs="+", default=["B", "B11", "B12", "B21", "B22"],
+    g.add_argument("--channels", action=ListAction, vocabulary=POINTS,
+                   default=["B", "B11", "B12", "B21", "B22"],
                    metavar="POINT", help="points to store (default all five)")
-    g.add_argument("--seed", type=int, default=0, metavar="N", help="dataset seed (default 0)")
+    g.add_argument("--seed", type=seed_type, default=0, metavar="N",
+                   help="dataset seed (default 0)")
     g = p.add_argument_group("execution")
-    g.add_argument("--jobs", type=int, default=-1, metavar="N",
+    g.add_argument("--jobs", type=jobs_type, default=-1, metavar="N",
                    help="worker processes (default -1: all cores)")
     g.add_argument("--dask", metavar="ADDRESS",
                    help="run on a Dask cluster through joblib, e.g. tcp://host:8786")
@@ -134,10 +148,34 @@ def register(subparsers) -> None:
     p.set_defaults(run=run)
 
 
+def _check_mm_tokens(option: str, tokens: list[str], named=(), zero_ok: bool = False) -> None:
+    """Refuse mm values that are no track irregularity (metres given for mm)."""
+    from damperwatch.commands._common import check_mm
+
+    for token in tokens:
+        if token.upper() in named:
+            continue
+        for part in token.split(":"):
+            try:
+                value = float(part)
+            except ValueError:
+                continue  # parse_axis names the malformed value
+            check_mm(option, value, zero_ok=zero_ok)
+
+
 def spec_from_args(args: argparse.Namespace):
-    """The :class:`DatasetSpec` the options describe (mm converted to m)."""
+    """The :class:`DatasetSpec` the options describe (mm converted to m).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``generate`` options.
+    """
     from damperwatch.datasets.spec import DatasetSpec
     from damperwatch.simulators.track import QUALITY_SIGMA
+
+    _check_mm_tokens("--sigma", args.sigma, QUALITY_SIGMA)
+    _check_mm_tokens("--cross-level", args.cross_level, zero_ok=True)
 
     noise_abs, noise_rel = _noise(args.noise)
     pairs = () if args.pairs is None else ("pairs" if not args.pairs else tuple(args.pairs))
@@ -156,11 +194,56 @@ def spec_from_args(args: argparse.Namespace):
         paired=args.paired, channels=tuple(args.channels))
 
 
+def check_dataset_size(spec, out, overwrite: bool = False) -> int:
+    """Refuse a run whose records or file cannot fit; return the file's size estimate.
+
+    Each record must fit in memory (:func:`~damperwatch.simulators.checks.check_record_size`)
+    and the file, at most ``n_records x channels x max_samples x 4`` bytes
+    (float32, before compression), must fit on the disk holding ``out``.
+
+    Parameters
+    ----------
+    spec : DatasetSpec
+        The settings.
+    out : Path
+        The output file.
+    overwrite : bool
+        The old file will be replaced (its size is not counted as reusable;
+        the new file is written beside it first).
+
+    Returns
+    -------
+    int
+        Upper estimate of the file size [bytes].
+    """
+    import logging
+    import shutil
+
+    from damperwatch.exceptions import ParameterError
+    from damperwatch.simulators.checks import check_record_size
+
+    check_record_size(spec.length, spec.min_speed_kmh, spec.fs)
+    estimate = spec.n_records * len(spec.channels) * spec.max_samples * 4
+    folder = out.parent if str(out.parent) else Path(".")
+    reusable = out.stat().st_size if out.is_file() and not overwrite else 0
+    needed = max(estimate - reusable, 0)
+    logging.getLogger("damperwatch").info(
+        "%d records of up to %d samples x %d channels: up to %.3g GB uncompressed",
+        spec.n_records, spec.max_samples, len(spec.channels), estimate / 1e9)
+    if folder.is_dir():
+        free = shutil.disk_usage(folder).free
+        if needed > free:
+            raise ParameterError(
+                f"{spec.n_records} records need up to {needed / 1e9:.3g} GB but "
+                f"{str(folder)!r} has {free / 1e9:.3g} GB free; free some space, write "
+                "elsewhere (-o) or make fewer or shorter records (--realisations, --length)")
+    return estimate
+
+
 def run(args: argparse.Namespace) -> int:
     """Generate (or resume) the dataset and print a summary."""
     import sys
     import time
-    from pathlib import Path
 
     from damperwatch.datasets.generate import check_feasible, generate
     from damperwatch.datasets.store import open_dataset
@@ -169,8 +252,7 @@ def run(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     check_feasible(spec)
     out = Path(args.output)
-    if args.jobs == 0:
-        raise ParameterError("--jobs must be a non-zero integer (-1 = all cores)")
+    check_dataset_size(spec, out, overwrite=args.overwrite)
     client = None
     if args.dask:
         try:
@@ -190,6 +272,8 @@ def run(args: argparse.Namespace) -> int:
         except DamperwatchError:
             pass  # generate() says what is wrong with the file
     print(spec.summary())
+    estimate = spec.n_records * len(spec.channels) * spec.max_samples * 4
+    print(f"size: {spec.n_records} records, up to {estimate / 1e9:.3g} GB before compression")
     start = time.perf_counter()
     try:
         generate(spec, out, n_jobs=-1 if args.dask else args.jobs, overwrite=args.overwrite,

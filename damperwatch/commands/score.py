@@ -12,6 +12,10 @@ __all__ = ["format_detection", "register", "run", "score_files", "scoring_detect
 
 def register(subparsers) -> None:
     """Add the ``score`` parser."""
+    from damperwatch.commands._common import ListAction
+    from damperwatch.detectors.registry import detector_names
+    from damperwatch.simulators.dofs import POINTS
+
     p = subparsers.add_parser(
         "score", help="find the failed damper in recorded-acceleration CSV files",
         description="Score CSV files of frame accelerations (time_s,B,B11,B12,B21,B22 or any "
@@ -23,12 +27,12 @@ def register(subparsers) -> None:
     p.add_argument("files", nargs="+", metavar="FILE.csv")
     p.add_argument("--speed", type=float, required=True, metavar="KMH",
                    help="running speed in km/h during the record")
-    p.add_argument("--detector", choices=["rms", "kalman", "classifier"],
+    p.add_argument("--detector", choices=detector_names(),
                    help="detector (default rms, or the one in --model)")
     p.add_argument("--model", metavar="MODEL", help="trained model file from damperwatch train")
-    p.add_argument("--points", metavar="P1,P2",
-                   help="measured points the detector uses, e.g. B21,B22 (default: the "
-                        "detector's own)")
+    p.add_argument("--points", action=ListAction, vocabulary=POINTS, metavar="POINT",
+                   help="measured points the detector uses, e.g. B21 B22 or B21,B22 "
+                        "(default: the detector's own)")
     p.add_argument("--fs", type=float, metavar="HZ",
                    help="sampling rate, if the files have no time_s column")
     p.add_argument("--units", choices=["m/s2", "g"], default="m/s2",
@@ -58,7 +62,11 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
     ParameterError, ModelFileError
     """
     from damperwatch.detectors.persistence import load_detector
-    from damperwatch.detectors.registry import DEFAULT_DETECTOR, make_detector
+    from damperwatch.detectors.registry import (
+        DEFAULT_DETECTOR,
+        check_fitted_without_data,
+        make_detector,
+    )
     from damperwatch.exceptions import ParameterError
 
     if model is not None:
@@ -73,9 +81,7 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
                                  "or train a model on those points")
         return detector
     name = name or DEFAULT_DETECTOR
-    if name == "classifier":
-        raise ParameterError("the classifier needs a trained model: pass --model MODEL (make "
-                             "one with damperwatch train), or use --detector rms or kalman")
+    check_fitted_without_data(name)
     params = {} if points is None else {"points": tuple(points)}
     return make_detector(name, **params).fit(None)
 

@@ -7,15 +7,27 @@ import argparse
 __all__ = ["register", "run", "split_points"]
 
 
-def split_points(text: str | None) -> tuple[str, ...] | None:
-    """``"B21,B22"`` -> ``("B21", "B22")``; None stays None."""
+def split_points(text) -> tuple[str, ...] | None:
+    """``"B21,B22"`` or ``["B21", "B22"]`` -> ``("B21", "B22")``; None stays None.
+
+    Parameters
+    ----------
+    text : str, list of str or None
+        Points as the command line gave them.
+    """
+    from damperwatch.commands._common import split_list
+
     if text is None:
         return None
-    return tuple(p.strip() for p in text.split(",") if p.strip())
+    return tuple(split_list(text))
 
 
 def register(subparsers) -> None:
     """Add the ``train`` parser."""
+    from damperwatch.commands._common import ListAction, nonnegative_int, positive_int, seed_type
+    from damperwatch.detectors.registry import detector_names
+    from damperwatch.simulators.dofs import POINTS
+
     p = subparsers.add_parser(
         "train", help="fit a detector on a dataset file and save it (skops)",
         description="Fit a detector on the records of a dataset written by damperwatch "
@@ -24,21 +36,22 @@ def register(subparsers) -> None:
                     "left out); rms and kalman are model-based and are calibrated on (or only "
                     "checked against) the healthy records.")
     p.add_argument("dataset", metavar="DATASET.h5")
-    p.add_argument("--detector", choices=["rms", "kalman", "classifier"], default="classifier",
+    p.add_argument("--detector", choices=detector_names(), default="classifier",
                    help="detector to fit (default classifier)")
     p.add_argument("-o", "--output", required=True, metavar="MODEL",
                    help="model file to write (e.g. model.skops)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing model file")
-    p.add_argument("--points", metavar="P1,P2,...",
-                   help="measured points the detector uses (default: the detector's own)")
+    p.add_argument("--points", action=ListAction, vocabulary=POINTS, metavar="POINT",
+                   help="measured points the detector uses, e.g. B21 B22 or B21,B22 (default: "
+                        "the detector's own)")
     p.add_argument("--model", choices=["hgb", "forest", "logistic"],
                    help="classifier family (default: the classifier's default)")
-    p.add_argument("--max-healthy", type=int, default=200, metavar="N",
+    p.add_argument("--max-healthy", type=positive_int, default=200, metavar="N",
                    help="rms/kalman: at most this many healthy records (default 200)")
-    p.add_argument("--cv", type=int, default=0, metavar="FOLDS",
+    p.add_argument("--cv", type=nonnegative_int, default=0, metavar="FOLDS",
                    help="classifier: first print a cross-validation of the classifier "
                         "families that holds out track realisations and speeds")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
+    p.add_argument("--seed", type=seed_type, default=0, metavar="N",
                    help="seed of the classifier's models (default 0)")
     p.set_defaults(run=run)
 
@@ -58,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.base import LABELS
     from damperwatch.detectors.persistence import save_detector
-    from damperwatch.detectors.registry import make_detector
+    from damperwatch.detectors.registry import make_detector, needs_training
     from damperwatch.exceptions import ParameterError
 
     _check_output(args)
@@ -66,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
     points = split_points(args.points)
     if points is not None:
         params["points"] = points
-    if args.detector == "classifier":
+    trained = needs_training(args.detector)
+    if trained:
         params["random_state"] = args.seed
         if args.model:
             params["model"] = args.model
@@ -76,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     detector = make_detector(args.detector, **params)
     start = time.perf_counter()
     with open_dataset(args.dataset) as ds:
-        if args.detector == "classifier":
+        if trained:
             use = ds.select(failed=list(LABELS))
             left_out = len(ds) - len(use)
             print(f"{args.dataset}: {len(use)} records for training"

@@ -94,16 +94,33 @@ def open_h5(path: Path, mode: str) -> h5py.File:
     except FileNotFoundError:
         raise InputDataError(f"dataset file {str(path)!r} does not exist") from None
     except OSError as exc:
-        text = str(exc)
-        if "lock" in text.lower():
-            raise DamperwatchError(
-                f"{str(path)!r} is open for writing in another process (is a generation "
-                "still running?); wait for it to finish") from None
-        if "signature" in text.lower() or "not an hdf5" in text.lower():
-            raise InputDataError(f"{str(path)!r} is not an HDF5 file") from None
-        raise InputDataError(
-            f"{str(path)!r} cannot be opened as HDF5 ({text}); if a generation was killed "
-            "while writing it, regenerate it with --overwrite") from None
+        raise _open_error(path, exc) from None
+
+
+def _open_error(path: Path, exc: OSError) -> DamperwatchError:
+    """The one-line error for an HDF5 file that would not open, told from HDF5's text."""
+    text = str(exc)
+    low = text.lower()
+    where = repr(str(path))
+    if isinstance(exc, PermissionError) or "errno = 13" in low or "permission denied" in low:
+        return InputDataError(f"{where} cannot be opened: permission denied; check the file's "
+                              "permissions (chmod) or copy it somewhere readable")
+    # HDF5 says "unable to lock file" when another process holds it; "sblock" (the
+    # superblock) in other messages must not be taken for a lock.
+    if "unable to lock file" in low or "file locking" in low or "errno = 11" in low:
+        return DamperwatchError(
+            f"{where} is open for writing in another process (is a generation still "
+            "running?); wait for it to finish")
+    if "truncated file" in low:
+        return InputDataError(
+            f"{where} is truncated (shorter than HDF5 says it is): an incomplete copy or "
+            "download; copy it again, or regenerate it with damperwatch generate --overwrite")
+    if "signature" in low or "not an hdf5" in low:
+        return InputDataError(f"{where} is not an HDF5 file")
+    short = text if len(text) <= 160 else text[:160] + "..."
+    return InputDataError(
+        f"{where} cannot be opened as HDF5 ({short}); if a generation was killed while "
+        "writing it, run the same generate command again or add --overwrite")
 
 
 def check_format(f: h5py.File, path: Path) -> None:

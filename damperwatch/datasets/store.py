@@ -89,6 +89,13 @@ class Dataset:
             self.complete = bool(attrs["complete"]) and bool(self.done.all())
             self.killed = bool(attrs.get("writer_open", 0)) and not self.complete
             self.labels = _decode_labels(self._file["labels"][()], self.done)
+        except (KeyError, ValueError, TypeError) as exc:
+            self._file.close()
+            what = exc.args[0] if exc.args else type(exc).__name__
+            raise InputDataError(
+                f"{str(self.path)!r} carries damperwatch's format attributes but its contents "
+                f"are damaged or incomplete ({str(what)[:120]}); regenerate it with damperwatch "
+                "generate") from None
         except BaseException:
             self._file.close()
             raise

@@ -38,6 +38,7 @@ from threadpoolctl import ThreadpoolController
 from damperwatch import __version__
 from damperwatch.exceptions import ParameterError, SamplingRateError
 from damperwatch.records import Record
+from damperwatch.simulators.checks import check_record_size, check_speed, coerce_simulation_inputs
 from damperwatch.simulators.dofs import POINTS
 from damperwatch.simulators.frequency_response import track_response
 from damperwatch.simulators.parameters import BogieParameters, DamperState
@@ -79,10 +80,7 @@ def kmh_to_ms(speed_kmh: float) -> float:
     return speed_kmh / 3.6
 
 
-def _check_speed(speed_kmh: float) -> None:
-    if not (isinstance(speed_kmh, (int, float)) and math.isfinite(speed_kmh)
-            and 0 < speed_kmh <= 500):
-        raise ParameterError(f"speed must be in (0, 500] km/h, got {speed_kmh!r}")
+_check_speed = check_speed
 
 
 def excitation_band(speed_kmh: float, track: TrackSettings | None = None) -> tuple[float, float]:
@@ -297,6 +295,7 @@ def simulate(
         raise ParameterError(
             f"unknown simulation method {method!r}; choose 'superposition' or 'recurrence'"
         )
+    damper, params, track = coerce_simulation_inputs(damper, params, track)
     p, d = params or BogieParameters(), damper or DamperState()
     profile = track if isinstance(track, TrackProfile) else synthesise(track, seed)
     settings = profile.settings
@@ -309,7 +308,7 @@ def simulate(
             f"{math.ceil(fs_min)} Hz"
         )
     v = kmh_to_ms(speed_kmh)
-    n = round(settings.length / v * fs) + 1
+    n = check_record_size(settings.length, speed_kmh, fs)
     start = lead_in_time(speed_kmh, p, d, settings)
     if start >= (n - 1) / fs * 0.9:
         raise ParameterError(
