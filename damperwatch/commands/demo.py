@@ -20,6 +20,8 @@ DEMO_SPEEDS = (80.0, 120.0, 160.0)
 
 def register(subparsers) -> None:
     """Add the ``demo`` parser."""
+    from damperwatch.commands._common import seed_type
+
     p = subparsers.add_parser(
         "demo", help="generate, train, evaluate and score on built-in defaults (a few minutes)",
         description=__doc__.split("\n\n")[1].replace("\n", " "))
@@ -35,7 +37,7 @@ def register(subparsers) -> None:
                    help="track realisations per cell of the test set (default 1)")
     p.add_argument("--jobs", type=int, default=2, metavar="N",
                    help="worker processes (default 2)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
+    p.add_argument("--seed", type=seed_type, default=0, metavar="N",
                    help="seed of the training set; the test set uses N + 1 (default 0)")
     p.set_defaults(run=run)
 
@@ -49,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    from damperwatch.atomic import atomic_folder, check_outputs
+    from damperwatch.commands.evaluate import EVALUATION_FILES
     from damperwatch.commands.score import score_files
     from damperwatch.datasets.csvio import export_csv
     from damperwatch.datasets.generate import generate
@@ -74,20 +78,24 @@ def run(args: argparse.Namespace) -> int:
     def step(text: str) -> None:
         print(f"[{time.perf_counter() - started:5.1f} s] {text}", flush=True)
 
+    names = {"train": "train.h5", "test": "test.h5", "model": "classifier.skops",
+             "csv": "record.csv"}
     with contextlib.ExitStack() as stack:
         if args.output:
-            folder = Path(args.output)
-            folder.mkdir(parents=True, exist_ok=True)
+            final = Path(args.output)
+            if final.exists() and not final.is_dir():
+                raise ParameterError(f"output folder {str(final)!r} is a file; give a folder")
+            check_outputs([*(final / n for n in names.values()),
+                           *(final / "evaluation" / n for n in EVALUATION_FILES)],
+                          overwrite=args.overwrite)
+            # Everything is written into a temporary sibling folder and appears in
+            # the output folder at once, the evaluation (the marker) last.
+            folder = stack.enter_context(atomic_folder(final, marker="evaluation"))
         else:
+            final = None
             folder = Path(stack.enter_context(tempfile.TemporaryDirectory(
                 prefix="damperwatch-demo-")))
-        paths = {"train": folder / "train.h5", "test": folder / "test.h5",
-                 "model": folder / "classifier.skops", "csv": folder / "record.csv"}
-        if not args.overwrite:
-            clash = [p for p in paths.values() if p.exists()]
-            if clash:
-                raise ParameterError(f"{str(clash[0])!r} already exists; pass --overwrite or "
-                                     "choose another -o folder")
+        paths = {key: folder / name for key, name in names.items()}
         train_spec = hard_conditions_spec(speeds=DEMO_SPEEDS,
                                           realisations=args.train_realisations, seed=args.seed)
         test_spec = hard_conditions_spec(speeds=DEMO_SPEEDS,
@@ -129,8 +137,8 @@ def run(args: argparse.Namespace) -> int:
         if unknown:
             print(f"(no test records labelled {', '.join(unknown)})")
         step("done")
-        if args.output:
-            print(f"files in {folder}: {', '.join(p.name for p in paths.values())}, "
+        if final is not None:
+            print(f"files in {final}: {', '.join(p.name for p in paths.values())}, "
                   + ", ".join(f"evaluation/{f.name}" for f in files))
         else:
             print("(files were in a temporary folder; pass -o DIR to keep them)")

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["build_detectors", "register", "run"]
+__all__ = ["EVALUATION_FILES", "build_detectors", "register", "run"]
+
+#: The files ``evaluate`` writes into its output folder; ``evaluation.json``,
+#: published last, marks the folder as complete.
+EVALUATION_FILES = ("evaluation.json", "confusion.png", "accuracy_vs_severity.png",
+                    "accuracy_vs_speed.png")
 
 
 def register(subparsers) -> None:
@@ -83,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    from damperwatch.atomic import atomic_folder, check_outputs
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.evaluation import evaluate, format_report, write_evaluation
     from damperwatch.exceptions import ParameterError
@@ -92,11 +98,8 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output) if args.output else Path(f"{Path(args.dataset).stem}-evaluation")
     if output.exists() and not output.is_dir():
         raise ParameterError(f"output folder {str(output)!r} is a file; give a folder")
-    if output.is_dir() and not args.overwrite:
-        clash = [n for n in ("evaluation.json", "confusion.png") if (output / n).exists()]
-        if clash:
-            raise ParameterError(f"{str(output / clash[0])!r} already exists; pass --overwrite "
-                                 "to replace it or -o to write elsewhere")
+    check_outputs([output / n for n in EVALUATION_FILES], overwrite=args.overwrite,
+                  inputs=[args.dataset, *args.model])
     detectors = build_detectors(args.detector, args.model)
     with open_dataset(args.dataset) as ds:
         indices = np.flatnonzero(ds.done)
@@ -106,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"evaluating {', '.join(detectors)} on {len(indices)} records of {args.dataset}")
         result = evaluate(detectors, ds, indices=indices, n_jobs=args.jobs)
     result["dataset"] = str(args.dataset)
-    files = write_evaluation(result, output, overwrite=True)
+    with atomic_folder(output, marker=EVALUATION_FILES[0]) as staged:
+        files = write_evaluation(result, staged, overwrite=True)
     print(format_report(result))
-    print(f"wrote {', '.join(str(f) for f in files)}")
+    print(f"wrote {', '.join(str(output / f.name) for f in files)}")
     return 0

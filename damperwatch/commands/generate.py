@@ -240,12 +240,21 @@ def check_dataset_size(spec, out, overwrite: bool = False) -> int:
     return estimate
 
 
+def _generate(args: argparse.Namespace, spec, path: Path) -> None:
+    from damperwatch.datasets.generate import generate
+
+    generate(spec, path, n_jobs=-1 if args.dask else args.jobs, overwrite=args.overwrite,
+             progress=args.progress, backend="dask" if args.dask else None,
+             compression=args.compression)
+
+
 def run(args: argparse.Namespace) -> int:
     """Generate (or resume) the dataset and print a summary."""
     import sys
     import time
 
-    from damperwatch.datasets.generate import check_feasible, generate
+    from damperwatch.atomic import atomic_output, check_writable, file_lock, remove_stale
+    from damperwatch.datasets.generate import check_feasible
     from damperwatch.datasets.store import open_dataset
     from damperwatch.exceptions import DamperwatchError, ParameterError
 
@@ -276,12 +285,23 @@ def run(args: argparse.Namespace) -> int:
     print(f"size: {spec.n_records} records, up to {estimate / 1e9:.3g} GB before compression")
     start = time.perf_counter()
     try:
-        generate(spec, out, n_jobs=-1 if args.dask else args.jobs, overwrite=args.overwrite,
-                 progress=args.progress, backend="dask" if args.dask else None,
-                 compression=args.compression)
+        # The lock keeps a second run from writing (or replacing) the file meanwhile.
+        check_writable(out, overwrite=True)  # the folder exists, before the lock file
+        with file_lock(out, "generating"):
+            remove_stale(out)
+            if args.overwrite and out.exists():
+                # The new file is written beside the old, which stays whole until the
+                # new one is complete (a kill leaves the old file and a stale part).
+                with atomic_output(out, overwrite=True) as part:
+                    part.unlink()
+                    _generate(args, spec, part)
+            else:
+                _generate(args, spec, out)
     except KeyboardInterrupt:
-        print(f"damperwatch generate: interrupted; the records written so far are kept in "
-              f"{out} -- run the same command again to finish it", file=sys.stderr)
+        kept = "the old file is unchanged" if args.overwrite else (
+            f"the records written so far are kept in {out} -- run the same command again to "
+            "finish it")
+        print(f"damperwatch generate: interrupted; {kept}", file=sys.stderr)
         return 130
     finally:
         if client is not None:

@@ -28,6 +28,7 @@ def register(subparsers) -> None:
                    help="sampling rate in Hz (default 500)")
     p.add_argument("-o", "--output", metavar="FILE.csv",
                    help="write time_s,B,B11,B12,B21,B22 (s; m/s^2) to this CSV file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.set_defaults(run=run)
 
 
@@ -41,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     damper = damper_from_args(args)
     track = track_from_args(args)
     if args.output:
-        check_writable(args.output)
+        check_writable(args.output, overwrite=args.overwrite)
     profile = synthesise(track, args.seed)
     record = simulate(args.speed, damper, track=profile, fs=args.fs)
     closed = steady_state_rms(profile, args.speed, damper)
@@ -55,6 +56,6 @@ def run(args: argparse.Namespace) -> int:
     for name in record.channels:
         print(f"{name:<6} {rms[name]:>12.4f} {peak[name]:>12.4f} {closed[name]:>16.4f}")
     if args.output:
-        write_csv(record, args.output)
+        write_csv(record, args.output, overwrite=args.overwrite)
         print(f"wrote {args.output}")
     return 0

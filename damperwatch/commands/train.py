@@ -59,7 +59,7 @@ def register(subparsers) -> None:
 def _check_output(args) -> None:
     from damperwatch.atomic import check_writable
 
-    check_writable(args.output, overwrite=args.overwrite)
+    check_writable(args.output, overwrite=args.overwrite, inputs=[args.dataset])
 
 
 def run(args: argparse.Namespace) -> int:

@@ -455,7 +455,7 @@ def export_csv(dataset_path: str | os.PathLike, index: int, out_path: str | os.P
     from damperwatch.atomic import check_writable
     from damperwatch.datasets.store import open_dataset
 
-    check_writable(out_path, overwrite)
+    check_writable(out_path, overwrite, inputs=[dataset_path])
     with open_dataset(dataset_path, allow_incomplete=True) as ds:
         record = ds.record(index)
     write_csv(record, out_path, overwrite=overwrite)
