@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import signal
 import sys
 
 from damperwatch import __version__
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "evaluate detectors, score recorded accelerations.",
         epilog="Run 'damperwatch COMMAND --help' for a command's options.")
     parser.add_argument("--version", action="version", version=f"damperwatch {__version__}")
+    _add_verbosity(parser, argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMANDS:
@@ -48,7 +50,27 @@ def build_parser() -> argparse.ArgumentParser:
         if importlib.util.find_spec(module_name) is None:
             continue
         importlib.import_module(module_name).register(sub)
+    for command in _leaf_parsers(sub):  # also after the command: damperwatch X --quiet
+        _add_verbosity(command, argparse.SUPPRESS)
     return parser
+
+
+def _leaf_parsers(sub: argparse._SubParsersAction) -> list[argparse.ArgumentParser]:
+    """The parsers that take options: commands, and the actions of ``dataset``."""
+    leaves = []
+    for parser in sub.choices.values():
+        nested = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        leaves += _leaf_parsers(nested[0]) if nested else [parser]
+    return leaves
+
+
+def _add_verbosity(parser: argparse.ArgumentParser, default) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const=-1,
+                       default=default, help="print results and errors only (no progress, "
+                                             "no notes)")
+    group.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=1,
+                       default=default, help="print debugging detail too")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,17 +81,27 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         Arguments without the program name; ``sys.argv[1:]`` by default.
     """
-    from damperwatch.commands._common import move_positionals
+    from damperwatch import _lifeline
+    from damperwatch.commands._common import move_positionals, setup_logging
     from damperwatch.exceptions import DamperwatchError
 
+    _lifeline.release()  # a command line runs on its own, whoever started it
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(move_positionals(parser, argv))
     except SystemExit as exc:  # argparse exits on --help and on errors
         return int(exc.code or 0)
+    setup_logging(getattr(args, "verbosity", 0))
     try:
-        return int(args.run(args) or 0)
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
+    except BrokenPipeError:
+        # The reader went away (``damperwatch dataset info X | head -n1``): stop
+        # quietly, as a tool killed by SIGPIPE does.
+        _silence_stdout()
+        return 128 + signal.SIGPIPE
     except DamperwatchError as exc:
         print(f"damperwatch {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -81,6 +113,17 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"damperwatch {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush stays quiet."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

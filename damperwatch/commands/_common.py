@@ -10,9 +10,11 @@ from damperwatch.simulators.dofs import CORNERS
 from damperwatch.simulators.parameters import DamperState
 from damperwatch.simulators.track import QUALITY_SIGMA, SYNTHESES, TrackSettings
 
-__all__ = ["SIGMA_MM_RANGE", "ListAction", "add_damper_arguments", "add_track_arguments",
-           "check_mm", "damper_from_args", "jobs_type", "move_positionals", "nonnegative_int",
-           "parse_corner_value", "positive_int", "seed_type", "split_list", "track_from_args"]
+__all__ = ["LOGGER_NAME", "SIGMA_MM_RANGE", "ListAction", "add_damper_arguments",
+           "add_track_arguments", "check_mm", "damper_from_args", "jobs_type",
+           "move_positionals", "nonnegative_int",
+           "parse_corner_value", "positive_int", "progress_bar", "seed_type", "setup_logging",
+           "split_list", "track_from_args"]
 
 
 def parse_corner_value(text: str) -> tuple[str, float]:
@@ -240,3 +242,77 @@ def move_positionals(parser: argparse.ArgumentParser, argv: list[str]) -> list[s
         else:
             kept.append(token)
     return [*argv[:start + 1], *moved, *kept]
+
+
+# ------------------------------------------------------------------ messages
+#: Logger of the command line; ``--quiet`` / ``--verbose`` set its level.
+LOGGER_NAME = "damperwatch"
+
+
+def setup_logging(verbosity: int = 0, stream=None) -> None:
+    """Send damperwatch's log and warnings to stderr in plain words.
+
+    ``verbosity`` -1 (``--quiet``): warnings and errors only; 0: progress
+    messages too; 1 (``--verbose``): debugging detail.  Each distinct warning
+    is shown once, as ``damperwatch: warning: TEXT``, without the source path
+    and line that :mod:`warnings` would print.
+
+    Parameters
+    ----------
+    verbosity : int
+        -1, 0 or 1.
+    stream : file-like, optional
+        Where to write (default ``sys.stderr`` at the time of each message).
+    """
+    import logging
+    import sys
+    import warnings
+
+    class _Stderr(logging.StreamHandler):
+        @property
+        def stream(self):
+            return stream or sys.stderr
+
+        @stream.setter
+        def stream(self, value):
+            pass
+
+    logger = logging.getLogger(LOGGER_NAME)
+    for handler in list(logger.handlers):
+        logger.removeHandler(handler)
+    handler = _Stderr()
+    handler.setFormatter(logging.Formatter("damperwatch: %(message)s"))
+    logger.addHandler(handler)
+    logger.propagate = False
+    logger.setLevel({-1: logging.WARNING, 0: logging.INFO}.get(verbosity, logging.DEBUG))
+    seen: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = str(message).strip()
+        if text in seen:
+            return
+        seen.add(text)
+        logger.warning("warning: %s", text)
+
+    warnings.showwarning = show
+    warnings.simplefilter("default")
+
+
+def progress_bar(total: int, description: str):
+    """A tqdm bar on stderr, shown only on a terminal and unless ``--quiet``.
+
+    Parameters
+    ----------
+    total : int
+        Number of steps.
+    description : str
+        Its label.
+    """
+    import logging
+    import sys
+
+    from tqdm.auto import tqdm
+
+    quiet = logging.getLogger(LOGGER_NAME).getEffectiveLevel() > logging.INFO
+    return tqdm(total=total, desc=description, unit="record", leave=False,
+                disable=quiet or not sys.stderr.isatty(), file=sys.stderr)

@@ -82,6 +82,24 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
     return out
 
 
+class _Counted:
+    """A dataset whose ``records`` advance a progress bar (one step per record read)."""
+
+    def __init__(self, dataset, bar) -> None:
+        self._dataset, self._bar = dataset, bar
+
+    def __len__(self) -> int:
+        return len(self._dataset)
+
+    def __getattr__(self, name):
+        return getattr(self._dataset, name)
+
+    def records(self, indices=None):
+        for record in self._dataset.records(indices):
+            yield record
+            self._bar.update(1)
+
+
 def run(args: argparse.Namespace) -> int:
     """Evaluate and report."""
     from pathlib import Path
@@ -89,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from damperwatch.atomic import atomic_folder, check_outputs
+    from damperwatch.commands._common import progress_bar
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.evaluation import evaluate, format_report, write_evaluation
     from damperwatch.exceptions import ParameterError
@@ -107,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
             rng = np.random.default_rng(args.seed)
             indices = np.sort(rng.choice(indices, args.max_records, replace=False))
         print(f"evaluating {', '.join(detectors)} on {len(indices)} records of {args.dataset}")
-        result = evaluate(detectors, ds, indices=indices, n_jobs=args.jobs)
+        with progress_bar(len(indices) * len(detectors), "evaluate") as bar:
+            result = evaluate(detectors, _Counted(ds, bar), indices=indices, n_jobs=args.jobs)
     result["dataset"] = str(args.dataset)
     with atomic_folder(output, marker=EVALUATION_FILES[0]) as staged:
         files = write_evaluation(result, staged, overwrite=True)

@@ -62,12 +62,19 @@ def _check_output(args) -> None:
     check_writable(args.output, overwrite=args.overwrite, inputs=[args.dataset])
 
 
+def _counted(records, bar):
+    for record in records:
+        yield record
+        bar.update(1)
+
+
 def run(args: argparse.Namespace) -> int:
     """Fit, report, save."""
     import time
 
     import numpy as np
 
+    from damperwatch.commands._common import progress_bar
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.base import LABELS
     from damperwatch.detectors.persistence import save_detector
@@ -110,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
                           f"{100 * r['false_alarm_rate']:.1f}%, right damper by level "
                           f"{levels}, severity MAE {r['severity_mae']:.3f} "
                           f"({r['n_test']} held-out records, fits {r['fit_seconds']:.1f} s)")
-            detector.fit(ds.records(use))
+            with progress_bar(len(use), "train") as bar:
+                detector.fit(_counted(ds.records(use), bar))
         else:
             healthy = ds.select(failed="none")
             if len(healthy) > args.max_healthy:
@@ -118,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
                 healthy = np.sort(rng.choice(healthy, args.max_healthy, replace=False))
             print(f"{args.dataset}: calibrating {args.detector} on {len(healthy)} healthy "
                   "records")
-            detector.fit(list(ds.records(healthy)) if len(healthy) else None)
+            with progress_bar(len(healthy), "train") as bar:
+                detector.fit(list(_counted(ds.records(healthy), bar)) if len(healthy) else None)
     save_detector(detector, args.output, overwrite=args.overwrite)
     print(f"fitted {args.detector} in {time.perf_counter() - start:.1f} s; wrote {args.output}")
     return 0

@@ -1,0 +1,55 @@
+"""Worker processes die with the process that started them.
+
+joblib's loky workers (and their resource tracker) outlive a parent killed
+with SIGKILL: nothing in the parent runs to stop them.  So every process that
+imports damperwatch records its pid in the environment (inherited by the
+processes it starts), and a process that finds another damperwatch process's
+pid there, i.e. a worker, watches its parent from a daemon thread and exits
+as soon as the parent is gone (``os.getppid()`` changes when a process is
+re-parented).  A command-line process is nobody's worker: :func:`release`
+stops its watch (``damperwatch.cli.main`` calls it).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+__all__ = ["ENV", "POLL_SECONDS", "install", "release"]
+
+#: Environment variable holding the pid of the damperwatch process that started us.
+ENV = "DAMPERWATCH_PARENT_PID"
+#: How often a worker checks its parent [s].
+POLL_SECONDS = 0.5
+_stop = threading.Event()
+
+
+def _watch(parent: int) -> None:
+    while not _stop.wait(POLL_SECONDS):
+        if os.getppid() != parent:
+            os._exit(1)  # the parent is gone; no cleanup can matter to anyone now
+
+
+def _plain_warnings() -> None:
+    """In a worker: warnings in plain words, without the source path, once each."""
+    import warnings
+
+    warnings.formatwarning = lambda message, *args, **kwargs: \
+        f"damperwatch: warning: {message}\n"
+    warnings.simplefilter("once")
+
+
+def install() -> None:
+    """Watch the parent if it is a damperwatch process; mark ourselves for our children."""
+    owner = os.environ.get(ENV)
+    parent = os.getppid()
+    if owner and owner != str(os.getpid()) and owner == str(parent):
+        threading.Thread(target=_watch, args=(parent,), name="damperwatch-lifeline",
+                         daemon=True).start()
+        _plain_warnings()
+    os.environ[ENV] = str(os.getpid())
+
+
+def release() -> None:
+    """Stop watching the parent: this process runs on its own (a command line)."""
+    _stop.set()
