@@ -16,10 +16,17 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.integrate
 
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators.sinusoids import cosine_sum
+from damperwatch.simulators.spectrum import (
+    CROSS_LEVEL,
+    CROSS_LEVEL_OMEGA_S,
+    OMEGA_C,
+    OMEGA_R,
+    SIGMA_BAND,
+    VERTICAL,
+)
 
 __all__ = [
     "CROSS_LEVEL_OMEGA_S",
@@ -38,12 +45,6 @@ __all__ = [
     "vertical_psd",
 ]
 
-#: ORE B176 spectrum constants [rad/m] (paper, after eq. 39).
-OMEGA_C = 0.8246
-OMEGA_R = 0.0206
-#: Third break wavenumber of the ORE/ERRI B176 cross-level spectrum [rad/m].
-CROSS_LEVEL_OMEGA_S = 0.4380
-
 #: UIC 518 standard deviation of the vertical level over 3-25 m [m], by speed
 #: band (km/h, upper bound inclusive) and quality index.  The 120-160 km/h row
 #: is the one the paper quotes (1.4 mm QN1, 1.7 mm QN2).
@@ -61,12 +62,12 @@ QUALITY_SIGMA = dict(UIC518_SIGMA[(120.0, 160.0)])
 #: or random Gaussian amplitudes and phases (a Gaussian process with the same PSD).
 SYNTHESES = ("paper", "gaussian")
 
-#: Band of wavelengths over which UIC 518 defines sigma [m].
-SIGMA_BAND = (3.0, 25.0)
 
 
 def vertical_psd(wavenumber: np.ndarray | float, A: float) -> np.ndarray:
     """ORE B176 vertical-level PSD, eq. (39): ``A Oc^2 / ((W^2 + Or^2)(W^2 + Oc^2))``.
+
+    :data:`~damperwatch.simulators.spectrum.VERTICAL`'s ``psd``.
 
     Parameters
     ----------
@@ -81,8 +82,7 @@ def vertical_psd(wavenumber: np.ndarray | float, A: float) -> np.ndarray:
         PSD [m^2 / (rad/m)], one-sided in the paper's normalisation: the variance
         over a band is ``(1 / 2 pi) * integral of PSD dOmega`` (eq. 40-41).
     """
-    w2 = np.asarray(wavenumber, dtype=float) ** 2
-    return A * OMEGA_C**2 / ((w2 + OMEGA_R**2) * (w2 + OMEGA_C**2))
+    return VERTICAL.psd(wavenumber, A)
 
 
 def cross_level_psd(wavenumber: np.ndarray | float, A: float) -> np.ndarray:
@@ -90,6 +90,7 @@ def cross_level_psd(wavenumber: np.ndarray | float, A: float) -> np.ndarray:
 
     Same normalisation as :func:`vertical_psd`; ``A`` here scales the
     cross-level (rail height difference) spectrum [m^2 / (rad/m)].
+    :data:`~damperwatch.simulators.spectrum.CROSS_LEVEL`'s ``psd``.
 
     Parameters
     ----------
@@ -98,8 +99,7 @@ def cross_level_psd(wavenumber: np.ndarray | float, A: float) -> np.ndarray:
     A : float
         Level constant [m rad].
     """
-    w2 = np.asarray(wavenumber, dtype=float) ** 2
-    return vertical_psd(wavenumber, A) * w2 / (w2 + CROSS_LEVEL_OMEGA_S**2)
+    return CROSS_LEVEL.psd(wavenumber, A)
 
 
 def band_integral(wavelengths: tuple[float, float] = SIGMA_BAND) -> float:
@@ -113,21 +113,15 @@ def band_integral(wavelengths: tuple[float, float] = SIGMA_BAND) -> float:
     wavelengths : (float, float)
         Shortest and longest wavelength of the band [m].
     """
-    lo, hi = 2 * math.pi / max(wavelengths), 2 * math.pi / min(wavelengths)
-
-    def primitive(w: float) -> float:
-        return (math.atan(w / OMEGA_R) / OMEGA_R - math.atan(w / OMEGA_C) / OMEGA_C) / (
-            OMEGA_C**2 - OMEGA_R**2
-        )
-
-    return primitive(hi) - primitive(lo)
+    return VERTICAL.band_integral(wavelengths) / OMEGA_C**2
 
 
 def quality_constant(sigma: float, wavelengths: tuple[float, float] = SIGMA_BAND) -> float:
     """Quality constant ``A`` of eq. (40) for a band standard deviation ``sigma``.
 
     ``A = 2 pi sigma^2 / (Oc^2 I_0)``, so that the 3-25 m components of the
-    vertical level have standard deviation ``sigma``.
+    vertical level have standard deviation ``sigma``
+    (:meth:`~damperwatch.simulators.spectrum.TrackSpectrum.constant` of ``VERTICAL``).
 
     Parameters
     ----------
@@ -141,13 +135,7 @@ def quality_constant(sigma: float, wavelengths: tuple[float, float] = SIGMA_BAND
     float
         ``A`` [m rad].
     """
-    return 2 * math.pi * sigma**2 / (OMEGA_C**2 * band_integral(wavelengths))
-
-
-def _cross_level_constant(sigma: float) -> float:
-    lo, hi = 2 * math.pi / SIGMA_BAND[1], 2 * math.pi / SIGMA_BAND[0]
-    integral = scipy.integrate.quad(lambda w: float(cross_level_psd(w, 1.0)), lo, hi)[0]
-    return 2 * math.pi * sigma**2 / integral
+    return VERTICAL.constant(sigma, wavelengths)
 
 
 def smoothing(x: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
@@ -275,7 +263,7 @@ class TrackSettings:
         w = self.wavenumbers
         if self.cross_level_sigma == 0:
             return np.zeros_like(w)
-        A = _cross_level_constant(self.cross_level_sigma)
+        A = CROSS_LEVEL.constant(self.cross_level_sigma)
         return np.sqrt(cross_level_psd(w, A) * (w[1] - w[0]) / math.pi)
 
     def to_dict(self) -> dict:
