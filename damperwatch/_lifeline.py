@@ -6,8 +6,10 @@ imports damperwatch records its pid in the environment (inherited by the
 processes it starts), and a process that finds another damperwatch process's
 pid there, i.e. a worker, watches its parent from a daemon thread and exits
 as soon as the parent is gone (``os.getppid()`` changes when a process is
-re-parented).  A command-line process is nobody's worker: :func:`release`
-stops its watch (``damperwatch.cli.main`` calls it).
+re-parented).  Workers made by ``os.fork`` (multiprocessing's fork start
+method) do not import anything: they start their watch from an at-fork hook.
+A command-line process is nobody's worker: :func:`release` stops its watch
+(``damperwatch.cli.main`` calls it).
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ _stop = threading.Event()
 
 
 def _watch(parent: int) -> None:
-    while not _stop.wait(POLL_SECONDS):
+    stop = _stop
+    while not stop.wait(POLL_SECONDS):
         if os.getppid() != parent:
             os._exit(1)  # the parent is gone; no cleanup can matter to anyone now
 
@@ -39,15 +42,27 @@ def _plain_warnings() -> None:
     warnings.simplefilter("once")
 
 
+def _start_watch(parent: int) -> None:
+    threading.Thread(target=_watch, args=(parent,), name="damperwatch-lifeline",
+                     daemon=True).start()
+    _plain_warnings()
+
+
+def _after_fork_in_child() -> None:
+    global _stop
+    _stop = threading.Event()  # the parent's may be set (a command line released it)
+    _start_watch(os.getppid())
+    os.environ[ENV] = str(os.getpid())
+
+
 def install() -> None:
     """Watch the parent if it is a damperwatch process; mark ourselves for our children."""
     owner = os.environ.get(ENV)
     parent = os.getppid()
     if owner and owner != str(os.getpid()) and owner == str(parent):
-        threading.Thread(target=_watch, args=(parent,), name="damperwatch-lifeline",
-                         daemon=True).start()
-        _plain_warnings()
+        _start_watch(parent)
     os.environ[ENV] = str(os.getpid())
+    os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def release() -> None:

@@ -135,3 +135,36 @@ def test_quiet_hides_notes_but_not_results(tiny_dataset, capsys):
     assert logging.getLogger("damperwatch").level == logging.DEBUG
     main(["dataset", "info", str(tiny_dataset)])
     assert logging.getLogger("damperwatch").level == logging.INFO
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+def test_forked_workers_die_with_their_parent_too(tmp_path):
+    # A parent that forks a worker (multiprocessing's fork start method), then is killed.
+    code = (
+        "import multiprocessing as mp, time\n"
+        "import damperwatch.cli as cli\n"
+        "from damperwatch import _lifeline\n"
+        "_lifeline.release()  # as a command line does\n"
+        "def work():\n"
+        "    time.sleep(60)\n"
+        "p = mp.get_context('fork').Process(target=work)\n"
+        "p.start()\n"
+        "print(p.pid, flush=True)\n"
+        "time.sleep(60)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        worker = int(proc.stdout.readline())
+        assert _alive(worker)
+        time.sleep(0.3)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and _alive(worker):
+            time.sleep(0.1)
+        left = _alive(worker)
+    finally:
+        proc.kill()
+        proc.wait()
+    if left:
+        os.kill(worker, signal.SIGKILL)
+    assert not left, "the forked worker outlived its killed parent"
