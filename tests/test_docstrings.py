@@ -9,7 +9,27 @@ import pkgutil
 import pytest
 
 #: Subpackages whose public API is checked.
-PACKAGES = ["damperwatch.simulators", "damperwatch.datasets", "damperwatch.experiments"]
+PACKAGES = ["damperwatch.simulators", "damperwatch.datasets", "damperwatch.experiments",
+            "damperwatch.detectors", "damperwatch.commands"]
+#: Known gaps in modules another engineer is rewriting this session (kalman: rms.py,
+#: kalman.py, shaping.py, hypotheses.py); listed by name so that nothing else slips.
+PENDING = {
+    "damperwatch.detectors.hypotheses.check_levels",
+    "damperwatch.detectors.kalman.KalmanDetector.class_scores",
+    "damperwatch.detectors.kalman.KalmanDetector.filter_models",
+    "damperwatch.detectors.kalman.KalmanDetector.log_likelihood",
+    "damperwatch.detectors.kalman.KalmanDetector.nuisance_estimates",
+    "damperwatch.detectors.kalman.KalmanDetector.remaining_fraction",
+    "damperwatch.detectors.kalman.solve_riccati",
+    "damperwatch.detectors.rms.RMSDetector.class_scores",
+    "damperwatch.detectors.rms.RMSDetector.log_likelihood",
+    "damperwatch.detectors.rms.RMSDetector.references",
+    "damperwatch.detectors.rms.RMSDetector.remaining_fraction",
+    "damperwatch.detectors.shaping.ShapingFilter.psd",
+    "damperwatch.detectors.shaping.cross_level_constant",
+    "damperwatch.detectors.shaping.cross_level_filter",
+    "damperwatch.detectors.shaping.pade_delay",
+}
 
 
 def _documented_names(doc: str) -> set[str]:
@@ -92,6 +112,7 @@ def test_every_module_has_all(package):
 
 @pytest.mark.parametrize("package", PACKAGES)
 def test_public_api_docstrings_document_every_parameter(package):
-    gaps = {q: m for q, obj in _public_api(package).items() if (m := _undocumented(obj))}
+    gaps = {q: m for q, obj in _public_api(package).items()
+            if q not in PENDING and (m := _undocumented(obj))}
     assert not gaps, "undocumented parameters:\n" + "\n".join(
         f"  {k}: {', '.join(v)}" for k, v in sorted(gaps.items()))

@@ -18,7 +18,13 @@ __all__ = ["LOGGER_NAME", "SIGMA_MM_RANGE", "ListAction", "add_damper_arguments"
 
 
 def parse_corner_value(text: str) -> tuple[str, float]:
-    """Parse ``"JK=FRACTION"`` (e.g. ``"21=0.4"``) into ``("21", 0.4)``."""
+    """Parse ``"JK=FRACTION"`` (e.g. ``"21=0.4"``) into ``("21", 0.4)``.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    """
     corner, sep, value = text.partition("=")
     corner = corner.strip()
     if not sep or corner not in CORNERS:
@@ -32,7 +38,13 @@ def parse_corner_value(text: str) -> tuple[str, float]:
 
 
 def add_damper_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--damper JK=FRACTION`` and ``--spring JK=FRACTION`` (repeatable)."""
+    """``--damper JK=FRACTION`` and ``--spring JK=FRACTION`` (repeatable).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command's parser.
+    """
     parser.add_argument("--damper", action="append", type=parse_corner_value, default=[],
                         metavar="JK=FRACTION",
                         help="remaining damping of corner JK as a fraction of c_b "
@@ -43,12 +55,24 @@ def add_damper_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def damper_from_args(args: argparse.Namespace) -> DamperState:
-    """The damper state described by ``--damper`` / ``--spring``."""
+    """The damper state described by ``--damper`` / ``--spring``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    """
     return DamperState(dict(args.damper), dict(args.spring))
 
 
 def add_track_arguments(parser: argparse.ArgumentParser) -> None:
-    """Track options: length, quality or sigma, synthesis, cross-level, seed."""
+    """Track options: length, quality or sigma, synthesis, cross-level, seed.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command's parser.
+    """
     parser.add_argument("--length", type=float, default=2000.0, metavar="M",
                         help="track length in m (default 2000)")
     quality = parser.add_mutually_exclusive_group()
@@ -68,7 +92,13 @@ def add_track_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def track_from_args(args: argparse.Namespace) -> TrackSettings:
-    """The track settings described by the track options (mm converted to m)."""
+    """The track settings described by the track options (mm converted to m).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    """
     if args.sigma is not None:
         sigma = check_mm("--sigma", args.sigma) * 1e-3
     else:
@@ -89,7 +119,13 @@ def _integer(text: str) -> int:
 
 
 def jobs_type(text: str) -> int:
-    """argparse type of ``--jobs``: a non-zero integer (-1 = all cores)."""
+    """argparse type of ``--jobs``: a positive integer or -1 (all cores).
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    """
     value = _integer(text)
     if value == 0 or value < -1:
         raise argparse.ArgumentTypeError(
@@ -98,7 +134,13 @@ def jobs_type(text: str) -> int:
 
 
 def seed_type(text: str) -> int:
-    """argparse type of ``--seed``: an integer >= 0."""
+    """argparse type of ``--seed``: an integer >= 0.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    """
     value = _integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
@@ -106,7 +148,13 @@ def seed_type(text: str) -> int:
 
 
 def positive_int(text: str) -> int:
-    """argparse type of a count: an integer >= 1."""
+    """argparse type of a count: an integer >= 1.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    """
     value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
@@ -114,7 +162,13 @@ def positive_int(text: str) -> int:
 
 
 def nonnegative_int(text: str) -> int:
-    """argparse type of a count that may be 0: an integer >= 0."""
+    """argparse type of a count that may be 0: an integer >= 0.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    """
     value = _integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
@@ -160,6 +214,19 @@ class ListAction(argparse.Action):
 
     ``--points B21 B22``, ``--points B21,B22`` and ``--points B21, B22`` all
     give ``["B21", "B22"]``.  With ``vocabulary``, each value must be one of it.
+
+    Parameters
+    ----------
+    option_strings : list of str
+        The option's names (argparse).
+    dest : str
+        Attribute of the namespace (argparse).
+    vocabulary : sequence of str, optional
+        The allowed values.
+    item_type : callable, optional
+        Conversion of each value (e.g. ``float``).
+    **kwargs
+        Other ``add_argument`` keywords; ``nargs`` defaults to ``"+"``.
     """
 
     def __init__(self, option_strings, dest, vocabulary=None, item_type=None, **kwargs):

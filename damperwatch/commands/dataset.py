@@ -8,7 +8,13 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:
-    """Add the ``dataset`` parser and its subcommands."""
+    """Add the ``dataset`` parser and its subcommands.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     p = subparsers.add_parser(
         "dataset", help="inspect a dataset file or export one of its records",
         description="Inspect a dataset file written by damperwatch generate.")
@@ -123,7 +129,18 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Dispatch to the subcommand."""
+    """Dispatch to the subcommand.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     if args.action == "info":
         return _info(args.file)
     if args.action == "export":

@@ -19,7 +19,13 @@ DEMO_SPEEDS = (80.0, 120.0, 160.0)
 
 
 def register(subparsers) -> None:
-    """Add the ``demo`` parser."""
+    """Add the ``demo`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     from damperwatch.commands._common import seed_type
 
     p = subparsers.add_parser(
@@ -43,7 +49,18 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the demo and print its report."""
+    """Run the demo and print its report.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     import contextlib
     import tempfile
     import time

@@ -13,7 +13,13 @@ EVALUATION_FILES = ("evaluation.json", "confusion.png", "accuracy_vs_severity.pn
 
 
 def register(subparsers) -> None:
-    """Add the ``evaluate`` parser."""
+    """Add the ``evaluate`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     from damperwatch.commands._common import ListAction, jobs_type, positive_int, seed_type
     from damperwatch.detectors.registry import detector_names
 
@@ -47,6 +53,13 @@ def register(subparsers) -> None:
 
 def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
     """Fitted detectors by name: loaded models, and model-based ones fitted with no data.
+
+    Parameters
+    ----------
+    names : list of str or None
+        Detectors asked for; None: the model-based ones.
+    model_paths : list of str
+        Model files from ``damperwatch train``.
 
     Raises
     ------
@@ -101,7 +114,18 @@ class _Counted:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Evaluate and report."""
+    """Evaluate and report.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from pathlib import Path
 
     import numpy as np

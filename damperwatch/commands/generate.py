@@ -21,6 +21,15 @@ def parse_axis(tokens: list[str], scale: float = 1.0, named: dict[str, float] | 
 
     ``["80", "120"]`` -> ``(80.0, 120.0)``; ``["80:160"]`` -> ``Range(80, 160)``;
     names in ``named`` (e.g. QN1) give their value as is (already SI).
+
+    Parameters
+    ----------
+    tokens : list of str
+        The option's values.
+    scale : float
+        Factor from the option's unit to SI (1e-3 for mm).
+    named : dict of str to float, optional
+        Names accepted as values, with their SI value.
     """
     from damperwatch.datasets.spec import Range
     from damperwatch.exceptions import ParameterError
@@ -64,7 +73,13 @@ def _noise(tokens: list[str]) -> tuple[float, float]:
 
 
 def register(subparsers) -> None:
-    """Add the ``generate`` parser."""
+    """Add the ``generate`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     from damperwatch.commands._common import (
         ListAction,
         jobs_type,
@@ -249,7 +264,18 @@ def _generate(args: argparse.Namespace, spec, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Generate (or resume) the dataset and print a summary."""
+    """Generate (or resume) the dataset and print a summary.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     import sys
     import time
 

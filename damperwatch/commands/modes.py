@@ -10,7 +10,13 @@ from damperwatch.commands._common import add_damper_arguments, damper_from_args
 
 
 def register(subparsers) -> None:
-    """Add the ``modes`` parser."""
+    """Add the ``modes`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     p = subparsers.add_parser(
         "modes", help="print natural frequencies, damping ratios and mode labels",
         description="Modal analysis of the 22-state bogie-track model.")
@@ -19,7 +25,18 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the modal table."""
+    """Print the modal table.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from damperwatch.simulators.modes import format_modes, modes
 
     damper = damper_from_args(args)

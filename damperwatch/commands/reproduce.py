@@ -12,7 +12,13 @@ QUICK_SEEDS = 3
 
 
 def register(subparsers) -> None:
-    """Add the ``reproduce`` parser."""
+    """Add the ``reproduce`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     from damperwatch.commands._common import jobs_type, positive_int
 
     p = subparsers.add_parser(
@@ -39,7 +45,18 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Compute, write, say where."""
+    """Compute, write, say where.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from damperwatch.atomic import atomic_folder, remove_stale
     from damperwatch.exceptions import ParameterError
     from damperwatch.experiments import ReproductionSettings, check_output_folder, reproduce

@@ -11,7 +11,13 @@ __all__ = ["format_detection", "register", "run", "score_files", "scoring_detect
 
 
 def register(subparsers) -> None:
-    """Add the ``score`` parser."""
+    """Add the ``score`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     from damperwatch.commands._common import ListAction
     from damperwatch.detectors.registry import detector_names
     from damperwatch.simulators.dofs import POINTS
@@ -87,7 +93,15 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
 
 
 def format_detection(path: str, det: dict) -> str:
-    """One line of text for a file's verdict (``Detection.to_dict()`` form)."""
+    """One line of text for a file's verdict.
+
+    Parameters
+    ----------
+    path : str
+        The file scored.
+    det : dict
+        Its verdict, ``Detection.to_dict()``.
+    """
     scores = ", ".join(f"{k} {v:.2f}" for k, v in det["scores"].items())
     if det["damper"] == "none":
         verdict = "no failed damper"
@@ -102,6 +116,25 @@ def score_files(detector, files: list[str], speed_kmh: float, fs: float | None =
                 units: str = "m/s2", skip: float = 0.0, as_json: bool = False,
                 out=None, err=None) -> int:
     """Score each file, print its verdict; a bad file is reported and skipped.
+
+    Parameters
+    ----------
+    detector : DamperDetector
+        A fitted detector.
+    files : list of str
+        CSV files.
+    speed_kmh : float
+        Running speed [km/h].
+    fs : float, optional
+        Sampling rate [Hz] of files without a time column.
+    units : {"m/s2", "g"}
+        Unit of the acceleration columns.
+    skip : float
+        Lead-in [s] left out of each record.
+    as_json : bool
+        One JSON object per line instead of text.
+    out, err : file-like, optional
+        Where verdicts and errors go (default stdout, stderr).
 
     Returns
     -------
@@ -136,7 +169,18 @@ def score_files(detector, files: list[str], speed_kmh: float, fs: float | None =
 
 
 def run(args: argparse.Namespace) -> int:
-    """Score every file; exit 2 if any could not be scored."""
+    """Score every file; exit 2 if any could not be scored.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from damperwatch.commands.train import split_points
     from damperwatch.exceptions import ParameterError
 

@@ -15,7 +15,13 @@ from damperwatch.commands._common import (
 
 
 def register(subparsers) -> None:
-    """Add the ``simulate`` parser."""
+    """Add the ``simulate`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     p = subparsers.add_parser(
         "simulate", help="simulate the bogie on a synthesised track and print RMS and peaks",
         description="Simulate the 22-DOF bogie-track model at one speed and print the RMS and "
@@ -33,7 +39,18 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Simulate, print the table, write the CSV if asked."""
+    """Simulate, print the table, write the CSV if asked.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from damperwatch.atomic import check_writable
     from damperwatch.datasets.csvio import write_csv
     from damperwatch.simulators.simulate import simulate, steady_state_rms

@@ -23,7 +23,13 @@ def split_points(text) -> tuple[str, ...] | None:
 
 
 def register(subparsers) -> None:
-    """Add the ``train`` parser."""
+    """Add the ``train`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     from damperwatch.commands._common import ListAction, nonnegative_int, positive_int, seed_type
     from damperwatch.detectors.registry import detector_names
     from damperwatch.simulators.dofs import POINTS
@@ -69,7 +75,18 @@ def _counted(records, bar):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Fit, report, save."""
+    """Fit, report, save.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     import time
 
     import numpy as np
