@@ -10,17 +10,20 @@ __all__ = ["plot_accuracy_vs_severity", "plot_accuracy_vs_speed", "plot_confusio
 
 
 def _pyplot():
-    import matplotlib
+    from damperwatch.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def _save(fig, path: str | os.PathLike) -> None:
-    fig.savefig(path, format="png", dpi=110, bbox_inches="tight")
-    _pyplot().close(fig)
+    from damperwatch.figures import save_png
+
+    save_png(fig, path)
+
+
+def _bounds(result: dict) -> dict[str, float]:
+    """The targets' bounds by metric key, as the evaluation recorded them."""
+    return {key: t["bound"] for key, t in result.get("targets", {}).items()}
 
 
 def plot_confusion(result: dict, path: str | os.PathLike) -> None:
@@ -78,8 +81,13 @@ def plot_accuracy_vs_severity(result: dict, path: str | os.PathLike) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, marker in zip(result["detectors"], "osd^v"):
         _curve(ax, result["detectors"][name]["isolation_by_level"], name, marker)
-    ax.plot([0.0, 0.2, 0.4, 0.6, 0.8], [99, 99, 99, 95, 80], color="grey", linestyle="--",
-            marker="x", label="target (minimum)")
+    bounds = _bounds(result)
+    levels = [lv for lv in (0.0, 0.2, 0.4, 0.6, 0.8)
+              if (f"isolation_{lv:g}" if lv > 0.4 else "isolation_le_0.4") in bounds]
+    if levels:
+        ax.plot(levels, [100 * bounds[f"isolation_{lv:g}" if lv > 0.4 else "isolation_le_0.4"]
+                         for lv in levels], color="grey", linestyle="--", marker="x",
+                label="target (minimum)")
     ax.set_xlabel("remaining damping of the failed damper [fraction of c_b]")
     ax.set_ylabel("right damper [%]")
     ax.set_ylim(0, 102)
@@ -108,7 +116,9 @@ def plot_accuracy_vs_speed(result: dict, path: str | os.PathLike) -> None:
     ax1.set_ylabel("right damper, failed records [%]")
     ax1.set_ylim(0, 102)
     ax2.set_ylabel("false alarms, healthy records [%]")
-    ax2.axhline(1.0, color="grey", linestyle="--", label="target")
+    if "false_alarm_rate" in _bounds(result):
+        ax2.axhline(100 * _bounds(result)["false_alarm_rate"], color="grey", linestyle="--",
+                    label="target")
     for ax in (ax1, ax2):
         ax.set_xlabel("speed [km/h]")
         ax.grid(alpha=0.3)

@@ -5,7 +5,6 @@ Figures are always written to files, never shown.
 
 from __future__ import annotations
 
-import io
 import os
 
 import matplotlib
@@ -15,7 +14,7 @@ matplotlib.use("Agg")  # before pyplot: no display is ever needed
 import matplotlib.pyplot as plt
 import numpy as np
 
-from damperwatch.atomic import atomic_output
+from damperwatch.figures import DPI, PALETTE_COLOURS, save_png
 
 __all__ = [
     "DPI",
@@ -28,11 +27,6 @@ __all__ = [
     "save",
 ]
 
-#: Resolution of the written PNG files [dots per inch]; small files, readable text.
-DPI = 90
-
-#: Colours of the written PNG palette.
-PALETTE_COLOURS = 128
 
 #: One colour per reference point, the same in every figure.
 POINT_COLOURS = {"B": "black", "B11": "tab:blue", "B12": "tab:cyan",
@@ -94,9 +88,7 @@ def plot_records(ax, x: np.ndarray, stats: dict, point: int, colour: str,
 def save(fig, folder: str | os.PathLike, name: str) -> str:
     """Write ``fig`` as ``<folder>/<name>.png`` atomically, close it, return the path.
 
-    The image is reduced to a palette of ``PALETTE_COLOURS`` colours (Pillow,
-    which matplotlib depends on): a third of the size, no visible change for
-    line plots.
+    :func:`damperwatch.figures.save_png`: the one convention of every figure.
 
     Parameters
     ----------
@@ -107,16 +99,4 @@ def save(fig, folder: str | os.PathLike, name: str) -> str:
     name : str
         File name without the ``.png`` suffix.
     """
-    from PIL import Image
-
-    path = os.path.join(folder, f"{name}.png")
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=DPI)
-    plt.close(fig)
-    buffer.seek(0)
-    image = Image.open(buffer).convert("RGB").quantize(
-        colors=PALETTE_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-    with atomic_output(path) as tmp:
-        image.save(tmp, format="PNG", optimize=True)
-    return path
+    return save_png(fig, os.path.join(folder, f"{name}.png"))
