@@ -21,6 +21,7 @@ import numpy as np
 from damperwatch.atomic import atomic_output
 from damperwatch.exceptions import InputDataError, SamplingRateError
 from damperwatch.records import Record
+from damperwatch.simulators.dofs import POINTS
 
 __all__ = [
     "FRAME_BAND_HZ",
@@ -35,7 +36,7 @@ __all__ = [
 ]
 
 TIME_COLUMN = "time_s"
-_POINTS = ("B", "B11", "B12", "B21", "B22")
+_POINTS = POINTS
 #: Standard gravity [m/s^2], for ``units="g"``.
 GRAVITY = 9.80665
 #: Largest credible bogie-frame acceleration [m/s^2] (about 50 g); above it the

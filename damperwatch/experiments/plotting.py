@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from damperwatch.figures import DPI, PALETTE_COLOURS, save_png
+from damperwatch.simulators.dofs import POINT_TABLE
 
 __all__ = [
     "DPI",
@@ -28,11 +29,14 @@ __all__ = [
 ]
 
 
+#: Colour by position on the frame (longitudinal, lateral sign): the centre black,
+#: the leading end blues, the trailing end reds.
+_COLOUR_AT = {(0, 0): "black", (1, -1): "tab:blue", (1, 1): "tab:cyan",
+              (-1, -1): "tab:red", (-1, 1): "tab:orange"}
 #: One colour per reference point, the same in every figure.
-POINT_COLOURS = {"B": "black", "B11": "tab:blue", "B12": "tab:cyan",
-                 "B21": "tab:red", "B22": "tab:orange"}
+POINT_COLOURS = {p.name: _COLOUR_AT[(p.longitudinal, p.lateral)] for p in POINT_TABLE}
 #: Line styles: side-2 points dashed, so that equal curves stay visible.
-POINT_STYLES = {"B": "-", "B11": "-", "B12": "--", "B21": "-", "B22": "--"}
+POINT_STYLES = {p.name: "--" if p.lateral > 0 else "-" for p in POINT_TABLE}
 #: Markers of the time-domain means per synthesis.
 SYNTHESIS_MARKERS = {"paper": "o", "gaussian": "s"}
 

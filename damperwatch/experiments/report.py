@@ -25,6 +25,7 @@ from damperwatch.experiments import (
 )
 from damperwatch.experiments.ensemble import Condition, SeedStatistics, run_conditions
 from damperwatch.experiments.settings import ReproductionSettings
+from damperwatch.simulators.dofs import POINTS
 
 __all__ = ["Reproduction", "check_output_folder", "reproduce"]
 
@@ -102,7 +103,7 @@ class Reproduction:
         inc = 100 * (fig8.closed[-1] / fig8.closed[0] - 1)
         lines.append(f"All four dampers at 0.75 ζ_b, {fig8.speed_kmh:g} km/h: RMS increase "
                      + ", ".join(f"{p} {v:+.1f} %" for p, v in zip(
-                         ("B", "B11", "B12", "B21", "B22"), inc)))
+                         POINTS, inc)))
         for c, case in enumerate(single.cases):
             first, second = single.largest_rises(c)[:2]
             lines.append(f"Case {case} (damper {single_damper.SINGLE_DAMPER_CASES[case]} "

@@ -14,15 +14,21 @@ as ``z_b + s_j a_b theta_b + y_k phi_b`` with ``s_1 = +1, s_2 = -1`` and
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 __all__ = [
     "CORNERS",
     "DOFS",
     "N_DOF",
     "N_STATE",
     "POINTS",
+    "POINT_TABLE",
     "SYMMETRIC_DOFS",
     "WHEELS",
+    "ReferencePoint",
     "dof",
+    "point",
+    "point_index",
     "side_sign",
     "wheelset_sign",
 ]
@@ -53,8 +59,58 @@ SYMMETRIC_DOFS: tuple[str, ...] = (
 CORNERS: tuple[str, ...] = ("11", "12", "21", "22")
 WHEELS = CORNERS
 
-#: Reference points of the paper: frame centre and frame above each corner.
-POINTS: tuple[str, ...] = ("B", "B11", "B12", "B21", "B22")
+
+
+@dataclass(frozen=True)
+class ReferencePoint:
+    """A point of the frame whose vertical acceleration is an output.
+
+    Parameters
+    ----------
+    name : str
+        Its name, e.g. ``"B21"``.
+    corner : str or None
+        The suspension corner "jk" it stands above; None for the frame centre B.
+    """
+
+    name: str
+    corner: str | None = None
+
+    @property
+    def longitudinal(self) -> int:
+        """``s_j``: +1 above the leading wheelset, -1 above the trailing one, 0 at B."""
+        return 0 if self.corner is None else wheelset_sign(self.corner)
+
+    @property
+    def lateral(self) -> int:
+        """Sign of the lateral coordinate: -1 side 1, +1 side 2, 0 at B."""
+        return 0 if self.corner is None else side_sign(self.corner)
+
+    def kinematics(self, a_b: float, b: float) -> dict[str, float]:
+        """``z_P = z_b + s_j a_b theta_b + y_k phi_b``: coefficient per DOF name.
+
+        Parameters
+        ----------
+        a_b : float
+            Half wheelbase [m].
+        b : float
+            Half lateral distance between the suspensions [m].
+        """
+        out = {"z_b": 1.0}
+        if self.corner is not None:
+            out["theta_b"] = self.longitudinal * a_b
+            out["phi_b"] = self.lateral * b
+        return out
+
+
+#: The paper's reference points, in output-row order: the frame centre, then the
+#: frame above each corner.  Everything else (``POINTS``, the output matrix, the
+#: file columns, the figures) derives from this table.
+POINT_TABLE: tuple[ReferencePoint, ...] = (
+    ReferencePoint("B"), *(ReferencePoint(f"B{c}", c) for c in CORNERS))
+#: Names of the reference points, in output-row order.
+POINTS: tuple[str, ...] = tuple(p.name for p in POINT_TABLE)
+_POINT_INDEX = {p.name: i for i, p in enumerate(POINT_TABLE)}
 
 _INDEX = {name: i for i, name in enumerate(DOFS)}
 
@@ -76,6 +132,36 @@ def dof(name: str) -> int:
         return _INDEX[name]
     except KeyError:
         raise KeyError(f"unknown degree of freedom {name!r}; valid: {DOFS}") from None
+
+
+def point_index(name: str) -> int:
+    """Output row of reference point ``name`` (its index in ``POINTS``).
+
+    Parameters
+    ----------
+    name : str
+        A name of ``POINTS``.
+
+    Raises
+    ------
+    KeyError
+        With the valid names, if ``name`` is not a point.
+    """
+    try:
+        return _POINT_INDEX[name]
+    except KeyError:
+        raise KeyError(f"unknown reference point {name!r}; valid: {POINTS}") from None
+
+
+def point(name: str) -> ReferencePoint:
+    """The :class:`ReferencePoint` named ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A name of ``POINTS``.
+    """
+    return POINT_TABLE[point_index(name)]
 
 
 def wheelset_sign(corner: str) -> int:

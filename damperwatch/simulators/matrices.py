@@ -23,6 +23,7 @@ from damperwatch.simulators.dofs import (
     CORNERS,
     DOFS,
     N_DOF,
+    POINT_TABLE,
     SYMMETRIC_DOFS,
     dof,
     side_sign,
@@ -189,11 +190,7 @@ def point_vectors(params: BogieParameters | None = None) -> np.ndarray:
         One row per point of ``POINTS`` (B, B11, B12, B21, B22).
     """
     p = params or BogieParameters()
-    rows = [_unit(("z_b", 1.0))]
-    for corner in CORNERS:
-        rows.append(_unit(("z_b", 1.0), ("theta_b", wheelset_sign(corner) * p.a_b),
-                          ("phi_b", side_sign(corner) * p.b)))
-    return np.array(rows)
+    return np.array([_unit(*pt.kinematics(p.a_b, p.b).items()) for pt in POINT_TABLE])
 
 
 def symmetric_projection() -> np.ndarray:
