@@ -144,7 +144,7 @@ _replace, _rename = os.replace, os.rename
 def slow(fn):
     def step(a, b):
         fn(a, b)
-        print("moved", os.path.basename(str(b)), flush=True)
+        print("moved", str(b), flush=True)
         time.sleep(0.2)
     return step
 class _os:
@@ -156,8 +156,11 @@ atomic.os = _os()
 """
 
 
-def _run_and_kill(code: str, after: int, timeout: float = 120.0) -> list[str]:
-    """Run ``code``; SIGKILL it after its ``after``-th "moved" line; return the lines read."""
+def _run_and_kill(code: str, after: int, timeout: float = 120.0, counts=None) -> list[str]:
+    """Run ``code``; SIGKILL it after its ``after``-th counted "moved" line.
+
+    ``counts(destination)`` says which moves count (default all); returns the lines read.
+    """
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True)
     lines, moved = [], 0
@@ -168,7 +171,8 @@ def _run_and_kill(code: str, after: int, timeout: float = 120.0) -> list[str]:
             if not line:
                 break
             lines.append(line)
-            moved += line.startswith("moved")
+            if line.startswith("moved") and (counts is None or counts(line.split(" ", 1)[1])):
+                moved += 1
             if moved >= after:
                 os.kill(proc.pid, signal.SIGKILL)
                 break
@@ -182,12 +186,7 @@ def _evaluation_looks_finished(folder) -> bool:
     return (folder / "evaluation.json").exists()
 
 
-#: Moves of an evaluate run: 4 files written into the staging folder, then the old
-#: marker moved out, 3 figures moved in, the new marker moved in (9 in all).
-_EVALUATE_MOVES = 9
-
-
-@pytest.mark.parametrize("after", [3, 6])
+@pytest.mark.parametrize("after", [0, 1, 3])
 def test_evaluate_killed_over_an_old_run_never_mixes_runs_in_a_finished_looking_folder(
         after, tiny_dataset, tmp_path):
     out = tmp_path / "ev"
@@ -198,11 +197,20 @@ def test_evaluate_killed_over_an_old_run_never_mixes_runs_in_a_finished_looking_
         sys.exit(main(["evaluate", {str(tiny_dataset)!r}, "--detector", "rms", "-o",
                        {str(out)!r}, "--overwrite", "--max-records", "1"]))
     """)
-    lines = _run_and_kill(code, after)
-    assert sum(line.startswith("moved") for line in lines) == after < _EVALUATE_MOVES
-    if after <= 4:  # killed before publishing: the old run is untouched
+
+    def publishing(destination: str) -> bool:
+        # Moves into the output folder or out of it (the old marker), not the writes
+        # inside the staging folder.
+        return destination.startswith(str(out) + os.sep) or ".replaced." in destination
+
+    if after == 0:  # killed while still writing into the staging folder
+        lines = _run_and_kill(code, 2)
+        assert not any(publishing(line.split(" ", 1)[1]) for line in lines if "moved" in line)
         assert {p.name: p.read_bytes() for p in out.iterdir()} == old
-    else:  # killed while publishing: the marker went first, so it does not look finished
+    else:  # killed while publishing: the old marker went first, so it does not look finished
+        lines = _run_and_kill(code, after, counts=publishing)
+        assert sum(line.startswith("moved") and publishing(line.split(" ", 1)[1])
+                   for line in lines) == after
         assert not _evaluation_looks_finished(out)
     # The next run cleans the stale staging folder and completes.
     assert main(["evaluate", str(tiny_dataset), "--detector", "rms", "-o", str(out),
@@ -236,8 +244,9 @@ def test_reproduce_killed_while_publishing_leaves_no_old_report_beside_new_figur
         from damperwatch.cli import main
         sys.exit(main(["reproduce", "--quick", "-o", {str(out)!r}, "--overwrite"]))
     """)
-    lines = _run_and_kill(code, after)
-    assert sum(line.startswith("moved") for line in lines) == after
+    lines = _run_and_kill(code, after, counts=lambda d: d.startswith(str(out) + os.sep)
+                          or ".replaced." in d)
+    assert sum(line.startswith("moved") for line in lines) >= after
     # The old report went first and the new one comes last: a folder with old and
     # new figures mixed has no report.md.
     assert not (out / "report.md").exists()

@@ -168,3 +168,15 @@ def test_forked_workers_die_with_their_parent_too(tmp_path):
     if left:
         os.kill(worker, signal.SIGKILL)
     assert not left, "the forked worker outlived its killed parent"
+
+
+def test_quiet_leaves_out_the_notes_and_keeps_the_results(tmp_path, capsys):
+    from damperwatch.cli import main
+
+    base = ["simulate", "--length", "400", "--speed", "160", "--fs", "200"]
+    assert main([*base, "-o", str(tmp_path / "a.csv")]) == 0
+    loud = capsys.readouterr().out
+    assert main([*base, "-o", str(tmp_path / "b.csv"), "--quiet"]) == 0
+    quiet = capsys.readouterr().out
+    assert "wrote" in loud and "wrote" not in quiet
+    assert "B22" in quiet and (tmp_path / "b.csv").exists()  # the table and the file remain

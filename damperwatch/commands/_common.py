@@ -12,7 +12,7 @@ from damperwatch.simulators.track import QUALITY_SIGMA, SYNTHESES, TrackSettings
 
 __all__ = ["LOGGER_NAME", "SIGMA_MM_RANGE", "ListAction", "add_damper_arguments",
            "add_track_arguments", "check_mm", "damper_from_args", "jobs_type",
-           "move_positionals", "nonnegative_int",
+           "move_positionals", "nonnegative_int", "note",
            "parse_corner_value", "positive_int", "progress_bar", "seed_type", "setup_logging",
            "split_list", "track_from_args"]
 
@@ -383,3 +383,20 @@ def progress_bar(total: int, description: str):
     quiet = logging.getLogger(LOGGER_NAME).getEffectiveLevel() > logging.INFO
     return tqdm(total=total, desc=description, unit="record", leave=False,
                 disable=quiet or not sys.stderr.isatty(), file=sys.stderr)
+
+
+def note(text: str) -> None:
+    """Print a progress note or a "wrote FILE" line on stdout, unless ``--quiet``.
+
+    Results (tables, verdicts) are printed as they are; notes say what is
+    being done and they are what ``--quiet`` leaves out.
+
+    Parameters
+    ----------
+    text : str
+        The line.
+    """
+    import logging
+
+    if logging.getLogger(LOGGER_NAME).getEffectiveLevel() <= logging.INFO:
+        print(text, flush=True)

@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from damperwatch.atomic import atomic_folder, check_outputs
+    from damperwatch.commands._common import note
     from damperwatch.commands.evaluate import EVALUATION_FILES
     from damperwatch.commands.score import score_files
     from damperwatch.datasets.csvio import export_csv
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
 
     def step(text: str) -> None:
-        print(f"[{time.perf_counter() - started:5.1f} s] {text}", flush=True)
+        note(f"[{time.perf_counter() - started:5.1f} s] {text}")
 
     names = {"train": "train.h5", "test": "test.h5", "model": "classifier.skops",
              "csv": "record.csv"}

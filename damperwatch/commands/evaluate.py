@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from damperwatch.atomic import atomic_folder, check_outputs
-    from damperwatch.commands._common import progress_bar
+    from damperwatch.commands._common import note, progress_bar
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.evaluation import evaluate, format_report, write_evaluation
     from damperwatch.exceptions import ParameterError
@@ -149,12 +149,12 @@ def run(args: argparse.Namespace) -> int:
         if args.max_records is not None and args.max_records < len(indices):
             rng = np.random.default_rng(args.seed)
             indices = np.sort(rng.choice(indices, args.max_records, replace=False))
-        print(f"evaluating {', '.join(detectors)} on {len(indices)} records of {args.dataset}")
+        note(f"evaluating {', '.join(detectors)} on {len(indices)} records of {args.dataset}")
         with progress_bar(len(indices) * len(detectors), "evaluate") as bar:
             result = evaluate(detectors, _Counted(ds, bar), indices=indices, n_jobs=args.jobs)
     result["dataset"] = str(args.dataset)
     with atomic_folder(output, marker=EVALUATION_FILES[0]) as staged:
         files = write_evaluation(result, staged, overwrite=True)
     print(format_report(result))
-    print(f"wrote {', '.join(str(output / f.name) for f in files)}")
+    note(f"wrote {', '.join(str(output / f.name) for f in files)}")
     return 0

@@ -231,7 +231,6 @@ def check_dataset_size(spec, out, overwrite: bool = False) -> int:
     int
         Upper estimate of the file size [bytes].
     """
-    import logging
     import shutil
 
     from damperwatch.exceptions import ParameterError
@@ -242,9 +241,6 @@ def check_dataset_size(spec, out, overwrite: bool = False) -> int:
     folder = out.parent if str(out.parent) else Path(".")
     reusable = out.stat().st_size if out.is_file() and not overwrite else 0
     needed = max(estimate - reusable, 0)
-    logging.getLogger("damperwatch").info(
-        "%d records of up to %d samples x %d channels: up to %.3g GB uncompressed",
-        spec.n_records, spec.max_samples, len(spec.channels), estimate / 1e9)
     if folder.is_dir():
         free = shutil.disk_usage(folder).free
         if needed > free:
@@ -280,6 +276,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from damperwatch.atomic import atomic_output, check_writable, file_lock, remove_stale
+    from damperwatch.commands._common import note
     from damperwatch.datasets.generate import check_feasible
     from damperwatch.datasets.store import open_dataset
     from damperwatch.exceptions import DamperwatchError, ParameterError
@@ -306,9 +303,9 @@ def run(args: argparse.Namespace) -> int:
                 already = ds.n_done
         except DamperwatchError:
             pass  # generate() says what is wrong with the file
-    print(spec.summary())
+    note(spec.summary())
     estimate = spec.n_records * len(spec.channels) * spec.max_samples * 4
-    print(f"size: {spec.n_records} records, up to {estimate / 1e9:.3g} GB before compression")
+    note(f"size: {spec.n_records} records, up to {estimate / 1e9:.3g} GB before compression")
     start = time.perf_counter()
     try:
         # The lock keeps a second run from writing (or replacing) the file meanwhile.

@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         Exit status (0 success, 2 user error).
     """
     from damperwatch.atomic import atomic_folder, remove_stale
+    from damperwatch.commands._common import note
     from damperwatch.exceptions import ParameterError
     from damperwatch.experiments import ReproductionSettings, check_output_folder, reproduce
 
@@ -76,5 +77,5 @@ def run(args: argparse.Namespace) -> int:
     tables = sum(p.endswith(".csv") for p in written)
     print(f"wrote {figures} figures, {tables} tables and report.md to {folder}/ "
           f"({result.n_records} records, {result.elapsed:.0f} s)")
-    print(f"report: {folder / 'report.md'}")
+    note(f"report: {folder / 'report.md'}")
     return 0

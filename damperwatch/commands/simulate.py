@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         Exit status (0 success, 2 user error).
     """
     from damperwatch.atomic import check_writable
+    from damperwatch.commands._common import note
     from damperwatch.datasets.csvio import write_csv
     from damperwatch.simulators.simulate import simulate, steady_state_rms
     from damperwatch.simulators.track import synthesise
@@ -74,5 +75,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:<6} {rms[name]:>12.4f} {peak[name]:>12.4f} {closed[name]:>16.4f}")
     if args.output:
         write_csv(record, args.output, overwrite=args.overwrite)
-        print(f"wrote {args.output}")
+        note(f"wrote {args.output}")
     return 0

@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from damperwatch.commands._common import progress_bar
+    from damperwatch.commands._common import note, progress_bar
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.base import LABELS
     from damperwatch.detectors.persistence import save_detector
@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         if trained:
             use = ds.select(failed=list(LABELS))
             left_out = len(ds) - len(use)
-            print(f"{args.dataset}: {len(use)} records for training"
+            note(f"{args.dataset}: {len(use)} records for training"
                   + (f" ({left_out} with two failed dampers left out)" if left_out else ""))
             if args.cv:
                 from damperwatch.detectors.classifiers import MODELS, cross_validate_models
@@ -141,10 +141,10 @@ def run(args: argparse.Namespace) -> int:
             if len(healthy) > args.max_healthy:
                 rng = np.random.default_rng(args.seed)
                 healthy = np.sort(rng.choice(healthy, args.max_healthy, replace=False))
-            print(f"{args.dataset}: calibrating {args.detector} on {len(healthy)} healthy "
+            note(f"{args.dataset}: calibrating {args.detector} on {len(healthy)} healthy "
                   "records")
             with progress_bar(len(healthy), "train") as bar:
                 detector.fit(list(_counted(ds.records(healthy), bar)) if len(healthy) else None)
     save_detector(detector, args.output, overwrite=args.overwrite)
-    print(f"fitted {args.detector} in {time.perf_counter() - start:.1f} s; wrote {args.output}")
+    note(f"fitted {args.detector} in {time.perf_counter() - start:.1f} s; wrote {args.output}")
     return 0
