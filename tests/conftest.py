@@ -17,6 +17,17 @@ from damperwatch.datasets import DatasetSpec, generate
 #: Two records (damper 21 failed, healthy), one speed, 500 m: the cheapest valid file.
 TINY = DatasetSpec(corners=("21",), levels=(0.0,), speeds=(120.0,), length=500.0,
                    realisations=1, healthy_repeats=1, seed=0)
+#: The learning tests' conditions: healthy and each damper at 0 and 0.4 of c_b on a
+#: Gaussian track with cross-level and damper tolerances, 1 km records.
+LEARNING = dict(levels=(0.0, 0.4), synthesis=("gaussian",), cross_level=(0.4e-3,),
+                damper_tolerance=0.03, length=1000.0)
+
+
+def learning_spec(**changes) -> DatasetSpec:
+    """A :data:`LEARNING` dataset spec with ``changes`` (speeds, seed, sizes, noise...)."""
+    return DatasetSpec(**{**LEARNING, **changes})
+
+
 #: One damper at two levels, two speeds, 400 m: the CLI tests' dataset.
 SMALL = DatasetSpec(corners=("21",), levels=(0.4, 0.0), speeds=(140.0, 160.0), length=400.0,
                     realisations=1, healthy_repeats=1, seed=3)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import LEARNING
 from sklearn.utils.estimator_checks import parametrize_with_checks
 from threadpoolctl import threadpool_limits
 
@@ -24,8 +25,7 @@ from damperwatch.exceptions import InputDataError, ParameterError, SamplingRateE
 from damperwatch.records import Record
 from damperwatch.simulators import DamperState, TrackSettings, simulate
 
-SPEC = dict(levels=(0.0, 0.4), synthesis=("gaussian",), cross_level=(0.4e-3,),
-            damper_tolerance=0.03, spring_tolerance=0.03, noise_abs=0.01, length=1000.0)
+SPEC = dict(LEARNING, spring_tolerance=0.03, noise_abs=0.01)
 #: Training set: 3 speeds x (2 healthy + 8 failed states) x 3 realisations.
 TRAIN = DatasetSpec(speeds=(100.0, 130.0, 160.0), healthy_repeats=2, realisations=3, seed=21,
                     **SPEC)

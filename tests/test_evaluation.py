@@ -7,10 +7,11 @@ import json
 
 import numpy as np
 import pytest
+from conftest import learning_spec
 
 from damperwatch.cli import main
 from damperwatch.datasets.generate import generate, record_for
-from damperwatch.datasets.spec import DatasetSpec, Range
+from damperwatch.datasets.spec import Range
 from damperwatch.datasets.store import open_dataset
 from damperwatch.detectors.base import LABELS, DamperDetector
 from damperwatch.detectors.evaluation import (
@@ -183,9 +184,8 @@ def test_hard_conditions_spec_covers_the_hard_conditions():
     assert labels["param_m_b"] != 2700.0
 
 
-SMALL = DatasetSpec(levels=(0.0, 0.4), speeds=(100.0, 130.0, 160.0), synthesis=("gaussian",),
-                    cross_level=(0.4e-3,), damper_tolerance=0.03, noise_abs=0.01,
-                    healthy_repeats=2, realisations=2, length=1000.0, seed=31)
+SMALL = learning_spec(speeds=(100.0, 130.0, 160.0), noise_abs=0.01, healthy_repeats=2,
+                      realisations=2, seed=31)
 
 
 @pytest.fixture(scope="module")

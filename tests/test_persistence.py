@@ -9,11 +9,11 @@ import zipfile
 import numpy as np
 import pytest
 import skops.io
+from conftest import learning_spec
 from sklearn.preprocessing import StandardScaler
 
 from damperwatch.cli import main
 from damperwatch.datasets.generate import generate, record_for
-from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.detectors.persistence import (
     FORMAT,
     FORMAT_VERSION,
@@ -23,9 +23,7 @@ from damperwatch.detectors.persistence import (
 from damperwatch.detectors.registry import DETECTORS, make_detector
 from damperwatch.exceptions import DamperwatchError, ModelFileError
 
-SPEC = DatasetSpec(levels=(0.0, 0.4), speeds=(110.0, 140.0), synthesis=("gaussian",),
-                   cross_level=(0.4e-3,), damper_tolerance=0.03, healthy_repeats=2,
-                   realisations=2, length=1000.0, seed=41)
+SPEC = learning_spec(speeds=(110.0, 140.0), healthy_repeats=2, realisations=2, seed=41)
 
 NAMES = [pytest.param(n, marks=pytest.mark.skipif(
     importlib.util.find_spec(DETECTORS[n].partition(":")[0]) is None,
