@@ -59,7 +59,9 @@ def _case(tmp_path, name):
     elif name == "comments_only":
         p.write_text("# speed 140 km/h\n\n")
     elif name == "binary":
-        p.write_bytes(b"\x89HDF\r\n\x1a\n\xff\xfe\x00")
+        p.write_bytes(b"\x7fELF\x02\x01\x01\x00" + bytes(24))  # an executable
+    elif name == "hdf5":
+        p.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(100))
     elif name == "nul_flood":
         p.write_bytes(b"\x00" * 100_000)
     elif name == "utf16":
@@ -148,6 +150,7 @@ CASES = {
     "empty": (InputDataError, "is empty; expected a header line"),
     "comments_only": (InputDataError, "is empty; expected a header line"),
     "binary": (InputDataError, "holds NUL bytes: a binary file"),
+    "hdf5": (InputDataError, "is an HDF5 file .* damperwatch dataset export"),
     "nul_flood": (InputDataError, "holds NUL bytes: a binary file"),
     "utf16": (InputDataError, "is UTF-16 text; save it as UTF-8"),
     "utf16_no_bom": (InputDataError, "is UTF-16 text; save it as UTF-8"),

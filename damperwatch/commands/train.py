@@ -98,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
     from damperwatch.detectors.registry import make_detector, needs_training
     from damperwatch.exceptions import ParameterError
 
+    if args.cv == 1:
+        raise ParameterError("--cv must be 0 (no cross-validation) or at least 2 folds")
     _check_output(args)
     params = {}
     points = split_points(args.points)

@@ -152,6 +152,11 @@ def _read_text(path: Path, where: str) -> str:
                              f"{MAX_BYTES / 1e9:.1f} GB a CSV record may have; split it")
     with open(path, "rb") as fh:
         raw = fh.read(MAX_BYTES + 1)
+    if raw.startswith(b"\x89HDF\r\n\x1a\n"):
+        raise InputDataError(f"{where} is an HDF5 file (a dataset?), not CSV: write one of "
+                             "its records as CSV with damperwatch dataset export")
+    if raw.startswith(b"PK\x03\x04"):
+        raise InputDataError(f"{where} is a zip archive (a model file?), not CSV")
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or (len(raw) > 1 and b"\x00" in raw[:2]
                                                       and b"\x00\x00" not in raw[:4]):
         raise InputDataError(f"{where} is UTF-16 text; save it as UTF-8 (plain CSV) first")
