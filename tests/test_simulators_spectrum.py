@@ -54,3 +54,19 @@ def test_track_amplitudes_come_from_the_spectrum_objects():
         np.sqrt(CROSS_LEVEL.psd(w, CROSS_LEVEL.constant(0.6e-3)) * dw / math.pi))
     assert CROSS_LEVEL.white_noise_intensity(0.0) == 0.0
     assert VERTICAL.white_noise_intensity(1e-3) == pytest.approx(0.5 * VERTICAL.constant(1e-3))
+
+
+@pytest.mark.parametrize("spectrum, make", [(VERTICAL, "vertical_filter"),
+                                            (CROSS_LEVEL, "cross_level_filter")],
+                         ids=["vertical", "cross-level"])
+def test_the_detectors_shaping_filters_agree_with_the_spectrum_objects(spectrum, make):
+    # The API detectors/shaping.py can switch to: same factor, same intensity, same PSD.
+    from damperwatch.detectors import shaping
+
+    sigma = 1.2e-3
+    filt = getattr(shaping, make)(sigma)
+    assert filt.intensity == spectrum.white_noise_intensity(sigma)
+    np.testing.assert_allclose(filt.psd(W), spectrum.psd(W, spectrum.constant(sigma)),
+                               rtol=1e-9)
+    if spectrum is CROSS_LEVEL:
+        assert shaping.cross_level_constant(sigma) == CROSS_LEVEL.constant(sigma)
