@@ -33,11 +33,17 @@ def register(subparsers) -> None:
                    help="seed of the --max-records subset (default 0)")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="worker processes (default 1; -1 = all cores)")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
-def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
+def build_detectors(names: list[str] | None, model_paths: list[str], params=None) -> dict:
     """Fitted detectors by name: loaded models, and model-based ones fitted with no data.
+
+    ``params`` (a ``BogieParameters``, from ``--vehicle``) is the model of the
+    model-based detectors made here; a loaded model keeps its own vehicle.
 
     Raises
     ------
@@ -65,7 +71,8 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
             raise ParameterError("the classifier needs a trained model: pass --model MODEL "
                                  "(make one with damperwatch train)")
         else:
-            out[name] = make_detector(name).fit(None)
+            out[name] = make_detector(name, **({} if params is None else
+                                                {"params": params})).fit(None)
     return out
 
 
@@ -89,7 +96,9 @@ def run(args: argparse.Namespace) -> int:
         if clash:
             raise ParameterError(f"{str(output / clash[0])!r} already exists; pass --overwrite "
                                  "to replace it or -o to write elsewhere")
-    detectors = build_detectors(args.detector, args.model)
+    from damperwatch.commands.vehicle import vehicle_from_args
+
+    detectors = build_detectors(args.detector, args.model, vehicle_from_args(args))
     with open_dataset(args.dataset) as ds:
         indices = np.flatnonzero(ds.done)
         if args.max_records is not None and args.max_records < len(indices):

@@ -71,6 +71,9 @@ def register(subparsers) -> None:
                     "interrupted run of the same command. Lengths in the track options are "
                     "in mm, as in damperwatch simulate.")
     p.add_argument("-o", "--output", required=True, metavar="FILE.h5", help="output file")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     g = p.add_argument_group("damper states")
     g.add_argument("--dampers", nargs="+", default=["11", "12", "21", "22"], metavar="JK",
                    help="dampers degraded one at a time (default 11 12 21 22)")
@@ -156,6 +159,16 @@ def spec_from_args(args: argparse.Namespace):
         paired=args.paired, channels=tuple(args.channels))
 
 
+def _with_vehicle(spec, args: argparse.Namespace):
+    """The spec with the bogie of ``--vehicle`` (unchanged without it)."""
+    import dataclasses
+
+    from damperwatch.commands.vehicle import vehicle_from_args
+
+    params = vehicle_from_args(args)
+    return spec if params is None else dataclasses.replace(spec, params=params)
+
+
 def run(args: argparse.Namespace) -> int:
     """Generate (or resume) the dataset and print a summary."""
     import sys
@@ -167,6 +180,7 @@ def run(args: argparse.Namespace) -> int:
     from damperwatch.exceptions import DamperwatchError, ParameterError
 
     spec = spec_from_args(args)
+    spec = _with_vehicle(spec, args)
     check_feasible(spec)
     out = Path(args.output)
     if args.jobs == 0:

@@ -7,6 +7,7 @@ __all__ = ["register", "run"]
 import argparse
 
 from damperwatch.commands._common import add_damper_arguments, damper_from_args
+from damperwatch.commands.vehicle import add_vehicle_argument, vehicle_from_args
 
 
 def register(subparsers) -> None:
@@ -15,6 +16,7 @@ def register(subparsers) -> None:
         "modes", help="print natural frequencies, damping ratios and mode labels",
         description="Modal analysis of the 22-state bogie-track model.")
     add_damper_arguments(p)
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
@@ -24,5 +26,5 @@ def run(args: argparse.Namespace) -> int:
 
     damper = damper_from_args(args)
     print(f"modes of the bogie-track model, dampers {damper.damping_dict()}")
-    print(format_modes(modes(damper=damper)))
+    print(format_modes(modes(params=vehicle_from_args(args), damper=damper)))
     return 0

@@ -29,16 +29,22 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help=f"track realisations per condition and synthesis, >= 2 (default "
                         f"{DEFAULT_SEEDS}, quick {QUICK_SEEDS})")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Compute, write, say where."""
+    from damperwatch.commands.vehicle import vehicle_from_args
     from damperwatch.experiments import ReproductionSettings, check_output_folder, reproduce
 
     seeds = args.seeds if args.seeds is not None else (QUICK_SEEDS if args.quick
                                                        else DEFAULT_SEEDS)
-    settings = ReproductionSettings(quick=args.quick, n_seeds=seeds, n_jobs=args.jobs)
+    vehicle = {} if args.vehicle is None else {"params": vehicle_from_args(args)}
+    settings = ReproductionSettings(quick=args.quick, n_seeds=seeds, n_jobs=args.jobs,
+                                    **vehicle)
     folder = check_output_folder(args.output)
     result = reproduce(settings)
     written = result.write(folder)

@@ -38,10 +38,14 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help="one JSON object per file and line: file, damper, remaining_fraction, "
                         "fault_score, scores, detector (or file, error)")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
-def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...] | None):
+def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...] | None,
+                     params=None):
     """The fitted detector to score with.
 
     Parameters
@@ -52,6 +56,9 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
         Model file (skops) from ``damperwatch train``.
     points : tuple of str or None
         Points to use; with a model they must be the model's.
+    params : BogieParameters or None
+        The bogie (``--vehicle``); Table 1 by default.  A model file keeps its
+        own vehicle: with a model, ``params`` must be the model's.
 
     Raises
     ------
@@ -71,13 +78,34 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
             raise ParameterError(f"the model in {model!r} was trained on points "
                                  f"{','.join(trained)}, not {','.join(points)}; drop --points "
                                  "or train a model on those points")
+        _check_model_vehicle(detector, model, params)
         return detector
     name = name or DEFAULT_DETECTOR
     if name == "classifier":
         raise ParameterError("the classifier needs a trained model: pass --model MODEL (make "
                              "one with damperwatch train), or use --detector rms or kalman")
-    params = {} if points is None else {"points": tuple(points)}
-    return make_detector(name, **params).fit(None)
+    kwargs = {} if points is None else {"points": tuple(points)}
+    if params is not None:
+        if name == "classifier":
+            raise ParameterError("--vehicle sets the model of the rms and kalman detectors")
+        kwargs["params"] = params
+    return make_detector(name, **kwargs).fit(None)
+
+
+def _check_model_vehicle(detector, model: str, params) -> None:
+    """A model file keeps its vehicle: ``--vehicle`` may only repeat it."""
+    from damperwatch.exceptions import ParameterError
+    from damperwatch.simulators.parameters import BogieParameters
+
+    if params is None:
+        return
+    own = getattr(detector, "params", None) or BogieParameters()
+    if own != params:
+        changed = [k for k, v in params.to_dict().items() if own.to_dict()[k] != v]
+        raise ParameterError(
+            f"the model in {model!r} was made for another bogie ({', '.join(changed)} differ "
+            "from --vehicle); a model keeps its vehicle: drop --vehicle, or calibrate a "
+            "model for this one (damperwatch calibrate --vehicle FILE.toml)")
 
 
 def format_detection(path: str, det: dict) -> str:
@@ -138,7 +166,10 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--speed must be in (0, 500] km/h, got {args.speed:g}")
     if not (math.isfinite(args.skip) and args.skip >= 0):
         raise ParameterError(f"--skip must be >= 0 s, got {args.skip:g}")
-    detector = scoring_detector(args.detector, args.model, split_points(args.points))
+    from damperwatch.commands.vehicle import vehicle_from_args
+
+    detector = scoring_detector(args.detector, args.model, split_points(args.points),
+                                vehicle_from_args(args))
     failures = score_files(detector, args.files, args.speed, fs=args.fs, units=args.units,
                            skip=args.skip, as_json=args.json)
     if failures:

@@ -12,6 +12,7 @@ from damperwatch.commands._common import (
     damper_from_args,
     track_from_args,
 )
+from damperwatch.commands.vehicle import add_vehicle_argument, vehicle_from_args
 
 
 def register(subparsers) -> None:
@@ -24,6 +25,7 @@ def register(subparsers) -> None:
                    help="running speed in km/h (default 140)")
     add_damper_arguments(p)
     add_track_arguments(p)
+    add_vehicle_argument(p)
     p.add_argument("--fs", type=float, default=500.0, metavar="HZ",
                    help="sampling rate in Hz (default 500)")
     p.add_argument("-o", "--output", metavar="FILE.csv",
@@ -40,11 +42,12 @@ def run(args: argparse.Namespace) -> int:
 
     damper = damper_from_args(args)
     track = track_from_args(args)
+    params = vehicle_from_args(args)
     if args.output:
         check_writable(args.output)
     profile = synthesise(track, args.seed)
-    record = simulate(args.speed, damper, track=profile, fs=args.fs)
-    closed = steady_state_rms(profile, args.speed, damper)
+    record = simulate(args.speed, damper, params, track=profile, fs=args.fs)
+    closed = steady_state_rms(profile, args.speed, damper, params)
     rms, peak = record.rms(), record.peak()
     v = args.speed / 3.6
     print(f"bogie at {args.speed:g} km/h, dampers {damper.damping_dict()}, track sigma "

@@ -40,6 +40,9 @@ def register(subparsers) -> None:
                         "families that holds out track realisations and speeds")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="seed of the classifier's models (default 0)")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
@@ -47,6 +50,21 @@ def _check_output(args) -> None:
     from damperwatch.atomic import check_writable
 
     check_writable(args.output, overwrite=args.overwrite)
+
+
+def _vehicle_params(args) -> dict:
+    """``{"params": BogieParameters}`` of ``--vehicle`` for rms/kalman, else ``{}``."""
+    from damperwatch.commands.vehicle import vehicle_from_args
+    from damperwatch.exceptions import ParameterError
+
+    params = vehicle_from_args(args)
+    if params is None:
+        return {}
+    if args.detector == "classifier":
+        raise ParameterError("--vehicle sets the model of the rms and kalman detectors; the "
+                             "classifier learns the bogie from its dataset (make one with "
+                             "damperwatch generate --vehicle FILE.toml)")
+    return {"params": params}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -73,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.model:
         raise ParameterError("--model chooses the classifier family; it applies only to "
                              "--detector classifier")
+    params.update(_vehicle_params(args))
     detector = make_detector(args.detector, **params)
     start = time.perf_counter()
     with open_dataset(args.dataset) as ds:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields, replace
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators.dofs import CORNERS
 
-__all__ = ["BogieParameters", "DamperState"]
+__all__ = ["PARAMETER_INFO", "BogieParameters", "DamperState"]
 
 #: Parameters that must be strictly positive, with their unit for messages.
 _POSITIVE = {
@@ -33,6 +33,29 @@ _POSITIVE = {
     "track_factor": "-",
 }
 _NON_NEGATIVE = {"c_b": "N s/m", "c_r": "N s/m"}
+
+#: ``name -> (unit, meaning, source)`` of every parameter, in field order: the
+#: one table the vehicle-file template (``damperwatch vehicle --template``) and
+#: its messages are derived from (``docs/model.md`` section 9 gives the reasons).
+PARAMETER_INFO: dict[str, tuple[str, str, str]] = {
+    "m_b": ("kg", "bogie frame mass", "Table 1 (Minden-Deutz bogie frame)"),
+    "m_w": ("kg", "wheelset mass", "Table 1"),
+    "m_r": ("kg", "track mass under each wheel", "Table 1"),
+    "a_b": ("m", "half wheelbase (wheelbase 2 a_b)", "Table 1"),
+    "b": ("m", "lateral half-base of the primary suspension", "Table 1"),
+    "e": ("m", "lateral half-distance of the wheel-rail contacts", "Table 1"),
+    "J_btheta": ("kg m^2", "frame pitch moment of inertia", "Table 1"),
+    "J_bphi": ("kg m^2", "frame roll moment of inertia", "Table 1"),
+    "J_w": ("kg m^2", "wheelset roll moment of inertia",
+            "chosen: not in Table 1, a 1400 kg wheelset (docs/model.md)"),
+    "k_b": ("N/m", "primary suspension stiffness per corner", "Table 1"),
+    "c_b": ("N s/m", "reference primary damping per corner", "Table 1"),
+    "k_r": ("N/m", "track stiffness constant", "Table 1"),
+    "c_r": ("N s/m", "track damping constant", "Table 1"),
+    "k_H": ("N/m", "linearised Hertzian contact stiffness per wheel", "Table 1"),
+    "track_factor": ("-", "track under each wheel: track_factor k_r, track_factor c_r",
+                     "chosen: 2, the paper's text (1 reads its equations 17-18)"),
+}
 
 
 def _check_finite(name: str, value: float) -> None:
@@ -139,6 +162,37 @@ class BogieParameters:
     def to_dict(self) -> dict[str, float]:
         """All parameters as a plain ``{name: value}`` dict (SI units)."""
         return {f.name: float(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, float]) -> BogieParameters:
+        """Parameters from a ``{name: value}`` mapping (SI units); names left out keep Table 1.
+
+        The inverse of :meth:`to_dict`: ``BogieParameters.from_dict(p.to_dict()) == p``.
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Values by parameter name (the field names, e.g. ``{"m_b": 3100.0}``).
+
+        Raises
+        ------
+        ParameterError
+            Naming the first unknown name, a value that is not a number (a
+            string, a bool, a list), or a value out of range.
+        """
+        if not isinstance(values, Mapping):
+            raise ParameterError(f"bogie parameters must be a mapping of name to value, "
+                                 f"got a {type(values).__name__}")
+        known = [f.name for f in fields(cls)]
+        for name, value in values.items():
+            if name not in known:
+                raise ParameterError(
+                    f"unknown bogie parameter {name!r}; valid names are {', '.join(known)}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(
+                    f"parameter {name} must be a number in {PARAMETER_INFO[name][0]}, got "
+                    f"{value!r} ({type(value).__name__})")
+        return cls(**{name: float(value) for name, value in values.items()})
 
     def damping_ratio(self, damper: DamperState | None = None) -> float:
         """Damping ratio of the suspension, eq. (45) of the paper.
