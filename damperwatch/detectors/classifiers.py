@@ -491,6 +491,22 @@ class ClassifierDetector(DamperDetector):
     """
 
     name = "classifier"
+    #: Types a saved model holds beyond skops' safe set (collected by persistence.py):
+    #: the feature pipeline, the models and their scikit-learn internals.
+    trusted_types: tuple[str, ...] = (
+        "damperwatch.detectors.features.RecordFeatures",
+        "damperwatch.detectors.classifiers.SpeedInteractions",
+        "damperwatch.detectors.classifiers.DamperBlocks",
+        "damperwatch.detectors.classifiers.DamperClassifier",
+        "damperwatch.detectors.classifiers.SeverityRegressor",
+        "sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor",
+        "sklearn.ensemble._hist_gradient_boosting.binning._BinMapper",
+        "sklearn._loss.loss.HalfMultinomialLoss",
+        "sklearn._loss.loss.AbsoluteError",
+        "sklearn._loss.link.MultinomialLogit",
+        "sklearn._loss.link.IdentityLink",
+        "sklearn.tree._tree.Tree",
+    )
 
     def __init__(self, points: Sequence[str] | str = CORNER_POINTS,
                  groups: str | Sequence[str] = "auto", model: str = "logistic",

@@ -574,6 +574,8 @@ class KalmanDetector(DamperDetector):
     """
 
     name = "kalman"
+    #: Types a saved model holds beyond skops' safe set (collected by persistence.py).
+    trusted_types: tuple[str, ...] = ("damperwatch.simulators.parameters.BogieParameters",)
     _scratch = ("_memo",)
 
     def __init__(self, points: Sequence[str] = ("B11", "B12", "B21", "B22"),

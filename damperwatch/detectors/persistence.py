@@ -4,8 +4,9 @@ A model file is a skops archive holding ``{"format": "damperwatch-detector",
 "format_version": 1, "damperwatch_version": ..., "detector_name": ...,
 "detector": <the fitted detector>}``.  Loading first lists the types the file
 would instantiate beyond skops' own safe set (``skops.io.get_untrusted_types``)
-and refuses the file, naming them, unless every one is in
-``TRUSTED_TYPES``; only then is it loaded, with exactly those types trusted.
+and refuses the file, naming them, unless every one is among
+:func:`trusted_types` (declared by each detector class); only then is it
+loaded, with exactly those types trusted.
 """
 
 from __future__ import annotations
@@ -17,37 +18,46 @@ from pathlib import Path
 from damperwatch import __version__
 from damperwatch.exceptions import DamperwatchError, ModelFileError
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "TRUSTED_TYPES", "load_detector", "save_detector"]
+__all__ = ["COMMON_TRUSTED_TYPES", "FORMAT", "FORMAT_VERSION", "load_detector", "save_detector",
+           "trusted_types"]
 
 #: Marker stored in every damperwatch model file.
 FORMAT = "damperwatch-detector"
 #: Version of the file layout; a file with a higher one was written by a newer damperwatch.
 FORMAT_VERSION = 1
 
-#: Types a damperwatch model file may hold beyond skops' default safe set
-#: (built-ins, numpy, scipy and most scikit-learn estimators): the detector
-#: classes, their parameter objects and the scikit-learn internals of the
-#: models they use.
-TRUSTED_TYPES: tuple[str, ...] = (
-    "damperwatch.detectors.classifiers.ClassifierDetector",
-    "damperwatch.detectors.features.RecordFeatures",
-    "damperwatch.detectors.classifiers.SpeedInteractions",
-    "damperwatch.detectors.classifiers.DamperBlocks",
-    "damperwatch.detectors.classifiers.DamperClassifier",
-    "damperwatch.detectors.classifiers.SeverityRegressor",
-    "damperwatch.detectors.rms.RMSDetector",
-    "damperwatch.detectors.kalman.KalmanDetector",
+#: Types every damperwatch model file may hold beyond skops' default safe set
+#: (built-ins, numpy, scipy and most scikit-learn estimators): the parameter
+#: objects a detector keeps (its vehicle, damper states, track settings).
+COMMON_TRUSTED_TYPES: tuple[str, ...] = (
     "damperwatch.simulators.parameters.BogieParameters",
     "damperwatch.simulators.parameters.DamperState",
     "damperwatch.simulators.track.TrackSettings",
-    "sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor",
-    "sklearn.ensemble._hist_gradient_boosting.binning._BinMapper",
-    "sklearn._loss.loss.HalfMultinomialLoss",
-    "sklearn._loss.loss.AbsoluteError",
-    "sklearn._loss.link.MultinomialLogit",
-    "sklearn._loss.link.IdentityLink",
-    "sklearn.tree._tree.Tree",
 )
+
+
+def trusted_types() -> tuple[str, ...]:
+    """Every type a model file may hold: collected from the detector classes.
+
+    Each registered detector class declares, in its class attribute
+    ``trusted_types``, the types its fitted state holds beyond skops' safe set
+    (its own feature transformers, the scikit-learn internals of its models);
+    the class itself and ``COMMON_TRUSTED_TYPES`` are always trusted.  A new
+    detector thus extends the list where it is defined, not here.
+
+    Returns
+    -------
+    tuple of str
+        Fully qualified type names, sorted.
+    """
+    from damperwatch.detectors.registry import available_detectors, detector_class
+
+    names = set(COMMON_TRUSTED_TYPES)
+    for name in available_detectors():
+        cls = detector_class(name)
+        names.add(f"{cls.__module__}.{cls.__qualname__}")
+        names.update(getattr(cls, "trusted_types", ()))
+    return tuple(sorted(names))
 
 
 def _untrusted(path: Path) -> list[str]:
@@ -58,7 +68,8 @@ def _untrusted(path: Path) -> list[str]:
     except Exception as exc:
         raise ModelFileError(f"{str(path)!r} is not a readable damperwatch model file "
                              f"({type(exc).__name__}: {exc})") from None
-    refused = sorted(t for t in untrusted if t not in TRUSTED_TYPES)
+    allowed = trusted_types()
+    refused = sorted(t for t in untrusted if t not in allowed)
     if refused:
         raise ModelFileError(
             f"refusing to load {str(path)!r}: it holds types damperwatch does not trust "
@@ -119,7 +130,7 @@ def save_detector(detector, path: str | os.PathLike, overwrite: bool = False) ->
 
 
 def load_detector(path: str | os.PathLike):
-    """Load a detector saved by :func:`save_detector`, trusting only ``TRUSTED_TYPES``.
+    """Load a detector saved by :func:`save_detector`, trusting only :func:`trusted_types`.
 
     Parameters
     ----------

@@ -349,6 +349,8 @@ class RMSDetector(DamperDetector):
     """
 
     name = "rms"
+    #: Types a saved model holds beyond skops' safe set (collected by persistence.py).
+    trusted_types: tuple[str, ...] = ("damperwatch.simulators.parameters.BogieParameters",)
     _scratch = ("_logdet",)
 
     def __init__(self, points: Sequence[str] = DEFAULT_POINTS,
