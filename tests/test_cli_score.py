@@ -16,7 +16,8 @@ from damperwatch.detectors.registry import make_detector
 from damperwatch.records import Record
 from damperwatch.simulators import DamperState, TrackSettings, simulate
 
-KEYS = {"file", "damper", "remaining_fraction", "fault_score", "scores", "detector"}
+KEYS = {"file", "damper", "remaining_fraction", "fault_score", "scores", "detector",
+        "speed_kmh", "speed_source"}
 SPEED = 120.0
 
 
@@ -112,12 +113,30 @@ def test_units_g_give_the_same_verdict(files, capsys):
     (["--speed", "120", "--skip", "-1"], "--skip"),
     (["--speed", "120", "--points", "B33"], "B33"),
     (["--speed", "120", "--model", "nothing.skops"], "does not exist"),
-    ([], "--speed"),
 ])
 def test_bad_options_are_one_line_and_exit_2(files, capsys, argv, message):
     code = main(["score", files["healthy"], *argv])
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_file_without_speed_names_both_ways_to_give_it(files, tmp_path, capsys):
+    text = "\n".join(line for line in open(files["healthy"]) if not line.startswith("#"))
+    (tmp_path / "nospeed.csv").write_text(text)
+    assert main(["score", str(tmp_path / "nospeed.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "--speed" in err and "speed_kmh column" in err
+
+
+def test_the_files_own_speed_line_is_used(files, capsys):
+    """write_csv records the speed as '# speed_kmh: 120': no --speed needed, and
+    --speed does not override it."""
+    assert main(["score", files["failed21"], "--json"]) == 0
+    (a,) = _json_lines(capsys.readouterr().out)
+    assert a["speed_kmh"] == SPEED and a["speed_source"] == "header" and a["damper"] == "21"
+    assert main(["score", files["failed21"], "--speed", "60", "--json"]) == 0
+    (b,) = _json_lines(capsys.readouterr().out)
+    assert b["speed_kmh"] == SPEED and b["scores"] == a["scores"]
 
 
 @pytest.fixture(scope="module")

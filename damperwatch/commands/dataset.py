@@ -78,9 +78,8 @@ def _export(args: argparse.Namespace) -> int:
     print(f"wrote {args.output}: record {args.index} ({labels['failed']} at level "
           f"{labels['level']:g}, {labels['speed_kmh']:g} km/h, sigma "
           f"{labels['sigma'] * 1e3:.2f} mm), {record.n_samples} samples at {record.fs:g} Hz")
-    print(f"the first {record.analysis_start:.2f} s are lead-in: read it back with "
-          f"read_csv(path, speed_kmh={labels['speed_kmh']:g}, "
-          f"analysis_start={record.analysis_start:.4f})")
+    print(f"the first {record.analysis_start:.2f} s are lead-in; the speed and the lead-in are "
+          f"in its '# key: value' lines, which read_csv and damperwatch score read back")
     return 0
 
 

@@ -7,7 +7,104 @@ import json
 import math
 import sys
 
-__all__ = ["format_detection", "register", "run", "score_files", "scoring_detector"]
+__all__ = ["add_recording_arguments", "format_detection", "parse_columns", "read_options",
+           "register", "run", "score_files", "scoring_detector"]
+
+
+def parse_columns(text: str) -> dict[str, str | None]:
+    """``"acc_fl=B11,acc_fr=B12,t=time_s,temp=none"`` -> ``{"acc_fl": "B11", ..., "temp": None}``.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated ``FILE_NAME=TARGET`` pairs; a target is a point (B, B11,
+        B12, B21, B22), ``time_s``, ``speed_kmh``, or ``none`` (ignore the column).
+    """
+    from damperwatch.datasets.csvio import SPEED_COLUMN, TIME_COLUMN
+    from damperwatch.simulators.dofs import POINTS
+
+    targets = (*POINTS, TIME_COLUMN, SPEED_COLUMN)
+    out: dict[str, str | None] = {}
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        name, sep, target = (x.strip() for x in item.partition("="))
+        if not sep or not name:
+            raise argparse.ArgumentTypeError(
+                f"expected NAME=TARGET pairs such as acc_fl=B11,acc_fr=B12, got {item!r}")
+        if target.lower() == "none":
+            out[name] = None
+        elif target in targets:
+            out[name] = target
+        else:
+            raise argparse.ArgumentTypeError(
+                f"{item!r}: the target must be one of {', '.join(targets)} or none")
+    if not out:
+        raise argparse.ArgumentTypeError("--columns needs NAME=TARGET pairs, e.g. acc_fl=B11")
+    return out
+
+
+def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
+    """How to read the CSV files: speed, rate, units, column names, mean, lead-in."""
+    g = parser.add_argument_group("reading the files")
+    g.add_argument("--speed", type=float, metavar="KMH",
+                   help="running speed in km/h, for files without a speed_kmh column or a "
+                        "'# speed_kmh:' line (those use their own)")
+    g.add_argument("--fs", type=float, metavar="HZ",
+                   help="sampling rate, if the files have no time_s column")
+    g.add_argument("--units", choices=["m/s2", "g"], default="m/s2",
+                   help="unit of the acceleration columns (default m/s2)")
+    g.add_argument("--columns", type=parse_columns, action="append", default=[],
+                   metavar="NAME=TARGET,...",
+                   help="map the files' column names: acc_fl=B11,acc_fr=B12,t=time_s,"
+                        "v=speed_kmh,temp=none (none: ignore the column)")
+    g.add_argument("--time-column", metavar="NAME",
+                   help="name of the time column in s (default time_s)")
+    g.add_argument("--remove-mean", action="store_true",
+                   help="subtract each channel's mean (gravity, sensor offsets)")
+    g.add_argument("--skip", type=float, default=None, metavar="S",
+                   help="seconds at the start of each record to leave out (lead-in; default "
+                        "the file's '# analysis_start_s:' line, else 0)")
+
+
+def read_options(args: argparse.Namespace) -> dict:
+    """Keyword arguments of ``read_csv`` from :func:`add_recording_arguments`' options.
+
+    Raises
+    ------
+    ParameterError
+        An out-of-range ``--speed``, ``--fs`` or ``--skip``.
+    """
+    from damperwatch.exceptions import ParameterError
+
+    if args.speed is not None and not (math.isfinite(args.speed) and 0 < args.speed <= 500):
+        raise ParameterError(f"--speed must be in (0, 500] km/h, got {args.speed:g}")
+    if args.fs is not None and not (math.isfinite(args.fs) and args.fs > 0):
+        raise ParameterError(f"--fs must be > 0 Hz, got {args.fs:g}")
+    if args.skip is not None and not (math.isfinite(args.skip) and args.skip >= 0):
+        raise ParameterError(f"--skip must be >= 0 s, got {args.skip:g}")
+    columns: dict = {}
+    for mapping in args.columns:
+        columns.update(mapping)
+    return {"speed_kmh": args.speed, "fs": args.fs, "units": args.units,
+            "columns": columns or None, "time_column": args.time_column,
+            "remove_mean": args.remove_mean, "analysis_start": args.skip}
+
+
+def check_speed(record, path: str) -> None:
+    """A record must have a speed: a column, a metadata line or ``--speed``.
+
+    Raises
+    ------
+    InputDataError
+        Naming both ways to give it.
+    """
+    from damperwatch.exceptions import InputDataError
+
+    if record.speed_kmh is None:
+        raise InputDataError(
+            f"{path} has no speed: give --speed KMH, or log it in a speed_kmh column "
+            "(--columns NAME=speed_kmh maps another name)")
 
 
 def register(subparsers) -> None:
@@ -21,27 +118,36 @@ def register(subparsers) -> None:
                     "cannot be scored is reported and the others are still scored; the exit "
                     "code is then 2.")
     p.add_argument("files", nargs="+", metavar="FILE.csv")
-    p.add_argument("--speed", type=float, required=True, metavar="KMH",
-                   help="running speed in km/h during the record")
     p.add_argument("--detector", choices=["rms", "kalman", "classifier"],
                    help="detector (default rms, or the one in --model)")
     p.add_argument("--model", metavar="MODEL", help="trained model file from damperwatch train")
     p.add_argument("--points", metavar="P1,P2",
                    help="measured points the detector uses, e.g. B21,B22 (default: the "
                         "detector's own)")
-    p.add_argument("--fs", type=float, metavar="HZ",
-                   help="sampling rate, if the files have no time_s column")
-    p.add_argument("--units", choices=["m/s2", "g"], default="m/s2",
-                   help="unit of the acceleration columns (default m/s2)")
-    p.add_argument("--skip", type=float, default=0.0, metavar="S",
-                   help="seconds at the start of each record to leave out (lead-in; default 0)")
+    add_recording_arguments(p)
     p.add_argument("--json", action="store_true",
                    help="one JSON object per file and line: file, damper, remaining_fraction, "
-                        "fault_score, scores, detector (or file, error)")
+                        "fault_score, scores, detector, speed_kmh, speed_source (or file, "
+                        "error)")
     from damperwatch.commands.vehicle import add_vehicle_argument
 
     add_vehicle_argument(p)
+    _add_scale_arguments(p)
     p.set_defaults(run=run)
+
+
+def _add_scale_arguments(p: argparse.ArgumentParser) -> None:
+    """Long records (``--window``) and many files (``--jobs``, ``--dask``)."""
+    p.add_argument("--window", type=float, metavar="M",
+                   help="also score each window of M metres (read in chunks: memory stays "
+                        "bounded for hours of record); one line per window with its start "
+                        "and end in s and m, then the whole file")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="files scored in parallel (joblib processes; -1 = all cores; "
+                        "default 1); output in the order given")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="score the files on this Dask scheduler (pip install "
+                        "'damperwatch[distributed]')")
 
 
 def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...] | None,
@@ -120,58 +226,121 @@ def format_detection(path: str, det: dict) -> str:
             f"[{det['detector']}]")
 
 
-def score_files(detector, files: list[str], speed_kmh: float, fs: float | None = None,
-                units: str = "m/s2", skip: float = 0.0, as_json: bool = False,
-                out=None, err=None) -> int:
-    """Score each file, print its verdict; a bad file is reported and skipped.
+def _score_one(detector, path: str, options: dict) -> dict:
+    """One file's verdict as a JSON-ready dict, or ``{"file", "error"}``."""
+    from damperwatch.datasets.csvio import read_csv
+    from damperwatch.exceptions import DamperwatchError
+
+    required = tuple(getattr(detector, "points_", ()) or getattr(detector, "points", ()))
+    try:
+        record = read_csv(path, required=required or None, **options)
+        check_speed(record, path)
+        result = detector.detect([record])[0].to_dict()
+    except (DamperwatchError, OSError) as exc:
+        message = str(exc) if isinstance(exc, DamperwatchError) else \
+            f"{exc.strerror or exc} {exc.filename or ''}".rstrip()
+        return {"file": path, "error": message}
+    return {"file": path, **result, "speed_kmh": float(record.speed_kmh),
+            "speed_source": record.metadata.get("speed_source")}
+
+
+def score_files(detector, files: list[str], speed_kmh: float | None = None,
+                fs: float | None = None, units: str = "m/s2", skip: float | None = None,
+                as_json: bool = False, out=None, err=None, options: dict | None = None,
+                jobs: int = 1, dask: str | None = None) -> int:
+    """Score each file, print its verdict in the order given; a bad file is reported.
+
+    Parameters
+    ----------
+    detector : DamperDetector
+        A fitted detector.
+    files : list of str
+        CSV files.
+    speed_kmh, fs, units, skip
+        Shorthands for the ``read_csv`` options (``skip`` is ``analysis_start``),
+        used when ``options`` is None.
+    as_json : bool
+        One JSON object per line instead of text.
+    out, err : file-like, optional
+        Where verdicts and errors go (stdout, stderr).
+    options : dict, optional
+        ``read_csv`` keyword arguments (:func:`read_options`).
+    jobs : int
+        Files scored in parallel by joblib processes (-1: all cores); the
+        output order is the order of ``files`` whatever the workers.
+    dask : str, optional
+        Address of a Dask scheduler to score on instead (``joblib``'s dask backend).
 
     Returns
     -------
     int
         Number of files that could not be scored.
     """
-    from damperwatch.datasets.csvio import read_csv
-    from damperwatch.exceptions import DamperwatchError
-
     out = out or sys.stdout
     err = err or sys.stderr
-    required = tuple(getattr(detector, "points_", ()) or getattr(detector, "points", ()))
+    if options is None:
+        options = {"speed_kmh": speed_kmh, "fs": fs, "units": units, "analysis_start": skip}
+    results = _map_files(detector, files, options, jobs, dask)
     failures = 0
-    for path in files:
-        try:
-            record = read_csv(path, fs=fs, units=units, speed_kmh=speed_kmh,
-                              required=required or None, analysis_start=skip)
-            result = detector.detect([record])[0].to_dict()
-        except (DamperwatchError, OSError) as exc:
+    for result in results:
+        if "error" in result:
             failures += 1
-            message = str(exc) if isinstance(exc, DamperwatchError) else \
-                f"{exc.strerror or exc} {exc.filename or ''}".rstrip()
-            print(f"damperwatch score: error: {path}: {message}", file=err)
+            print(f"damperwatch score: error: {result['file']}: {result['error']}", file=err)
             if as_json:
-                print(json.dumps({"file": path, "error": message}), file=out)
+                print(json.dumps(result), file=out)
             continue
         if as_json:
-            print(json.dumps({"file": path, **result}), file=out)
+            print(json.dumps(result), file=out)
         else:
-            print(format_detection(path, result), file=out)
+            print(format_detection(result["file"], result), file=out)
     return failures
+
+
+def _map_files(detector, files: list[str], options: dict, jobs: int, dask: str | None
+               ) -> list[dict]:
+    """``_score_one`` over the files, serially, with joblib processes, or on Dask."""
+    from damperwatch.exceptions import ParameterError
+
+    if jobs == 0:
+        raise ParameterError("--jobs must be a non-zero integer (-1 = all cores)")
+    if dask is None and (jobs == 1 or len(files) == 1):
+        return [_score_one(detector, path, options) for path in files]
+    import joblib
+
+    tasks = (joblib.delayed(_score_one)(detector, path, options) for path in files)
+    if dask is None:
+        return joblib.Parallel(n_jobs=jobs)(tasks)
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ParameterError("--dask needs dask.distributed: "
+                             "pip install 'damperwatch[distributed]'") from None
+    try:
+        client = Client(dask, timeout="10s")
+    except OSError as exc:
+        raise ParameterError(f"cannot reach the Dask scheduler {dask}: {exc}") from None
+    try:
+        with joblib.parallel_config(backend="dask"):
+            return joblib.Parallel()(tasks)
+    finally:
+        client.close()
 
 
 def run(args: argparse.Namespace) -> int:
     """Score every file; exit 2 if any could not be scored."""
     from damperwatch.commands.train import split_points
-    from damperwatch.exceptions import ParameterError
-
-    if not (math.isfinite(args.speed) and 0 < args.speed <= 500):
-        raise ParameterError(f"--speed must be in (0, 500] km/h, got {args.speed:g}")
-    if not (math.isfinite(args.skip) and args.skip >= 0):
-        raise ParameterError(f"--skip must be >= 0 s, got {args.skip:g}")
     from damperwatch.commands.vehicle import vehicle_from_args
 
+    options = read_options(args)
     detector = scoring_detector(args.detector, args.model, split_points(args.points),
                                 vehicle_from_args(args))
-    failures = score_files(detector, args.files, args.speed, fs=args.fs, units=args.units,
-                           skip=args.skip, as_json=args.json)
+    if args.window is not None:
+        from damperwatch.commands.score_windows import score_windows
+
+        failures = score_windows(detector, args.files, args.window, options, args.json)
+    else:
+        failures = score_files(detector, args.files, as_json=args.json, options=options,
+                               jobs=args.jobs, dask=args.dask)
     if failures:
         print(f"damperwatch score: {failures} of {len(args.files)} file(s) could not be scored",
               file=sys.stderr)

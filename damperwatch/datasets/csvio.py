@@ -3,9 +3,13 @@
 Format: comma-separated, ``.`` as the decimal point, one header line naming
 the columns, then one row per sample.  ``time_s`` [s] is optional when the
 sampling rate is given; any subset of the points B, B11, B12, B21, B22 may be
-present; other names are mapped with ``columns=``.  Leading lines starting
-with ``#`` are comments.  :func:`read_csv` rejects a malformed file with one
-specific message per problem (see ``docs/datasets.md``).
+present; other names are mapped with ``columns=``.  A ``speed_kmh`` column
+[km/h] is the logged running speed per sample (``Record.speed_trace``).  Lines
+starting with ``#`` are comments; before the header, ``# key: value`` lines
+are metadata (``METADATA_KEYS``: speed, lead-in, vehicle id, start time ...)
+that :func:`write_csv` writes and :func:`read_csv` reads back.
+:func:`read_csv` rejects a malformed file with one specific message per
+problem (see ``docs/datasets.md``).
 """
 
 from __future__ import annotations
@@ -27,14 +31,31 @@ __all__ = [
     "GRAVITY",
     "MAX_ABS_ACCELERATION",
     "MAX_BYTES",
+    "METADATA_KEYS",
     "MIN_DURATION",
+    "SPEED_COLUMN",
     "TIME_COLUMN",
     "export_csv",
+    "parse_metadata",
     "read_csv",
     "write_csv",
 ]
 
 TIME_COLUMN = "time_s"
+#: Column of the logged running speed [km/h], one value per sample.
+SPEED_COLUMN = "speed_kmh"
+#: ``# key: value`` metadata lines read back by :func:`read_csv`: key -> meaning.
+#: Numbers are checked; other keys are kept as text in ``metadata["header"]``.
+METADATA_KEYS: dict[str, str] = {
+    "speed_kmh": "constant running speed [km/h] (a speed_kmh column overrides it)",
+    "analysis_start_s": "lead-in [s] left out of statistics",
+    "vehicle_id": "which vehicle or bogie recorded the file",
+    "start_time": "when the record starts (ISO 8601)",
+    "failed": "the damper that failed (simulated records: the truth)",
+    "damping_fractions": "remaining damping per corner (simulated records)",
+    "source": "what produced the file",
+}
+_NUMERIC_METADATA = ("speed_kmh", "analysis_start_s")
 _POINTS = ("B", "B11", "B12", "B21", "B22")
 #: Standard gravity [m/s^2], for ``units="g"``.
 GRAVITY = 9.80665
@@ -58,8 +79,33 @@ _TIME_TOLERANCE = 0.01
 _UNITS = {"m/s2": 1.0, "m/s^2": 1.0, "g": GRAVITY}
 
 
-def write_csv(record: Record, path: str | os.PathLike, overwrite: bool = True) -> None:
-    """Write a record as CSV with a ``time_s`` column and one column per point.
+def _metadata_lines(record: Record, extra: Mapping[str, object] | None) -> list[str]:
+    meta: dict[str, object] = {}
+    if record.speed_trace is None and record.speed_kmh is not None:
+        meta["speed_kmh"] = f"{record.speed_kmh:.9g}"
+    if record.analysis_start > 0:
+        meta["analysis_start_s"] = f"{record.analysis_start:.9g}"
+    for key in ("vehicle_id", "start_time"):
+        if key in record.metadata:
+            meta[key] = record.metadata[key]
+    meta.update(extra or {})
+    lines = []
+    for key, value in meta.items():
+        text = str(value)
+        if not key.replace("_", "").isalnum() or "\n" in text or "\r" in text:
+            raise InputDataError(f"metadata {key!r}: keys are words, values one line")
+        lines.append(f"# {key}: {text}")
+    return lines
+
+
+def write_csv(record: Record, path: str | os.PathLike, overwrite: bool = True,
+              metadata: Mapping[str, object] | None = None) -> None:
+    """Write a record as CSV: ``# key: value`` metadata, ``time_s``, one column per point.
+
+    The metadata lines carry the speed (``speed_kmh``, for a constant speed),
+    the lead-in (``analysis_start_s``), ``vehicle_id`` and ``start_time`` from
+    ``record.metadata``, then ``metadata``; a record with a ``speed_trace``
+    gets a ``speed_kmh`` column instead.  :func:`read_csv` reads all of it back.
 
     Parameters
     ----------
@@ -69,11 +115,66 @@ def write_csv(record: Record, path: str | os.PathLike, overwrite: bool = True) -
         Output file; written atomically (complete or not at all).
     overwrite : bool
         Replace an existing file (default True).
+    metadata : mapping of str to object, optional
+        More ``# key: value`` lines (keys are words; values one line of text).
     """
-    table = np.column_stack([record.time, record.accelerations.T])
-    header = ",".join(("time_s", *record.channels))
+    columns = [record.time, record.accelerations.T]
+    names = [TIME_COLUMN, *record.channels]
+    if record.speed_trace is not None:
+        columns.append(record.speed_trace)
+        names.append(SPEED_COLUMN)
+    table = np.column_stack(columns)
+    header = "\n".join([*_metadata_lines(record, metadata), ",".join(names)])
     with atomic_output(path, overwrite) as tmp:
         np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt="%.9g")
+
+
+def parse_metadata(text_lines: Sequence[tuple[int, str]], where: str = "CSV file"
+                   ) -> dict[str, object]:
+    """``# key: value`` lines before the header, as a dict (numbers checked).
+
+    Parameters
+    ----------
+    text_lines : sequence of (int, str)
+        ``(line number, line)`` of the comment lines before the header.
+    where : str
+        How messages name the file.
+
+    Returns
+    -------
+    dict
+        Keys of ``METADATA_KEYS`` with their values (``speed_kmh`` and
+        ``analysis_start_s`` as float), and any other ``key: value`` as text.
+
+    Raises
+    ------
+    InputDataError
+        A speed that is not a number > 0, a lead-in that is not a number >= 0,
+        or a key given twice (naming the line).
+    """
+    out: dict[str, object] = {}
+    for lineno, line in text_lines:
+        body = line.lstrip()[1:].strip()
+        key, sep, value = body.partition(":")
+        key, value = key.strip(), value.strip()
+        if not sep or not key or not key.replace("_", "").isalnum():
+            continue  # a plain comment
+        if key in out:
+            raise InputDataError(f"{where}: line {lineno} gives '# {key}:' a second time")
+        if key in _NUMERIC_METADATA:
+            low = 0.0 if key == "analysis_start_s" else None
+            try:
+                number = float(value)
+            except ValueError:
+                number = math.nan
+            if not math.isfinite(number) or (number < 0 if low == 0.0 else number <= 0):
+                bound = ">= 0 s" if low == 0.0 else "> 0 km/h"
+                raise InputDataError(f"{where}: line {lineno}, '# {key}: {_quote(value)[1:-1]}'"
+                                     f" must be a number {bound}")
+            out[key] = number
+        else:
+            out[key] = value
+    return out
 
 
 def _is_number(text: str) -> bool:
@@ -84,7 +185,8 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def _check_arguments(fs, columns, units, speed_kmh, min_duration, required, analysis_start):
+def _check_arguments(fs, columns, units, speed_kmh, min_duration, required, analysis_start,
+                     time_column=None):
     if units not in _UNITS:
         raise InputDataError(f"units must be 'm/s2' or 'g', got {units!r}")
     for name, value in (("fs", fs), ("speed_kmh", speed_kmh)):
@@ -92,11 +194,20 @@ def _check_arguments(fs, columns, units, speed_kmh, min_duration, required, anal
                                   or not math.isfinite(value) or value <= 0):
             raise InputDataError(f"{name} must be a positive number, got {value!r}")
     for name, value in (("min_duration", min_duration), ("analysis_start", analysis_start)):
+        if value is None and name == "analysis_start":
+            continue
         if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                 not math.isfinite(value) or value < 0:
             raise InputDataError(f"{name} must be a number >= 0 s, got {value!r}")
     columns = dict(columns or {})
-    targets = (TIME_COLUMN, *_POINTS)
+    if time_column is not None:
+        if not isinstance(time_column, str) or not time_column.strip():
+            raise InputDataError(f"time_column must be a column name, got {time_column!r}")
+        if columns.get(time_column, TIME_COLUMN) != TIME_COLUMN:
+            raise InputDataError(f"column {time_column!r} is mapped to "
+                                 f"{columns[time_column]!r} and named the time column")
+        columns[time_column] = TIME_COLUMN
+    targets = (TIME_COLUMN, SPEED_COLUMN, *_POINTS)
     bad = {k: v for k, v in columns.items() if v is not None and v not in targets}
     if bad:
         raise InputDataError(
@@ -204,14 +315,15 @@ def _parse_header(lines, columns, required, fs, where):
         raise InputDataError(
             f"{where}: column(s) {not_found} given in columns= are not in its header {names}")
     mapped = [columns.get(n, n) for n in names]
-    targets = (TIME_COLUMN, *_POINTS)
+    targets = (TIME_COLUMN, SPEED_COLUMN, *_POINTS)
     unknown = [n for n, m in zip(names, mapped) if m is not None and m not in targets]
     if unknown:
         first = unknown[0][:_QUOTE]
         raise InputDataError(
             f"{where} has unknown column(s) {[u[:_QUOTE] for u in unknown[:6]]}; expected "
-            f"{TIME_COLUMN} and any of {', '.join(_POINTS)}: map other names with "
-            f"columns={{'{first}': 'B11'}} or ignore them with columns={{'{first}': None}}")
+            f"{TIME_COLUMN}, {SPEED_COLUMN} and any of {', '.join(_POINTS)}: map other names "
+            f"with columns={{'{first}': 'B11'}} (CLI --columns {first}=B11) or ignore them "
+            f"with columns={{'{first}': None}} (CLI --columns {first}=none)")
     kept = [m for m in mapped if m is not None]
     duplicates = sorted({m for m in kept if kept.count(m) > 1})
     if duplicates:
@@ -226,7 +338,8 @@ def _parse_header(lines, columns, required, fs, where):
             f"{where} lacks required column(s) {missing}; it has {points}")
     if TIME_COLUMN not in mapped and fs is None:
         raise InputDataError(
-            f"{where} has no {TIME_COLUMN} column; give the sampling rate with fs= (CLI --fs)")
+            f"{where} has no {TIME_COLUMN} column; give the sampling rate with fs= (CLI --fs) "
+            "or name the time column with time_column= (CLI --time-column)")
     return names, mapped, points
 
 
@@ -343,12 +456,12 @@ def _check_values(data, rows, names, mapped, points, units, remove_mean, where) 
         name, mean = names[point_cols[c]], means[c]
         if units != "g" and abs(abs(mean) - 1.0) < 0.1:
             hint = ("it looks like g with gravity included although m/s^2 was declared: "
-                    "pass units='g' (CLI --units g) and remove_mean=True")
+                    "pass units='g' and remove_mean=True (CLI --units g --remove-mean)")
         elif abs(abs(mean) - GRAVITY) < 1.0:
-            hint = "gravity is included: pass remove_mean=True"
+            hint = "gravity is included: pass remove_mean=True (CLI --remove-mean)"
         else:
             hint = ("a static offset (sensor bias?) would dominate the RMS: pass "
-                    "remove_mean=True if the mean carries no information")
+                    "remove_mean=True (CLI --remove-mean) if the mean carries no information")
         raise InputDataError(
             f"{where}: column {name!r} has a mean of {mean / scale:.4g} {unit}; {hint}")
     if remove_mean:
@@ -364,8 +477,9 @@ def read_csv(
     speed_kmh: float | None = None,
     min_duration: float = MIN_DURATION,
     required: Sequence[str] | None = None,
-    analysis_start: float = 0.0,
+    analysis_start: float | None = None,
     remove_mean: bool = False,
+    time_column: str | None = None,
 ) -> Record:
     """Read a recorded-acceleration CSV file, validating it thoroughly.
 
@@ -383,21 +497,29 @@ def read_csv(
     units : {"m/s2", "g"}
         Unit of the acceleration columns; ``"g"`` values are multiplied by 9.80665.
     speed_kmh : float, optional
-        Running speed [km/h], stored on the record (detectors need it).
+        Running speed [km/h] for a file that states none: a ``speed_kmh``
+        column (the logged speed per sample, ``Record.speed_trace``) or else a
+        ``# speed_kmh:`` metadata line takes precedence.
     min_duration : float
         Shortest accepted record [s] (default 15 s), after the lead-in.
     required : sequence of str, optional
         Points that must be present, e.g. ``("B11", "B22")``.
-    analysis_start : float
-        Lead-in [s] to exclude from statistics (0 for a measured record).
+    analysis_start : float, optional
+        Lead-in [s] to exclude from statistics; default the file's
+        ``# analysis_start_s:`` line, else 0 (a measured record).
     remove_mean : bool
         Subtract each channel's mean (gravity, sensor bias) instead of
         rejecting a channel whose mean exceeds 0.5 m/s^2.
+    time_column : str, optional
+        Name of the file's time column [s] (the same as ``columns={name: "time_s"}``).
 
     Returns
     -------
     Record
         Accelerations [m/s^2], shape (n_points, n_samples), in file column order.
+        ``metadata["header"]`` holds the ``# key: value`` lines and
+        ``metadata["speed_source"]`` says where the speed came from
+        (``"column"``, ``"header"``, ``"argument"`` or None).
 
     Raises
     ------
@@ -410,25 +532,61 @@ def read_csv(
         A sampling rate too low for the band analysed.
     """
     columns, required = _check_arguments(fs, columns, units, speed_kmh, min_duration, required,
-                                         analysis_start)
+                                         analysis_start, time_column)
     path = Path(path)
     where = f"CSV file {str(path)!r}"
     text = _read_text(path, where)
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+    numbered = list(enumerate(text.splitlines(), start=1))
+    lines = [(n, line) for n, line in numbered
              if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
         raise InputDataError(f"{where} is empty; expected a header line such as "
                              f"{TIME_COLUMN},B,B11,B12,B21,B22 and one row per sample")
+    header = parse_metadata([(n, line) for n, line in numbered[:lines[0][0] - 1]
+                             if line.lstrip().startswith("#")], where)
     names, mapped, points = _parse_header(lines, columns, required, fs, where)
     rows = lines[1:]
     data = _parse_table(rows, names, mapped, where)
-    fs = _check_time(data, rows, mapped, fs, speed_kmh, min_duration, analysis_start, where)
+    trace, speed_kmh, source = _speed(data, rows, names, mapped, header, speed_kmh, where)
+    if analysis_start is None:
+        analysis_start = float(header.get("analysis_start_s", 0.0))
+    top = None if speed_kmh is None else (speed_kmh if trace is None else float(trace.max()))
+    fs = _check_time(data, rows, mapped, fs, top, min_duration, analysis_start, where)
     acc = _check_values(data, rows, names, mapped, points, units, remove_mean, where)
     unit = "g" if units == "g" else "m/s^2"
-    return Record(acc, fs, tuple(points), None if speed_kmh is None else float(speed_kmh),
-                  float(analysis_start),
-                  {"source": str(path), "units_in_file": unit, "columns": dict(columns),
-                   "mean_removed": bool(remove_mean)})
+    meta = {"source": str(path), "units_in_file": unit, "columns": dict(columns),
+            "mean_removed": bool(remove_mean), "header": header, "speed_source": source}
+    for key in ("vehicle_id", "start_time"):
+        if key in header:
+            meta[key] = header[key]
+    return Record(acc, fs, tuple(points), None if trace is not None else speed_kmh,
+                  float(analysis_start), meta, trace)
+
+
+def _speed(data, rows, names, mapped, header, speed_kmh, where):
+    """The speed: ``(trace or None, constant speed or None, where it came from)``.
+
+    A ``speed_kmh`` column wins over a ``# speed_kmh:`` line, which wins over
+    the argument: the file knows its own speed.
+    """
+    if SPEED_COLUMN in mapped:
+        j = mapped.index(SPEED_COLUMN)
+        trace = data[:, j]
+        bad = np.flatnonzero(~(trace > 0))
+        if bad.size:
+            raise InputDataError(
+                f"{where}: line {rows[bad[0]][0]}, speed column {names[j]!r} is "
+                f"{trace[bad[0]]:g} km/h; the logged speed must be > 0 (cut standstills "
+                "out of the record)")
+        if trace.max() > 500:
+            raise InputDataError(f"{where}: speed column {names[j]!r} reaches "
+                                 f"{trace.max():g} km/h; give it in km/h")
+        return trace.copy(), None, "column"
+    if "speed_kmh" in header:
+        return None, float(header["speed_kmh"]), "header"
+    if speed_kmh is not None:
+        return None, float(speed_kmh), "argument"
+    return None, None, None
 
 
 def export_csv(dataset_path: str | os.PathLike, index: int, out_path: str | os.PathLike,
@@ -449,8 +607,8 @@ def export_csv(dataset_path: str | os.PathLike, index: int, out_path: str | os.P
     Returns
     -------
     Record
-        The record written (its speed, lead-in and labels are not in the CSV:
-        pass ``speed_kmh`` and ``analysis_start`` to :func:`read_csv`).
+        The record written.  Its speed, lead-in and failed damper are in the
+        file's ``# key: value`` lines, which :func:`read_csv` reads back.
     """
     from damperwatch.atomic import check_writable
     from damperwatch.datasets.store import open_dataset
@@ -458,5 +616,9 @@ def export_csv(dataset_path: str | os.PathLike, index: int, out_path: str | os.P
     check_writable(out_path, overwrite)
     with open_dataset(dataset_path, allow_incomplete=True) as ds:
         record = ds.record(index)
-    write_csv(record, out_path, overwrite=overwrite)
+    labels = record.metadata.get("labels", {})
+    extra = {"failed": labels.get("failed", "")}
+    extra = {k: v for k, v in extra.items() if v != ""}
+    extra["source"] = f"{Path(dataset_path).name} record {int(index)}"
+    write_csv(record, out_path, overwrite=overwrite, metadata=extra)
     return record
