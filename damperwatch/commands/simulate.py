@@ -21,8 +21,13 @@ def register(subparsers) -> None:
         "simulate", help="simulate the bogie on a synthesised track and print RMS and peaks",
         description="Simulate the 22-DOF bogie-track model at one speed and print the RMS and "
                     "maximum acceleration at B, B11, B12, B21, B22 (lead-in excluded).")
-    p.add_argument("--speed", type=float, default=140.0, metavar="KMH",
-                   help="running speed in km/h (default 140)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--speed", type=parse_speed, default=140.0, metavar="KMH|V0:V1",
+                       help="running speed in km/h (default 140), or V0:V1 for a speed "
+                            "changing linearly with distance from V0 to V1 over the track")
+    speed.add_argument("--speed-profile", metavar="FILE.csv",
+                       help="speed along the track: a CSV of distance_m,speed_kmh rows "
+                            "(linear between them); the record gets a speed_kmh column")
     add_damper_arguments(p)
     add_track_arguments(p)
     add_vehicle_argument(p)
@@ -31,6 +36,49 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", metavar="FILE.csv",
                    help="write time_s,B,B11,B12,B21,B22 (s; m/s^2) to this CSV file")
     p.set_defaults(run=run)
+
+
+def parse_speed(text: str) -> float | tuple[float, float]:
+    """``"140"`` -> 140.0; ``"80:140"`` -> (80.0, 140.0) (a ramp)."""
+    parts = text.split(":")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected KMH or V0:V1 in km/h, got {text!r}") from None
+    if len(values) > 2 or not all(0 < v <= 500 for v in values):
+        raise argparse.ArgumentTypeError(f"speeds must be in (0, 500] km/h: KMH or V0:V1, got "
+                                         f"{text!r}")
+    return values[0] if len(values) == 1 else (values[0], values[1])
+
+
+def _run_varying(args, damper, track, params) -> int:
+    """``--speed V0:V1`` or ``--speed-profile``: the variable-speed simulation."""
+    from damperwatch.atomic import check_writable
+    from damperwatch.datasets.csvio import write_csv
+    from damperwatch.simulators.variable_speed import SpeedProfile, simulate_varying_speed
+
+    if args.speed_profile:
+        plan = SpeedProfile.from_csv(args.speed_profile)
+        what = f"speed profile {args.speed_profile}"
+    else:
+        plan = SpeedProfile.ramp(args.speed[0], args.speed[1], track.length)
+        what = f"speed {args.speed[0]:g} -> {args.speed[1]:g} km/h over {track.length:g} m"
+    if args.output:
+        check_writable(args.output)
+    record = simulate_varying_speed(plan, damper, params, track=track, seed=args.seed,
+                                    fs=args.fs)
+    rms, peak = record.rms(), record.peak()
+    print(f"bogie at {what}, dampers {damper.damping_dict()}, track sigma "
+          f"{track.sigma * 1e3:.2f} mm ({track.synthesis}, seed {args.seed}), fs {args.fs:g} Hz")
+    print(f"statistics over t = {record.analysis_start:.2f}-{record.duration:.2f} s (lead-in "
+          f"excluded), mean speed {record.speed_kmh:.1f} km/h")
+    print(f"{'point':<6} {'RMS [m/s^2]':>12} {'max [m/s^2]':>12}")
+    for name in record.channels:
+        print(f"{name:<6} {rms[name]:>12.4f} {peak[name]:>12.4f}")
+    if args.output:
+        write_csv(record, args.output)
+        print(f"wrote {args.output} (with a speed_kmh column)")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
     damper = damper_from_args(args)
     track = track_from_args(args)
     params = vehicle_from_args(args)
+    if args.speed_profile or isinstance(args.speed, tuple):
+        return _run_varying(args, damper, track, params)
     if args.output:
         check_writable(args.output)
     profile = synthesise(track, args.seed)
