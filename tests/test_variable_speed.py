@@ -96,3 +96,26 @@ def test_speed_profile_file(tmp_path, capsys):
     with pytest.raises(InputDataError):
         SpeedProfile.from_csv(tmp_path / "none.csv")
     assert main(["simulate", "--speed", "80:0"]) == 2
+
+
+def test_ramp_dataset_records_carry_their_speed(tmp_path):
+    from damperwatch.datasets import DatasetSpec, generate, open_dataset
+    from damperwatch.datasets.generate import record_for
+
+    spec = DatasetSpec(levels=(0.2,), corners=("21",), healthy=False, speeds=(100.0,),
+                       length=600.0, speed_ramp=-30.0, seed=4)
+    assert DatasetSpec.from_dict(spec.to_dict()) == spec
+    direct = record_for(spec, 0)
+    assert direct.speed_trace[0] == pytest.approx(100.0)
+    assert direct.speed_trace[-1] == pytest.approx(70.0, abs=0.1)
+    assert direct.n_samples == spec.n_samples(100.0) == spec.max_samples
+    generate(spec, tmp_path / "ramp.h5", n_jobs=1, progress=False)
+    with open_dataset(tmp_path / "ramp.h5") as ds:
+        stored = ds.record(0)
+    # the stored trace is rebuilt from the label in closed form: the simulator's own
+    np.testing.assert_allclose(stored.speed_trace, direct.speed_trace, rtol=1e-12)
+    np.testing.assert_allclose(stored.accelerations, direct.accelerations, rtol=1e-6,
+                               atol=1e-6)
+    assert stored.speed_kmh == pytest.approx(direct.speed_kmh)
+    with pytest.raises(ParameterError, match="speed_ramp"):
+        DatasetSpec(speeds=(60.0,), speed_ramp=-60.0)

@@ -74,6 +74,10 @@ def register(subparsers) -> None:
     from damperwatch.commands.vehicle import add_vehicle_argument
 
     add_vehicle_argument(p)
+    p.add_argument("--speed-ramp", type=float, default=0.0, metavar="KMH",
+                   help="speed change over each record in km/h: a record's speed is its start "
+                        "speed, changing linearly with distance by KMH (negative: braking); "
+                        "records carry their speed per sample (default 0: constant)")
     g = p.add_argument_group("damper states")
     g.add_argument("--dampers", nargs="+", default=["11", "12", "21", "22"], metavar="JK",
                    help="dampers degraded one at a time (default 11 12 21 22)")
@@ -160,13 +164,16 @@ def spec_from_args(args: argparse.Namespace):
 
 
 def _with_vehicle(spec, args: argparse.Namespace):
-    """The spec with the bogie of ``--vehicle`` (unchanged without it)."""
+    """The spec with the bogie of ``--vehicle`` and the ``--speed-ramp`` (if given)."""
     import dataclasses
 
     from damperwatch.commands.vehicle import vehicle_from_args
 
     params = vehicle_from_args(args)
-    return spec if params is None else dataclasses.replace(spec, params=params)
+    changes = {} if params is None else {"params": params}
+    if getattr(args, "speed_ramp", 0.0):
+        changes["speed_ramp"] = args.speed_ramp
+    return dataclasses.replace(spec, **changes) if changes else spec
 
 
 def run(args: argparse.Namespace) -> int:

@@ -64,8 +64,16 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
     draws = record_draws(spec, index)
     labels = dict(draws["labels"])
     profile = synthesise(draws["track"], draws["track_seed"])
-    record = simulate(labels["speed_kmh"], draws["damper"], draws["params"], profile,
-                      fs=spec.fs)
+    if spec.speed_ramp:
+        from damperwatch.simulators.variable_speed import SpeedProfile, simulate_varying_speed
+
+        v0 = labels["speed_kmh"]
+        ramp = SpeedProfile.ramp(v0, v0 + spec.speed_ramp, spec.length)
+        record = simulate_varying_speed(ramp, draws["damper"], draws["params"], profile,
+                                        fs=spec.fs)
+    else:
+        record = simulate(labels["speed_kmh"], draws["damper"], draws["params"], profile,
+                          fs=spec.fs)
     acc = record.accelerations
     if spec.noise_abs > 0 or spec.noise_rel > 0:
         rms = np.sqrt(np.mean(record.analysed() ** 2, axis=1))
@@ -79,8 +87,9 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
     metadata = dict(record.metadata)
     metadata.update(failed=labels["failed"], labels=labels, dataset_index=int(index),
                     dataset_seed=spec.seed)
-    return Record(acc[rows], record.fs, spec.channels, record.speed_kmh, record.analysis_start,
-                  metadata)
+    trace = record.speed_trace
+    return Record(acc[rows], record.fs, spec.channels, None if trace is not None
+                  else record.speed_kmh, record.analysis_start, metadata, trace)
 
 
 def check_feasible(spec: DatasetSpec) -> None:

@@ -219,6 +219,11 @@ class DatasetSpec:
         Points stored, a subset of ``POINTS`` (default all five).
     n_components, wavelength_min, wavelength_max, smoothing_length
         Track synthesis constants; see :class:`~damperwatch.simulators.TrackSettings`.
+    speed_ramp : float
+        Change of speed over each record [km/h]: a record's speed (from
+        ``speeds``) is its speed at the start, changing linearly with distance to
+        ``speed + speed_ramp`` at the end (negative: braking); the records carry
+        a ``speed_trace``.  0 (default): constant speed.
 
     Examples
     --------
@@ -253,6 +258,7 @@ class DatasetSpec:
     wavelength_min: float = _TRACK_DEFAULTS.wavelength_min
     wavelength_max: float = _TRACK_DEFAULTS.wavelength_max
     smoothing_length: float = _TRACK_DEFAULTS.smoothing_length
+    speed_ramp: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -335,6 +341,12 @@ class DatasetSpec:
         if not self.states:
             raise ParameterError("the dataset has no damper state: enable healthy, or give "
                                  "corners or combinations with levels")
+        set_("speed_ramp", _number("speed_ramp [km/h]", self.speed_ramp, low=-500.0,
+                                   high=500.0))
+        ends = (_axis_min(self.speeds) + self.speed_ramp, _axis_max(self.speeds) + self.speed_ramp)
+        if self.speed_ramp and not (min(ends) > 0 and max(ends) <= 500):
+            raise ParameterError(f"speed_ramp {self.speed_ramp:g} km/h takes the speeds to "
+                                 f"{min(ends):g}-{max(ends):g} km/h; they must stay in (0, 500]")
 
     # ------------------------------------------------------------------ grid
     @property
@@ -390,8 +402,8 @@ class DatasetSpec:
 
     @property
     def max_speed_kmh(self) -> float:
-        """Highest speed of the dataset [km/h]."""
-        return _axis_max(self.speeds)
+        """Highest speed of the dataset [km/h] (the end of a rising ``speed_ramp`` included)."""
+        return _axis_max(self.speeds) + max(self.speed_ramp, 0.0)
 
     @property
     def min_speed_kmh(self) -> float:
@@ -406,6 +418,11 @@ class DatasetSpec:
         speed_kmh : float
             Running speed [km/h].
         """
+        if self.speed_ramp:
+            from damperwatch.simulators.variable_speed import SpeedProfile
+
+            ramp = SpeedProfile.ramp(speed_kmh, speed_kmh + self.speed_ramp, self.length)
+            return math.floor(ramp.duration(self.length) * self.fs + 1e-9) + 1
         return round(self.length / (speed_kmh / 3.6) * self.fs) + 1
 
     @property

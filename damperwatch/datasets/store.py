@@ -198,9 +198,20 @@ class Dataset:
         (i,) = self._indices([int(index)])
         labels = self.label_row(i)
         acc = self._acc[i, :, :labels["n_samples"]].astype(np.float64)
+        meta = {"labels": labels, "failed": labels["failed"], "index": int(i),
+                "dataset": str(self.path)}
+        ramp = self.spec.speed_ramp
+        if ramp:
+            # The speed of a ramp record is known in closed form from its label.
+            from damperwatch.simulators.variable_speed import SpeedProfile
+
+            v0 = labels["speed_kmh"]
+            plan = SpeedProfile.ramp(v0, v0 + ramp, self.spec.length)
+            trace = plan.motion(np.arange(acc.shape[1]) / self.fs)[1] * 3.6
+            return Record(acc, self.fs, self.channels, None, labels["analysis_start"], meta,
+                          trace)
         return Record(acc, self.fs, self.channels, labels["speed_kmh"], labels["analysis_start"],
-                      {"labels": labels, "failed": labels["failed"], "index": int(i),
-                       "dataset": str(self.path)})
+                      meta)
 
     def records(self, indices=None) -> Iterator[Record]:
         """Records lazily, one at a time (all done records by default).
