@@ -8,7 +8,13 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:
-    """Add the ``calibrate`` parser."""
+    """Add the ``calibrate`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     from damperwatch.commands.score import add_recording_arguments
     from damperwatch.commands.vehicle import add_vehicle_argument
 
@@ -37,7 +43,13 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Read, calibrate, report, save."""
+    """Read, calibrate, report, save; returns the exit status.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    """
     import time
 
     from damperwatch.atomic import check_writable
@@ -50,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from damperwatch.exceptions import InputDataError, ParameterError
     from damperwatch.simulators.parameters import PARAMETER_INFO
 
-    check_writable(args.output, overwrite=args.overwrite)
+    check_writable(args.output, overwrite=args.overwrite, inputs=list(args.files))
     rate = args.false_alarm_rate
     if not 0 < rate < 1:
         raise ParameterError(f"--false-alarm-rate must be in (0, 1), got {rate:g}")

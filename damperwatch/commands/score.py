@@ -45,7 +45,13 @@ def parse_columns(text: str) -> dict[str, str | None]:
 
 
 def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
-    """How to read the CSV files: speed, rate, units, column names, mean, lead-in."""
+    """How to read the CSV files: speed, rate, units, column names, mean, lead-in.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command's parser.
+    """
     g = parser.add_argument_group("reading the files")
     g.add_argument("--speed", type=float, metavar="KMH",
                    help="running speed in km/h, for files without a speed_kmh column or a "
@@ -69,6 +75,11 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
 
 def read_options(args: argparse.Namespace) -> dict:
     """Keyword arguments of ``read_csv`` from :func:`add_recording_arguments`' options.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
 
     Raises
     ------
@@ -94,6 +105,13 @@ def read_options(args: argparse.Namespace) -> dict:
 def check_speed(record, path: str) -> None:
     """A record must have a speed: a column, a metadata line or ``--speed``.
 
+    Parameters
+    ----------
+    record : Record
+        The record read.
+    path : str
+        Its file, for the message.
+
     Raises
     ------
     InputDataError
@@ -108,7 +126,17 @@ def check_speed(record, path: str) -> None:
 
 
 def register(subparsers) -> None:
-    """Add the ``score`` parser."""
+    """Add the ``score`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
+    from damperwatch.commands._common import ListAction
+    from damperwatch.detectors.registry import detector_names
+    from damperwatch.simulators.dofs import POINTS
+
     p = subparsers.add_parser(
         "score", help="find the failed damper in recorded-acceleration CSV files",
         description="Score CSV files of frame accelerations (time_s,B,B11,B12,B21,B22 or any "
@@ -118,12 +146,12 @@ def register(subparsers) -> None:
                     "cannot be scored is reported and the others are still scored; the exit "
                     "code is then 2.")
     p.add_argument("files", nargs="+", metavar="FILE.csv")
-    p.add_argument("--detector", choices=["rms", "kalman", "classifier"],
+    p.add_argument("--detector", choices=detector_names(),
                    help="detector (default rms, or the one in --model)")
     p.add_argument("--model", metavar="MODEL", help="trained model file from damperwatch train")
-    p.add_argument("--points", metavar="P1,P2",
-                   help="measured points the detector uses, e.g. B21,B22 (default: the "
-                        "detector's own)")
+    p.add_argument("--points", action=ListAction, vocabulary=POINTS, metavar="POINT",
+                   help="measured points the detector uses, e.g. B21 B22 or B21,B22 "
+                        "(default: the detector's own)")
     add_recording_arguments(p)
     p.add_argument("--json", action="store_true",
                    help="one JSON object per file and line: file, damper, remaining_fraction, "
@@ -171,7 +199,11 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
     ParameterError, ModelFileError
     """
     from damperwatch.detectors.persistence import load_detector
-    from damperwatch.detectors.registry import DEFAULT_DETECTOR, make_detector
+    from damperwatch.detectors.registry import (
+        DEFAULT_DETECTOR,
+        check_fitted_without_data,
+        make_detector,
+    )
     from damperwatch.exceptions import ParameterError
 
     if model is not None:
@@ -187,9 +219,7 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
         _check_model_vehicle(detector, model, params)
         return detector
     name = name or DEFAULT_DETECTOR
-    if name == "classifier":
-        raise ParameterError("the classifier needs a trained model: pass --model MODEL (make "
-                             "one with damperwatch train), or use --detector rms or kalman")
+    check_fitted_without_data(name)
     kwargs = {} if points is None else {"points": tuple(points)}
     if params is not None:
         if name == "classifier":
@@ -215,7 +245,15 @@ def _check_model_vehicle(detector, model: str, params) -> None:
 
 
 def format_detection(path: str, det: dict) -> str:
-    """One line of text for a file's verdict (``Detection.to_dict()`` form)."""
+    """One line of text for a file's verdict.
+
+    Parameters
+    ----------
+    path : str
+        The file scored.
+    det : dict
+        Its verdict, ``Detection.to_dict()``.
+    """
     scores = ", ".join(f"{k} {v:.2f}" for k, v in det["scores"].items())
     if det["damper"] == "none":
         verdict = "no failed damper"
@@ -327,7 +365,18 @@ def _map_files(detector, files: list[str], options: dict, jobs: int, dask: str |
 
 
 def run(args: argparse.Namespace) -> int:
-    """Score every file; exit 2 if any could not be scored."""
+    """Score every file; exit 2 if any could not be scored.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from damperwatch.commands.train import split_points
     from damperwatch.commands.vehicle import vehicle_from_args
 

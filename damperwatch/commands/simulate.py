@@ -16,7 +16,13 @@ from damperwatch.commands.vehicle import add_vehicle_argument, vehicle_from_args
 
 
 def register(subparsers) -> None:
-    """Add the ``simulate`` parser."""
+    """Add the ``simulate`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     p = subparsers.add_parser(
         "simulate", help="simulate the bogie on a synthesised track and print RMS and peaks",
         description="Simulate the 22-DOF bogie-track model at one speed and print the RMS and "
@@ -35,6 +41,7 @@ def register(subparsers) -> None:
                    help="sampling rate in Hz (default 500)")
     p.add_argument("-o", "--output", metavar="FILE.csv",
                    help="write time_s,B,B11,B12,B21,B22 (s; m/s^2) to this CSV file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.set_defaults(run=run)
 
 
@@ -64,7 +71,7 @@ def _run_varying(args, damper, track, params) -> int:
         plan = SpeedProfile.ramp(args.speed[0], args.speed[1], track.length)
         what = f"speed {args.speed[0]:g} -> {args.speed[1]:g} km/h over {track.length:g} m"
     if args.output:
-        check_writable(args.output)
+        check_writable(args.output, overwrite=args.overwrite)
     record = simulate_varying_speed(plan, damper, params, track=track, seed=args.seed,
                                     fs=args.fs)
     rms, peak = record.rms(), record.peak()
@@ -76,13 +83,24 @@ def _run_varying(args, damper, track, params) -> int:
     for name in record.channels:
         print(f"{name:<6} {rms[name]:>12.4f} {peak[name]:>12.4f}")
     if args.output:
-        write_csv(record, args.output)
+        write_csv(record, args.output, overwrite=args.overwrite)
         print(f"wrote {args.output} (with a speed_kmh column)")
     return 0
 
 
 def run(args: argparse.Namespace) -> int:
-    """Simulate, print the table, write the CSV if asked."""
+    """Simulate, print the table, write the CSV if asked.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from damperwatch.atomic import check_writable
     from damperwatch.datasets.csvio import write_csv
     from damperwatch.simulators.simulate import simulate, steady_state_rms
@@ -94,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     if args.speed_profile or isinstance(args.speed, tuple):
         return _run_varying(args, damper, track, params)
     if args.output:
-        check_writable(args.output)
+        check_writable(args.output, overwrite=args.overwrite)
     profile = synthesise(track, args.seed)
     record = simulate(args.speed, damper, params, track=profile, fs=args.fs)
     closed = steady_state_rms(profile, args.speed, damper, params)
@@ -108,6 +126,6 @@ def run(args: argparse.Namespace) -> int:
     for name in record.channels:
         print(f"{name:<6} {rms[name]:>12.4f} {peak[name]:>12.4f} {closed[name]:>16.4f}")
     if args.output:
-        write_csv(record, args.output)
+        write_csv(record, args.output, overwrite=args.overwrite)
         print(f"wrote {args.output}")
     return 0

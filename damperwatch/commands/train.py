@@ -7,15 +7,33 @@ import argparse
 __all__ = ["register", "run", "split_points"]
 
 
-def split_points(text: str | None) -> tuple[str, ...] | None:
-    """``"B21,B22"`` -> ``("B21", "B22")``; None stays None."""
+def split_points(text) -> tuple[str, ...] | None:
+    """``"B21,B22"`` or ``["B21", "B22"]`` -> ``("B21", "B22")``; None stays None.
+
+    Parameters
+    ----------
+    text : str, list of str or None
+        Points as the command line gave them.
+    """
+    from damperwatch.commands._common import split_list
+
     if text is None:
         return None
-    return tuple(p.strip() for p in text.split(",") if p.strip())
+    return tuple(split_list(text))
 
 
 def register(subparsers) -> None:
-    """Add the ``train`` parser."""
+    """Add the ``train`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
+    from damperwatch.commands._common import ListAction, nonnegative_int, positive_int, seed_type
+    from damperwatch.detectors.registry import detector_names
+    from damperwatch.simulators.dofs import POINTS
+
     p = subparsers.add_parser(
         "train", help="fit a detector on a dataset file and save it (skops)",
         description="Fit a detector on the records of a dataset written by damperwatch "
@@ -24,21 +42,22 @@ def register(subparsers) -> None:
                     "left out); rms and kalman are model-based and are calibrated on (or only "
                     "checked against) the healthy records.")
     p.add_argument("dataset", metavar="DATASET.h5")
-    p.add_argument("--detector", choices=["rms", "kalman", "classifier"], default="classifier",
+    p.add_argument("--detector", choices=detector_names(), default="classifier",
                    help="detector to fit (default classifier)")
     p.add_argument("-o", "--output", required=True, metavar="MODEL",
                    help="model file to write (e.g. model.skops)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing model file")
-    p.add_argument("--points", metavar="P1,P2,...",
-                   help="measured points the detector uses (default: the detector's own)")
+    p.add_argument("--points", action=ListAction, vocabulary=POINTS, metavar="POINT",
+                   help="measured points the detector uses, e.g. B21 B22 or B21,B22 (default: "
+                        "the detector's own)")
     p.add_argument("--model", choices=["hgb", "forest", "logistic"],
                    help="classifier family (default: the classifier's default)")
-    p.add_argument("--max-healthy", type=int, default=200, metavar="N",
+    p.add_argument("--max-healthy", type=positive_int, default=200, metavar="N",
                    help="rms/kalman: at most this many healthy records (default 200)")
-    p.add_argument("--cv", type=int, default=0, metavar="FOLDS",
+    p.add_argument("--cv", type=nonnegative_int, default=0, metavar="FOLDS",
                    help="classifier: first print a cross-validation of the classifier "
                         "families that holds out track realisations and speeds")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
+    p.add_argument("--seed", type=seed_type, default=0, metavar="N",
                    help="seed of the classifier's models (default 0)")
     from damperwatch.commands.vehicle import add_vehicle_argument
 
@@ -49,7 +68,13 @@ def register(subparsers) -> None:
 def _check_output(args) -> None:
     from damperwatch.atomic import check_writable
 
-    check_writable(args.output, overwrite=args.overwrite)
+    check_writable(args.output, overwrite=args.overwrite, inputs=[args.dataset])
+
+
+def _counted(records, bar):
+    for record in records:
+        yield record
+        bar.update(1)
 
 
 def _vehicle_params(args) -> dict:
@@ -68,15 +93,27 @@ def _vehicle_params(args) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Fit, report, save."""
+    """Fit, report, save.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     import time
 
     import numpy as np
 
+    from damperwatch.commands._common import progress_bar
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.base import LABELS
     from damperwatch.detectors.persistence import save_detector
-    from damperwatch.detectors.registry import make_detector
+    from damperwatch.detectors.registry import make_detector, needs_training
     from damperwatch.exceptions import ParameterError
 
     _check_output(args)
@@ -84,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
     points = split_points(args.points)
     if points is not None:
         params["points"] = points
-    if args.detector == "classifier":
+    trained = needs_training(args.detector)
+    if trained:
         params["random_state"] = args.seed
         if args.model:
             params["model"] = args.model
@@ -95,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     detector = make_detector(args.detector, **params)
     start = time.perf_counter()
     with open_dataset(args.dataset) as ds:
-        if args.detector == "classifier":
+        if trained:
             use = ds.select(failed=list(LABELS))
             left_out = len(ds) - len(use)
             print(f"{args.dataset}: {len(use)} records for training"
@@ -115,7 +153,8 @@ def run(args: argparse.Namespace) -> int:
                           f"{100 * r['false_alarm_rate']:.1f}%, right damper by level "
                           f"{levels}, severity MAE {r['severity_mae']:.3f} "
                           f"({r['n_test']} held-out records, fits {r['fit_seconds']:.1f} s)")
-            detector.fit(ds.records(use))
+            with progress_bar(len(use), "train") as bar:
+                detector.fit(_counted(ds.records(use), bar))
         else:
             healthy = ds.select(failed="none")
             if len(healthy) > args.max_healthy:
@@ -123,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
                 healthy = np.sort(rng.choice(healthy, args.max_healthy, replace=False))
             print(f"{args.dataset}: calibrating {args.detector} on {len(healthy)} healthy "
                   "records")
-            detector.fit(list(ds.records(healthy)) if len(healthy) else None)
+            with progress_bar(len(healthy), "train") as bar:
+                detector.fit(list(_counted(ds.records(healthy), bar)) if len(healthy) else None)
     save_detector(detector, args.output, overwrite=args.overwrite)
     print(f"fitted {args.detector} in {time.perf_counter() - start:.1f} s; wrote {args.output}")
     return 0

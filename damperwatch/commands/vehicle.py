@@ -8,7 +8,13 @@ __all__ = ["add_vehicle_argument", "register", "run", "vehicle_from_args"]
 
 
 def add_vehicle_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--vehicle FILE.toml`` (the bogie's parameters; Table 1 by default)."""
+    """Add ``--vehicle FILE.toml`` (the bogie's parameters; Table 1 by default).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command's parser.
+    """
     parser.add_argument("--vehicle", metavar="FILE.toml",
                         help="the bogie's parameters as TOML, keys the BogieParameters names "
                              "in SI units; keys left out keep Table 1 (template: damperwatch "
@@ -16,7 +22,13 @@ def add_vehicle_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def vehicle_from_args(args: argparse.Namespace):
-    """The ``BogieParameters`` of ``--vehicle``, or None when it was not given."""
+    """The ``BogieParameters`` of ``--vehicle``, or None when it was not given.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    """
     from damperwatch.vehicle import load_vehicle
 
     path = getattr(args, "vehicle", None)
@@ -24,7 +36,13 @@ def vehicle_from_args(args: argparse.Namespace):
 
 
 def register(subparsers) -> None:
-    """Add the ``vehicle`` parser."""
+    """Add the ``vehicle`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     p = subparsers.add_parser(
         "vehicle", help="print the vehicle-file template, or check a vehicle file",
         description="Vehicle files describe your bogie for --vehicle FILE.toml: TOML whose "
@@ -40,7 +58,13 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the template or the checked file's parameters."""
+    """Print the template or the checked file's parameters; returns the exit status.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    """
     from damperwatch.simulators.parameters import BogieParameters
     from damperwatch.vehicle import load_vehicle, vehicle_template, vehicle_toml
 
