@@ -146,6 +146,9 @@ def main(argv=None) -> int:
         dets = _detect(det, test, args.jobs)
         results[name] = summarise(test, dets)
         results[name]["seconds"] = time.perf_counter() - t
+        results[name]["records"] = [
+            {"label": r.metadata["label"], "level": r.metadata["level"],
+             "speed_kmh": r.speed_kmh, **d} for r, d in zip(test, dets)]
         r = results[name]
         levels = ", ".join(f"{k}: {v['right']}/{v['n']}" for k, v in r["levels"].items())
         print(f"{name}: false alarms {r['false_alarms']}/{r['n_healthy']}; right damper "
