@@ -48,10 +48,13 @@ def register(subparsers) -> None:
                    help="seed of the --max-records subset (default 0)")
     p.add_argument("--jobs", type=jobs_type, default=1, metavar="N",
                    help="worker processes (default 1; -1 = all cores)")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
-def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
+def build_detectors(names: list[str] | None, model_paths: list[str], params=None) -> dict:
     """Fitted detectors by name: loaded models, and model-based ones fitted with no data.
 
     Parameters
@@ -60,6 +63,9 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
         Detectors asked for; None: the model-based ones.
     model_paths : list of str
         Model files from ``damperwatch train``.
+    params : BogieParameters, optional
+        The model of the model-based detectors made here (``--vehicle``); a
+        loaded model keeps its own vehicle.
 
     Raises
     ------
@@ -91,7 +97,8 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
         elif needs_training(name):
             check_fitted_without_data(name)
         else:
-            out[name] = make_detector(name).fit(None)
+            out[name] = make_detector(name, **({} if params is None else
+                                                {"params": params})).fit(None)
     return out
 
 
@@ -143,7 +150,9 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"output folder {str(output)!r} is a file; give a folder")
     check_outputs([output / n for n in EVALUATION_FILES], overwrite=args.overwrite,
                   inputs=[args.dataset, *args.model])
-    detectors = build_detectors(args.detector, args.model)
+    from damperwatch.commands.vehicle import vehicle_from_args
+
+    detectors = build_detectors(args.detector, args.model, vehicle_from_args(args))
     with open_dataset(args.dataset) as ds:
         indices = np.flatnonzero(ds.done)
         if args.max_records is not None and args.max_records < len(indices):

@@ -41,6 +41,9 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", type=positive_int, default=None, metavar="N",
                    help=f"track realisations per condition and synthesis, >= 2 (default "
                         f"{DEFAULT_SEEDS}, quick {QUICK_SEEDS})")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
@@ -59,12 +62,15 @@ def run(args: argparse.Namespace) -> int:
     """
     from damperwatch.atomic import atomic_folder, remove_stale
     from damperwatch.commands._common import note
+    from damperwatch.commands.vehicle import vehicle_from_args
     from damperwatch.exceptions import ParameterError
     from damperwatch.experiments import ReproductionSettings, check_output_folder, reproduce
 
     seeds = args.seeds if args.seeds is not None else (QUICK_SEEDS if args.quick
                                                        else DEFAULT_SEEDS)
-    settings = ReproductionSettings(quick=args.quick, n_seeds=seeds, n_jobs=args.jobs)
+    vehicle = {} if args.vehicle is None else {"params": vehicle_from_args(args)}
+    settings = ReproductionSettings(quick=args.quick, n_seeds=seeds, n_jobs=args.jobs,
+                                    **vehicle)
     folder = check_output_folder(args.output)
     remove_stale(folder)
     if folder.is_dir() and any(folder.iterdir()) and not args.overwrite:
