@@ -96,6 +96,13 @@ def register(subparsers) -> None:
                     "interrupted run of the same command. Lengths in the track options are "
                     "in mm, as in damperwatch simulate.")
     p.add_argument("-o", "--output", required=True, metavar="FILE.h5", help="output file")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
+    p.add_argument("--speed-ramp", type=float, default=0.0, metavar="KMH",
+                   help="speed change over each record in km/h: a record's speed is its start "
+                        "speed, changing linearly with distance by KMH (negative: braking); "
+                        "records carry their speed per sample (default 0: constant)")
     g = p.add_argument_group("damper states")
     g.add_argument("--dampers", action=ListAction, vocabulary=CORNERS,
                    default=["11", "12", "21", "22"], metavar="JK",
@@ -209,6 +216,19 @@ def spec_from_args(args: argparse.Namespace):
         paired=args.paired, channels=tuple(args.channels))
 
 
+def _with_vehicle(spec, args: argparse.Namespace):
+    """The spec with the bogie of ``--vehicle`` and the ``--speed-ramp`` (if given)."""
+    import dataclasses
+
+    from damperwatch.commands.vehicle import vehicle_from_args
+
+    params = vehicle_from_args(args)
+    changes = {} if params is None else {"params": params}
+    if getattr(args, "speed_ramp", 0.0):
+        changes["speed_ramp"] = args.speed_ramp
+    return dataclasses.replace(spec, **changes) if changes else spec
+
+
 def check_dataset_size(spec, out, overwrite: bool = False) -> int:
     """Refuse a run whose records or file cannot fit; return the file's size estimate.
 
@@ -282,6 +302,7 @@ def run(args: argparse.Namespace) -> int:
     from damperwatch.exceptions import DamperwatchError, ParameterError
 
     spec = spec_from_args(args)
+    spec = _with_vehicle(spec, args)
     check_feasible(spec)
     out = Path(args.output)
     check_dataset_size(spec, out, overwrite=args.overwrite)
