@@ -55,12 +55,39 @@ def _after_fork_in_child() -> None:
     os.environ[ENV] = str(os.getpid())
 
 
+def _is_worker() -> bool:
+    """True in a multiprocessing or loky worker process (not a program's main process)."""
+    import sys
+
+    if "loky" in (sys.argv[0] if sys.argv else ""):
+        return True
+    mp = sys.modules.get("multiprocessing")
+    return mp is not None and mp.current_process().name != "MainProcess"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def install() -> None:
-    """Watch the parent if it is a damperwatch process; mark ourselves for our children."""
+    """Watch the parent if it is a damperwatch process; mark ourselves for our children.
+
+    A worker whose damperwatch parent died while it was still starting (before
+    this import) exits at once: nothing will ever send it work.
+    """
     owner = os.environ.get(ENV)
     parent = os.getppid()
-    if owner and owner != str(os.getpid()) and owner == str(parent):
-        _start_watch(parent)
+    if owner and owner != str(os.getpid()):
+        if owner == str(parent):
+            _start_watch(parent)
+        elif _is_worker() and owner.isdigit() and not _pid_alive(int(owner)):
+            os._exit(1)
     os.environ[ENV] = str(os.getpid())
     os.register_at_fork(after_in_child=_after_fork_in_child)
 

@@ -180,3 +180,17 @@ def test_quiet_leaves_out_the_notes_and_keeps_the_results(tmp_path, capsys):
     quiet = capsys.readouterr().out
     assert "wrote" in loud and "wrote" not in quiet
     assert "B22" in quiet and (tmp_path / "b.csv").exists()  # the table and the file remain
+
+
+def test_a_worker_whose_parent_died_before_it_started_exits_and_a_program_does_not():
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    env = dict(os.environ, DAMPERWATCH_PARENT_PID=str(dead.pid))
+    worker = subprocess.run(
+        [sys.executable, "-c", "import multiprocessing as mp\n"
+         "mp.current_process().name = 'LokyProcess-1'\nimport damperwatch\nprint('alive')"],
+        env=env, capture_output=True, text=True, timeout=60)
+    program = subprocess.run([sys.executable, "-c", "import damperwatch\nprint('alive')"],
+                             env=env, capture_output=True, text=True, timeout=60)
+    assert worker.returncode == 1 and worker.stdout == ""
+    assert program.returncode == 0 and program.stdout == "alive\n"
