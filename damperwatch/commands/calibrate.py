@@ -15,8 +15,11 @@ def register(subparsers) -> None:
     subparsers : argparse._SubParsersAction
         The ``damperwatch`` parser's subcommands.
     """
+    from damperwatch.commands._common import ListAction
     from damperwatch.commands.score import add_recording_arguments
     from damperwatch.commands.vehicle import add_vehicle_argument
+    from damperwatch.detectors.registry import model_based_detectors
+    from damperwatch.simulators.dofs import POINTS
 
     p = subparsers.add_parser(
         "calibrate", help="calibrate a detector on healthy recordings of one bogie (skops)",
@@ -30,10 +33,11 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="MODEL.skops",
                    help="model file to write")
     p.add_argument("--overwrite", action="store_true", help="replace an existing model file")
-    p.add_argument("--detector", choices=["kalman", "rms"], default="kalman",
+    p.add_argument("--detector", choices=model_based_detectors(), default="kalman",
                    help="detector to calibrate (default kalman; rms: the margin only)")
-    p.add_argument("--points", metavar="P1,P2,...",
-                   help="measured points the detector uses (default: the detector's own)")
+    p.add_argument("--points", action=ListAction, vocabulary=POINTS, metavar="POINT",
+                   help="measured points the detector uses, e.g. B21 B22 or B21,B22 (default: "
+                        "the detector's own)")
     p.add_argument("--false-alarm-rate", type=float, default=0.01, metavar="RATE",
                    help="target false-alarm rate on healthy runs as long as these (default "
                         "0.01; needs max(30, 0.3 / RATE) records)")

@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         write_evaluation,
     )
     from damperwatch.detectors.persistence import load_detector, save_detector
-    from damperwatch.detectors.registry import available_detectors, make_detector
+    from damperwatch.detectors.registry import make_detector, model_based_detectors
     from damperwatch.exceptions import ParameterError
 
     for name in ("train_realisations", "test_realisations", "jobs"):
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
             classifier = ClassifierDetector(random_state=args.seed).fit(ds.records())
         save_detector(classifier, paths["model"], overwrite=True)
         detectors = {name: make_detector(name).fit(None)
-                     for name in ("rms", "kalman") if name in available_detectors()}
+                     for name in model_based_detectors()}
         detectors["classifier"] = load_detector(paths["model"])
 
         step(f"evaluating {', '.join(detectors)} on the held-out records ...")
