@@ -290,3 +290,16 @@ def test_generate_overwrite_killed_keeps_the_old_file_whole(tiny_copy, tmp_path)
                  "--overwrite"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == \
         ["tiny.h5"]
+
+
+def test_demo_checks_all_its_outputs_before_any_work(tmp_path, capsys):
+    out = tmp_path / "demo"
+    (out / "evaluation").mkdir(parents=True)
+    (out / "evaluation" / "confusion.png").write_text("old")
+    started = time.perf_counter()
+    assert main(["demo", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "confusion.png" in err and "--overwrite" in err
+    assert time.perf_counter() - started < 30  # refused before generating anything
+    assert [p.name for p in out.rglob("*")] == ["evaluation", "confusion.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]
