@@ -23,6 +23,7 @@ import os
 import re
 import shutil
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -32,6 +33,10 @@ __all__ = ["atomic_folder", "atomic_output", "check_not_input", "check_outputs",
            "check_writable", "file_lock", "publish_folder", "remove_stale"]
 
 _STALE = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.(?:part|tmp)$")
+#: Temporaries of damperwatch versions that did not name the writer's pid
+#: (``.NAME.XXXXXXXX.part``): removed once untouched for this long [s].
+_OLD_STALE = re.compile(r"^\.(?P<name>.+)\.[a-z0-9_]{8}\.part$")
+OLD_STALE_SECONDS = 3600.0
 
 
 def _parent(path: Path) -> Path:
@@ -50,6 +55,20 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _is_stale(entry: Path, name: str, now: float) -> bool:
+    """Is ``entry`` a temporary of output ``name`` whose writer is gone?"""
+    match = _STALE.match(entry.name)
+    if match:
+        return match["name"] == name and not _alive(int(match["pid"]))
+    old = _OLD_STALE.match(entry.name)
+    if not old or old["name"] != name:
+        return False
+    try:
+        return now - entry.stat().st_mtime >= OLD_STALE_SECONDS
+    except OSError:
+        return False
+
+
 def remove_stale(path: str | os.PathLike) -> list[Path]:
     """Remove temporary siblings of ``path`` left by writers that are no longer running.
 
@@ -57,7 +76,8 @@ def remove_stale(path: str | os.PathLike) -> list[Path]:
     ----------
     path : path-like
         An output file or folder; its temporaries are ``.NAME.PID.*.part``
-        (files) and ``.NAME.PID.*.tmp`` (folders) beside it.
+        (files) and ``.NAME.PID.*.tmp`` (folders) beside it, and the
+        ``.NAME.XXXXXXXX.part`` of earlier versions once an hour old.
 
     Returns
     -------
@@ -69,9 +89,9 @@ def remove_stale(path: str | os.PathLike) -> list[Path]:
     removed = []
     if not folder.is_dir():
         return removed
+    now = time.time()
     for entry in folder.iterdir():
-        match = _STALE.match(entry.name)
-        if not match or match["name"] != path.name or _alive(int(match["pid"])):
+        if not _is_stale(entry, path.name, now):
             continue
         with contextlib.suppress(OSError):
             if entry.is_dir() and not entry.is_symlink():

@@ -35,9 +35,15 @@ def test_stale_temporaries_of_dead_writers_are_removed_live_ones_kept(tmp_path):
         p.write_text("x")
     folder.mkdir()
     (folder / "f").write_text("x")
+    # Earlier versions named no pid: theirs go once an hour old, not before.
+    legacy_old = tmp_path / ".out.csv.k2j4x9_a.part"
+    legacy_new = tmp_path / ".out.csv.q8w7e6r5.part"
+    for p in (legacy_old, legacy_new):
+        p.write_text("x")
+    os.utime(legacy_old, (time.time() - 7200, time.time() - 7200))
     removed = remove_stale(target)
-    assert sorted(removed) == sorted([dead, folder])
-    assert live.exists() and other.exists()
+    assert sorted(removed) == sorted([dead, folder, legacy_old])
+    assert live.exists() and other.exists() and legacy_new.exists()
 
 
 def test_atomic_folder_publishes_all_files_at_once_or_none(tmp_path):
