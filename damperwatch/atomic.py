@@ -247,6 +247,10 @@ def publish_folder(staged: Path, dest: Path, marker: str | None = None) -> None:
     marker : str, optional
         Name of the entry that marks ``dest`` as complete.
     """
+    import logging
+
+    logging.getLogger("damperwatch").debug("publishing %s into %s (marker %s)", staged, dest,
+                                           marker)
     if not dest.exists():
         os.rename(staged, dest)
         return

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import signal
 import sys
 
@@ -93,6 +94,11 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # argparse exits on --help and on errors
         return int(exc.code or 0)
     setup_logging(getattr(args, "verbosity", 0))
+    import logging
+
+    logging.getLogger("damperwatch").debug(
+        "damperwatch %s, Python %s, pid %d: %s", __version__, sys.version.split()[0],
+        os.getpid(), " ".join(argv))
     try:
         code = int(args.run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
@@ -117,8 +123,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _silence_stdout() -> None:
     """Point stdout at /dev/null so that the interpreter's final flush stays quiet."""
-    import os
-
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

@@ -10,7 +10,7 @@ import pytest
 
 #: Subpackages whose public API is checked.
 PACKAGES = ["damperwatch.simulators", "damperwatch.datasets", "damperwatch.experiments",
-            "damperwatch.detectors", "damperwatch.commands"]
+            "damperwatch.detectors", "damperwatch.commands", "damperwatch"]
 #: Known gaps in modules another engineer is rewriting this session (kalman: rms.py,
 #: kalman.py, shaping.py, hypotheses.py); listed by name so that nothing else slips.
 PENDING = {
@@ -29,6 +29,9 @@ PENDING = {
     "damperwatch.detectors.shaping.cross_level_constant",
     "damperwatch.detectors.shaping.cross_level_filter",
     "damperwatch.detectors.shaping.pade_delay",
+    # records.py: realdata is extending Record this session.
+    "damperwatch.records.Record.channel",
+    "damperwatch.records.Record.select",
 }
 
 

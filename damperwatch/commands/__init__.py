@@ -1,1 +1,3 @@
 """One module per command-line command; see :mod:`damperwatch.cli`."""
+
+__all__: list[str] = []
