@@ -9,6 +9,7 @@ import pytest
 from damperwatch import __version__
 from damperwatch.datasets import DatasetSpec, generate, open_dataset, record_for
 from damperwatch.datasets.generate import _compute_batch
+from damperwatch.datasets.schema import BLOSC2_FILTER_ID, COMPRESSIONS
 from damperwatch.datasets.writer import DatasetWriter
 from damperwatch.exceptions import DamperwatchError, InputDataError
 
@@ -23,6 +24,8 @@ def dataset_file(tmp_path_factory):
 
 def test_plain_h5py_reads_the_documented_schema(dataset_file):
     # Exactly what docs/datasets.md tells a user without damperwatch to do.
+    import hdf5plugin  # noqa: F401  (registers the Blosc2 filter of the default codec)
+
     with h5py.File(dataset_file, "r") as f:
         assert f.attrs["format"] == "damperwatch-dataset"
         assert f.attrs["format_version"] == 1
@@ -35,7 +38,7 @@ def test_plain_h5py_reads_the_documented_schema(dataset_file):
         acc = f["accelerations"]
         assert acc.dtype == np.float32 and acc.shape == (20, 5, SPEC.max_samples)
         assert acc.chunks == (1, 5, SPEC.max_samples)
-        assert acc.compression == "gzip" and acc.shuffle  # deflate: every HDF5 reader has it
+        assert acc.id.get_create_plist().get_filter(0)[0] == BLOSC2_FILTER_ID  # hdf5plugin
         labels = f["labels"][()]
         done = f["done"][()]
         assert done.dtype == np.uint8 and done.all()
@@ -149,7 +152,7 @@ def test_resume_with_other_settings_is_an_error_that_names_them(dataset_file, tm
     other = DatasetSpec.from_dict({**SPEC.to_dict(), "seed": 12})
     with pytest.raises(DamperwatchError, match=r"other settings .*seed: 11 vs 12"):
         generate(other, path)
-    with pytest.raises(DamperwatchError, match="compression 'gzip', not 'none'"):
+    with pytest.raises(DamperwatchError, match="compression 'blosc2-lz4', not 'none'"):
         generate(SPEC, path, compression="none")
     with h5py.File(path, "r") as f:
         assert f["done"][()].sum() == 1  # untouched
@@ -174,12 +177,28 @@ def test_a_foreign_existing_file_is_never_replaced_without_overwrite(tmp_path):
         open_dataset(tmp_path / "missing.h5")
 
 
-def test_uncompressed_file_holds_the_same_data(dataset_file, tmp_path):
-    raw = generate(SPEC, tmp_path / "raw.h5", compression="none")
-    with open_dataset(raw) as a, open_dataset(dataset_file) as b:
-        assert a.compression == "none"
+@pytest.mark.parametrize("compression", [c for c in COMPRESSIONS if c != "blosc2-lz4"])
+def test_every_compression_holds_the_same_data(dataset_file, tmp_path, compression):
+    other = generate(SPEC, tmp_path / f"{compression}.h5", compression=compression)
+    with open_dataset(other) as a, open_dataset(dataset_file) as b:
+        assert a.compression == compression
         assert np.array_equal(a.arrays()[0], b.arrays()[0], equal_nan=True)
-    assert raw.stat().st_size > dataset_file.stat().st_size
+    if compression == "none":
+        assert other.stat().st_size > dataset_file.stat().st_size
+    if compression == "gzip":  # only the filters every HDF5 reader has (MATLAB, netCDF)
+        with h5py.File(other, "r") as f:
+            dcpl = f["accelerations"].id.get_create_plist()
+            codes = [dcpl.get_filter(k)[0] for k in range(dcpl.get_nfilters())]
+        assert codes == [h5py.h5z.FILTER_SHUFFLE, h5py.h5z.FILTER_DEFLATE]
+
+
+def test_a_filter_this_h5py_lacks_is_named_with_the_fix(dataset_file, monkeypatch):
+    real = h5py.h5z.filter_avail
+    monkeypatch.setattr(h5py.h5z, "filter_avail", lambda code: code != BLOSC2_FILTER_ID
+                        and real(code))
+    with pytest.raises(InputDataError, match=r"Blosc2 .*pip install hdf5plugin.*gzip") as err:
+        open_dataset(dataset_file)
+    assert "\n" not in str(err.value)
 
 
 def _doc():

@@ -125,8 +125,10 @@ def register(subparsers) -> None:
                    help="worker processes (default -1: all cores)")
     g.add_argument("--dask", metavar="ADDRESS",
                    help="run on a Dask cluster through joblib, e.g. tcp://host:8786")
-    g.add_argument("--compression", choices=["gzip", "none"],
-                   help="chunk compression of a new file (default gzip)")
+    g.add_argument("--compression", choices=["blosc2-lz4", "blosc2-zstd", "gzip", "none"],
+                   help="chunk compression of a new file (default blosc2-lz4, which readers "
+                        "open with h5py after `import hdf5plugin`; gzip for readers without "
+                        "the plugin, e.g. MATLAB)")
     g.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar (default: on a terminal only)")
     g.add_argument("--overwrite", action="store_true",

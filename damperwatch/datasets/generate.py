@@ -1,28 +1,38 @@
 """Generate a dataset: any record on its own, or all of them in parallel into HDF5.
 
-Work split: joblib workers (processes, or Dask workers through joblib's Dask
-backend) simulate a batch of records each and compress their chunks; the
-calling process is the only one that writes the file
+Work split: worker processes simulate a batch of records each and compress
+their chunks; the calling process is the only one that writes the file
 (:class:`~damperwatch.datasets.writer.DatasetWriter`), so HDF5 needs no locking.
-Tasks are submitted in windows of a few per worker, which bounds the results
-in flight: memory stays flat whatever the number of records.
+At most a few tasks per worker are in flight, which bounds the results waiting
+to be written: memory stays flat whatever the number of records.
+
+Workers.  On Linux the local workers are forked from this process before the
+output file is opened: they start in milliseconds with every module already
+imported, where a fresh interpreter (joblib's loky) spends about a second of
+CPU per worker importing numpy, scipy and h5py -- as long as the whole
+450-record benchmark run takes once the records are fast.  Elsewhere, with
+``backend="loky"``, or with ``backend="dask"`` the tasks go through joblib.
+A record depends on ``(spec.seed, index)`` only, so every backend and number
+of workers writes the same file.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
+import signal
 import sys
 import time
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
 from damperwatch.atomic import check_writable
 from damperwatch.datasets.labels import LABEL_COLUMNS, noise_rng, record_draws
-from damperwatch.datasets.schema import COMPRESSIONS, encode_chunk
+from damperwatch.datasets.schema import COMPRESSIONS, DEFAULT_COMPRESSION, encode_chunk
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.datasets.writer import DatasetWriter
 from damperwatch.exceptions import DamperwatchError, ParameterError, SamplingRateError
@@ -34,8 +44,8 @@ from damperwatch.simulators.track import synthesise
 
 __all__ = ["check_feasible", "fill", "generate", "record_for"]
 
-#: Tasks per worker in one submission window: enough that the wait for a window's
-#: last task (half a task per worker on average) costs about 3 %.
+#: Tasks per worker in flight (forked workers) or in one submission window (joblib):
+#: enough that the wait for a window's last task costs about 3 %.
 TASKS_PER_WORKER = 16
 #: Largest number of records per joblib task (a task then takes ~0.1 s).
 MAX_BATCH = 4
@@ -170,28 +180,90 @@ def _window(workers: int, batch: int) -> int:
     return max(workers, min(TASKS_PER_WORKER * workers, MAX_IN_FLIGHT // batch))
 
 
+def _fork_available() -> bool:
+    """Whether local workers are forked (Linux), rather than started by loky."""
+    import multiprocessing
+
+    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+
+
+def _forked_worker_init() -> None:
+    """In each forked worker: leave Ctrl-C to the parent, and die with it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the pool and reports
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG: a killed parent kills us
+    except (OSError, AttributeError):
+        pass
+
+
+def _start_pool(workers: int):
+    """A pool of ``workers`` forked processes, all started now (before any file is open)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                               initializer=_forked_worker_init)
+    pool.submit(int).result()  # with fork, the first submit starts every worker
+    return pool
+
+
+def _pooled(pool, task: Callable, spec: DatasetSpec, batches: list[list[int]],
+            compression: str, in_flight: int) -> Iterator[tuple[list, dict]]:
+    """Results as they finish, keeping ``in_flight`` tasks submitted (a sliding window)."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    todo = iter(batches)
+    pending = {pool.submit(task, spec, b, compression)
+               for b in itertools.islice(todo, in_flight)}
+    try:
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                result = future.result()
+                batch = next(todo, None)
+                if batch is not None:
+                    pending.add(pool.submit(task, spec, batch, compression))
+                yield result
+    finally:
+        for future in pending:
+            future.cancel()
+
+
 def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jobs: int,
-             backend: str | None, task: Callable | None = None
+             backend: str | None, task: Callable | None = None, pool=None
              ) -> Iterable[tuple[list, dict]]:
     """Yield task results as they finish, with a bounded number of tasks in flight.
 
     ``task(spec, indices, compression)`` defaults to :func:`_compute_batch`
     (the benchmark substitutes a stand-in to measure the storage pipeline alone).
+    ``pool`` is a started pool of forked workers (:func:`_start_pool`), if any.
     """
     task = task or _compute_batch
     if backend is None and n_jobs == 1:
         for batch in batches:
             yield task(spec, batch, compression)
         return
+    batch_max = max(len(b) for b in batches)
+    if pool is not None:
+        workers = pool._max_workers
+        yield from _pooled(pool, task, spec, batches, compression, _window(workers, batch_max))
+        return
     import joblib
 
     with joblib.parallel_config(backend=backend or "loky", n_jobs=n_jobs):
         workers = joblib.effective_n_jobs(n_jobs)
-        window = _window(workers, max(len(b) for b in batches))
+        window = _window(workers, batch_max)
         with joblib.Parallel(return_as="generator_unordered", pre_dispatch="all") as parallel:
             delayed = joblib.delayed(task)
             for k in range(0, len(batches), window):
                 yield from parallel(delayed(spec, b, compression) for b in batches[k:k + window])
+
+
+def _workers(n_jobs: int) -> int:
+    return n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
 
 
 def _progress_bar(total: int, progress: bool | None, desc: str):
@@ -227,11 +299,16 @@ def generate(
     progress : bool or None
         Show a tqdm progress bar; None (default) shows it on a terminal only.
     backend : {None, "loky", "dask"}
-        joblib backend; ``"dask"`` runs the workers on the current
-        ``dask.distributed`` Client's cluster (``pip install 'damperwatch[distributed]'``).
-    compression : {"gzip", "none"}, optional
-        Chunk compression of a new file (default ``"gzip"``: deflate level 1
-        after shuffle); on resume, the file's own (asking for another is an error).
+        None: local workers, forked on Linux (see the module docstring), loky
+        elsewhere; ``"loky"``: joblib's loky processes; ``"dask"`` runs the
+        workers on the current ``dask.distributed`` Client's cluster
+        (``pip install 'damperwatch[distributed]'``).  All give the same file.
+    compression : str, optional
+        Chunk compression of a new file, one of
+        :data:`~damperwatch.datasets.schema.COMPRESSIONS` (default
+        ``"blosc2-lz4"``: byte shuffle + Blosc2/LZ4 through ``hdf5plugin``;
+        ``"gzip"`` for readers without the plugin, e.g. MATLAB); on resume, the
+        file's own (asking for another is an error).
     batch_size : int, optional
         Records per joblib task (default: up to 8, fewer for small datasets).
 
@@ -258,14 +335,21 @@ def generate(
     path = check_writable(path, overwrite=True)
     if path.exists() and overwrite:
         path.unlink()
-    if path.exists():
-        writer = DatasetWriter.resume(path, spec, compression)
-    else:
-        writer = DatasetWriter.create(path, spec, compression or "gzip")
-    with writer:
-        fill(writer, n_jobs=n_jobs, backend=backend, progress=progress, batch_size=batch_size)
-        if not writer.finish():
-            raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
+    pool = None
+    if backend is None and _workers(n_jobs) > 1 and _fork_available():
+        pool = _start_pool(_workers(n_jobs))  # before the file is open: no worker inherits it
+    try:
+        if path.exists():
+            writer = DatasetWriter.resume(path, spec, compression)
+        else:
+            writer = DatasetWriter.create(path, spec, compression or DEFAULT_COMPRESSION)
+        with writer:
+            _fill(writer, n_jobs, backend, progress, batch_size, None, pool)
+            if not writer.finish():
+                raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     return path
 
 
@@ -290,16 +374,28 @@ def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
         Worker-side seconds spent simulating and encoding, summed over records,
         and the number of records written.
     """
+    pool = None
+    if backend is None and _workers(n_jobs) > 1 and _fork_available():
+        pool = _start_pool(_workers(n_jobs))  # forked with the file open, never touching it
+    try:
+        return _fill(writer, n_jobs, backend, progress, batch_size, task, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _fill(writer: DatasetWriter, n_jobs: int, backend: str | None, progress: bool | None,
+          batch_size: int | None, task: Callable | None, pool) -> dict[str, float]:
     missing = writer.missing()
     totals = {"simulate": 0.0, "encode": 0.0, "records": 0}
     if not missing.size:
         return totals
-    workers = n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
+    workers = _workers(n_jobs)
     size = batch_size or max(1, min(MAX_BATCH, math.ceil(
         missing.size / (TASKS_PER_WORKER * max(1, workers)))))
     with _progress_bar(missing.size, progress, writer.path.name) as bar:
         for results, timings in _results(writer.spec, _batches(missing, size),
-                                          writer.compression, n_jobs, backend, task):
+                                          writer.compression, n_jobs, backend, task, pool):
             for index, chunk, labels, crc in results:
                 writer.write(index, chunk, labels, crc)
             bar.update(len(results))

@@ -3,7 +3,9 @@
 Layout (``docs/datasets.md`` shows how to read it without damperwatch):
 
 ``/accelerations``  float32, shape (n_records, n_channels, max_samples) [m/s^2],
-                    one chunk per record, shuffle + deflate (or none);
+                    one chunk per record, byte shuffle + Blosc2/LZ4 (default; the
+                    filter comes with ``hdf5plugin``), Blosc2/Zstd, shuffle +
+                    deflate (every HDF5 reader has it) or none (:data:`CODECS`);
                     samples past a record's ``n_samples`` are NaN.
 ``/labels``         compound table, shape (n_records,), one field per label column
                     (:data:`~damperwatch.datasets.labels.LABEL_COLUMNS`).
@@ -20,6 +22,7 @@ file attributes     ``format``, ``format_version``, ``damperwatch_version``, ``f
 
 from __future__ import annotations
 
+import os
 import zlib
 from pathlib import Path
 
@@ -28,16 +31,82 @@ import numpy as np
 
 from damperwatch.exceptions import DamperwatchError, InputDataError
 
-__all__ = ["COMPRESSIONS", "FORMAT", "FORMAT_VERSION", "GZIP_LEVEL", "check_format",
-           "early_dcpl", "encode_chunk", "open_h5"]
+__all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "FORMAT", "FORMAT_VERSION",
+           "GZIP_LEVEL", "check_filters", "check_format", "chunk_filters", "early_dcpl",
+           "encode_chunk", "open_h5"]
 
 FORMAT = "damperwatch-dataset"
 FORMAT_VERSION = 1
-#: Chunk compressions: deflate after byte shuffle, or none.  Deflate is the
-#: filter every HDF5 reader has (MATLAB, h5py, netCDF, R); LZF is not.
-COMPRESSIONS = ("gzip", "none")
 #: Deflate level recorded in the filter pipeline (decoding does not depend on it).
 GZIP_LEVEL = 1
+#: HDF5 filter id of Blosc2 (registered by ``import hdf5plugin``).
+BLOSC2_FILTER_ID = 32026
+
+#: Chunk compressions, name -> (Blosc2 compressor and level, or None; what it is for).
+#: The mantissa bytes of the accelerations are noise: every codec keeps about half
+#: of the raw float32 (the exponent bytes and the NaN padding compress), so the
+#: fastest one is the default.  Deflate is the filter every HDF5 reader has
+#: (MATLAB, h5py, netCDF, R); Blosc2 needs ``hdf5plugin`` (``import hdf5plugin``
+#: before opening the file with h5py).
+CODECS: dict[str, tuple[tuple[str, int] | None, str]] = {
+    "blosc2-lz4": (("lz4", 5), "byte shuffle + Blosc2/LZ4: fastest (needs hdf5plugin)"),
+    "blosc2-zstd": (("zstd", 1), "byte shuffle + Blosc2/Zstd level 1: ~4 % smaller, a "
+                                 "little slower (needs hdf5plugin)"),
+    "gzip": (None, "byte shuffle + deflate: readable everywhere (MATLAB), ~4x slower"),
+    "none": (None, "no compression: twice the size"),
+}
+COMPRESSIONS = tuple(CODECS)
+#: Compression of a new file unless asked otherwise.
+DEFAULT_COMPRESSION = "blosc2-lz4"
+
+
+def _check_compression(compression: str) -> None:
+    if compression not in CODECS:
+        raise DamperwatchError(
+            f"unknown compression {compression!r}; choose one of {list(COMPRESSIONS)}")
+
+
+def chunk_filters(compression: str) -> dict:
+    """``h5py`` ``create_dataset`` keywords of a compression's filter pipeline.
+
+    Parameters
+    ----------
+    compression : str
+        One of :data:`COMPRESSIONS`.
+    """
+    _check_compression(compression)
+    if compression == "gzip":
+        return {"compression": "gzip", "compression_opts": GZIP_LEVEL, "shuffle": True}
+    blosc = CODECS[compression][0]
+    if blosc is None:
+        return {}
+    try:
+        import hdf5plugin
+    except ImportError:
+        raise DamperwatchError(
+            f"compression {compression!r} needs hdf5plugin: pip install hdf5plugin, or "
+            "use --compression gzip") from None
+    cname, level = blosc
+    return dict(hdf5plugin.Blosc2(cname=cname, clevel=level,
+                                  filters=hdf5plugin.Blosc2.SHUFFLE))
+
+
+#: Per process: (pid, in-memory file, dataset) of each (compression, chunk shape), to
+#: run HDF5's own filter pipeline on one chunk (see :func:`encode_chunk`).
+_SCRATCH: dict[tuple, tuple[int, h5py.File, h5py.Dataset, np.ndarray]] = {}
+
+
+def _scratch(compression: str, shape: tuple[int, int]) -> tuple[h5py.Dataset, np.ndarray]:
+    key = (compression, shape)
+    entry = _SCRATCH.get(key)
+    if entry is None or entry[0] != os.getpid():  # a forked worker makes its own
+        f = h5py.File(f"damperwatch-scratch-{os.getpid()}-{compression}-{shape}", "w",
+                      driver="core", backing_store=False)
+        dset = f.create_dataset("chunk", (1, *shape), dtype="<f4", chunks=(1, *shape),
+                                fillvalue=np.nan, **chunk_filters(compression))
+        entry = (os.getpid(), f, dset, np.full((1, *shape), np.nan, dtype="<f4"))
+        _SCRATCH[key] = entry
+    return entry[2], entry[3]
 
 
 def encode_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
@@ -49,19 +118,30 @@ def encode_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
         Accelerations [m/s^2]; cast to float32 and padded with NaN to ``max_samples``.
     max_samples : int
         Chunk length along time.
-    compression : {"gzip", "none"}
+    compression : str
+        One of :data:`COMPRESSIONS`.
 
     Returns
     -------
     bytes
-        The chunk after HDF5's filter pipeline (shuffle, then deflate), so the
-        parent can write it with ``write_direct_chunk`` without recompressing.
+        The chunk after HDF5's filter pipeline, so the parent can write it with
+        ``write_direct_chunk`` without recompressing.  Blosc2 chunks come from
+        the filter itself, run on an in-memory HDF5 dataset of the same layout;
+        deflate is done here with zlib (run-length matching, see below).
     """
-    if compression not in COMPRESSIONS:
-        raise DamperwatchError(
-            f"unknown compression {compression!r}; choose one of {list(COMPRESSIONS)}")
-    chunk = np.full((acc.shape[0], max_samples), np.nan, dtype="<f4")
-    chunk[:, :acc.shape[1]] = acc
+    _check_compression(compression)
+    n_channels, n = acc.shape
+    if CODECS[compression][0] is not None:
+        dset, buffer = _scratch(compression, (n_channels, max_samples))
+        buffer[0, :, :n] = acc
+        buffer[0, :, n:] = np.nan
+        dset.write_direct(buffer)
+        mask, chunk = dset.id.read_direct_chunk((0, 0, 0))
+        if mask != 0:
+            raise DamperwatchError(f"the {compression} filter skipped a chunk (mask {mask})")
+        return bytes(chunk)
+    chunk = np.full((n_channels, max_samples), np.nan, dtype="<f4")
+    chunk[:, :n] = acc
     if compression == "none":
         return chunk.tobytes()
     shuffled = chunk.view(np.uint8).reshape(-1, 4).T.tobytes()  # HDF5 shuffle filter
@@ -70,6 +150,28 @@ def encode_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
     # Still a standard zlib stream that HDF5's deflate filter decodes.
     encoder = zlib.compressobj(GZIP_LEVEL, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
     return encoder.compress(shuffled) + encoder.flush()
+
+
+def check_filters(dataset: h5py.Dataset, path: Path) -> None:
+    """Raise InputDataError, in one line, if this h5py cannot decode ``dataset``.
+
+    Parameters
+    ----------
+    dataset : h5py.Dataset
+        The accelerations of an open file.
+    path : Path
+        The file, for the message.
+    """
+    dcpl = dataset.id.get_create_plist()
+    for k in range(dcpl.get_nfilters()):
+        code = dcpl.get_filter(k)[0]
+        if not h5py.h5z.filter_avail(code):
+            name = "Blosc2" if code == BLOSC2_FILTER_ID else f"HDF5 filter {code}"
+            raise InputDataError(
+                f"{str(path)!r} is compressed with {name} (filter id {code}), which this "
+                "h5py cannot decode: pip install hdf5plugin (then `import hdf5plugin` "
+                "before h5py.File in your own code), or regenerate it with "
+                "--compression gzip")
 
 
 def early_dcpl() -> h5py.h5p.PropDCID:
@@ -89,6 +191,10 @@ def open_h5(path: Path, mode: str) -> h5py.File:
     mode : str
         h5py mode ("r", "r+").
     """
+    try:
+        import hdf5plugin  # noqa: F401  (registers the Blosc2 filter, if installed)
+    except ImportError:
+        pass  # check_filters says what is missing when a file needs it
     try:
         return h5py.File(path, mode)
     except FileNotFoundError:

@@ -14,7 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from damperwatch.datasets.schema import FORMAT, FORMAT_VERSION, check_format, open_h5
+from damperwatch.datasets.schema import (
+    FORMAT,
+    FORMAT_VERSION,
+    check_filters,
+    check_format,
+    open_h5,
+)
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.exceptions import InputDataError
 from damperwatch.records import Record
@@ -85,6 +91,7 @@ class Dataset:
             self.version = str(attrs["damperwatch_version"])
             self.compression = str(attrs["compression"])
             self._acc = self._file["accelerations"]
+            check_filters(self._acc, self.path)
             self.done = self._file["done"][()] == 1
             self.complete = bool(attrs["complete"]) and bool(self.done.all())
             self.killed = bool(attrs.get("writer_open", 0)) and not self.complete

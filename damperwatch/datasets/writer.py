@@ -34,10 +34,11 @@ from damperwatch import __version__
 from damperwatch.datasets.labels import LABEL_COLUMNS, label_dtype
 from damperwatch.datasets.schema import (
     COMPRESSIONS,
+    DEFAULT_COMPRESSION,
     FORMAT,
     FORMAT_VERSION,
-    GZIP_LEVEL,
     check_format,
+    chunk_filters,
     early_dcpl,
     open_h5,
 )
@@ -70,10 +71,9 @@ def _new_file(path: Path, spec: DatasetSpec, compression: str) -> h5py.File:
             "n_records": n, "max_samples": samples, "compression": compression,
             "complete": 0, "writer_open": 1,
         })
-        filters = {"compression": "gzip", "compression_opts": GZIP_LEVEL,
-                   "shuffle": True} if compression == "gzip" else {}
         acc = f.create_dataset("accelerations", (n, channels, samples), dtype="<f4",
-                               chunks=(1, channels, samples), fillvalue=np.nan, **filters)
+                               chunks=(1, channels, samples), fillvalue=np.nan,
+                               **chunk_filters(compression))
         acc.attrs.update({"units": "m/s^2", "dims": ["record", "channel", "sample"]})
         labels = f.create_dataset("labels", (n,), dtype=label_dtype(), dcpl=early_dcpl())
         labels.attrs["units"] = json.dumps({k: v[1] for k, v in LABEL_COLUMNS.items()})
@@ -133,7 +133,7 @@ class DatasetWriter:
 
     @classmethod
     def create(cls, path: str | os.PathLike, spec: DatasetSpec,
-               compression: str = "gzip") -> DatasetWriter:
+               compression: str = DEFAULT_COMPRESSION) -> DatasetWriter:
         """Create a new, empty dataset file for ``spec`` (the file must not exist).
 
         Parameters
@@ -142,8 +142,9 @@ class DatasetWriter:
             The file to create.
         spec : DatasetSpec
             The settings; they size the datasets and go into the attributes.
-        compression : {"gzip", "none"}
-            Chunk compression.
+        compression : str
+            Chunk compression, one of
+            :data:`~damperwatch.datasets.schema.COMPRESSIONS`.
         """
         if compression not in COMPRESSIONS:
             raise DamperwatchError(
@@ -164,7 +165,7 @@ class DatasetWriter:
             The existing file.
         spec : DatasetSpec
             The settings; they must equal the file's.
-        compression : {"gzip", "none"}, optional
+        compression : str, optional
             If given, must equal the file's.
 
         Raises

@@ -375,9 +375,21 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     m = min(count, math.ceil(40.0 / decay * fs) if decay > 0 else count)
     weight = np.where(rec.paired, 2.0, 1.0)
     amplitude = c * (weight * (z0 - z_ss))  # (5, n_modes)
-    tau = np.arange(m) / fs
-    out[:, :m] += (amplitude @ np.exp(lam[:, None] * tau[None])).real
+    out[:, :m] += (amplitude @ _modal_powers(lam / fs, m)).real
     return out
+
+
+def _modal_powers(lam_dt: np.ndarray, m: int) -> np.ndarray:
+    """``exp(lam_dt[k] j)`` for j < m, shape (n_modes, m), from two short tables.
+
+    ``exp(l (a B + b)) = exp(l a B) exp(l b)``: ``2 sqrt(m)`` exponentials and
+    one product per entry instead of an exponential per entry (relative error
+    about 2 eps).
+    """
+    block = max(1, math.isqrt(max(m - 1, 0)) + 1)
+    coarse = np.exp(np.outer(lam_dt, block * np.arange(-(-m // block))))  # (n_modes, A)
+    fine = np.exp(np.outer(lam_dt, np.arange(block)))  # (n_modes, B)
+    return (coarse[:, :, None] * fine[:, None, :]).reshape(lam_dt.size, -1)[:, :m]
 
 
 def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray
