@@ -83,13 +83,14 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
         # Drawn for all five points, so the noise of a point does not depend on `channels`.
         acc = acc + std[:, None] * noise_rng(spec, index).standard_normal(acc.shape)
     rows = [POINTS.index(c) for c in spec.channels]
+    acc = acc if rows == list(range(len(POINTS))) else acc[rows]  # no copy for all five
     labels["n_samples"] = record.n_samples
     labels["analysis_start"] = record.analysis_start
     labels = {name: labels[name] for name in LABEL_COLUMNS}
     metadata = dict(record.metadata)
     metadata.update(failed=labels["failed"], labels=labels, dataset_index=int(index),
                     dataset_seed=spec.seed)
-    return Record(acc[rows], record.fs, spec.channels, record.speed_kmh, record.analysis_start,
+    return Record(acc, record.fs, spec.channels, record.speed_kmh, record.analysis_start,
                   metadata)
 
 

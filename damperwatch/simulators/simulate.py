@@ -8,10 +8,10 @@ Time domain
     enlarged matrix exponential of
     :func:`~damperwatch.simulators.state_space.discretise` is diagonal and
     reduces to the exponential-integrator functions ``phi_1 .. phi_4`` of each
-    eigenvalue.  The recurrence ``z[n+1] = mu z[n] + f[n]`` then runs as one
-    real second-order :func:`scipy.signal.lfilter` per complex-conjugate mode
-    pair.  No general-purpose ODE solver is involved, and the stiff contact
-    modes cost nothing extra.
+    eigenvalue.  The recurrence ``z[n+1] = mu z[n] + f[n]`` of each complex mode
+    then runs as a blocked scan: small triangular matrix products for all blocks
+    at once, then the same recurrence over the block starts.  No general-purpose
+    ODE solver is involved, and the stiff contact modes cost nothing extra.
 
     By default (``method="superposition"``) the recurrence covers the lead-in
     only.  Once both wheelsets are past the smoothing length the input is a
@@ -32,7 +32,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.signal
 from threadpoolctl import ThreadpoolController
 
 from damperwatch import __version__
@@ -332,8 +331,8 @@ def simulate(
         acc = np.empty((len(POINTS), n))
         acc[:, :junction + 1] = lead[:, ::substeps]
         if junction < n - 1:
-            acc[:, junction:] = _superpose(rec, profile, v, 2 * p.a_b, junction / fs, fs,
-                                           n - junction, z_junction)
+            _superpose(rec, profile, v, 2 * p.a_b, junction / fs, fs, z_junction,
+                       acc[:, junction:])
     return Record(acc, float(fs), POINTS, float(speed_kmh), float(start),
                   _metadata(speed_kmh, p, d, profile, fs))
 
@@ -349,8 +348,9 @@ def _wheel_phasors(profile: TrackProfile, wheelbase: float) -> np.ndarray:
 
 
 def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheelbase: float,
-               t0: float, fs: float, count: int, z0: np.ndarray) -> np.ndarray:
-    """Exact response (5, count) from ``t0`` on: steady state plus the modal transient.
+               t0: float, fs: float, z0: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Exact response from ``t0`` on, written into ``out`` (5, count): steady state
+    plus the modal transient.
 
     For a sum of sinusoids the solution is ``x = x_ss + exp(A (t - t0)) (x(t0) - x_ss(t0))``.
     In modal coordinates, with ``u = Re sum_p W_p exp(i omega_p t)`` and a complex
@@ -369,7 +369,8 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     modal = bw / (iw - lam)
     partner = np.where(rec.paired, 1.0, 0.0) * bw_conj.conj() / (iw - lam.conj())
     Y = modal @ c.T + partner @ c.conj().T + W @ rec.feedthrough.T  # (P, 5)
-    out = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
+    count = out.shape[1]
+    cosine_sum(Y.T, omega, t0, 1.0 / fs, count, out=out)
     # The transient decays: evaluate it only until it is far below round-off.
     decay = float(np.min(-lam.real))
     m = min(count, math.ceil(40.0 / decay * fs) if decay > 0 else count)
@@ -397,27 +398,54 @@ def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray
     """Recurrence from rest for inputs u, udot of shape (4, n).
 
     Returns the outputs (5, n) and the complex modal state (n_modes,) at the last step.
-
-    Each complex mode ``z[n+1] = mu z[n] + f[n]`` is run as a real recursion on
-    its real and imaginary parts: ``z = (1 - conj(mu) q^-1) f / (1 - 2 Re(mu) q^-1
-    + |mu|^2 q^-2)``, which real ``lfilter`` does three times faster than complex.
+    Each complex mode runs ``z[n+1] = mu z[n] + f[n]`` (:func:`_modal_scan`).
     """
     hud = rec.dt * udot
     stacked = np.vstack([u[:, :-1], u[:, 1:], hud[:, :-1], hud[:, 1:]])  # (16, n-1)
-    f = rec.forcing.T @ stacked  # (2 n_modes, n-1): Re f_0, Im f_0, Re f_1, ...
-    n = u.shape[1]
-    z = np.zeros((2 * rec.mu.size, n))  # the bogie starts at rest on a flat track
-    for i, mu in enumerate(rec.mu):
-        fr, fi = f[2 * i], f[2 * i + 1]
-        if mu.imag == 0.0:  # a real (overdamped) mode: first order, real forcing
-            z[2 * i, 1:] = scipy.signal.lfilter([1.0], [1.0, -mu.real], fr)
-            continue
-        g = f[2 * i:2 * i + 2].copy()
-        g[0, 1:] -= mu.real * fr[:-1] + mu.imag * fi[:-1]
-        g[1, 1:] -= mu.real * fi[:-1] - mu.imag * fr[:-1]
-        z[2 * i:2 * i + 2, 1:] = scipy.signal.lfilter(
-            [1.0], [1.0, -2.0 * mu.real, abs(mu) ** 2], g, axis=-1)
-    return rec.output.T @ z + rec.feedthrough @ u, z[0::2, -1] + 1j * z[1::2, -1]
+    # Interleaved (Re f_0, Im f_0, Re f_1, ...) columns: a complex view, no copy.
+    f = np.ascontiguousarray(stacked.T) @ rec.forcing  # (n-1, 2 n_modes)
+    z = _modal_scan(np.log(rec.mu), f.view(complex).T)  # (n_modes, n); from rest
+    weighted = rec.output[0::2].T + 1j * -rec.output[1::2].T  # (5, n_modes): w C V
+    return (weighted @ z).real + rec.feedthrough @ u, z[:, -1]
+
+
+#: Samples per block of :func:`_modal_scan`.
+SCAN_BLOCK = 16
+
+
+def _modal_scan(lam_dt: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """``z[:, m+1] = exp(lam_dt) z[:, m] + f[:, m]`` from ``z[:, 0] = 0``, shape (K, N+1).
+
+    Exact up to round-off, in blocks of ``SCAN_BLOCK`` samples: inside a block
+    ``z = T f`` with the lower-triangular ``T[j, i] = mu^(j-i)`` (one batched
+    matrix product for all blocks), and the states at the block starts obey the
+    same recurrence with ``mu^SCAN_BLOCK`` over the block-end values, solved the
+    same way.  Plain numpy (no per-sample Python loop, no scipy.signal).
+
+    Parameters
+    ----------
+    lam_dt : ndarray, shape (K,), complex
+        ``lambda dt`` of each mode (``mu = exp(lambda dt)``).
+    f : ndarray, shape (K, N), complex
+        Forcing of each step.
+    """
+    K, N = f.shape
+    block = SCAN_BLOCK
+    nb = -(-N // block)
+    F = np.zeros((K, nb * block), dtype=complex)
+    F[:, :N] = f
+    F = F.reshape(K, nb, block)
+    j = np.arange(block)
+    lag = j[None, :] - j[:, None]  # [i, j] -> j - i
+    Tt = np.where(lag >= 0, np.exp(lam_dt[:, None, None] * np.maximum(lag, 0)), 0.0)
+    local = F @ Tt  # (K, nb, block): the block's own forcing, from a zero start
+    if nb > 1:
+        starts = _modal_scan(lam_dt * block, local[:, :-1, -1])  # (K, nb)
+        local += np.exp(lam_dt[:, None] * (j + 1))[:, None, :] * starts[:, :, None]
+    z = np.empty((K, N + 1), dtype=complex)
+    z[:, 0] = 0.0
+    z[:, 1:] = local.reshape(K, -1)[:, :N]
+    return z
 
 
 def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,

@@ -80,7 +80,16 @@ def _plan(n_terms: int, block: int, step: float, carrier_step: float
     return length, pre, kernel_fft, post
 
 
-def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int) -> np.ndarray:
+def _ifft_in_place(x: np.ndarray) -> np.ndarray:
+    """Inverse FFT along the last axis, into ``x`` where numpy can (>= 2.0)."""
+    try:
+        return np.fft.ifft(x, axis=-1, out=x)
+    except TypeError:  # numpy < 2.0: no ``out``
+        return np.fft.ifft(x, axis=-1)
+
+
+def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
+               out: np.ndarray | None = None) -> np.ndarray:
     """``Re sum_p coeffs[r, p] exp(i k_p (s0 + m ds))`` for m = 0 .. n-1.
 
     The grid is cut into blocks of ``BLOCK_FFT_LENGTH - P + 1`` points, each
@@ -97,15 +106,20 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int) 
         Grid start and spacing (m or s).
     n : int
         Number of grid points.
+    out : ndarray, shape (rows, n), float, optional
+        Where to write the sums (e.g. a slice of a record), instead of a new array.
 
     Returns
     -------
     ndarray, shape (rows, n)
+        ``out`` if given.
     """
     coeffs = np.atleast_2d(coeffs)
     rows = coeffs.shape[0]
+    if out is None:
+        out = np.empty((rows, max(int(n), 0)))
     if n <= 0:
-        return np.zeros((rows, 0))
+        return out
     k = np.asarray(k, dtype=float)
     step = float((k[1] - k[0]) * ds) if k.size > 1 else 0.0
     block = max(1, min(int(n), fft_length(BLOCK_FFT_LENGTH) - k.size + 1))
@@ -117,10 +131,14 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int) 
     a = (coeffs[:, None, :] * pre) * np.exp(1j * np.outer(starts, k))[None]
     spectrum = np.fft.fft(a, n=length, axis=-1)
     spectrum *= kernel_fft
-    conv = np.fft.ifft(spectrum, axis=-1)[..., :block]
-    # Re(post * conv) without forming the complex product.
-    out = post.real * conv.real - post.imag * conv.imag
-    return out.reshape(rows, -1)[:, :n]
+    conv = _ifft_in_place(spectrum)[..., :block]
+    conv *= post
+    full = (n_blocks - 1) * block
+    blocks = out[:, :full]
+    blocks.shape = (rows, n_blocks - 1, block)  # a view of ``out``, or an error, never a copy
+    blocks[...] = conv.real[:, :-1]
+    out[:, full:] = conv.real[:, -1, :n - full]
+    return out
 
 
 def cosine_sum_direct(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int

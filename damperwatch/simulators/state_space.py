@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators.dofs import CORNERS, DOFS, N_DOF, POINTS
@@ -141,6 +140,8 @@ def discretise(model: StateSpace, dt: float) -> CubicHoldModel:
     F[:n, n:n + m] = dt * model.B
     for k in range(3):
         F[n + k * m:n + (k + 1) * m, n + (k + 1) * m:n + (k + 2) * m] = np.eye(m)
+    import scipy.linalg  # here only: importing it costs more than a dataset record
+
     E = scipy.linalg.expm(F)[:n]
     Phi = E[:, :n]
     E0, E1, E2, E3 = (E[:, n + k * m:n + (k + 1) * m] for k in range(4))

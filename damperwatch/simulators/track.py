@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.integrate
 
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators.sinusoids import cosine_sum
@@ -146,6 +145,8 @@ def quality_constant(sigma: float, wavelengths: tuple[float, float] = SIGMA_BAND
 
 def _cross_level_constant(sigma: float) -> float:
     lo, hi = 2 * math.pi / SIGMA_BAND[1], 2 * math.pi / SIGMA_BAND[0]
+    import scipy.integrate  # here only: its import costs more than a dataset record
+
     integral = scipy.integrate.quad(lambda w: float(cross_level_psd(w, 1.0)), lo, hi)[0]
     return 2 * math.pi * sigma**2 / integral
 
