@@ -37,8 +37,9 @@ from threadpoolctl import ThreadpoolController
 from damperwatch import __version__
 from damperwatch.exceptions import ParameterError, SamplingRateError
 from damperwatch.records import Record
-from damperwatch.simulators.dofs import POINTS
+from damperwatch.simulators.dofs import N_DOF, POINTS
 from damperwatch.simulators.frequency_response import track_response
+from damperwatch.simulators.matrices import point_vectors
 from damperwatch.simulators.parameters import BogieParameters, DamperState
 from damperwatch.simulators.sinusoids import cosine_sum
 from damperwatch.simulators.state_space import state_space
@@ -119,6 +120,11 @@ class _ModalRecurrence:
     modal_B: np.ndarray  # (n_modes, 4) rows of V^-1 B
     modal_C: np.ndarray  # (5, n_modes) columns of C V (no pair weight)
     paired: np.ndarray  # (n_modes,) True where the mode stands for a conjugate pair
+    # The points sit on the rigid frame: accelerations = kinematics @ (frame bounce,
+    # pitch, roll accelerations).  The closed form synthesises those 3 rows, not 5.
+    kinematics: np.ndarray  # (5, 3) rows of point_vectors on the frame coordinates
+    frame_C: np.ndarray  # (3, n_modes) modal state -> frame accelerations (no pair weight)
+    frame_D: np.ndarray  # (3, 4) feedthrough to the frame accelerations
 
 
 @lru_cache(maxsize=1)
@@ -164,6 +170,8 @@ def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _Mod
     matrix exponential per damper state (tests compare both).
     """
     model = state_space(params, damper)
+    H = point_vectors(params)
+    frame = np.flatnonzero(np.any(H != 0, axis=0))  # the coordinates the points move with
     lam, V = np.linalg.eig(model.A)
     cond = np.linalg.cond(V)
     if cond > 1e10:
@@ -196,6 +204,9 @@ def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _Mod
         modal_B=modal_B,
         modal_C=model.C @ V_keep,
         paired=lam.imag > 0,
+        kinematics=H[:, frame],
+        frame_C=model.A[N_DOF + frame] @ V_keep,
+        frame_D=model.B[N_DOF + frame],
     )
 
 
@@ -357,10 +368,14 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     mode ``zdot = lambda z + b . u``, the steady state is
     ``z_ss = 1/2 sum_p [b.W_p e^{i omega t} / (i omega - lambda) + b.conj(W_p) e^{-i omega t}
     / (-i omega - lambda)]``.
+
+    The reference points are on the rigid frame, so the sums are taken for the
+    frame's bounce, pitch and roll accelerations (3 rows) and mapped onto the
+    5 points with the kinematic vectors: 40 % fewer FFTs, the same numbers.
     """
     omega = speed * profile.wavenumbers  # the one spatial -> temporal step of the closed form
     W = _wheel_phasors(profile, wheelbase)
-    lam, b, c = rec.lam, rec.modal_B, rec.modal_C
+    lam, b, c = rec.lam, rec.modal_B, rec.frame_C
     bw, bw_conj = W @ b.T, W.conj() @ b.T  # (P, n_modes)
     iw = 1j * omega[:, None]
     phase = np.exp(iw * t0)
@@ -368,15 +383,16 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     # Output phasors: each kept mode plus its conjugate partner, plus the feedthrough.
     modal = bw / (iw - lam)
     partner = np.where(rec.paired, 1.0, 0.0) * bw_conj.conj() / (iw - lam.conj())
-    Y = modal @ c.T + partner @ c.conj().T + W @ rec.feedthrough.T  # (P, 5)
+    Y = modal @ c.T + partner @ c.conj().T + W @ rec.frame_D.T  # (P, 3) frame accelerations
     count = out.shape[1]
-    cosine_sum(Y.T, omega, t0, 1.0 / fs, count, out=out)
+    frame = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
     # The transient decays: evaluate it only until it is far below round-off.
     decay = float(np.min(-lam.real))
     m = min(count, math.ceil(40.0 / decay * fs) if decay > 0 else count)
     weight = np.where(rec.paired, 2.0, 1.0)
-    amplitude = c * (weight * (z0 - z_ss))  # (5, n_modes)
-    out[:, :m] += (amplitude @ _modal_powers(lam / fs, m)).real
+    amplitude = c * (weight * (z0 - z_ss))  # (3, n_modes)
+    frame[:, :m] += (amplitude @ _modal_powers(lam / fs, m)).real
+    out[...] = rec.kinematics @ frame
     return out
 
 
