@@ -1,24 +1,36 @@
-"""Dataset generation throughput, where the time goes, file size and peak memory.
+"""Dataset generation: the issue-11 run, old path against new, codecs, time shares, memory.
 
-Records: 2 km at 140 km/h, 500 Hz, five channels (25 715 samples each), the
-default damper grid (healthy + four dampers x five levels).
+The run (issue 11), exactly::
 
-1. Per-record costs in this process: simulation (``record_for``), chunk
-   encoding (shuffle + deflate, or none), and the parent's write.
-2. The baseline a researcher would write: a loop calling ``simulate`` and
-   assigning ``dset[i] = acc`` to an h5py dataset with h5py's gzip filter.
-3. End-to-end generation with 1 and 2 workers, gzip and none, including
-   writing; "cold" includes starting the workers (importing scipy in each).
-   The worker-side simulate and encode seconds are summed, so the rest --
-   writing, IPC, scheduling, idle workers -- is measured, not guessed.
-4. The storage pipeline alone: workers re-encode a real record instead of
-   simulating, so the rate shows what encoding + IPC + writing sustain once
-   the simulator is faster.
-5. Peak memory (RSS of the process tree, sampled from /proc) for 100 and 2000
-   records: flat memory means the same peak for both.
+    damperwatch generate -o d.h5 --speeds 60 80 100 120 140 160 --realisations 3 \\
+        --length 2000 --fs 500 --no-progress --jobs J
 
-Usage: ``python benchmarks/bench_generate.py [--quick] [--json FILE]``.  The
-figures depend on the machine's load: run it on an otherwise idle machine.
+450 records of 2 km at 500 Hz (22 501 to 60 001 samples x 5 channels), default
+compression, writing included.  Parts (``--part``, default all):
+
+``run``     The command above for ``--jobs 1`` and ``--jobs 2``, with the code of
+            this tree ("new") and of a baseline revision ("old", ``git archive``
+            of ``--baseline``, default the commit before the performance work),
+            one after the other in this run.  For each: wall time of the whole
+            command, the generation time it prints, CPU seconds of the process
+            tree (``wait4`` rusage: user + system, workers included), the load
+            average before and after, and the file size per record.
+``codecs``  Each compression on the same 30 records of the run: CPU ms per record
+            to encode (median) and kB per record stored.
+``shares``  An in-process (``n_jobs=1``) generation of the 450 records with each
+            code: the share of time spent simulating, compressing and writing
+            (everything else in the parent: writing, commits, labels).
+``memory``  Peak RSS of the process tree for 150 and 600 records of the same
+            grid (``--jobs 2``): flat memory means the same peak.
+
+The machine is shared: wall-clock rates depend on the load, so every figure
+comes with the load average, and the quiet-machine rate is *estimated* from CPU
+time: ``records / CPU s`` for one worker, ``2 x records / CPU s`` for two on
+two cores (an upper bound: it assumes both cores busy all the time).
+
+Usage: ``python benchmarks/bench_generate.py [--part run codecs shares memory]
+[--baseline REV] [--json FILE]``.  Each part takes well under 3 minutes on a
+quiet 2-core machine; under heavy load run the parts one at a time.
 """
 
 from __future__ import annotations
@@ -28,126 +40,192 @@ import json
 import os
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
-import zlib
 from pathlib import Path
 
-import h5py
-import numpy as np
+ROOT = Path(__file__).resolve().parents[1]
+#: The commit before the performance work of issue 11 (gzip chunks, loky workers).
+BASELINE = "eb6e720"
+SPEEDS = ("60", "80", "100", "120", "140", "160")
+ARGS = ["generate", "-o", "d.h5", "--speeds", *SPEEDS, "--realisations", "3", "--length",
+        "2000", "--fs", "500", "--no-progress"]
+N_RECORDS = 450
+_MAIN = "import sys; from damperwatch.cli import main; sys.exit(main(sys.argv[1:]))"
 
-from damperwatch.datasets import DatasetSpec, record_for
+_SPEC = ("DatasetSpec(speeds=(60.0, 80.0, 100.0, 120.0, 140.0, 160.0), realisations={r}, "
+         "length=2000.0, fs=500.0, healthy_repeats=5)")
+
+_SHARES_CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from damperwatch.datasets import DatasetSpec
 from damperwatch.datasets.generate import fill
-from damperwatch.datasets.schema import encode_chunk
 from damperwatch.datasets.writer import DatasetWriter
-from damperwatch.simulators import DamperState, TrackSettings, simulate
+spec = SPEC
+t1 = time.perf_counter()
+cpu0 = time.process_time()
+writer = DatasetWriter.create(sys.argv[1], spec)
+totals = fill(writer, n_jobs=1, progress=False)
+writer.finish()
+writer.close()
+print(json.dumps({"wall": time.perf_counter() - t1, "cpu": time.process_time() - cpu0,
+                  "import": t1 - t0, "simulate": totals["simulate"],
+                  "encode": totals["encode"], "records": spec.n_records,
+                  "compression": writer.compression}))
+"""
+
+_MEMORY_CHILD = """
+import sys
+from damperwatch.datasets import DatasetSpec, generate
+spec = SPEC
+generate(spec, sys.argv[1], n_jobs=2, overwrite=True, progress=False)
+"""
 
 
-def spec_for(n_records: int, seed: int = 0) -> DatasetSpec:
-    """A 140 km/h, 2 km, 500 Hz dataset of about ``n_records`` records (21 per realisation)."""
-    return DatasetSpec(speeds=(140.0,), length=2000.0, fs=500.0, seed=seed,
-                       realisations=max(1, round(n_records / 21)))
+def _load() -> float:
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return float("nan")
 
 
-def component_costs(n: int, tmp: Path) -> dict:
-    """Median per-record seconds of simulating, encoding and writing, in this process."""
-    spec = spec_for(n)
-    record_for(spec, 0)  # warm the caches and imports
-    sims, encs, nones, chunks = [], [], [], []
-    for i in range(n):
-        t0 = time.perf_counter()
-        rec = record_for(spec, i % spec.n_records)
-        t1 = time.perf_counter()
-        chunk = encode_chunk(rec.accelerations, spec.max_samples, "gzip")
-        t2 = time.perf_counter()
-        encode_chunk(rec.accelerations, spec.max_samples, "none")
-        t3 = time.perf_counter()
-        sims.append(t1 - t0)
-        encs.append(t2 - t1)
-        nones.append(t3 - t2)
-        chunks.append((i, chunk, tuple(rec.metadata["labels"].values())))
-    writer = DatasetWriter.create(tmp / "write.h5", spec, "gzip")
+def baseline_tree(rev: str, tmp: Path) -> Path:
+    """The ``damperwatch`` package of revision ``rev``, extracted under ``tmp``."""
+    out = tmp / f"baseline-{rev}"
+    out.mkdir()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "damperwatch"],
+                             check=True, capture_output=True).stdout
+    archive_path = tmp / "baseline.tar"
+    archive_path.write_bytes(archive)
+    with tarfile.open(archive_path) as tar:
+        if hasattr(tarfile, "data_filter"):
+            tar.extractall(out, filter="data")
+        else:
+            tar.extractall(out)  # our own repository's archive
+    return out
+
+
+def _env(code: Path) -> dict:
+    return dict(os.environ, PYTHONPATH=str(code), OMP_NUM_THREADS="1")
+
+
+def exact_run(code: Path, jobs: int, tmp: Path) -> dict:
+    """The issue's command with the package at ``code``, in a child process."""
+    out = tmp / "d.h5"
+    out.unlink(missing_ok=True)
+    load0 = _load()
     t0 = time.perf_counter()
-    for i, chunk, labels in chunks:
-        writer.write(i, chunk, labels, zlib.crc32(chunk))
-    writer.commit()
-    t_write = (time.perf_counter() - t0) / n
-    writer.close()
+    proc = subprocess.Popen([sys.executable, "-c", _MAIN, *ARGS, "--jobs", str(jobs)],
+                            cwd=tmp, env=_env(code), stdout=subprocess.PIPE, text=True)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    text = proc.stdout.read()
+    proc.stdout.close()
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"generate failed:\n{text}")
+    generation = float(text.rsplit(" in ", 1)[1].split(" s", 1)[0])
+    cpu = usage.ru_utime + usage.ru_stime
+    return {"jobs": jobs, "wall": wall, "generation": generation, "cpu": cpu,
+            "load_before": load0, "load_after": _load(),
+            "bytes_per_record": out.stat().st_size / N_RECORDS,
+            "rate_wall": N_RECORDS / wall, "rate_generation": N_RECORDS / generation,
+            "cpu_ms_per_record": 1e3 * cpu / N_RECORDS,
+            "rate_estimate": min(jobs, os.cpu_count() or 1) * N_RECORDS / cpu}
+
+
+def part_run(codes: dict[str, Path], tmp: Path) -> list[dict]:
+    print(f"\nthe issue-11 run: {' '.join(ARGS)} --jobs J ({N_RECORDS} records)")
+    print(f"{'code':<5}{'jobs':>5}{'wall s':>8}{'rec/s':>7}{'gen s':>7}{'rec/s':>7}"
+          f"{'CPU s':>7}{'ms/rec':>8}{'est. rec/s':>11}{'kB/rec':>8}  load")
+    rows = []
+    for name, code in codes.items():
+        for jobs in (1, 2):
+            r = exact_run(code, jobs, tmp)
+            r["code"] = name
+            rows.append(r)
+            print(f"{name:<5}{jobs:>5}{r['wall']:>8.2f}{r['rate_wall']:>7.0f}"
+                  f"{r['generation']:>7.2f}{r['rate_generation']:>7.0f}{r['cpu']:>7.2f}"
+                  f"{r['cpu_ms_per_record']:>8.1f}{r['rate_estimate']:>11.0f}"
+                  f"{r['bytes_per_record'] / 1e3:>8.0f}  {r['load_before']:.1f} -> "
+                  f"{r['load_after']:.1f}")
+    print("wall: whole command (start-up included); gen: the time generate prints; CPU: "
+          "process tree, user + system; est.: quiet-machine rate estimated from CPU time "
+          "(jobs x records / CPU s), an estimate, not a measurement")
+    for name in codes:
+        one, two = (next(r for r in rows if r["code"] == name and r["jobs"] == j)
+                    for j in (1, 2))
+        print(f"{name}: --jobs 2 / --jobs 1 = {two['rate_generation'] / one['rate_generation']:.2f}"
+              f" (generation time), {two['rate_wall'] / one['rate_wall']:.2f} (whole command),"
+              f" {two['rate_estimate'] / one['rate_estimate']:.2f} (CPU-time estimate)")
+    if len(codes) == 2:
+        new, old = ({j: next(r for r in rows if r["code"] == c and r["jobs"] == j)
+                     for j in (1, 2)} for c in ("new", "old"))
+        for j in (1, 2):
+            print(f"new / old, --jobs {j}: CPU per record {old[j]['cpu'] / new[j]['cpu']:.2f}x "
+                  f"less, generation time {old[j]['generation'] / new[j]['generation']:.2f}x "
+                  "shorter")
+    return rows
+
+
+def part_codecs(tmp: Path) -> list[dict]:
+    import numpy as np
+
+    from damperwatch.datasets import DatasetSpec, record_for
+    from damperwatch.datasets.schema import CODECS, encode_chunk
+
+    spec = DatasetSpec(speeds=tuple(float(v) for v in SPEEDS), realisations=3,
+                       length=2000.0, fs=500.0, healthy_repeats=5)
+    records = [record_for(spec, i).accelerations for i in range(0, N_RECORDS, 15)]
     raw = 4 * len(spec.channels) * spec.max_samples
-    return {"simulate": float(np.median(sims)), "encode_gzip": float(np.median(encs)),
-            "encode_none": float(np.median(nones)), "write": t_write,
-            "gzip_ratio": float(np.mean([len(c[1]) for c in chunks]) / raw)}
+    print(f"\ncodecs, on {len(records)} records of the run (raw chunk {raw / 1e3:.0f} kB, "
+          f"load {_load():.1f}):")
+    print(f"{'compression':<13}{'encode ms':>10}{'kB/rec':>8}{'of raw':>8}  what")
+    rows = []
+    for name, (_, what) in CODECS.items():
+        encode_chunk(records[0], spec.max_samples, name)  # warm (in-memory HDF5 file)
+        times, sizes = [], []
+        for acc in records:
+            t0 = time.process_time()
+            chunk = encode_chunk(acc, spec.max_samples, name)
+            times.append(time.process_time() - t0)
+            sizes.append(len(chunk))
+        r = {"compression": name, "encode_ms": 1e3 * float(np.median(times)),
+             "bytes_per_record": float(np.mean(sizes)), "of_raw": float(np.mean(sizes)) / raw}
+        rows.append(r)
+        print(f"{name:<13}{r['encode_ms']:>10.2f}{r['bytes_per_record'] / 1e3:>8.0f}"
+              f"{r['of_raw']:>8.0%}  {what}")
+    return rows
 
 
-def baseline(n: int, tmp: Path) -> dict:
-    """The straightforward loop: simulate, then h5py's gzip filter on assignment."""
-    spec = spec_for(n)
-    states = spec.states
-    t0 = time.perf_counter()
-    with h5py.File(tmp / "baseline.h5", "w") as f:
-        dset = f.create_dataset("acc", (spec.n_records, 5, spec.max_samples), "f4",
-                                chunks=(1, 5, spec.max_samples), compression="gzip",
-                                compression_opts=1, shuffle=True)
-        for i in range(spec.n_records):
-            state = states[i // spec.realisations]
-            rec = simulate(140.0, DamperState({c: state.level for c in state.corners}),
-                           track=TrackSettings(length=2000.0), seed=i)
-            dset[i, :, :rec.n_samples] = rec.accelerations
-    elapsed = time.perf_counter() - t0
-    return {"records": spec.n_records, "seconds": elapsed, "rate": spec.n_records / elapsed}
+def part_shares(codes: dict[str, Path], tmp: Path) -> list[dict]:
+    print(f"\nwhere the time goes: in-process generation (n_jobs=1) of the {N_RECORDS} records, "
+          "default compression of each code")
+    print(f"{'code':<5}{'codec':>12}{'wall s':>8}{'CPU s':>7}{'simulate':>10}{'compress':>10}"
+          f"{'write+rest':>11}  load")
+    rows = []
+    script = _SHARES_CHILD.replace("SPEC", _SPEC.format(r=3))
+    for name, code in codes.items():
+        load0 = _load()
+        # cwd=tmp: with ``-c`` the working directory comes first on sys.path.
+        out = subprocess.run([sys.executable, "-c", script, str(tmp / f"shares-{name}.h5")],
+                             env=_env(code), cwd=tmp, capture_output=True, text=True,
+                             check=True)
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        r.update(code=name, load_before=load0, load_after=_load())
+        rest = r["wall"] - r["simulate"] - r["encode"]
+        rows.append(r)
+        print(f"{name:<5}{r['compression']:>12}{r['wall']:>8.2f}{r['cpu']:>7.2f}"
+              f"{r['simulate'] / r['wall']:>10.0%}{r['encode'] / r['wall']:>10.0%}"
+              f"{rest / r['wall']:>11.0%}  {r['load_before']:.1f} -> {r['load_after']:.1f}")
+    print("shares of the wall time of the generation (imports excluded); compress = encoding "
+          "the chunk in the worker, write+rest = the parent's writes, commits and labels")
+    return rows
 
 
-def _timed_fill(spec: DatasetSpec, path: Path, jobs: int, compression: str, task=None) -> dict:
-    path.unlink(missing_ok=True)
-    t0 = time.perf_counter()
-    with DatasetWriter.create(path, spec, compression) as writer:
-        totals = fill(writer, n_jobs=jobs, task=task)
-        writer.finish()
-    elapsed = time.perf_counter() - t0
-    busy = (totals["simulate"] + totals["encode"]) / jobs
-    return {"records": spec.n_records, "seconds": elapsed, "rate": spec.n_records / elapsed,
-            "simulate_s": totals["simulate"], "encode_s": totals["encode"],
-            "other_s": elapsed - busy, "bytes_per_record": path.stat().st_size / spec.n_records}
-
-
-def _stand_in(spec, indices, compression):
-    """Worker task without simulation: Gaussian data of a record's size, then the real
-    chunk work (encode, checksum, return).  Only the encoding is timed."""
-    out, t_enc = [], 0.0
-    n = spec.n_samples(140.0)
-    for index in indices:
-        acc = np.random.default_rng(index).standard_normal((len(spec.channels), n),
-                                                          dtype=np.float32)
-        t0 = time.perf_counter()
-        chunk = encode_chunk(acc, spec.max_samples, compression)
-        out.append((int(index), chunk, STAND_IN_LABELS, zlib.crc32(chunk)))
-        t_enc += time.perf_counter() - t0
-    return out, {"simulate": 0.0, "encode": t_enc, "records": len(indices)}
-
-
-#: A label row for the stand-in records (any valid row will do).
-STAND_IN_LABELS = tuple(0 if kind[0] in "fi" else b"none"
-                        for kind, _, _ in __import__("damperwatch.datasets.labels", fromlist=["x"])
-                        .LABEL_COLUMNS.values())
-
-
-def pipeline_capacity(n: int, jobs: int, compression: str, tmp: Path,
-                      batch_size: int | None = None) -> dict:
-    """Records/s of encode + IPC + write when the simulation costs nothing."""
-    spec = spec_for(n)
-    path = tmp / f"pipe_{jobs}_{compression}.h5"
-    path.unlink(missing_ok=True)
-    t0 = time.perf_counter()
-    with DatasetWriter.create(path, spec, compression) as writer:
-        totals = fill(writer, n_jobs=jobs, task=_stand_in, batch_size=batch_size)
-        writer.finish()
-    elapsed = time.perf_counter() - t0
-    return {"records": spec.n_records, "seconds": elapsed, "rate": spec.n_records / elapsed,
-            "encode_ms": 1e3 * totals["encode"] / totals["records"]}
-
-
-def _tree_rss(root: int) -> tuple[int, int]:
-    """(RSS of ``root``, RSS of ``root`` and all its descendants) [bytes]."""
+def _tree_rss(root: int) -> int:
+    """RSS of ``root`` and all its descendants [bytes]."""
     def rss(pid: int) -> int:
         try:
             with open(f"/proc/{pid}/status") as fh:
@@ -172,106 +250,52 @@ def _tree_rss(root: int) -> tuple[int, int]:
         pid = stack.pop()
         total += rss(pid)
         stack.extend(children.get(pid, []))
-    return rss(root), total
+    return total
 
 
-_CHILD = """
-import sys
-from damperwatch.datasets import DatasetSpec, generate
-n, jobs, path = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
-spec = DatasetSpec(speeds=(140.0,), length=2000.0, fs=500.0, realisations=max(1, round(n / 21)))
-generate(spec, path, n_jobs=jobs, overwrite=True, progress=False)
-"""
-
-
-def peak_memory(n: int, jobs: int, tmp: Path) -> dict:
-    """Run a generation in a child process and sample its process tree's RSS."""
-    out = tmp / f"mem_{n}.h5"
-    t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(n), str(jobs), str(out)])
-    peak_parent = peak_total = 0
-    while proc.poll() is None:
-        parent, total = _tree_rss(proc.pid)
-        peak_parent, peak_total = max(peak_parent, parent), max(peak_total, total)
-        time.sleep(0.05)
-    if proc.returncode != 0:
-        raise RuntimeError(f"memory child failed with exit code {proc.returncode}")
-    records = 21 * max(1, round(n / 21))
-    return {"records": records, "parent_mb": peak_parent / 1e6, "tree_mb": peak_total / 1e6,
-            "rate": records / (time.perf_counter() - t0)}
+def part_memory(tmp: Path) -> list[dict]:
+    print("\npeak memory, --jobs 2, default compression (process tree RSS, sampled every 20 ms):")
+    rows = []
+    for realisations in (1, 4):
+        script = _MEMORY_CHILD.replace("SPEC", _SPEC.format(r=realisations))
+        proc = subprocess.Popen([sys.executable, "-c", script, str(tmp / "mem.h5")],
+                                env=_env(ROOT), cwd=tmp)
+        peak = 0
+        while proc.poll() is None:
+            peak = max(peak, _tree_rss(proc.pid))
+            time.sleep(0.02)
+        if proc.returncode != 0:
+            raise RuntimeError("memory child failed")
+        r = {"records": 150 * realisations, "tree_mb": peak / 1e6}
+        rows.append(r)
+        print(f"  {r['records']:>5} records: {r['tree_mb']:6.0f} MB")
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer records (a few minutes)")
+    parser.add_argument("--part", nargs="+", default=["run", "codecs", "shares", "memory"],
+                        choices=["run", "codecs", "shares", "memory"])
+    parser.add_argument("--baseline", default=BASELINE,
+                        help=f"git revision of the old path (default {BASELINE}); 'none' to skip")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     args = parser.parse_args(argv)
-    n = 84 if args.quick else 210
-    mem_sizes = (105, 420) if args.quick else (105, 2016)
-    try:
-        load = os.getloadavg()[0]
-    except OSError:
-        load = float("nan")
-    print(f"damperwatch dataset generation, 2 km at 140 km/h, 500 Hz, 5 channels; "
-          f"{os.cpu_count()} CPU(s), load average {load:.1f} at start")
+    print(f"damperwatch dataset generation (issue 11); {os.cpu_count()} CPU(s), load average "
+          f"{_load():.1f} at the start")
     results: dict = {}
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        c = component_costs(21 if args.quick else 42, tmp)
-        results["components"] = c
-        print("\nper record, in one process (median):")
-        print(f"  simulate (record_for)          {c['simulate'] * 1e3:7.1f} ms")
-        print(f"  encode: shuffle + deflate      {c['encode_gzip'] * 1e3:7.1f} ms "
-              f"(chunk {c['gzip_ratio']:.0%} of raw float32)")
-        print(f"  encode: none                   {c['encode_none'] * 1e3:7.1f} ms")
-        print(f"  write in the parent            {c['write'] * 1e3:7.2f} ms")
-        print(f"  -> ceiling on 2 cores: gzip {2 / (c['simulate'] + c['encode_gzip']):.0f} "
-              f"rec/s, none {2 / (c['simulate'] + c['encode_none']):.0f} rec/s; the simulator "
-              f"alone caps it at {2 / c['simulate']:.0f} rec/s")
-
-        base = baseline(n, tmp)
-        results["baseline"] = base
-        print(f"\nbaseline loop (simulate + h5py gzip assignment, 1 process): "
-              f"{base['rate']:6.1f} rec/s ({base['records']} records)")
-
-        print(f"\n{'generate':<28}{'records':>8}{'s':>7}{'rec/s':>7}{'x base':>8}{'kB/rec':>8}"
-              f"{'sim s':>7}{'enc s':>7}{'other s':>9}")
-        results["generate"] = []
-        runs = [(1, "gzip", "in-process"), (2, "gzip", "cold"), (2, "gzip", "warm"),
-                (2, "none", "warm")]
-        for jobs, compression, note in runs:
-            r = _timed_fill(spec_for(n), tmp / f"e2e_{jobs}_{compression}.h5", jobs, compression)
-            r.update(jobs=jobs, compression=compression, note=note)
-            results["generate"].append(r)
-            label = f"{jobs} worker(s), {compression}, {note}"
-            print(f"  {label:<26}{r['records']:>8}{r['seconds']:>7.1f}{r['rate']:>7.1f}"
-                  f"{r['rate'] / base['rate']:>8.2f}{r['bytes_per_record'] / 1e3:>8.0f}"
-                  f"{r['simulate_s']:>7.1f}{r['encode_s']:>7.1f}{r['other_s']:>9.1f}")
-        print("  sim s / enc s: worker seconds summed; other s = wall - (sim + enc) / workers "
-              "(writing, IPC, scheduling, start-up, idle)")
-
-        print("\nstorage pipeline alone (no simulation; encode + IPC + write of real chunks):")
-        results["pipeline"] = []
-        for jobs, compression in ((2, "gzip"), (2, "none")):
-            r = pipeline_capacity(4 * n, jobs, compression, tmp)
-            r.update(jobs=jobs, compression=compression)
-            results["pipeline"].append(r)
-            print(f"  {jobs} workers, {compression:<4}: {r['rate']:7.0f} rec/s "
-                  f"({r['records']} records in {r['seconds']:.1f} s)")
-
-        print("\npeak memory, 2 workers, gzip (RSS sampled every 50 ms):")
-        results["memory"] = []
-        for size in mem_sizes:
-            m = peak_memory(size, 2, tmp)
-            results["memory"].append(m)
-            print(f"  {m['records']:>5} records: writer process {m['parent_mb']:6.0f} MB, "
-                  f"whole process tree {m['tree_mb']:6.0f} MB ({m['rate']:.0f} rec/s incl. "
-                  "start-up)")
-        best = max(r["rate"] for r in results["generate"] if r["jobs"] == 2)
-        print(f"\nissue target: >= 200 rec/s on 2 cores including writing; measured "
-              f"{best:.0f} rec/s end to end, bounded by the simulator's "
-              f"{c['simulate'] * 1e3:.0f} ms per record; the storage pipeline alone sustains "
-              f"{results['pipeline'][0]['rate']:.0f} rec/s (gzip)")
+        codes = {"new": ROOT}
+        if args.baseline != "none" and {"run", "shares"} & set(args.part):
+            codes["old"] = baseline_tree(args.baseline, tmp)
+        if "run" in args.part:
+            results["run"] = part_run(codes, tmp)
+        if "codecs" in args.part:
+            results["codecs"] = part_codecs(tmp)
+        if "shares" in args.part:
+            results["shares"] = part_shares(codes, tmp)
+        if "memory" in args.part:
+            results["memory"] = part_memory(tmp)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
