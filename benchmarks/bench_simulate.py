@@ -1,4 +1,4 @@
-"""Benchmark: damperwatch.simulate against scipy.integrate.solve_ivp on the same record.
+"""Benchmark: damperwatch.simulate against solve_ivp, lsim and cont2discrete + dlsim.
 
 One record (default 2 km at 140 km/h, 500 Hz output) of the 22-state model is
 computed four ways, in one run:
@@ -15,6 +15,18 @@ computed four ways, in one run:
 Each is compared with the closed-form steady state (``steady_state``) and with
 the others after the lead-in.  Then the throughput of many records (different
 seeds; and a different damper state every record) and the peak memory.
+
+What a controls researcher would write for a linear model, at equal accuracy
+(``--controls``, on by default): ``scipy.signal.lsim`` (first-order hold) and
+``scipy.signal.cont2discrete`` + ``dlsim`` (zero- and first-order hold) on the
+same ``A, B, C, D`` and the same irregularity under each wheel (exact values
+from the profile), the input grid refined by 1, 2, 4, ... until the error
+against the closed form after the lead-in is no larger than damperwatch's.
+"Equal" is within 20 %; damperwatch's error there (~1e-7) is mostly the
+transient left at the end of the lead-in, which every exact method shares.  The
+time ratio is measured where that accuracy is reached within the time budget,
+otherwise extrapolated from the last two refinements (error ~ dt^k with the
+measured k; flagged "extrap.").
 
 Usage::
 
@@ -33,6 +45,7 @@ import tracemalloc
 
 import numpy as np
 import scipy.integrate
+import scipy.signal
 
 from damperwatch.simulators import (
     CORNERS,
@@ -117,6 +130,65 @@ def timed(fn, *args, **kwargs):
     return out, time.perf_counter() - start
 
 
+def _worst(acc: np.ndarray, start: int, closed: np.ndarray) -> float:
+    return float(relative_rms_difference(acc[:, start:], closed).max())
+
+
+def _lsim(model, u_fine: np.ndarray, t_fine: np.ndarray) -> np.ndarray:
+    _, y, _ = scipy.signal.lsim((model.A, model.B, model.C, model.D), u_fine.T, t_fine)
+    return y.T
+
+
+def _dlsim(model, u_fine: np.ndarray, dt: float, method: str) -> np.ndarray:
+    system = scipy.signal.cont2discrete((model.A, model.B, model.C, model.D), dt, method=method)
+    _, y, _ = scipy.signal.dlsim(system, u_fine.T)
+    return y.T
+
+
+def controls_comparison(record, profile, model, params, speed_kmh: float, start: int,
+                        closed: np.ndarray, budget: float = 25.0) -> list[dict]:
+    """lsim and cont2discrete + dlsim refined to damperwatch's accuracy (see the docstring)."""
+    v, fs, n = speed_kmh / 3.6, record.fs, record.n_samples
+    dw_times = [timed(simulate, speed_kmh, DamperState(record.metadata["damping_fractions"],
+                                                       record.metadata["stiffness_fractions"],
+                                                       allow_above_one=True),
+                      params, profile, fs=fs)[1] for _ in range(5)]
+    t_dw = float(np.median(dw_times))
+    target = _worst(record.accelerations, start, closed)
+    print(f"\nequal accuracy against the closed form after the lead-in: damperwatch "
+          f"{target:.1e} in {t_dw * 1e3:.1f} ms (median of 5)")
+    print(f"{'method':<26}{'refine':>7}{'steps':>9}{'error':>10}{'time s':>9}{'x dw':>9}")
+    runs = [("lsim (FOH)", lambda u, t, dt: _lsim(model, u, t)),
+            ("c2d zoh + dlsim", lambda u, t, dt: _dlsim(model, u, dt, "zoh")),
+            ("c2d foh + dlsim", lambda u, t, dt: _dlsim(model, u, dt, "foh"))]
+    rows = []
+    for name, run in runs:
+        history, spent, refine = [], 0.0, 1
+        while True:
+            t_fine = np.arange((n - 1) * refine + 1) / (fs * refine)
+            u_fine, _ = profile.wheel_inputs(t_fine, v, 2 * params.a_b)
+            y, elapsed = timed(run, u_fine, t_fine, 1 / (fs * refine))
+            spent += elapsed
+            err = _worst(y[:, ::refine], start, closed)
+            history.append((refine, err, elapsed))
+            if err <= 1.2 * target or spent + 2.2 * elapsed > budget:
+                break
+            refine *= 2
+        refine, err, elapsed = history[-1]
+        note = ""
+        if err > 1.2 * target and len(history) >= 2 and history[-2][1] > err:
+            order = math.log2(history[-2][1] / err)
+            factor = (err / target) ** (1 / order)
+            elapsed, note = elapsed * factor, f" extrap. (error ~ dt^{order:.1f})"
+        elif err > 1.2 * target:
+            note = " (accuracy not reached)"
+        rows.append({"method": name, "refine": refine, "error": err, "seconds": elapsed,
+                     "ratio": elapsed / t_dw})
+        print(f"{name:<26}{refine:>7}{(n - 1) * refine + 1:>9}{err:>10.1e}{elapsed:>9.2f}"
+              f"{elapsed / t_dw:>9.0f}{note}")
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true",
@@ -130,6 +202,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip-rk45", action="store_true", help="leave out RK45 (slowest)")
     parser.add_argument("--loose", action="store_true",
                         help="also run LSODA at rtol 1e-4 (exact Jacobian)")
+    parser.add_argument("--no-controls", dest="controls", action="store_false",
+                        help="leave out lsim / cont2discrete + dlsim at equal accuracy")
+    parser.add_argument("--only-controls", action="store_true",
+                        help="run only the lsim / dlsim comparison (and damperwatch)")
     args = parser.parse_args(argv)
     length = args.length or (500.0 if args.quick else 2000.0)
     n_records = args.records or (50 if args.quick else 1000)
@@ -166,6 +242,10 @@ def main(argv: list[str] | None = None) -> int:
         methods.append(("RK45", "RK45", 1e-6, False))
     if args.loose:
         methods.append(("LSODA 1e-4", "LSODA", 1e-4, True))
+    if args.controls:
+        controls_comparison(record, profile, model, params, args.speed, start, closed)
+    if args.only_controls:
+        return 0
     for label, method, rtol, exact_jacobian in methods:
         (acc, info), elapsed = timed(solve_reference, method, rtol, model, track_input, t_eval,
                                      exact_jacobian)
