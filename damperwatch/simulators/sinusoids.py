@@ -1,22 +1,24 @@
-"""Sums of equally spaced sinusoids on a uniform grid, by one chirp-z transform per row.
+"""Sums of equally spaced sinusoids on a uniform grid, by chirp-z transform.
 
 Both the track profile (wavenumbers ``Omega_p`` over positions) and the
 steady-state response (frequencies ``omega_p = V Omega_p`` over time) are sums
 ``Re sum_p c_p exp(i k_p s_m)`` with ``k_p = k_0 + p dk`` and ``s_m = s_0 + m ds``.
-Directly that costs ``P x n`` complex exponentials; as a chirp-z transform
-(Bluestein: ``p m = (p^2 + m^2 - (m - p)^2) / 2`` turns the sum into a
-convolution) it costs two FFTs of length ``L >= n + P - 1`` per row.
+Directly that costs ``P x n`` complex exponentials.  Bluestein's identity
+``p m = (p^2 + m^2 - (m - p)^2) / 2`` turns the sum into the convolution of the
+``P`` coefficients (times the chirp ``w^(p^2/2)``, ``w = exp(i dk ds)``) with the
+long chirp ``w^(-j^2/2)``, followed by ``w^(m^2/2)``.
 
-Everything that depends only on the grid -- the FFT of the chirp kernel and the
-output chirp times the carrier ``exp(i k_0 ds m)`` -- is cached, so a record of
-the same speed reuses it and pays for the two FFTs of its own rows only.
+The long chirp depends on the grid only, so it is cut into overlapping
+segments whose FFTs are cached (overlap-save, FFT length ``BLOCK_FFT_LENGTH``,
+small enough to stay in cache): a record pays one forward FFT of its
+coefficients per row and one inverse FFT per block of ``L - P + 1`` samples.
+A record of a speed seen before reuses the plan.
 
-Accuracy.  The chirp phases ``delta j^2 / 2`` (``delta = dk ds``) are computed
-from exact integer squares, so their absolute error is ``eps |delta| j^2 / 2``
-(about 5e-11 rad for a 2 km record at 60 km/h, 500 Hz): a relative error of
-the sums far below float32 resolution (6e-8).  The FFT round-off adds about
-``eps log2 L`` of the rows' RMS.  :func:`cosine_sum_direct` is the plain
-summation the tests compare with.
+Accuracy.  The chirp phases ``delta j^2 / 2`` are reduced modulo ``2 pi`` in
+extended precision (``numpy.longdouble``) before the exponential, so they stay
+exact to about 1e-13 rad up to the longest records; the FFT round-off adds
+about ``eps log2 L`` of the rows' RMS.  :func:`cosine_sum_direct` is the plain
+summation the tests compare with (agreement ~1e-12 of the RMS).
 """
 
 from __future__ import annotations
@@ -52,32 +54,43 @@ def fft_length(target: int) -> int:
 
 
 #: FFT length of one block: small enough to stay in cache, long enough that the
-#: ``P - 1`` samples of overlap each block wastes are a few per cent.
+#: ``P - 1`` samples each block overlaps the next are a few per cent.
 BLOCK_FFT_LENGTH = 4096
+
+#: 2 pi in extended precision, for the reduction of the chirp phases.
+_TWO_PI = np.longdouble("6.283185307179586476925286766559005768")
+
+
+def _unit_phasors(step: float, carrier_step: float, j: np.ndarray) -> np.ndarray:
+    """``exp(i (step j^2 / 2 + carrier_step j))`` with the phase reduced mod 2 pi first."""
+    jl = j.astype(np.longdouble)
+    phase = (np.longdouble(step) * (jl * jl) / 2 + np.longdouble(carrier_step) * jl) % _TWO_PI
+    return np.exp(1j * phase.astype(float))
 
 
 @lru_cache(maxsize=16)
-def _plan(n_terms: int, block: int, step: float, carrier_step: float
-          ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """Grid-only parts of the transform of one block (cached, read-only arrays).
+def _plan(n_terms: int, n: int, step: float, carrier_step: float
+          ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray]:
+    """Grid-only parts of the transform (cached, read-only arrays).
 
-    Returns ``(L, pre, kernel_fft, post)``: ``pre[p] = w^(p^2/2)`` (P,), the FFT
-    of ``w^(-j^2/2)`` laid out circularly for j in ``-(P-1) .. block-1`` (L,),
-    and ``post[m] = w^(m^2/2) exp(i carrier_step m)`` (block,), ``w = exp(i step)``.
+    Returns ``(L, block, pre, segments_fft, post)``: ``pre[p] = w^(p^2/2)`` (P,);
+    the FFTs of the overlapping segments of ``w^(-j^2/2)``, j from ``b block - (P-1)``
+    to ``b block + block - 1`` (n_blocks, L); ``post[m] = w^(m^2/2) exp(i carrier_step m)``
+    (n_blocks block,); ``w = exp(i step)``.
     """
-    length = fft_length(block + n_terms - 1)
-    j = np.arange(max(block, n_terms), dtype=np.int64)
-    half_sq = (j * j).astype(float) * 0.5  # j^2 exact in float64 up to j = 9e7
-    kernel = np.zeros(length, dtype=complex)
-    kernel[:block] = np.exp(-1j * step * half_sq[:block])
-    if n_terms > 1:
-        kernel[length - n_terms + 1:] = np.exp(-1j * step * half_sq[n_terms - 1:0:-1])
-    pre = np.exp(1j * step * half_sq[:n_terms])
-    post = np.exp(1j * (step * half_sq[:block] + carrier_step * j[:block]))
-    kernel_fft = np.fft.fft(kernel)
-    for array in (pre, kernel_fft, post):
+    length = fft_length(BLOCK_FFT_LENGTH) if n + n_terms - 1 > BLOCK_FFT_LENGTH \
+        else fft_length(n + n_terms - 1)
+    block = length - n_terms + 1
+    n_blocks = -(-n // block)
+    j = np.arange(-(n_terms - 1), n_blocks * block, dtype=np.int64)
+    kernel = np.conj(_unit_phasors(step, 0.0, j))
+    windows = np.lib.stride_tricks.sliding_window_view(kernel, length)[::block]
+    segments_fft = np.fft.fft(windows[:n_blocks], axis=-1)
+    pre = _unit_phasors(step, 0.0, np.arange(n_terms, dtype=np.int64))
+    post = _unit_phasors(step, carrier_step, np.arange(n_blocks * block, dtype=np.int64))
+    for array in (pre, segments_fft, post):
         array.flags.writeable = False
-    return length, pre, kernel_fft, post
+    return length, block, pre, segments_fft, post
 
 
 def _ifft_in_place(x: np.ndarray) -> np.ndarray:
@@ -91,10 +104,6 @@ def _ifft_in_place(x: np.ndarray) -> np.ndarray:
 def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
                out: np.ndarray | None = None) -> np.ndarray:
     """``Re sum_p coeffs[r, p] exp(i k_p (s0 + m ds))`` for m = 0 .. n-1.
-
-    The grid is cut into blocks of ``BLOCK_FFT_LENGTH - P + 1`` points, each
-    one chirp-z transform of the coefficients shifted to the block's start; all
-    blocks of all rows go through one batched FFT.
 
     Parameters
     ----------
@@ -122,17 +131,15 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
         return out
     k = np.asarray(k, dtype=float)
     step = float((k[1] - k[0]) * ds) if k.size > 1 else 0.0
-    block = max(1, min(int(n), fft_length(BLOCK_FFT_LENGTH) - k.size + 1))
-    length, pre, kernel_fft, post = _plan(k.size, block, step, float(k[0] * ds))
-    n_blocks = -(-int(n) // block)
-    # Each block's start goes into its coefficients, so one cached plan serves
-    # every block, every start (both wheelsets, any junction time) on this grid.
-    starts = s0 + ds * block * np.arange(n_blocks)
-    a = (coeffs[:, None, :] * pre) * np.exp(1j * np.outer(starts, k))[None]
-    spectrum = np.fft.fft(a, n=length, axis=-1)
-    spectrum *= kernel_fft
-    conv = _ifft_in_place(spectrum)[..., :block]
-    conv *= post
+    length, block, pre, segments_fft, post = _plan(k.size, int(n), step, float(k[0] * ds))
+    n_blocks = segments_fft.shape[0]
+    # The grid start goes into the coefficients: one cached plan serves every start
+    # on the grid (both wheelsets, any junction time).
+    a = coeffs * (np.exp(1j * k * s0) * pre)
+    spectrum = np.fft.fft(a, n=length, axis=-1)  # (rows, L): once per row
+    products = spectrum[:, None, :] * segments_fft  # (rows, n_blocks, L)
+    conv = _ifft_in_place(products)[..., k.size - 1:]  # overlap-save: the valid part
+    conv *= post.reshape(n_blocks, block)
     full = (n_blocks - 1) * block
     blocks = out[:, :full]
     blocks.shape = (rows, n_blocks - 1, block)  # a view of ``out``, or an error, never a copy
