@@ -418,15 +418,14 @@ def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray
     """
     hud = rec.dt * udot
     stacked = np.vstack([u[:, :-1], u[:, 1:], hud[:, :-1], hud[:, 1:]])  # (16, n-1)
-    # Interleaved (Re f_0, Im f_0, Re f_1, ...) columns: a complex view, no copy.
-    f = np.ascontiguousarray(stacked.T) @ rec.forcing  # (n-1, 2 n_modes)
-    z = _modal_scan(np.log(rec.mu), f.view(complex).T)  # (n_modes, n); from rest
+    f = rec.forcing.T @ stacked  # (2 n_modes, n-1): Re f_0, Im f_0, Re f_1, ...
+    z = _modal_scan(np.log(rec.mu), f[0::2] + 1j * f[1::2])  # (n_modes, n); from rest
     weighted = rec.output[0::2].T + 1j * -rec.output[1::2].T  # (5, n_modes): w C V
     return (weighted @ z).real + rec.feedthrough @ u, z[:, -1]
 
 
 #: Samples per block of :func:`_modal_scan`.
-SCAN_BLOCK = 16
+SCAN_BLOCK = 8
 
 
 def _modal_scan(lam_dt: np.ndarray, f: np.ndarray) -> np.ndarray:
