@@ -18,7 +18,6 @@ of workers writes the same file.
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import signal
@@ -200,37 +199,125 @@ def _forked_worker_init() -> None:
         pass
 
 
-def _start_pool(workers: int):
-    """A pool of ``workers`` forked processes, all started now (before any file is open)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
-                               initializer=_forked_worker_init)
-    pool.submit(int).result()  # with fork, the first submit starts every worker
-    return pool
+#: Tasks per forked worker in flight: enough to keep it busy while the parent writes.
+FORKED_TASKS_PER_WORKER = 4
+#: The shared buffer of the forked pool (set before forking, so workers inherit it).
+_SLOTS: _SlotBuffer | None = None
 
 
-def _pooled(pool, task: Callable, spec: DatasetSpec, batches: list[list[int]],
-            compression: str, in_flight: int) -> Iterator[tuple[list, dict]]:
-    """Results as they finish, keeping ``in_flight`` tasks submitted (a sliding window)."""
-    from concurrent.futures import FIRST_COMPLETED, wait
+class _SlotBuffer:
+    """Shared memory through which forked workers hand their chunks to the writer.
 
-    todo = iter(batches)
-    pending = {pool.submit(task, spec, b, compression)
-               for b in itertools.islice(todo, in_flight)}
-    try:
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                result = future.result()
-                batch = next(todo, None)
-                if batch is not None:
-                    pending.add(pool.submit(task, spec, batch, compression))
-                yield result
-    finally:
-        for future in pending:
-            future.cancel()
+    A chunk (about 0.6 MB) pickled through a pipe is copied four times and
+    costs the parent as much CPU as writing it; a worker instead copies it into
+    a slot of this anonymous shared mapping and returns the slot number, and the
+    parent writes straight from it.  Slots are assigned to a task when it is
+    submitted and freed once its records are written.
+    """
+
+    def __init__(self, n_slots: int, slot_bytes: int) -> None:
+        import mmap
+
+        self.slot_bytes = slot_bytes
+        self.memory = mmap.mmap(-1, n_slots * slot_bytes)  # MAP_SHARED | MAP_ANONYMOUS
+        self.free = list(range(n_slots))
+
+    def view(self, slot: int, size: int) -> memoryview:
+        start = slot * self.slot_bytes
+        return memoryview(self.memory)[start:start + size]
+
+
+def _into_slots(task: Callable, spec: DatasetSpec, indices: list[int], compression: str,
+                slots: list[int]) -> tuple[list, dict]:
+    """Worker side: run the task, move each chunk into its slot (bytes if it does not fit)."""
+    results, timings = task(spec, indices, compression)
+    out = []
+    for (index, chunk, labels, crc), slot in zip(results, slots):
+        if len(chunk) <= _SLOTS.slot_bytes:
+            start = slot * _SLOTS.slot_bytes
+            _SLOTS.memory[start:start + len(chunk)] = chunk
+            chunk = (slot, len(chunk))
+        out.append((index, chunk, labels, crc))
+    return out, timings
+
+
+class _ForkedPool:
+    """Worker processes forked from this one, all started at construction.
+
+    Parameters
+    ----------
+    workers : int
+        Number of processes.
+    spec : DatasetSpec
+        Sizes the shared slots (one raw chunk each, the most a codec can need).
+    batch : int
+        Most records per task.
+    """
+
+    def __init__(self, workers: int, spec: DatasetSpec, batch: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        global _SLOTS
+        self.workers = workers
+        self.in_flight = FORKED_TASKS_PER_WORKER * workers
+        self.batch = batch
+        _SLOTS = self.slots = _SlotBuffer(
+            self.in_flight * batch, 4 * len(spec.channels) * spec.max_samples + 65536)
+        self.executor = ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("fork"),
+            initializer=_forked_worker_init)
+        self.executor.submit(int).result()  # with fork, the first submit starts every worker
+
+    def results(self, task: Callable, spec: DatasetSpec, batches: list[list[int]],
+                compression: str) -> Iterator[tuple[list, dict]]:
+        """Results as they finish, ``in_flight`` tasks submitted (a sliding window).
+
+        Chunks come as memoryviews of the shared slots, valid until the next result.
+        """
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        if max(len(b) for b in batches) > self.batch:
+            raise ParameterError(f"batches of more than {self.batch} records for this pool")
+        todo = iter(batches)
+        pending: dict = {}
+
+        def submit() -> None:
+            batch = next(todo, None)
+            if batch is not None:
+                slots = [self.slots.free.pop() for _ in batch]
+                future = self.executor.submit(_into_slots, task, spec, batch, compression,
+                                              slots)
+                pending[future] = slots
+
+        for _ in range(self.in_flight):
+            submit()
+        try:
+            while pending:
+                done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                for future in done:
+                    results, timings = future.result()
+                    views = [self.slots.view(*chunk) if isinstance(chunk, tuple) else None
+                             for _, chunk, _, _ in results]
+                    try:
+                        yield ([(i, v if v is not None else c, lab, crc)
+                                for (i, c, lab, crc), v in zip(results, views)], timings)
+                    finally:  # the views must not outlive the mapping
+                        for v in views:
+                            if v is not None:
+                                v.release()
+                    self.slots.free.extend(pending.pop(future))
+                    submit()
+        finally:
+            for future in pending:
+                future.cancel()
+
+    def shutdown(self) -> None:
+        """Stop the workers (after their current task) and free the shared slots."""
+        global _SLOTS
+        self.executor.shutdown(wait=True, cancel_futures=True)
+        self.slots.memory.close()
+        _SLOTS = None
 
 
 def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jobs: int,
@@ -240,7 +327,7 @@ def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jo
 
     ``task(spec, indices, compression)`` defaults to :func:`_compute_batch`
     (the benchmark substitutes a stand-in to measure the storage pipeline alone).
-    ``pool`` is a started pool of forked workers (:func:`_start_pool`), if any.
+    ``pool`` is a started :class:`_ForkedPool`, if any.
     """
     task = task or _compute_batch
     if backend is None and n_jobs == 1:
@@ -249,8 +336,7 @@ def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jo
         return
     batch_max = max(len(b) for b in batches)
     if pool is not None:
-        workers = pool._max_workers
-        yield from _pooled(pool, task, spec, batches, compression, _window(workers, batch_max))
+        yield from pool.results(task, spec, batches, compression)
         return
     import joblib
 
@@ -338,7 +424,8 @@ def generate(
         path.unlink()
     pool = None
     if backend is None and _workers(n_jobs) > 1 and _fork_available():
-        pool = _start_pool(_workers(n_jobs))  # before the file is open: no worker inherits it
+        # Before the file is open: no worker inherits it.
+        pool = _ForkedPool(_workers(n_jobs), spec, batch_size or MAX_BATCH)
     try:
         if path.exists():
             writer = DatasetWriter.resume(path, spec, compression)
@@ -350,7 +437,7 @@ def generate(
                 raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
     finally:
         if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.shutdown()
     return path
 
 
@@ -377,12 +464,13 @@ def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
     """
     pool = None
     if backend is None and _workers(n_jobs) > 1 and _fork_available():
-        pool = _start_pool(_workers(n_jobs))  # forked with the file open, never touching it
+        # Forked with the file open; the workers never touch it.
+        pool = _ForkedPool(_workers(n_jobs), writer.spec, batch_size or MAX_BATCH)
     try:
         return _fill(writer, n_jobs, backend, progress, batch_size, task, pool)
     finally:
         if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.shutdown()
 
 
 def _fill(writer: DatasetWriter, n_jobs: int, backend: str | None, progress: bool | None,
