@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from damperwatch.datasets import DatasetSpec, generate
-from damperwatch.datasets import generate as generate_module
 from damperwatch.datasets.generate import _compute_batch
+
+generate_module = sys.modules["damperwatch.datasets.generate"]  # the package exports the function
 
 SPEC = DatasetSpec(corners=("12",), levels=(0.2,), speeds=(130.0, 160.0), length=400.0,
                    realisations=3, seed=21)
