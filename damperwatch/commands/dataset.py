@@ -8,7 +8,13 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:
-    """Add the ``dataset`` parser and its subcommands."""
+    """Add the ``dataset`` parser and its subcommands.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
     p = subparsers.add_parser(
         "dataset", help="inspect a dataset file or export one of its records",
         description="Inspect a dataset file written by damperwatch generate.")
@@ -78,9 +84,8 @@ def _export(args: argparse.Namespace) -> int:
     print(f"wrote {args.output}: record {args.index} ({labels['failed']} at level "
           f"{labels['level']:g}, {labels['speed_kmh']:g} km/h, sigma "
           f"{labels['sigma'] * 1e3:.2f} mm), {record.n_samples} samples at {record.fs:g} Hz")
-    print(f"the first {record.analysis_start:.2f} s are lead-in: read it back with "
-          f"read_csv(path, speed_kmh={labels['speed_kmh']:g}, "
-          f"analysis_start={record.analysis_start:.4f})")
+    print(f"the first {record.analysis_start:.2f} s are lead-in; the speed and the lead-in are "
+          f"in its '# key: value' lines, which read_csv and damperwatch score read back")
     return 0
 
 
@@ -123,7 +128,18 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Dispatch to the subcommand."""
+    """Dispatch to the subcommand.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     if args.action == "info":
         return _info(args.file)
     if args.action == "export":
