@@ -3,9 +3,10 @@
 The model-based detectors need no training data, but their models are never
 exact, so each carries a default margin: the evidence a failed damper needs
 beyond the model's likelihood ratio.  This script draws 200 healthy records
-under the hard conditions of ``hard_conditions.py`` with the test bogie's
-parameters off the model by up to +/-5 % (seed 1: never the evaluation seed
-0), and prints the margin each detector's ``fit(healthy_records)`` learns for
+under the hard conditions (``damperwatch.datasets.conditions``, through
+``hard_conditions.make_set``; ``--mismatch`` overrides the relative parameter
+perturbation; seed 1: never the evaluation seeds), and prints the margin each
+detector's ``fit(healthy_records)`` learns for
 a 1 % false-alarm rate: the Kalman bank's per-sample log-likelihood gap, the
 RMS detector's log-odds (``calibrate="margin"``: references left as the
 model's).  Those values are the ``margin`` defaults.

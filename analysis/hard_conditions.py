@@ -1,23 +1,27 @@
 """How the model-based detectors do on hard-condition records, per severity level.
 
-Records: Gaussian synthesis, vertical sigma drawn in [1.0, 2.5] mm (unknown to
-the detectors), cross-level sigma in [0.5, 1.0] mm, every healthy spring and
-damper off nominal by a uniform +/-5 % (per corner), white sensor noise,
-speeds uniform in 60-160 km/h, 2 km at 500 Hz.  The failed damper keeps
-``level`` of the nominal c_b.
+Records: the one definition of the hard conditions,
+:func:`damperwatch.datasets.conditions.hard_conditions_spec` (every parameter
+off the model, both track readings, per-corner tolerances, cross-level from
+none to 1 mm, noise, a speed known to +/-3 %), or with ``--conditions
+calibration`` the narrower set the defaults were first calibrated on.  Records
+are made by :func:`damperwatch.datasets.generate.record_for` from
+:func:`~damperwatch.datasets.conditions.condition_specs`, so the same seed gives
+the same records as ``damperwatch generate`` would.  The failed damper keeps
+``level`` of the test bogie's own c_b.
 
-With ``--mismatch 0.05`` the test bogie also differs from the detectors' model:
-each of ``MISMATCHED`` (masses, inertias, k_b, c_b, track and contact) is drawn
-per record within +/-5 %.  Detectors named ``NAME+cal`` are fitted on
-``--n-calibration`` healthy records drawn the same way from another seed
-(``--seed + 1``): a calibration on healthy runs, never on the evaluation
-records.
+``--mismatch`` overrides the relative perturbation of the test bogie's
+parameters (``parameter_perturbation``; per-parameter widths such as J_w's
+stay).  Detectors named ``NAME+cal`` are fitted on ``--n-calibration`` healthy
+records drawn the same way from another seed (``--seed + 1``): a calibration on
+healthy runs, never on the evaluation records.
 
 Usage::
 
     python analysis/hard_conditions.py [--n-healthy 200] [--n-per-cell 10] [--seed 0]
-        [--mismatch 0.05] [--n-calibration 200] [--detectors rms,kalman,rms+cal,kalman+cal]
-        [--jobs 2] [-o analysis/output/hard_conditions.json]
+        [--conditions hard|calibration] [--mismatch 0.05] [--n-calibration 200]
+        [--detectors rms,kalman,rms+cal,kalman+cal] [--jobs 2]
+        [-o analysis/output/hard_conditions.json]
 
 Prints isolation accuracy per level, the false-alarm rate on healthy records and
 the severity mean absolute error, and writes them as JSON (with every record's
@@ -33,70 +37,54 @@ from pathlib import Path
 
 import numpy as np
 
+from damperwatch.datasets.conditions import (
+    CALIBRATION_CONDITIONS,
+    HARD_CONDITIONS,
+    condition_specs,
+)
+from damperwatch.datasets.generate import record_for
 from damperwatch.records import Record
-from damperwatch.simulators import CORNERS, BogieParameters, DamperState, TrackSettings, simulate
 
 LEVELS = (0.0, 0.2, 0.4, 0.6, 0.8)
-SENSOR_NOISE = 0.03  # m/s^2, white, per channel
+#: The conditions ``--conditions`` chooses from.
+CONDITIONS = {"hard": HARD_CONDITIONS, "calibration": CALIBRATION_CONDITIONS}
 
 
-#: Bogie parameters of the test bogie drawn off the detector's model (``--mismatch``).
-MISMATCHED = ("m_b", "J_btheta", "J_bphi", "m_w", "k_b", "c_b", "k_r", "c_r", "k_H")
+def _records(spec, indices) -> list[Record]:
+    return [record_for(spec, int(i)) for i in indices]
 
 
-def test_bogie(seed: int, mismatch: float) -> BogieParameters:
-    """Table 1 with each of ``MISMATCHED`` scaled by a uniform factor in 1 +/- ``mismatch``.
+def make_set(n_healthy: int, n_per_cell: int, seed: int, mismatch: float | None = None,
+             conditions: str = "hard", n_jobs: int = 1, **changes) -> list[Record]:
+    """Healthy records, then each damper at each of ``LEVELS`` (``n_per_cell`` each).
 
-    Drawn from its own stream (``[seed, 1]``), so a record's track, speed and
-    tolerances do not depend on ``mismatch``.
+    ``mismatch`` (if given) replaces ``parameter_perturbation``; ``changes`` are
+    further ``DatasetSpec`` fields.  Record ``k`` of the result depends on
+    ``(seed, k)`` only, whatever ``n_jobs``.
     """
-    nominal = BogieParameters()
-    if mismatch == 0:
-        return nominal
-    rng = np.random.default_rng([seed, 1])
-    return nominal.with_changes(**{
-        name: getattr(nominal, name) * float(rng.uniform(1 - mismatch, 1 + mismatch))
-        for name in MISMATCHED})
+    if mismatch is not None:
+        changes["parameter_perturbation"] = mismatch
+    specs = condition_specs(n_healthy, n_per_cell, seed, base=CONDITIONS[conditions],
+                            levels=LEVELS, **changes)
+    jobs = [(s, idx) for s in specs for idx in np.array_split(np.arange(s.n_records),
+                                                              max(1, n_jobs))]
+    if n_jobs == 1:
+        return [r for s, idx in jobs for r in _records(s, idx)]
+    from joblib import Parallel, delayed
+
+    parts = Parallel(n_jobs=n_jobs)(delayed(_records)(s, idx) for s, idx in jobs)
+    return [r for part in parts for r in part]
 
 
-def hard_record(label: str, level: float, seed: int, length: float = 2000.0,
-                fs: float = 500.0, mismatch: float = 0.0) -> Record:
-    """One record under the hard conditions (all random choices from ``seed``).
-
-    ``mismatch`` > 0 also draws the test bogie's parameters off the model
-    (:func:`test_bogie`); ``level`` is a fraction of the test bogie's own c_b.
-    """
-    rng = np.random.default_rng(seed)
-    speed = float(rng.uniform(60.0, 160.0))
-    sigma = float(rng.uniform(1.0e-3, 2.5e-3))
-    cross = float(rng.uniform(0.5e-3, 1.0e-3))
-    damping = {c: float(rng.uniform(0.95, 1.05)) for c in CORNERS}
-    stiffness = {c: float(rng.uniform(0.95, 1.05)) for c in CORNERS}
-    if label != "none":
-        damping[label] = level
-    state = DamperState(damping, stiffness, allow_above_one=True)
-    track = TrackSettings(length=length, sigma=sigma, synthesis="gaussian",
-                          cross_level_sigma=cross)
-    params = test_bogie(seed, mismatch)
-    rec = simulate(speed, state, params, track=track, seed=int(rng.integers(2**31)), fs=fs)
-    noisy = rec.accelerations + SENSOR_NOISE * rng.standard_normal(rec.accelerations.shape)
-    meta = dict(rec.metadata, label=label, level=level, sigma=sigma, cross_level_sigma=cross,
-                params=params.to_dict())
-    return Record(noisy, rec.fs, rec.channels, rec.speed_kmh, rec.analysis_start, meta)
-
-
-def make_set(n_healthy: int, n_per_cell: int, seed: int, mismatch: float = 0.0
-             ) -> list[Record]:
-    """Healthy records, then each damper at each level."""
-    seeds = np.random.SeedSequence(seed).generate_state(n_healthy + 4 * len(LEVELS) * n_per_cell)
-    jobs = [("none", 1.0)] * n_healthy + [
-        (c, lv) for lv in LEVELS for c in CORNERS for _ in range(n_per_cell)]
-    return [hard_record(lab, lv, int(s), mismatch=mismatch) for (lab, lv), s in zip(jobs, seeds)]
+def truth_of(records: list[Record]) -> tuple[np.ndarray, np.ndarray]:
+    """True damper label and remaining fraction of each record (from its labels)."""
+    labels = [r.metadata["labels"] for r in records]
+    return (np.array([lab["failed"] for lab in labels]),
+            np.array([lab["level"] for lab in labels]))
 
 
 def summarise(records: list[Record], labels: np.ndarray, remaining: np.ndarray) -> dict:
-    truth = np.array([r.metadata["label"] for r in records])
-    level = np.array([r.metadata["level"] for r in records])
+    truth, level = truth_of(records)
     out = {"false_alarm_rate": float(np.mean(labels[truth == "none"] != "none")),
            "n_healthy": int(np.sum(truth == "none")), "levels": {}}
     faulty = truth != "none"
@@ -138,8 +126,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-healthy", type=int, default=200)
     ap.add_argument("--n-per-cell", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--mismatch", type=float, default=0.0,
-                    help="test bogie's parameters drawn within +/- this fraction (0.05)")
+    ap.add_argument("--conditions", choices=sorted(CONDITIONS), default="hard")
+    ap.add_argument("--mismatch", type=float, default=None,
+                    help="test bogie's parameters drawn within +/- this fraction "
+                         "(default: the conditions' own)")
     ap.add_argument("--n-calibration", type=int, default=200,
                     help="healthy records (seed --calibration-seed) for the '+cal' detectors")
     ap.add_argument("--calibration-seed", type=int, default=None,
@@ -153,19 +143,21 @@ def main(argv: list[str] | None = None) -> int:
     from damperwatch.detectors.rms import RMSDetector
 
     t0 = time.perf_counter()
-    records = make_set(args.n_healthy, args.n_per_cell, args.seed, args.mismatch)
-    print(f"{len(records)} records (mismatch {args.mismatch:g}) in "
+    records = make_set(args.n_healthy, args.n_per_cell, args.seed, args.mismatch,
+                       args.conditions, n_jobs=args.jobs)
+    print(f"{len(records)} records ({args.conditions}, mismatch {args.mismatch}) in "
           f"{time.perf_counter() - t0:.1f} s")
     names = args.detectors.split(",")
     calibration = []
     if any(n.endswith("+cal") for n in names):
         cal_seed = args.seed + 1 if args.calibration_seed is None else args.calibration_seed
-        calibration = make_set(args.n_calibration, 0, cal_seed, args.mismatch)
+        calibration = make_set(args.n_calibration, 0, cal_seed, args.mismatch,
+                               args.conditions, n_jobs=args.jobs)
         print(f"{len(calibration)} healthy calibration records, seed {cal_seed}")
     makers = {"rms": RMSDetector, "kalman": KalmanDetector,
               "kalman-2pt": lambda: KalmanDetector(points=RMSDetector().points)}
     results = {}
-    truth = [r.metadata["label"] for r in records]
+    truth = truth_of(records)[0].tolist()
     for name in names:
         base, _, cal = name.partition("+")
         t0 = time.perf_counter()
@@ -194,8 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"seed": args.seed, "mismatch": args.mismatch,
-                               "sensor_noise": SENSOR_NOISE, "truth": truth,
-                               "levels": [r.metadata["level"] for r in records],
+                               "conditions": args.conditions, "truth": truth,
+                               "levels": truth_of(records)[1].tolist(),
                                "results": results}, indent=1))
     return 0
 

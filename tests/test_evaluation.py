@@ -167,7 +167,8 @@ def test_hard_conditions_spec_covers_the_hard_conditions():
     spec = hard_conditions_spec(realisations=2, seed=4)
     assert spec.synthesis == ("gaussian",)
     assert isinstance(spec.sigma, Range) and spec.sigma.high >= 1.5 * spec.sigma.low
-    assert isinstance(spec.cross_level, Range) and spec.cross_level.low > 0
+    assert isinstance(spec.cross_level, Range) and spec.cross_level.low == 0
+    assert 0 < spec.cross_level_zero_share < 1 and spec.speed_error == 0.03
     assert isinstance(spec.speeds, Range) and (spec.speeds.low, spec.speeds.high) == (60, 160)
     assert spec.damper_tolerance > 0 and spec.spring_tolerance > 0
     assert spec.parameter_perturbation > 0 and spec.noise_abs > 0 and spec.noise_rel > 0

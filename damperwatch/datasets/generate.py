@@ -64,7 +64,8 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
     draws = record_draws(spec, index)
     labels = dict(draws["labels"])
     profile = synthesise(draws["track"], draws["track_seed"])
-    record = simulate(labels["speed_kmh"], draws["damper"], draws["params"], profile,
+    # Simulated at the true speed; the record carries the logged one (label speed_kmh).
+    record = simulate(labels["true_speed_kmh"], draws["damper"], draws["params"], profile,
                       fs=spec.fs)
     acc = record.accelerations
     if spec.noise_abs > 0 or spec.noise_rel > 0:
@@ -79,8 +80,8 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
     metadata = dict(record.metadata)
     metadata.update(failed=labels["failed"], labels=labels, dataset_index=int(index),
                     dataset_seed=spec.seed)
-    return Record(acc[rows], record.fs, spec.channels, record.speed_kmh, record.analysis_start,
-                  metadata)
+    return Record(acc[rows], record.fs, spec.channels, labels["speed_kmh"],
+                  record.analysis_start, metadata)
 
 
 def check_feasible(spec: DatasetSpec) -> None:

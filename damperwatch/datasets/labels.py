@@ -4,9 +4,13 @@ Every random choice of record ``i`` of a dataset with seed ``s`` comes from
 ``numpy.random.SeedSequence(s, spawn_key=(0, i, k))`` -- the same as
 ``SeedSequence(s).spawn(1)[0].spawn(i + 1)[i].spawn(k + 1)[k]`` -- with one
 stream per purpose ``k``: 0 speed, sigma, cross-level and track seed; 1
-tolerances; 2 parameter perturbation; 3 sensor noise.  For a ``paired``
-dataset streams 0-2 come from ``spawn_key=(1, e, k)`` instead, ``e`` being the
-record's environment cell, so all damper states of a cell share them.  Nothing
+tolerances; 2 parameter perturbation; 3 sensor noise; 4 the later options
+(track-factor choice, rails alike, logged-speed error; always three uniform
+draws in that order, so enabling one leaves the others and streams 0-3 as they
+were: a file made before these options existed regenerates bit for bit).  For
+a ``paired`` dataset streams 0-2 and 4 come from ``spawn_key=(1, e, k)``
+instead, ``e`` being the record's environment cell, so all damper states of a
+cell share them.  Nothing
 depends on the order in which records are computed or on the number of workers.
 """
 
@@ -31,7 +35,9 @@ LABEL_COLUMNS: dict[str, tuple[str, str, str]] = {
     "level": ("f8", "c_b", "remaining damping of the degraded damper(s); 1 for none"),
     **{f"damping_{c}": ("f8", "c_b", f"damping fraction of corner {c}") for c in CORNERS},
     **{f"spring_{c}": ("f8", "k_b", f"spring fraction of corner {c}") for c in CORNERS},
-    "speed_kmh": ("f8", "km/h", "running speed"),
+    "speed_kmh": ("f8", "km/h", "logged speed handed to the detectors (true_speed_kmh "
+                  "unless the spec has a speed error)"),
+    "true_speed_kmh": ("f8", "km/h", "running speed simulated"),
     "sigma": ("f8", "m", "std of the vertical level over 3-25 m"),
     "cross_level": ("f8", "m", "std of the cross-level over 3-25 m"),
     "synthesis": ("S8", "-", '"paper" or "gaussian"'),
@@ -54,7 +60,7 @@ def label_dtype() -> np.dtype:
 def _streams(spec: DatasetSpec, index: int, environment: int) -> list[np.random.Generator]:
     base = (1, environment) if spec.paired else (0, index)
     return [np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(*base, k)))
-            for k in range(3)]
+            for k in (0, 1, 2, 4)]
 
 
 def noise_rng(spec: DatasetSpec, index: int) -> np.random.Generator:
@@ -93,12 +99,16 @@ def record_draws(spec: DatasetSpec, index: int) -> dict:
         (BogieParameters), ``track`` (TrackSettings) and ``track_seed`` (int).
     """
     cell = spec.cell(index)
-    env, tol, par = _streams(spec, index, cell["environment"])
+    env, tol, par, extra = _streams(spec, index, cell["environment"])
     speed = _pick(spec.speeds, cell["speed"], env)
     sigma = _pick(spec.sigma, cell["sigma"], env)
     cross = _pick(spec.cross_level, cell["cross_level"], env)
     track_seed = int(env.integers(0, 2**63 - 1))
     synthesis = spec.synthesis[cell["synthesis"]]
+    u_factor, u_alike, u_speed = extra.uniform(0.0, 1.0, 3)
+    if u_alike < spec.cross_level_zero_share:
+        cross = 0.0
+    logged = speed * (1.0 + spec.speed_bias + spec.speed_error * (2.0 * u_speed - 1.0))
 
     state = cell["state"]
     damping_draw = 1.0 + spec.damper_tolerance * tol.uniform(-1.0, 1.0, len(CORNERS))
@@ -108,18 +118,22 @@ def record_draws(spec: DatasetSpec, index: int) -> dict:
     springs = {c: float(s) for c, s in zip(CORNERS, spring_draw)}
     damper = DamperState(damping, springs, allow_above_one=spec.damper_tolerance > 0)
 
-    factors = 1.0 + spec.parameter_perturbation * par.uniform(-1.0, 1.0, len(spec.perturbed))
+    widths = np.array([spec.perturbation_width(p) for p in spec.perturbed])
+    factors = 1.0 + widths * par.uniform(-1.0, 1.0, len(spec.perturbed))
     nominal = spec.params.to_dict()
-    params = spec.params.with_changes(
-        **{p: nominal[p] * float(f) for p, f in zip(spec.perturbed, factors)}) \
-        if spec.perturbed else spec.params
+    changes = {p: nominal[p] * float(f) for p, f in zip(spec.perturbed, factors)}
+    if spec.track_factors:
+        pick = min(int(u_factor * len(spec.track_factors)), len(spec.track_factors) - 1)
+        changes["track_factor"] = spec.track_factors[pick]
+    params = spec.params.with_changes(**changes) if changes else spec.params
 
     labels = {
         "failed": state.failed,
         "level": float(state.level),
         **{f"damping_{c}": damping[c] for c in CORNERS},
         **{f"spring_{c}": springs[c] for c in CORNERS},
-        "speed_kmh": speed,
+        "speed_kmh": float(logged),
+        "true_speed_kmh": speed,
         "sigma": sigma,
         "cross_level": cross,
         "synthesis": synthesis,
@@ -154,7 +168,7 @@ def labels_for(spec: DatasetSpec, index: int) -> dict:
     """
     draws = record_draws(spec, index)
     labels = dict(draws["labels"])
-    speed = labels["speed_kmh"]
+    speed = labels["true_speed_kmh"]
     labels["n_samples"] = spec.n_samples(speed)
     labels["analysis_start"] = float(lead_in_time(speed, draws["params"], draws["damper"],
                                                   draws["track"]))

@@ -217,6 +217,26 @@ class DatasetSpec:
         so states can be compared record by record.
     channels : tuple of str
         Points stored, a subset of ``POINTS`` (default all five).
+    perturbation_widths : mapping of str to float
+        Per-parameter relative widths that replace ``parameter_perturbation``
+        for the parameters named, e.g. ``{"J_w": 0.3}``; each name must be in
+        ``perturbed``, each width in [0, 0.5].  Default none.  Stored as a tuple
+        of ``(name, width)`` pairs in ``perturbed`` order (hashable, comparable).
+    track_factors : tuple of float
+        If given, each record's ``track_factor`` (the track under each wheel has
+        ``track_factor * k_r``, ``track_factor * c_r``) is drawn uniformly among
+        these values, e.g. ``(1.0, 2.0)`` for both readings of Table 1.  Default
+        empty: ``params.track_factor``.
+    cross_level_zero_share : float
+        Probability in [0, 1] that a record's rails are alike (cross-level
+        exactly 0) whatever ``cross_level`` says.  Default 0.
+    speed_error, speed_bias : float
+        The *logged* speed handed to the detectors (label ``speed_kmh``, the
+        record's ``speed_kmh``) is the true one (label ``true_speed_kmh``, the
+        speed simulated) times ``1 + speed_bias + speed_error * u``, ``u``
+        uniform in [-1, 1] per record: e.g. ``speed_error=0.03`` for a speed
+        known to +/-3 %, ``speed_bias=-0.05`` for one 5 % low.  Each in
+        [-0.5, 0.5] (``speed_error`` >= 0).  Default 0: the exact speed.
     n_components, wavelength_min, wavelength_max, smoothing_length
         Track synthesis constants; see :class:`~damperwatch.simulators.TrackSettings`.
 
@@ -253,6 +273,11 @@ class DatasetSpec:
     wavelength_min: float = _TRACK_DEFAULTS.wavelength_min
     wavelength_max: float = _TRACK_DEFAULTS.wavelength_max
     smoothing_length: float = _TRACK_DEFAULTS.smoothing_length
+    perturbation_widths: Mapping[str, float] | tuple[tuple[str, float], ...] = ()
+    track_factors: tuple[float, ...] = ()
+    cross_level_zero_share: float = 0.0
+    speed_error: float = 0.0
+    speed_bias: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -323,6 +348,29 @@ class DatasetSpec:
                 f"perturbed {list(perturbed)} must be distinct parameter names among "
                 f"{sorted(known)}")
         set_("perturbed", perturbed)
+        widths = self.perturbation_widths
+        if not isinstance(widths, Mapping):
+            widths = dict(widths)  # pairs, as stored
+        bad = sorted(set(widths) - set(perturbed))
+        if bad:
+            raise ParameterError(
+                f"perturbation_widths names {bad}, which are not in perturbed; add them to "
+                f"perturbed or drop them")
+        set_("perturbation_widths", tuple(
+            (p, _number(f"perturbation width of {p}", widths[p], low=0.0, high=0.5))
+            for p in perturbed if p in widths))
+        factors = self.track_factors
+        factors = (factors,) if isinstance(factors, (int, float)) else tuple(factors)
+        factors = tuple(_number("track_factors", f, low=0.0, low_open=True) for f in factors)
+        if len(set(factors)) != len(factors):
+            raise ParameterError(f"track_factors repeat: {list(factors)}")
+        set_("track_factors", factors)
+        set_("cross_level_zero_share", _number("cross_level_zero_share",
+                                               self.cross_level_zero_share, low=0.0, high=1.0))
+        set_("speed_error", _number("speed_error", self.speed_error, low=0.0, high=0.5))
+        set_("speed_bias", _number("speed_bias", self.speed_bias, low=-0.5, high=0.5))
+        if self.speed_bias - self.speed_error <= -0.9:
+            raise ParameterError("speed_bias - speed_error must be > -0.9")
         channels = (self.channels,) if isinstance(self.channels, str) else tuple(self.channels)
         bad = [c for c in channels if c not in POINTS]
         if bad or not channels or len(set(channels)) != len(channels):
@@ -441,6 +489,8 @@ class DatasetSpec:
                 value = value.to_dict()
             elif f.name in ("speeds", "sigma", "cross_level", "levels"):
                 value = _axis_to_json(value)
+            elif f.name == "perturbation_widths":
+                value = dict(value)
             elif isinstance(value, tuple):
                 value = list(value)
             out[f.name] = value
@@ -473,6 +523,18 @@ class DatasetSpec:
         if "params" in kwargs:
             kwargs["params"] = BogieParameters(**kwargs["params"])
         return cls(**kwargs)
+
+    def perturbation_width(self, name: str) -> float:
+        """Relative half-width of the perturbation of parameter ``name`` (0 if not perturbed).
+
+        Parameters
+        ----------
+        name : str
+            A :class:`~damperwatch.simulators.BogieParameters` field name.
+        """
+        if name not in self.perturbed:
+            return 0.0
+        return dict(self.perturbation_widths).get(name, self.parameter_perturbation)
 
     def differences(self, other: DatasetSpec) -> list[str]:
         """Human-readable list of the settings that differ from ``other``.
@@ -507,7 +569,14 @@ class DatasetSpec:
             f"tolerance dampers +/-{self.damper_tolerance:.0%}, springs "
             f"+/-{self.spring_tolerance:.0%}; parameter perturbation "
             f"+/-{self.parameter_perturbation:.0%}; noise {self.noise_abs:g} m/s^2 + "
-            f"{self.noise_rel:.0%} of RMS",
+            f"{self.noise_rel:.0%} of RMS"
+            + "".join(f"; {p} +/-{w:.0%}" for p, w in self.perturbation_widths)
+            + (f"; track_factor drawn in {list(self.track_factors)}" if self.track_factors
+               else "")
+            + (f"; rails alike in {self.cross_level_zero_share:.0%} of records"
+               if self.cross_level_zero_share else "")
+            + (f"; logged speed {self.speed_bias:+.0%} +/-{self.speed_error:.0%}"
+               if self.speed_error or self.speed_bias else ""),
             f"track {self.length:g} m, fs {self.fs:g} Hz, channels {', '.join(self.channels)}, "
             f"seed {self.seed}" + (", paired tracks" if self.paired else ""),
         ]

@@ -9,11 +9,12 @@ issue's targets are checked at 60-160 km/h:
 * false alarms on healthy records <= 1 %;
 * severity mean absolute error <= 0.1 (fraction of c_b).
 
-``hard_conditions_spec`` describes a dataset that covers what a real line
-does and the paper's world does not: Gaussian synthesis, a track quality
-that varies and is unknown, cross-level, per-corner tolerances of the healthy
-springs and dampers, a test bogie a few per cent off the detector's model,
-and sensor noise.
+``hard_conditions_spec`` (defined in :mod:`damperwatch.datasets.conditions`,
+re-exported here) describes a dataset that covers what a real line does and
+the paper's world does not: Gaussian synthesis, a track quality that varies
+and is unknown, cross-level from none to 1 mm, per-corner tolerances of the
+healthy springs and dampers, a test bogie up to 10 % off the detector's model,
+a logged speed up to 3 % off, and sensor noise.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from damperwatch.datasets.conditions import TARGET_SPEEDS, hard_conditions_spec
 from damperwatch.detectors.base import FAULT_LABELS, LABELS, DamperDetector
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
@@ -45,8 +47,6 @@ __all__ = [
     "write_evaluation",
 ]
 
-#: Speed range [km/h] over which the issue's targets apply.
-TARGET_SPEEDS: tuple[float, float] = (60.0, 160.0)
 #: Width [km/h] of the speed bins of the per-speed results when speeds are drawn
 #: from a range (more than 12 distinct values).
 SPEED_BIN = 10.0
@@ -168,51 +168,6 @@ def truth_table(records: Iterable[Record] | None = None, y=None) -> dict[str, np
     """
     rows = [record_labels(r) for r in records] if records is not None else []
     return label_rows(rows, y)
-
-
-# Hard conditions ------------------------------------------------------------------------
-
-
-def hard_conditions_spec(**changes):
-    """A :class:`~damperwatch.datasets.spec.DatasetSpec` for the hard conditions.
-
-    Gaussian synthesis (random amplitudes); track sigma drawn per record in
-    1.0-2.0 mm (QN1 is 1.4 mm, QN2 1.7 mm) and never told to the detectors;
-    cross-level drawn per record in 0.2-1.0 mm, independently of sigma;
-    healthy dampers and all springs each within +/-5 %; the test bogie's
-    inertial, elastic and damping parameters each within +/-3 % of the
-    detectors' Table 1 model; sensor noise 0.02 m/s^2 plus 2 % of the RMS;
-    speed drawn per record in 60-160 km/h; the four dampers at the paper's
-    levels 0.8-0 and the healthy bogie five times per realisation (as many
-    healthy records as records of each damper).
-
-    Parameters
-    ----------
-    **changes
-        ``DatasetSpec`` fields to override, e.g. ``realisations=40, seed=7``.
-
-    Returns
-    -------
-    DatasetSpec
-        ``25 * realisations`` records.
-    """
-    from damperwatch.datasets.spec import DatasetSpec, Range
-
-    settings = {
-        "speeds": Range(*TARGET_SPEEDS),
-        "sigma": Range(1.0e-3, 2.0e-3),
-        "synthesis": ("gaussian",),
-        "cross_level": Range(0.2e-3, 1.0e-3),
-        "damper_tolerance": 0.05,
-        "spring_tolerance": 0.05,
-        "parameter_perturbation": 0.03,
-        "noise_abs": 0.02,
-        "noise_rel": 0.02,
-        "healthy_repeats": 5,
-        "realisations": 8,
-    }
-    settings.update(changes)
-    return DatasetSpec(**settings)
 
 
 # Running the detectors ------------------------------------------------------------------
