@@ -1,0 +1,325 @@
+"""The stress table of issue 8: every detector, one condition per row, on held-out seeds.
+
+Each row changes one thing from a *reference* condition, the narrower hard
+conditions the defaults were first calibrated on
+(:data:`damperwatch.datasets.conditions.CALIBRATION_CONDITIONS`: Gaussian track,
+sigma 1-2 mm, cross-level 0.2-1 mm, per-corner tolerances of 5 %, noise,
+60-160 km/h, 2 km at 500 Hz) with the test bogie's parameters within 5 %:
+
+=====================  ==================================================================
+``mismatch 0 %``       the test bogie is the model's (tolerances and track still vary)
+``mismatch 5 %``       the reference
+``mismatch 10 %``      every Table 1 parameter within 10 %, J_w 30 %, geometry 1 %,
+                       track under each wheel k_r or 2 k_r (the parameter part of item 1)
+``no cross-level``     both rails alike
+``speed error 3 %``    the speed handed to the detectors is off by up to +/-3 % (uniform)
+``speed error 5 %``    ... by up to +/-5 %
+``points B21,B22``     the reference records, detectors given the rear points only
+``points B11,B12``     ... the front points only
+``100 Hz``             sampled at 100 Hz
+``500 m``, ``5 km``    records of 500 m, of 5 km
+``widened``            the full item-1 set (``hard_conditions_spec``) over every
+                       (fs, length) of ``WIDENED_FORMATS`` (100-1000 Hz, 500 m-5 km)
+=====================  ==================================================================
+
+Rows 1-11 use the same seed, so their records share tracks, speeds and
+tolerance draws and differ only by the row's factor (a paired comparison);
+``widened`` has a seed of its own.  Seeds are >= 1000 (never those the
+detectors' defaults were tuned on).  Detectors: ``rms`` and ``kalman`` with no
+training data (``fit(None)``), and ``classifier`` trained on a generated
+hard-conditions training set of another seed (``--train-seed``, 2 km at 500 Hz;
+one classifier per point set).  For every row and detector: right damper at
+0 / 0.2 / 0.4 / 0.6 / 0.8 of c_b, false alarms on healthy records, severity MAE
+given the true damper, each with the number of records behind it.  Also the
+Kalman detector on all ten point pairs (reference records).
+
+Records are generated once into ``--cache`` (HDF5, keyed by their spec) and
+reused by a later run (e.g. on another branch's detectors).
+
+Usage::
+
+    nice -n 10 python analysis/stress_table.py [--n-healthy 40] [--n-per-cell 3]
+        [--seed 1000] [--rows all] [--detectors rms,kalman,classifier] [--pairs]
+        [--jobs 2] [--figures docs/figures/evaluation] [-o analysis/output/stress.json]
+    python analysis/stress_table.py --markdown analysis/output/stress.json [AFTER.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from damperwatch.datasets.conditions import (
+    CALIBRATION_CONDITIONS,
+    HARD_CONDITIONS,
+    condition_specs,
+    hard_conditions_spec,
+    widened_specs,
+)
+from damperwatch.datasets.spec import PERTURBABLE
+from damperwatch.simulators.dofs import POINTS
+
+LEVELS = (0.0, 0.2, 0.4, 0.6, 0.8)
+REFERENCE = {**CALIBRATION_CONDITIONS, "parameter_perturbation": 0.05}
+#: The parameter part of item 1: every parameter off the model, both track readings.
+MISMATCH_10 = {
+    **REFERENCE, "parameter_perturbation": 0.10, "perturbed": HARD_CONDITIONS["perturbed"],
+    "perturbation_widths": HARD_CONDITIONS["perturbation_widths"],
+    "track_factors": HARD_CONDITIONS["track_factors"]}
+#: Row name -> (conditions, spec changes, points given to the detectors or None).
+ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
+    "mismatch 0 %": (REFERENCE, {"parameter_perturbation": 0.0}, None),
+    "mismatch 5 %": (REFERENCE, {}, None),
+    "mismatch 10 %": (MISMATCH_10, {}, None),
+    "no cross-level": (REFERENCE, {"cross_level": (0.0,)}, None),
+    "speed error 3 %": (REFERENCE, {"speed_error": 0.03}, None),
+    "speed error 5 %": (REFERENCE, {"speed_error": 0.05}, None),
+    "points B21,B22": (REFERENCE, {}, ("B21", "B22")),
+    "points B11,B12": (REFERENCE, {}, ("B11", "B12")),
+    "100 Hz": (REFERENCE, {"fs": 100.0}, None),
+    "500 m": (REFERENCE, {"length": 500.0}, None),
+    "5 km": (REFERENCE, {"length": 5000.0}, None),
+    "widened": (None, {}, None),
+}
+assert set(PERTURBABLE) <= set(MISMATCH_10["perturbed"])
+
+
+def row_specs(row: str, n_healthy: int, n_per_cell: int, seed: int):
+    """The DatasetSpecs of one row (healthy, then faulty; several formats for ``widened``)."""
+    base, changes, _ = ROWS[row]
+    if base is None:
+        return widened_specs(n_healthy, n_per_cell, seed + 1, levels=LEVELS)
+    return condition_specs(n_healthy, n_per_cell, seed, base=base, levels=LEVELS, **changes)
+
+
+def _cached(spec, cache: Path, jobs: int) -> Path:
+    from damperwatch.datasets.generate import generate
+
+    key = hashlib.sha1(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    path = cache / f"{key}.h5"
+    if not path.exists():
+        cache.mkdir(parents=True, exist_ok=True)
+        generate(spec, path, n_jobs=jobs, progress=False)
+    return path
+
+
+def load_records(specs, cache: Path, jobs: int) -> list:
+    """Every record of ``specs``, generated into ``cache`` unless already there."""
+    from damperwatch.datasets.store import open_dataset
+
+    out = []
+    for spec in specs:
+        with open_dataset(_cached(spec, cache, jobs)) as ds:
+            out += list(ds.records())
+    return out
+
+
+def _cell(metric: dict | None) -> dict:
+    return {"value": None, "n": 0} if metric is None else metric
+
+
+def summarise(metrics: dict) -> dict:
+    """The table's cells from one detector's :func:`~damperwatch.detectors.evaluation.evaluate`
+    metrics (all records, whatever their speed)."""
+    levels = {f"{lv:.1f}": _cell(metrics["isolation_by_level"].get(f"{lv:.1f}"))
+              for lv in LEVELS}
+    n_h = metrics["n_healthy"]
+    far = metrics["false_alarm_rate"]
+    mae_n = sum(v["n"] for v in metrics["severity_mae_by_level"].values())
+    return {"right_damper_by_level": levels,
+            "false_alarms": {"value": far, "n": n_h,
+                             "k": None if far is None else round(far * n_h)},
+            "severity_mae": {"value": metrics["severity_mae"], "n": mae_n},
+            "seconds_per_record": metrics["seconds_per_record"]}
+
+
+def _detectors(names, points, classifiers):
+    from damperwatch.detectors.registry import make_detector
+
+    out = {}
+    for name in names:
+        if name == "classifier":
+            out[name] = classifiers[points or "default"]
+        else:
+            kwargs = {} if points is None else {"points": points}
+            out[name] = make_detector(name, **kwargs).fit(None)
+    return out
+
+
+def _train_classifiers(args, points_sets, cache):
+    from damperwatch.detectors.registry import make_detector
+
+    spec = hard_conditions_spec(realisations=args.train_realisations, seed=args.train_seed)
+    records = load_records([spec], cache, args.jobs)
+    out, info = {}, {"n_records": len(records), "seed": args.train_seed,
+                     "spec": spec.summary()}
+    for points in points_sets:
+        kwargs = {} if points == "default" else {"points": points}
+        start = time.perf_counter()
+        out[points] = make_detector("classifier", random_state=0, **kwargs).fit(records)
+        info[",".join(points) if points != "default" else "default"] = {
+            "fit_seconds": time.perf_counter() - start}
+    return out, info
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-healthy", type=int, default=40, help="healthy records per row")
+    ap.add_argument("--n-per-cell", type=int, default=3,
+                    help="records per damper and level per row (x4 dampers per level)")
+    ap.add_argument("--seed", type=int, default=1000, help="held-out seed (>= 1000)")
+    ap.add_argument("--rows", default="all", help="row names separated by ';', or all")
+    ap.add_argument("--detectors", default="rms,kalman,classifier")
+    ap.add_argument("--train-realisations", type=int, default=16,
+                    help="classifier training set: 25 records per realisation")
+    ap.add_argument("--train-seed", type=int, default=2000)
+    ap.add_argument("--pairs", action="store_true", help="also kalman on all ten point pairs")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--figures", help="write the evaluation figures of the 'widened' row here")
+    ap.add_argument("--label", default="", help="what was measured (branch, commit)")
+    ap.add_argument("-o", "--output", default="analysis/output/stress.json")
+    ap.add_argument("--markdown", nargs="+", metavar="JSON",
+                    help="print the markdown table of one run (or before/after of two) and exit")
+    args = ap.parse_args(argv)
+    if args.markdown:
+        print(markdown([json.loads(Path(p).read_text()) for p in args.markdown]))
+        return 0
+    if args.seed < 1000:
+        print("stress_table: --seed must be >= 1000 (held out from tuning)", file=sys.stderr)
+        return 2
+    rows = list(ROWS) if args.rows == "all" else [r.strip() for r in args.rows.split(";")]
+    bad = [r for r in rows if r not in ROWS]
+    if bad:
+        print(f"stress_table: unknown rows {bad}; choose among {list(ROWS)}", file=sys.stderr)
+        return 2
+    names = args.detectors.split(",")
+    cache = Path(args.cache)
+
+    from damperwatch.detectors.evaluation import evaluate, write_evaluation
+
+    out = {"label": args.label, "seed": args.seed, "n_healthy": args.n_healthy,
+           "n_per_cell": args.n_per_cell, "rows": {}, "started": time.strftime("%H:%M:%S")}
+    classifiers = {}
+    if "classifier" in names:
+        sets = {"default"} | {ROWS[r][2] for r in rows if ROWS[r][2] is not None}
+        t0 = time.perf_counter()
+        classifiers, out["classifier_training"] = _train_classifiers(args, sorted(sets, key=str),
+                                                                     cache)
+        print(f"classifiers trained ({time.perf_counter() - t0:.0f} s)", flush=True)
+    for row in rows:
+        t0 = time.perf_counter()
+        specs = row_specs(row, args.n_healthy, args.n_per_cell, args.seed)
+        records = load_records(specs, cache, args.jobs)
+        t_gen = time.perf_counter() - t0
+        points = ROWS[row][2]
+        dets = _detectors(names, points, classifiers)
+        batch = max(4, math.ceil(len(records) / (4 * args.jobs)))
+        res, errors = None, {}
+        for name, det in dets.items():
+            try:
+                one = evaluate({name: det}, records, n_jobs=args.jobs, batch_size=batch)
+            except Exception as exc:  # a detector that cannot score this row: say why
+                errors[name] = f"{type(exc).__name__}: {exc}"
+                continue
+            if res is None:
+                res = one
+            else:
+                res["detectors"].update(one["detectors"])
+        out["rows"][row] = {"n_records": len(records), "points": points,
+                            "specs": [s.summary() for s in specs], "errors": errors,
+                            "detectors": {n: summarise(m) for n, m in res["detectors"].items()}
+                            if res else {},
+                            "seconds": time.perf_counter() - t0, "generate_seconds": t_gen}
+        if row == "widened" and args.figures and res:
+            write_evaluation(res, args.figures)
+        print(f"{row}: {len(records)} records, {time.perf_counter() - t0:.0f} s", flush=True)
+        print(markdown([{"rows": {row: out["rows"][row]}}]), flush=True)
+        _write(out, args.output)
+    if args.pairs:
+        specs = row_specs("mismatch 5 %", args.n_healthy, args.n_per_cell, args.seed)
+        records = load_records(specs, cache, args.jobs)
+        out["pairs"] = {}
+        for pair in itertools.combinations(POINTS, 2):
+            t0 = time.perf_counter()
+            dets = _detectors(["kalman"], pair, classifiers)
+            batch = max(4, math.ceil(len(records) / (4 * args.jobs)))
+            res = evaluate(dets, records, n_jobs=args.jobs, batch_size=batch)
+            out["pairs"][",".join(pair)] = summarise(res["detectors"]["kalman"])
+            print(f"pair {pair}: {time.perf_counter() - t0:.0f} s", flush=True)
+            _write(out, args.output)
+        print(pairs_markdown([out]))
+    out["finished"] = time.strftime("%H:%M:%S")
+    _write(out, args.output)
+    return 0
+
+
+def _write(out: dict, path: str) -> None:
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out, indent=1, allow_nan=False) + "\n")
+    tmp.replace(target)
+
+
+def _pct(cell: dict) -> str:
+    return "-" if cell["value"] is None else f"{100 * cell['value']:.0f}"
+
+
+def _cells(res: dict) -> tuple[str, str, str, str]:
+    levels = res["right_damper_by_level"]
+    right = " / ".join(_pct(levels[f"{lv:.1f}"]) for lv in LEVELS)
+    n_level = sorted({levels[f"{lv:.1f}"]["n"] for lv in LEVELS})
+    fa = res["false_alarms"]
+    fa_text = "-" if fa["value"] is None else f"**{100 * fa['value']:.1f}**" \
+        if fa["value"] > 0.01 else f"{100 * fa['value']:.1f}"
+    mae = res["severity_mae"]["value"]
+    return (right + f" ({'/'.join(map(str, n_level))})",
+            f"{fa_text} ({fa['k']}/{fa['n']})", "-" if mae is None else f"{mae:.3f}",
+            f"{1e3 * res['seconds_per_record']:.0f}")
+
+
+def markdown(runs: list[dict]) -> str:
+    """Markdown table of one run, or of two (before / after) side by side per detector."""
+    head = ("| condition | detector | right damper % at 0 / 0.2 / 0.4 / 0.6 / 0.8 of c_b "
+            "(records per level) | false alarms % (k/n healthy) | severity MAE |")
+    if len(runs) == 2:
+        head = ("| condition | detector | right damper %, before | after "
+                "| false alarms %, before | after | severity MAE, before | after |")
+    lines = [head, "|" + " --- |" * (head.count("|") - 1)]
+    for row in runs[-1]["rows"]:
+        for name in runs[-1]["rows"][row]["detectors"]:
+            cells = [_cells(r["rows"][row]["detectors"][name])
+                     if row in r["rows"] and name in r["rows"][row]["detectors"]
+                     else ("-", "-", "-", "-") for r in runs]
+            if len(runs) == 1:
+                lines.append(f"| {row} | {name} | {cells[0][0]} | {cells[0][1]} | "
+                             f"{cells[0][2]} |")
+            else:
+                lines.append(f"| {row} | {name} | {cells[0][0]} | {cells[1][0]} | "
+                             f"{cells[0][1]} | {cells[1][1]} | {cells[0][2]} | {cells[1][2]} |")
+    return "\n".join(lines)
+
+
+def pairs_markdown(runs: list[dict]) -> str:
+    """Markdown table of the kalman detector on the ten point pairs (before / after)."""
+    cols = " | ".join(f"right damper % 0 / 0.2 / 0.4 / 0.6 / 0.8, {lab} | false alarms, {lab}"
+                      for lab in (["before", "after"] if len(runs) == 2 else ["kalman"]))
+    lines = [f"| points | {cols} |", "|" + " --- |" * (1 + 2 * len(runs))]
+    for pair in runs[-1].get("pairs", {}):
+        cells = []
+        for r in runs:
+            c = _cells(r["pairs"][pair]) if pair in r.get("pairs", {}) else ("-",) * 4
+            cells += [c[0], c[1]]
+        lines.append(f"| {pair} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
