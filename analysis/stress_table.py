@@ -15,7 +15,8 @@ sigma 1-2 mm, cross-level 0.2-1 mm, per-corner tolerances of 5 %, noise,
 ``speed error 3 %``    the speed handed to the detectors is off by up to +/-3 % (uniform)
 ``speed error 5 %``    ... by up to +/-5 %
 ``points B21,B22``     the reference records, detectors given the rear points only
-``points B11,B12``     ... the front points only
+                       (rms and classifier; the Kalman detector's two-point results
+                       are the ten pairs below, B21,B22 among them)
 ``100 Hz``             sampled at 100 Hz
 ``500 m``, ``5 km``    records of 500 m, of 5 km
 ``widened``            the full item-1 set (``hard_conditions_spec``) over every
@@ -31,14 +32,16 @@ hard-conditions training set of another seed (``--train-seed``, 2 km at 500 Hz;
 one classifier per point set).  For every row and detector: right damper at
 0 / 0.2 / 0.4 / 0.6 / 0.8 of c_b, false alarms on healthy records, severity MAE
 given the true damper, each with the number of records behind it.  Also the
-Kalman detector on all ten point pairs (reference records).
+Kalman detector on all ten point pairs (``--pairs``; reference conditions,
+``--pairs-n-healthy`` and ``--pairs-n-per-cell`` records; the rms detector's
+default pair is B11,B12, so the reference row is its front pair).
 
 Records are generated once into ``--cache`` (HDF5, keyed by their spec) and
 reused by a later run (e.g. on another branch's detectors).
 
 Usage::
 
-    nice -n 10 python analysis/stress_table.py [--n-healthy 40] [--n-per-cell 3]
+    nice -n 10 python analysis/stress_table.py [--n-healthy 30] [--n-per-cell 2]
         [--seed 1000] [--rows all] [--detectors rms,kalman,classifier] [--pairs]
         [--jobs 2] [--figures docs/figures/evaluation] [-o analysis/output/stress.json]
     python analysis/stress_table.py --markdown analysis/output/stress.json [AFTER.json]
@@ -81,7 +84,6 @@ ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "speed error 3 %": (REFERENCE, {"speed_error": 0.03}, None),
     "speed error 5 %": (REFERENCE, {"speed_error": 0.05}, None),
     "points B21,B22": (REFERENCE, {}, ("B21", "B22")),
-    "points B11,B12": (REFERENCE, {}, ("B11", "B12")),
     "100 Hz": (REFERENCE, {"fs": 100.0}, None),
     "500 m": (REFERENCE, {"length": 500.0}, None),
     "5 km": (REFERENCE, {"length": 5000.0}, None),
@@ -170,8 +172,8 @@ def _train_classifiers(args, points_sets, cache):
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n-healthy", type=int, default=40, help="healthy records per row")
-    ap.add_argument("--n-per-cell", type=int, default=3,
+    ap.add_argument("--n-healthy", type=int, default=30, help="healthy records per row")
+    ap.add_argument("--n-per-cell", type=int, default=2,
                     help="records per damper and level per row (x4 dampers per level)")
     ap.add_argument("--seed", type=int, default=1000, help="held-out seed (>= 1000)")
     ap.add_argument("--rows", default="all", help="row names separated by ';', or all")
@@ -180,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="classifier training set: 25 records per realisation")
     ap.add_argument("--train-seed", type=int, default=2000)
     ap.add_argument("--pairs", action="store_true", help="also kalman on all ten point pairs")
+    ap.add_argument("--pairs-n-healthy", type=int, default=30)
+    ap.add_argument("--pairs-n-per-cell", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--figures", help="write the evaluation figures of the 'widened' row here")
@@ -219,7 +223,9 @@ def main(argv: list[str] | None = None) -> int:
         records = load_records(specs, cache, args.jobs)
         t_gen = time.perf_counter() - t0
         points = ROWS[row][2]
-        dets = _detectors(names, points, classifiers)
+        # Two points: the Kalman detector's results are the ten pairs (--pairs).
+        dets = _detectors([n for n in names if points is None or n != "kalman"], points,
+                          classifiers)
         batch = max(4, math.ceil(len(records) / (4 * args.jobs)))
         res, errors = None, {}
         for name, det in dets.items():
@@ -243,7 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         print(markdown([{"rows": {row: out["rows"][row]}}]), flush=True)
         _write(out, args.output)
     if args.pairs:
-        specs = row_specs("mismatch 5 %", args.n_healthy, args.n_per_cell, args.seed)
+        specs = row_specs("mismatch 5 %", args.pairs_n_healthy, args.pairs_n_per_cell,
+                          args.seed)
         records = load_records(specs, cache, args.jobs)
         out["pairs"] = {}
         for pair in itertools.combinations(POINTS, 2):

@@ -1,13 +1,21 @@
 """Time to score one 2 km record with each detector, and the feature step against the
 baseline a researcher would write.
 
-1. Scoring: one 2 km record at 140 km/h, 500 Hz, under the hard conditions
-   (Gaussian track, cross-level, tolerances, perturbed bogie, noise) with
-   damper 21 at 0.4 of c_b; ``detect`` on it with each registered detector.
+1. Scoring: 2 km records at 140 km/h, 500 Hz, under the hard conditions
+   (``hard_conditions_spec``: Gaussian track, cross-level, tolerances, every
+   parameter off the model, noise; the speed given exactly, so that all
+   records share one speed and the per-speed models) with damper 21 at 0.4 of
+   c_b; ``detect`` on one record at a time with each registered detector.
    "cold" is the first call in the process (model-based detectors build and
-   cache their models for the speed); "warm" the median of repeated calls on
-   records at the same speed.  The classifier is trained first on a small
-   hard-conditions dataset (its training time is printed too).
+   cache their models for the speed); "warm" the median of calls on other
+   records at the same speed (each a new record, so no per-record memo helps).
+   The classifier is trained first on a small hard-conditions dataset (its
+   training time is printed too).  Side by side with the Kalman detector's
+   default steady-state path: the same detector on its filterpy baseline
+   (``method="filterpy"``, filterpy's ``KalmanFilter`` predict/update loop;
+   see ``bench_kalman.py``), in the same run, with the ratio.  Also timed:
+   :func:`~damperwatch.detectors.speed.estimate_speed` (the speed from the
+   front-rear delay) on the same records.
 2. Features: :class:`~damperwatch.detectors.features.RecordFeatures` takes one
    short-time Fourier transform of all points and forms every cross-spectrum
    from it.  The baseline computes the same Welch cross-spectral matrix with
@@ -15,7 +23,8 @@ baseline a researcher would write.
    (relative difference printed) before they are timed.
 
 Usage: ``python benchmarks/bench_detectors.py [--repeats N] [--json FILE]``.
-The figures depend on the machine's load: run it on an otherwise idle machine.
+The figures depend on the machine's load: run it on an otherwise idle machine,
+and compare ratios measured in one run rather than absolute times.
 """
 
 from __future__ import annotations
@@ -32,12 +41,13 @@ from damperwatch.datasets.generate import record_for
 from damperwatch.detectors.evaluation import hard_conditions_spec
 from damperwatch.detectors.features import RecordFeatures, cross_spectra
 from damperwatch.detectors.registry import available_detectors, make_detector
+from damperwatch.detectors.speed import estimate_speed
 from damperwatch.simulators.dofs import POINTS
 
 
 def _records(speed: float, n: int, seed: int):
     """n hard-condition records at one speed, the first with damper 21 at 0.4."""
-    spec = hard_conditions_spec(speeds=(speed,), realisations=n, seed=seed)
+    spec = hard_conditions_spec(speeds=(speed,), speed_error=0.0, realisations=n, seed=seed)
     first = next(i for i in range(spec.n_records)
                  if spec.cell(i)["state"].failed == "21" and spec.cell(i)["state"].level == 0.4)
     return [record_for(spec, first + k) for k in range(n)]
@@ -88,8 +98,11 @@ def main(argv=None) -> dict:
           f"{len(rec.channels)} points), {rec.speed_kmh:g} km/h, damper 21 at 0.4 of c_b")
 
     # 1. Scoring one record with each detector.
-    print(f"\n{'detector':12s} {'cold [s]':>10s} {'warm [s]':>10s}  verdict on the first record")
-    for name in available_detectors():
+    print(f"\n{'detector':28s} {'cold [s]':>10s} {'warm [s]':>10s}  verdict on the first record")
+    names = list(available_detectors())
+    if "kalman" in names:
+        names.insert(names.index("kalman") + 1, "kalman (filterpy baseline)")
+    for name in names:
         extra = ""
         if name == "classifier":
             spec = hard_conditions_spec(speeds=(100.0, 120.0, 140.0, 160.0), realisations=4,
@@ -100,15 +113,34 @@ def main(argv=None) -> dict:
             fit_s = time.perf_counter() - start
             extra = f"  (trained on {len(train)} records in {fit_s:.1f} s)"
             out["classifier_fit_seconds"] = fit_s
+        elif name == "kalman (filterpy baseline)":
+            try:
+                det = make_detector("kalman", method="filterpy").fit(None)
+            except (TypeError, ValueError) as exc:  # a detector without the baseline path
+                print(f"{name:28s} not available ({exc})")
+                continue
         else:
             det = make_detector(name).fit(None)
         cold, warm = _timed(lambda k, d=det: d.detect([records[k]]), args.repeats)
         verdict = det.detect([rec])[0]
-        print(f"{name:12s} {cold:10.3f} {warm:10.3f}  {verdict.damper} "
+        print(f"{name:28s} {cold:10.3f} {warm:10.3f}  {verdict.damper} "
               f"({verdict.remaining_fraction:.2f} of c_b, fault score "
               f"{verdict.fault_score:.2f}){extra}")
         out["detectors"][name] = {"cold_s": cold, "warm_s": warm, "damper": verdict.damper,
                                   "remaining_fraction": verdict.remaining_fraction}
+
+    fast, base = out["detectors"].get("kalman"), out["detectors"].get("kalman (filterpy baseline)")
+    if fast and base:
+        out["kalman_filterpy_ratio"] = {"cold": base["cold_s"] / fast["cold_s"],
+                                        "warm": base["warm_s"] / fast["warm_s"]}
+        print(f"kalman steady-state path vs its filterpy baseline, same run: "
+              f"{base['warm_s'] / fast['warm_s']:.1f}x faster warm, "
+              f"{base['cold_s'] / fast['cold_s']:.1f}x cold")
+    cold, warm = _timed(lambda k: estimate_speed(records[k]), args.repeats)
+    est = estimate_speed(rec)
+    print(f"{'speed from the data':28s} {cold:10.3f} {warm:10.3f}  {est.speed_kmh:.1f} "
+          f"+/- {est.uncertainty_kmh:.1f} km/h (true {rec.speed_kmh:g})")
+    out["estimate_speed"] = {"cold_s": cold, "warm_s": warm, "speed_kmh": est.speed_kmh}
 
     # 2. The feature step against the pair-by-pair scipy baseline, at equal accuracy.
     f_ours, S_ours = cross_spectra(rec, POINTS)
