@@ -40,7 +40,14 @@ coherence (Carter 1987), ``var(tau) = 1 / (2 T sum_f (2 pi f)^2 gamma^2 /
 (1 - gamma^2) df)``, converted to speed (``dV = V dtau / tau``), plus the
 search grid's half step, combined in quadrature with a 1 % systematic term
 (:data:`SYSTEMATIC`: the filters' mismatch with the real bogie and the sensor
-noise common to both recovered inputs, which the bound does not see).  It does
+noise common to both recovered inputs, which the bound does not see) and, with
+all four corner points, with half the difference between the speeds of the two
+sides taken alone.  A failed damper breaks the four-equal-corners assumption of
+the filters and biases the estimate (by up to 15 % at 0 of c_b, see
+``docs/evaluation.md``); the sides often disagree then and the uncertainty
+grows, but not always (a failed rear damper can bias both sides alike): with no
+speed given, an estimate on a bogie with a badly failed damper can be off by
+more than its uncertainty.  A given speed bounds the estimate to its window.  It does
 not include the half wheelbase's own error:
 ``a_b`` is taken from ``params`` (a 1 % error in ``a_b`` is a 1 % error in V).
 """
@@ -108,6 +115,11 @@ class SpeedEstimate:
         maximum in the searched range (>= 1; NaN if not from the data).
     reason : str
         Why the data did not give the speed (empty if it did).
+    sides_kmh : (float, float) or None
+        With all four corner points: the speed from each side alone (B11-B21,
+        B12-B22) [km/h].  Half their difference is part of ``uncertainty_kmh``:
+        on a bogie with a failed damper the two part (the frame's inverse
+        filters assume four equal corners), and the uncertainty says so.
     """
 
     speed_kmh: float
@@ -116,6 +128,7 @@ class SpeedEstimate:
     given_kmh: float | None = None
     peak_ratio: float = math.nan
     reason: str = ""
+    sides_kmh: tuple[float, float] | None = None
 
     @property
     def relative_difference(self) -> float:
@@ -243,6 +256,33 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
             f"record too short to estimate the speed: {n / record.fs:.2f} s after the lead-in, "
             f"the delay at {lo:g} km/h is {tau_hi:.2f} s; use a record of at least "
             f"{4 * tau_hi:.1f} s or give the speed (--speed)")
+    tau, sigma_tau, ratio, edge = _search(record, params, tau_lo, tau_hi, nperseg)
+    if given is not None and edge:
+        return SpeedEstimate(given, refine * given, False, given, ratio,
+                             "the delay's correlation peaks at the edge of "
+                             f"+/-{WINDOW * refine:.1%} of the given speed: the speed may lie "
+                             "outside it")
+    speed = 2.0 * params.a_b / tau * 3.6
+    sigma = speed * math.hypot(sigma_tau / tau, SYSTEMATIC)
+    sides = None
+    if all(p in record.channels for p in FRONT_POINTS + REAR_POINTS):
+        # Each side on its own: they agree on a symmetric bogie and part when a damper
+        # has failed (the frame filters then leak the roll into bounce and pitch).
+        try:
+            sides = tuple(2.0 * params.a_b / _search(record.select(pair), params, tau_lo,
+                                                     tau_hi, nperseg)[0] * 3.6
+                          for pair in (("B11", "B21"), ("B12", "B22")))
+        except InputDataError:  # a side with no correlated delay: no spread to add
+            sides = None
+        if sides is not None:
+            sigma = math.hypot(sigma, 0.5 * (sides[0] - sides[1]))
+    return SpeedEstimate(float(speed), float(sigma), True, given, ratio, sides_kmh=sides)
+
+
+def _search(record: Record, params: BogieParameters, tau_lo: float, tau_hi: float,
+            nperseg: int) -> tuple[float, float, float, bool]:
+    """The delay [s] with its statistical standard deviation, the peak ratio, and
+    whether the peak lies on the edge of the lags searched."""
     f, c12, coh, duration = _inputs(record, params, nperseg)
     keep = f > 0
     f, c12, coh = f[keep], c12[keep], coh[keep]
@@ -255,14 +295,9 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
     peaks = np.flatnonzero(interior) + 1
     others = corr[peaks[np.abs(peaks - best) > 1]]
     ratio = float(corr[best] / others.max()) if others.size and others.max() > 0 else math.inf
-    if given is not None and best in (0, N_LAGS - 1):
-        return SpeedEstimate(given, refine * given, False, given, ratio,
-                             "the delay's correlation peaks at the edge of "
-                             f"+/-{WINDOW * refine:.1%} of the given speed: the speed may lie "
-                             "outside it")
     if corr[best] <= 0:
-        raise InputDataError("the front and rear points are not correlated at any delay in "
-                             f"{lo:g}-{hi:g} km/h: no speed in the data; give the speed (--speed)")
+        raise InputDataError("the front and rear points are not correlated at any delay "
+                             "searched: no speed in the data; give the speed (--speed)")
     # Sub-grid peak: parabola through the best lag and its neighbours.
     tau = taus[best]
     if 0 < best < N_LAGS - 1:
@@ -273,6 +308,4 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
     df = f[1] - f[0] if f.size > 1 else 1.0 / duration
     fisher = 2.0 * duration * np.sum((2 * np.pi * f) ** 2 * coh / (1.0 - coh)) * df
     sigma_tau = math.sqrt(1.0 / fisher) + 0.5 * (taus[1] - taus[0]) if fisher > 0 else math.inf
-    speed = 2.0 * params.a_b / tau * 3.6
-    sigma = speed * math.hypot(sigma_tau / tau, SYSTEMATIC)
-    return SpeedEstimate(float(speed), float(sigma), True, given, ratio)
+    return float(tau), float(sigma_tau), ratio, best in (0, N_LAGS - 1)
