@@ -141,6 +141,17 @@ def summarise(metrics: dict) -> dict:
             "seconds_per_record": metrics["seconds_per_record"]}
 
 
+#: Shortest analysed duration [s] the classifier's features take (two 4 s Welch segments).
+CLASSIFIER_MIN_S = 8.0
+
+
+def _scorable(name: str, records: list) -> list:
+    """The records ``name`` can score: the classifier needs 8 s after the lead-in."""
+    if name != "classifier":
+        return records
+    return [r for r in records if r.duration - r.analysis_start >= CLASSIFIER_MIN_S]
+
+
 def _detectors(names, points, classifiers):
     from damperwatch.detectors.registry import make_detector
 
@@ -188,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--figures", help="write the evaluation figures of the 'widened' row here")
     ap.add_argument("--label", default="", help="what was measured (branch, commit)")
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the rows (and pairs) already in --output; run the others")
     ap.add_argument("-o", "--output", default="analysis/output/stress.json")
     ap.add_argument("--markdown", nargs="+", metavar="JSON",
                     help="print the markdown table of one run (or before/after of two) and exit")
@@ -210,8 +223,14 @@ def main(argv: list[str] | None = None) -> int:
 
     out = {"label": args.label, "seed": args.seed, "n_healthy": args.n_healthy,
            "n_per_cell": args.n_per_cell, "rows": {}, "started": time.strftime("%H:%M:%S")}
+    if args.resume and Path(args.output).exists():
+        out = json.loads(Path(args.output).read_text())
+        out.setdefault("resumed", []).append(
+            {"at": time.strftime("%H:%M:%S"), "n_healthy": args.n_healthy,
+             "n_per_cell": args.n_per_cell})
+        rows = [r for r in rows if r not in out["rows"]]
     classifiers = {}
-    if "classifier" in names:
+    if "classifier" in names and rows:
         sets = {"default"} | {ROWS[r][2] for r in rows if ROWS[r][2] is not None}
         t0 = time.perf_counter()
         classifiers, out["classifier_training"] = _train_classifiers(args, sorted(sets, key=str),
@@ -227,10 +246,13 @@ def main(argv: list[str] | None = None) -> int:
         dets = _detectors([n for n in names if points is None or n != "kalman"], points,
                           classifiers)
         batch = max(4, math.ceil(len(records) / (4 * args.jobs)))
-        res, errors = None, {}
+        res, errors, excluded = None, {}, {}
         for name, det in dets.items():
+            usable = _scorable(name, records)
+            if len(usable) < len(records):
+                excluded[name] = len(records) - len(usable)
             try:
-                one = evaluate({name: det}, records, n_jobs=args.jobs, batch_size=batch)
+                one = evaluate({name: det}, usable, n_jobs=args.jobs, batch_size=batch)
             except Exception as exc:  # a detector that cannot score this row: say why
                 errors[name] = f"{type(exc).__name__}: {exc}"
                 continue
@@ -240,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
                 res["detectors"].update(one["detectors"])
         out["rows"][row] = {"n_records": len(records), "points": points,
                             "specs": [s.summary() for s in specs], "errors": errors,
+                            "excluded": excluded,
                             "detectors": {n: summarise(m) for n, m in res["detectors"].items()}
                             if res else {},
                             "seconds": time.perf_counter() - t0, "generate_seconds": t_gen}
@@ -252,8 +275,10 @@ def main(argv: list[str] | None = None) -> int:
         specs = row_specs("mismatch 5 %", args.pairs_n_healthy, args.pairs_n_per_cell,
                           args.seed)
         records = load_records(specs, cache, args.jobs)
-        out["pairs"] = {}
+        out.setdefault("pairs", {})
         for pair in itertools.combinations(POINTS, 2):
+            if ",".join(pair) in out["pairs"]:
+                continue
             t0 = time.perf_counter()
             dets = _detectors(["kalman"], pair, classifiers)
             batch = max(4, math.ceil(len(records) / (4 * args.jobs)))

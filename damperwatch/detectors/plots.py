@@ -63,6 +63,15 @@ def _curve(ax, table: dict, label: str, marker: str) -> None:
     ax.plot(x, y, marker=marker, label=label)
 
 
+def _counts(tables: list[dict]) -> str:
+    """``"n = lo-hi records per point"`` over the points of some rate tables."""
+    n = [v["n"] for t in tables for v in t.values() if v.get("value") is not None]
+    if not n:
+        return "no records"
+    lo, hi = min(n), max(n)
+    return f"n = {lo} records per point" if lo == hi else f"n = {lo}-{hi} records per point"
+
+
 def plot_accuracy_vs_severity(result: dict, path: str | os.PathLike) -> None:
     """Right-damper rate [%] against the remaining damping fraction, with the targets.
 
@@ -83,6 +92,8 @@ def plot_accuracy_vs_severity(result: dict, path: str | os.PathLike) -> None:
     ax.set_xlabel("remaining damping of the failed damper [fraction of c_b]")
     ax.set_ylabel("right damper [%]")
     ax.set_ylim(0, 102)
+    ax.set_title(_counts([m["isolation_by_level"] for m in result["detectors"].values()]),
+                 fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend()
     _save(fig, path)
@@ -109,6 +120,10 @@ def plot_accuracy_vs_speed(result: dict, path: str | os.PathLike) -> None:
     ax1.set_ylim(0, 102)
     ax2.set_ylabel("false alarms, healthy records [%]")
     ax2.axhline(1.0, color="grey", linestyle="--", label="target")
+    ax1.set_title(_counts([m["isolation_by_speed"] for m in result["detectors"].values()]),
+                  fontsize=9)
+    ax2.set_title(_counts([m["false_alarm_by_speed"] for m in result["detectors"].values()]),
+                  fontsize=9)
     for ax in (ax1, ax2):
         ax.set_xlabel("speed [km/h]")
         ax.grid(alpha=0.3)
