@@ -14,7 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from damperwatch.datasets.schema import FORMAT, FORMAT_VERSION, check_format, open_h5
+from damperwatch.datasets.schema import (
+    FORMAT,
+    FORMAT_VERSION,
+    check_filters,
+    check_format,
+    open_h5,
+)
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.exceptions import InputDataError
 from damperwatch.records import Record
@@ -85,10 +91,14 @@ class Dataset:
             self.version = str(attrs["damperwatch_version"])
             self.compression = str(attrs["compression"])
             self._acc = self._file["accelerations"]
+            check_filters(self._acc, self.path)
             self.done = self._file["done"][()] == 1
             self.complete = bool(attrs["complete"]) and bool(self.done.all())
             self.killed = bool(attrs.get("writer_open", 0)) and not self.complete
             self.labels = _decode_labels(self._file["labels"][()], self.done)
+        except InputDataError:  # already a message that names the problem and the fix
+            self._file.close()
+            raise
         except (KeyError, ValueError, TypeError) as exc:
             self._file.close()
             what = exc.args[0] if exc.args else type(exc).__name__

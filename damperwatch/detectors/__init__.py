@@ -6,22 +6,36 @@ per-class scores (higher = more support; rows sum to 1), one fault score
 estimate as the remaining damping fraction of the failed damper.
 """
 
-from damperwatch.detectors.base import (
-    FAULT_LABELS,
-    LABELS,
-    DamperDetector,
-    Detection,
-    check_points,
-    check_records,
-)
-from damperwatch.detectors.persistence import load_detector, save_detector
-from damperwatch.detectors.registry import (
-    DEFAULT_DETECTOR,
-    DETECTORS,
-    available_detectors,
-    detector_class,
-    make_detector,
-)
+import importlib
+import importlib.util
+
+#: Public name -> submodule.  Imported on first use (PEP 562), so that
+#: ``import damperwatch.detectors.registry`` -- every command line builds its
+#: ``--detector`` choices from it -- does not pull in scikit-learn and scipy
+#: (about a second of start-up, longer than generating 100 records).
+_EXPORTS = {
+    "FAULT_LABELS": "base", "LABELS": "base", "DamperDetector": "base",
+    "Detection": "base", "check_points": "base", "check_records": "base",
+    "load_detector": "persistence", "save_detector": "persistence",
+    "DEFAULT_DETECTOR": "registry", "DETECTORS": "registry",
+    "available_detectors": "registry", "detector_class": "registry",
+    "make_detector": "registry",
+}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+        globals()[name] = value
+        return value
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}"):
+        return importlib.import_module(f"{__name__}.{name}")  # a submodule, e.g. .base
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "DEFAULT_DETECTOR",

@@ -21,7 +21,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.integrate
 
 __all__ = ["CROSS_LEVEL", "CROSS_LEVEL_OMEGA_S", "OMEGA_C", "OMEGA_R", "SIGMA_BAND",
            "VERTICAL", "TrackSpectrum"]
@@ -120,6 +119,8 @@ class TrackSpectrum:
                 return (math.atan(w / r) / r - math.atan(w / c) / c) / (c**2 - r**2)
 
             return self.omega_c**2 * (primitive(hi) - primitive(lo))
+        import scipy.integrate  # here only: its import costs as much as 100 dataset records
+
         return scipy.integrate.quad(lambda w: float(self.psd(w, 1.0)), lo, hi)[0]
 
     def constant(self, sigma: float, wavelengths: tuple[float, float] = SIGMA_BAND) -> float:
