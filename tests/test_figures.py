@@ -10,10 +10,10 @@ from damperwatch.figures import DPI, PALETTE_COLOURS, pyplot, save_png
 
 RESULT = {
     "detectors": {"rms": {
-        "isolation_by_level": {"0": {"value": 1.0}, "0.4": {"value": 0.9},
-                               "0.8": {"value": 0.5}},
-        "isolation_by_speed": {"100": {"value": 0.9}},
-        "false_alarm_by_speed": {"100": {"value": 0.02}},
+        "isolation_by_level": {"0": {"value": 1.0, "n": 20}, "0.4": {"value": 0.9, "n": 20},
+                               "0.8": {"value": 0.5, "n": 20}},
+        "isolation_by_speed": {"100": {"value": 0.9, "n": 60}},
+        "false_alarm_by_speed": {"100": {"value": 0.02, "n": 50}},
         "confusion": {"labels": ["none", "21"], "matrix": [[3, 1], [0, 4]]}}},
     "targets": {"isolation_le_0.4": {"bound": 0.99}, "isolation_0.6": {"bound": 0.95},
                 "isolation_0.8": {"bound": 0.8}, "false_alarm_rate": {"bound": 0.01}},
