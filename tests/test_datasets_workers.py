@@ -27,7 +27,9 @@ def _content(path):
 def test_forked_loky_and_in_process_files_are_identical(tmp_path):
     one = _content(generate(SPEC, tmp_path / "one.h5", n_jobs=1))
     forked = _content(generate(SPEC, tmp_path / "fork.h5", n_jobs=2, batch_size=1))
-    assert not multiprocessing.active_children()  # the forked pool is shut down
+    # The forked pool is shut down (loky's reusable workers of earlier tests may idle on).
+    assert not [p for p in multiprocessing.active_children()
+                if not type(p).__name__.startswith("Loky")]
     loky = _content(generate(SPEC, tmp_path / "loky.h5", n_jobs=2, backend="loky"))
     for other in (forked, loky):
         assert np.array_equal(one[0], other[0], equal_nan=True)
