@@ -129,3 +129,19 @@ def test_a_dict_is_accepted_as_a_damper_state():
     a = simulate(160.0, {"21": 0.4}, track=track, fs=200.0)
     b = simulate(160.0, DamperState({"21": 0.4}), track=track, fs=200.0)
     assert (a.accelerations == b.accelerations).all()
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--vehicle", "{vehicle}", "--length", "400", "-o", "{vehicle}", "--overwrite"],
+    ["generate", "--vehicle", "{vehicle}", "-o", "{vehicle}", "--overwrite", "--jobs", "1"],
+    ["train", "{data}", "--detector", "rms", "--vehicle", "{vehicle}", "-o", "{vehicle}",
+     "--overwrite"],
+])
+def test_no_command_writes_over_a_vehicle_file_it_reads(argv, tiny_dataset, tmp_path, capsys):
+    vehicle = tmp_path / "bogie.toml"
+    assert main(["vehicle", "--template"]) == 0
+    vehicle.write_text(capsys.readouterr().out)
+    before = vehicle.read_bytes()
+    assert main([a.format(vehicle=vehicle, data=tiny_dataset) for a in argv]) == 2
+    assert "is the input" in capsys.readouterr().err
+    assert vehicle.read_bytes() == before

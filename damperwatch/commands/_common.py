@@ -10,8 +10,8 @@ from damperwatch.simulators.dofs import CORNERS
 from damperwatch.simulators.parameters import DamperState
 from damperwatch.simulators.track import QUALITY_SIGMA, SYNTHESES, TrackSettings
 
-__all__ = ["LOGGER_NAME", "SIGMA_MM_RANGE", "ListAction", "add_damper_arguments",
-           "add_track_arguments", "check_mm", "damper_from_args", "jobs_type",
+__all__ = ["INPUT_OPTIONS", "LOGGER_NAME", "SIGMA_MM_RANGE", "ListAction", "add_damper_arguments",
+           "add_track_arguments", "check_mm", "damper_from_args", "input_paths", "jobs_type",
            "move_positionals", "nonnegative_int", "note",
            "parse_corner_value", "positive_int", "progress_bar", "seed_type", "setup_logging",
            "split_list", "track_from_args"]
@@ -400,3 +400,27 @@ def note(text: str) -> None:
 
     if logging.getLogger(LOGGER_NAME).getEffectiveLevel() <= logging.INFO:
         print(text, flush=True)
+
+
+#: Options whose values are input files (positional or not).
+INPUT_OPTIONS = ("dataset", "file", "files", "model", "vehicle", "speed_profile")
+
+
+def input_paths(args: argparse.Namespace) -> list[str]:
+    """The input files named on a command line, which no output may overwrite.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options; the values of :data:`INPUT_OPTIONS` that name
+        existing files are returned.
+    """
+    import os
+
+    found = []
+    for name in INPUT_OPTIONS:
+        value = getattr(args, name, None)
+        for item in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(item, (str, os.PathLike)) and os.path.isfile(item):
+                found.append(str(item))
+    return found

@@ -297,8 +297,14 @@ def run(args: argparse.Namespace) -> int:
     import sys
     import time
 
-    from damperwatch.atomic import atomic_output, check_writable, file_lock, remove_stale
-    from damperwatch.commands._common import note
+    from damperwatch.atomic import (
+        atomic_output,
+        check_not_input,
+        check_writable,
+        file_lock,
+        remove_stale,
+    )
+    from damperwatch.commands._common import input_paths, note
     from damperwatch.datasets.generate import check_feasible
     from damperwatch.datasets.store import open_dataset
     from damperwatch.exceptions import DamperwatchError, ParameterError
@@ -307,6 +313,7 @@ def run(args: argparse.Namespace) -> int:
     spec = _with_vehicle(spec, args)
     check_feasible(spec)
     out = Path(args.output)
+    check_not_input(out, input_paths(args))
     check_dataset_size(spec, out, overwrite=args.overwrite)
     client = None
     if args.dask:

@@ -61,6 +61,7 @@ def parse_speed(text: str) -> float | tuple[float, float]:
 def _run_varying(args, damper, track, params) -> int:
     """``--speed V0:V1`` or ``--speed-profile``: the variable-speed simulation."""
     from damperwatch.atomic import check_writable
+    from damperwatch.commands._common import input_paths
     from damperwatch.datasets.csvio import write_csv
     from damperwatch.simulators.variable_speed import SpeedProfile, simulate_varying_speed
 
@@ -71,7 +72,7 @@ def _run_varying(args, damper, track, params) -> int:
         plan = SpeedProfile.ramp(args.speed[0], args.speed[1], track.length)
         what = f"speed {args.speed[0]:g} -> {args.speed[1]:g} km/h over {track.length:g} m"
     if args.output:
-        check_writable(args.output, overwrite=args.overwrite)
+        check_writable(args.output, overwrite=args.overwrite, inputs=input_paths(args))
     record = simulate_varying_speed(plan, damper, params, track=track, seed=args.seed,
                                     fs=args.fs)
     rms, peak = record.rms(), record.peak()
@@ -102,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         Exit status (0 success, 2 user error).
     """
     from damperwatch.atomic import check_writable
-    from damperwatch.commands._common import note
+    from damperwatch.commands._common import input_paths, note
     from damperwatch.datasets.csvio import write_csv
     from damperwatch.simulators.simulate import simulate, steady_state_rms
     from damperwatch.simulators.track import synthesise
@@ -113,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     if args.speed_profile or isinstance(args.speed, tuple):
         return _run_varying(args, damper, track, params)
     if args.output:
-        check_writable(args.output, overwrite=args.overwrite)
+        check_writable(args.output, overwrite=args.overwrite, inputs=input_paths(args))
     profile = synthesise(track, args.seed)
     record = simulate(args.speed, damper, params, track=profile, fs=args.fs)
     closed = steady_state_rms(profile, args.speed, damper, params)

@@ -67,8 +67,10 @@ def register(subparsers) -> None:
 
 def _check_output(args) -> None:
     from damperwatch.atomic import check_writable
+    from damperwatch.commands._common import input_paths
 
-    check_writable(args.output, overwrite=args.overwrite, inputs=[args.dataset])
+    check_writable(args.output, overwrite=args.overwrite,
+                   inputs=[args.dataset, *input_paths(args)])
 
 
 def _counted(records, bar):
