@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from damperwatch.atomic import check_writable
+    from damperwatch.commands._common import input_paths
     from damperwatch.commands.score import check_speed, read_options
     from damperwatch.commands.train import split_points
     from damperwatch.commands.vehicle import vehicle_from_args
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from damperwatch.exceptions import InputDataError, ParameterError
     from damperwatch.simulators.parameters import PARAMETER_INFO
 
-    check_writable(args.output, overwrite=args.overwrite, inputs=list(args.files))
+    check_writable(args.output, overwrite=args.overwrite, inputs=[*args.files, *input_paths(args)])
     rate = args.false_alarm_rate
     if not 0 < rate < 1:
         raise ParameterError(f"--false-alarm-rate must be in (0, 1), got {rate:g}")

@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from damperwatch.atomic import atomic_folder, check_outputs
-    from damperwatch.commands._common import note, progress_bar
+    from damperwatch.commands._common import input_paths, note, progress_bar
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.evaluation import evaluate, format_report, write_evaluation
     from damperwatch.exceptions import ParameterError
@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     if output.exists() and not output.is_dir():
         raise ParameterError(f"output folder {str(output)!r} is a file; give a folder")
     check_outputs([output / n for n in EVALUATION_FILES], overwrite=args.overwrite,
-                  inputs=[args.dataset, *args.model])
+                  inputs=[args.dataset, *args.model, *input_paths(args)])
     from damperwatch.commands.vehicle import vehicle_from_args
 
     detectors = build_detectors(args.detector, args.model, vehicle_from_args(args))
