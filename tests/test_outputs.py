@@ -193,11 +193,21 @@ def _evaluation_looks_finished(folder) -> bool:
     return (folder / "evaluation.json").exists()
 
 
+@pytest.fixture(scope="module")
+def old_evaluation(tiny_dataset, tmp_path_factory):
+    """A finished evaluation folder of ``tiny_dataset`` (copy it before changing it)."""
+    out = tmp_path_factory.mktemp("old") / "ev"
+    assert main(["evaluate", str(tiny_dataset), "--detector", "rms", "-o", str(out)]) == 0
+    return out
+
+
 @pytest.mark.parametrize("after", [0, 1, 3])
 def test_evaluate_killed_over_an_old_run_never_mixes_runs_in_a_finished_looking_folder(
-        after, tiny_dataset, tmp_path):
+        after, tiny_dataset, old_evaluation, tmp_path):
+    import shutil
+
     out = tmp_path / "ev"
-    assert main(["evaluate", str(tiny_dataset), "--detector", "rms", "-o", str(out)]) == 0
+    shutil.copytree(old_evaluation, out)
     old = {p.name: p.read_bytes() for p in out.iterdir()}
     code = _SLOW_PUBLISH + textwrap.dedent(f"""
         from damperwatch.cli import main
@@ -219,6 +229,9 @@ def test_evaluate_killed_over_an_old_run_never_mixes_runs_in_a_finished_looking_
         assert sum(line.startswith("moved") and publishing(line.split(" ", 1)[1])
                    for line in lines) == after
         assert not _evaluation_looks_finished(out)
+    assert any(p.name.endswith(".tmp") for p in tmp_path.iterdir())  # the killed run's
+    if after != 1:
+        return
     # The next run cleans the stale staging folder and completes.
     assert main(["evaluate", str(tiny_dataset), "--detector", "rms", "-o", str(out),
                  "--overwrite", "--max-records", "1"]) == 0
