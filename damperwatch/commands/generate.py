@@ -277,7 +277,8 @@ def _generate(args: argparse.Namespace, spec, path: Path) -> None:
     from damperwatch.datasets.generate import generate
 
     generate(spec, path, n_jobs=-1 if args.dask else args.jobs, overwrite=args.overwrite,
-             progress=args.progress, backend="dask" if args.dask else None,
+             progress=False if getattr(args, "verbosity", 0) == -1 else args.progress,
+             backend="dask" if args.dask else None,
              compression=args.compression)
 
 
