@@ -26,8 +26,9 @@ def _content(path):
 @linux_only
 def test_forked_loky_and_in_process_files_are_identical(tmp_path):
     one = _content(generate(SPEC, tmp_path / "one.h5", n_jobs=1))
+    before = set(multiprocessing.active_children())  # e.g. loky's reusable workers
     forked = _content(generate(SPEC, tmp_path / "fork.h5", n_jobs=2, batch_size=1))
-    assert not multiprocessing.active_children()  # the forked pool is shut down
+    assert not set(multiprocessing.active_children()) - before  # the forked pool is gone
     loky = _content(generate(SPEC, tmp_path / "loky.h5", n_jobs=2, backend="loky"))
     for other in (forked, loky):
         assert np.array_equal(one[0], other[0], equal_nan=True)
