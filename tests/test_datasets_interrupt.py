@@ -15,7 +15,9 @@ from damperwatch.datasets import generate, open_dataset
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.exceptions import InputDataError
 
-ARGS = ["--speeds", "160", "--length", "400", "--realisations", "30", "--seed", "5",
+# Enough records that a run outlasts the first commit (about 1 s of writing) on a quiet
+# machine: 2100 records of 400 m take about 2 s since generation runs near 1 ms a record.
+ARGS = ["--speeds", "160", "--length", "400", "--realisations", "100", "--seed", "5",
         "--healthy-repeats", "1",
         "--jobs", "1", "--no-progress"]
 
@@ -47,7 +49,7 @@ def test_sigkill_then_rerun_completes_the_file_identically(tmp_path, capsys):
             proc.kill()
             proc.wait()
 
-    n_total = 21 * 30
+    n_total = 21 * 100
     n_done = _done_count(out)
     assert 0 < n_done < n_total
     with pytest.raises(InputDataError, match=f"incomplete: {n_done} of {n_total} records"):
@@ -61,7 +63,7 @@ def test_sigkill_then_rerun_completes_the_file_identically(tmp_path, capsys):
     assert main(["generate", "-o", str(out), *ARGS]) == 0
     assert f"resumed: {n_done} were already done" in capsys.readouterr().out
 
-    spec = DatasetSpec(speeds=(160.0,), length=400.0, realisations=30, seed=5)
+    spec = DatasetSpec(speeds=(160.0,), length=400.0, realisations=100, seed=5)
     reference = generate(spec, tmp_path / "reference.h5")
     with open_dataset(out) as a, open_dataset(reference) as b:
         assert a.complete and a.spec == spec

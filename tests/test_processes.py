@@ -56,7 +56,9 @@ def test_generate_workers_die_when_the_parent_is_killed(tmp_path):
         deadline = time.monotonic() + 60
         workers: set[int] = set()
         while time.monotonic() < deadline and len(workers) < 2:
-            workers = {p for p in _children(proc.pid) if "LokyProcess" in _cmdline(p)}
+            # loky workers, or on Linux workers forked from the command (same cmdline)
+            workers = {p for p in _children(proc.pid)
+                       if "LokyProcess" in _cmdline(p) or "damperwatch.cli" in _cmdline(p)}
             time.sleep(0.2)
         assert len(workers) >= 2, "the workers did not start"
         workers |= _children(proc.pid)  # and the resource trackers
