@@ -135,38 +135,43 @@ def exact_run(code: Path, jobs: int, tmp: Path) -> dict:
             "rate_estimate": min(jobs, os.cpu_count() or 1) * N_RECORDS / cpu}
 
 
-def part_run(codes: dict[str, Path], tmp: Path) -> list[dict]:
+def part_run(codes: dict[str, Path], tmp: Path, repeat: int = 1) -> list[dict]:
     print(f"\nthe issue-11 run: {' '.join(ARGS)} --jobs J ({N_RECORDS} records)")
     print(f"{'code':<5}{'jobs':>5}{'wall s':>8}{'rec/s':>7}{'gen s':>7}{'rec/s':>7}"
           f"{'CPU s':>7}{'ms/rec':>8}{'est. rec/s':>11}{'kB/rec':>8}  load")
     rows = []
-    for name, code in codes.items():
-        for jobs in (1, 2):
-            r = exact_run(code, jobs, tmp)
-            r["code"] = name
-            rows.append(r)
-            print(f"{name:<5}{jobs:>5}{r['wall']:>8.2f}{r['rate_wall']:>7.0f}"
-                  f"{r['generation']:>7.2f}{r['rate_generation']:>7.0f}{r['cpu']:>7.2f}"
-                  f"{r['cpu_ms_per_record']:>8.1f}{r['rate_estimate']:>11.0f}"
-                  f"{r['bytes_per_record'] / 1e3:>8.0f}  {r['load_before']:.1f} -> "
-                  f"{r['load_after']:.1f}")
+    for _ in range(repeat):
+        for name, code in codes.items():
+            for jobs in (1, 2):
+                rows.append(_print_run(exact_run(code, jobs, tmp), name))
     print("wall: whole command (start-up included); gen: the time generate prints; CPU: "
           "process tree, user + system; est.: quiet-machine rate estimated from CPU time "
           "(jobs x records / CPU s), an estimate, not a measurement")
+    best = {(r["code"], r["jobs"]): r for r in sorted(rows, key=lambda r: -r["cpu"])}
+    if repeat > 1:
+        print(f"ratios below use the run of least CPU time of each of the {repeat} repeats")
     for name in codes:
-        one, two = (next(r for r in rows if r["code"] == name and r["jobs"] == j)
-                    for j in (1, 2))
+        one, two = best[(name, 1)], best[(name, 2)]
         print(f"{name}: --jobs 2 / --jobs 1 = {two['rate_generation'] / one['rate_generation']:.2f}"
               f" (generation time), {two['rate_wall'] / one['rate_wall']:.2f} (whole command),"
               f" {two['rate_estimate'] / one['rate_estimate']:.2f} (CPU-time estimate)")
     if len(codes) == 2:
-        new, old = ({j: next(r for r in rows if r["code"] == c and r["jobs"] == j)
-                     for j in (1, 2)} for c in ("new", "old"))
         for j in (1, 2):
-            print(f"new / old, --jobs {j}: CPU per record {old[j]['cpu'] / new[j]['cpu']:.2f}x "
-                  f"less, generation time {old[j]['generation'] / new[j]['generation']:.2f}x "
+            new, old = best[("new", j)], best[("old", j)]
+            print(f"new / old, --jobs {j}: CPU per record {old['cpu'] / new['cpu']:.2f}x "
+                  f"less, generation time {old['generation'] / new['generation']:.2f}x "
                   "shorter")
     return rows
+
+
+def _print_run(r: dict, name: str) -> dict:
+    r["code"] = name
+    print(f"{name:<5}{r['jobs']:>5}{r['wall']:>8.2f}{r['rate_wall']:>7.0f}"
+          f"{r['generation']:>7.2f}{r['rate_generation']:>7.0f}{r['cpu']:>7.2f}"
+          f"{r['cpu_ms_per_record']:>8.1f}{r['rate_estimate']:>11.0f}"
+          f"{r['bytes_per_record'] / 1e3:>8.0f}  {r['load_before']:.1f} -> "
+          f"{r['load_after']:.1f}")
+    return r
 
 
 def part_codecs(tmp: Path) -> list[dict]:
@@ -279,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", default=BASELINE,
                         help=f"git revision of the old path (default {BASELINE}); 'none' to skip")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="run the issue-11 commands this many times (ratios from the run "
+                             "of least CPU time of each)")
     args = parser.parse_args(argv)
     print(f"damperwatch dataset generation (issue 11); {os.cpu_count()} CPU(s), load average "
           f"{_load():.1f} at the start")
@@ -289,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.baseline != "none" and {"run", "shares"} & set(args.part):
             codes["old"] = baseline_tree(args.baseline, tmp)
         if "run" in args.part:
-            results["run"] = part_run(codes, tmp)
+            results["run"] = part_run(codes, tmp, args.repeat)
         if "codecs" in args.part:
             results["codecs"] = part_codecs(tmp)
         if "shares" in args.part:
