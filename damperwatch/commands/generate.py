@@ -299,10 +299,11 @@ def run(args: argparse.Namespace) -> int:
 
     from damperwatch.atomic import atomic_output, check_writable, file_lock, remove_stale
     from damperwatch.commands._common import note
-    from damperwatch.datasets.generate import check_feasible
+    from damperwatch.datasets.generate import check_feasible, keep_large_arrays_mapped
     from damperwatch.datasets.store import open_dataset
     from damperwatch.exceptions import DamperwatchError, ParameterError
 
+    keep_large_arrays_mapped()  # this process is ours: record-sized arrays reuse their pages
     spec = spec_from_args(args)
     spec = _with_vehicle(spec, args)
     check_feasible(spec)

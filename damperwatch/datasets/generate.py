@@ -41,7 +41,7 @@ from damperwatch.simulators.parameters import DamperState
 from damperwatch.simulators.simulate import MIN_SAMPLES_PER_WAVE, lead_in_time, simulate
 from damperwatch.simulators.track import synthesise
 
-__all__ = ["check_feasible", "fill", "generate", "record_for"]
+__all__ = ["check_feasible", "fill", "generate", "keep_large_arrays_mapped", "record_for"]
 
 #: Tasks per worker in flight (forked workers) or in one submission window (joblib):
 #: enough that the wait for a window's last task costs about 3 %.
@@ -198,8 +198,31 @@ def _fork_available() -> bool:
     return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
 
 
+def keep_large_arrays_mapped() -> None:
+    """Let glibc keep freed record-sized arrays instead of unmapping them (Linux).
+
+    By default glibc returns every freed block above 128 kB (until its adaptive
+    threshold grows) to the system, and the next record's arrays fault their
+    pages in again: about 60 000 page faults for 150 records, 10-15 % of the
+    CPU time of a cold worker.  With a 256 MB mmap threshold and a 512 MB trim
+    threshold the pages are reused.  Called by each forked worker and by the
+    ``generate`` command (processes of ours); library callers keep the defaults.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, 256 << 20)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 512 << 20)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
 def _forked_worker_init() -> None:
-    """In each forked worker: leave Ctrl-C to the parent, and die with it."""
+    """In each forked worker: leave Ctrl-C to the parent, die with it, reuse pages."""
+    keep_large_arrays_mapped()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the pool and reports
     try:
         import ctypes
