@@ -117,6 +117,14 @@ def main(argv=None) -> int:
     ap.add_argument("--bogie-seed", type=int, default=7)
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--rule", choices=["halves", "tail"], default="halves",
+                    help="margin rule of calibrate()")
+    ap.add_argument("--test-seed", type=int, default=None,
+                    help="seed of the test runs (default --seed + 1)")
+    ap.add_argument("--identified", metavar="JSON",
+                    help="reuse the bogie identified in an earlier output (skip step 1)")
+    ap.add_argument("--no-table1", action="store_true",
+                    help="do not score the Table 1 default detector")
     ap.add_argument("-o", "--output", default="analysis/output/calibrated_bogie.json")
     args = ap.parse_args(argv)
 
@@ -124,7 +132,13 @@ def main(argv=None) -> int:
     nominal = BogieParameters()
     t0 = time.perf_counter()
     calib = runs(truth, [("none", 1.0)] * args.n_calibration, args.seed)
-    cal = calibrate(calib, "kalman")
+    if args.identified:
+        earlier = json.loads(Path(args.identified).read_text())
+        found = BogieParameters(**earlier["identified"])
+        cal = calibrate(calib, "kalman", params=found, identify=False, rule=args.rule)
+        cal.start, cal.history = nominal, earlier["history"]
+    else:
+        cal = calibrate(calib, "kalman", rule=args.rule)
     t_cal = time.perf_counter() - t0
     print(f"calibrated on {cal.n_records} healthy runs, {cal.distance_m / 1e3:.1f} km, in "
           f"{t_cal:.0f} s ({len(cal.history)} identification steps); margin {cal.margin:.4g}")
@@ -138,10 +152,13 @@ def main(argv=None) -> int:
 
     test_jobs = [("none", 1.0)] * args.n_healthy + [
         (c, lv) for lv in LEVELS for c in CORNERS for _ in range(args.n_per_cell)]
-    test = runs(truth, test_jobs, args.seed + 1)
+    test_seed = args.seed + 1 if args.test_seed is None else args.test_seed
+    test = runs(truth, test_jobs, test_seed)
     results = {}
-    for name, det in (("kalman calibrated", cal.detector),
-                      ("kalman Table 1", make_detector("kalman").fit(None))):
+    detectors = [("kalman calibrated", cal.detector)]
+    if not args.no_table1:
+        detectors.append(("kalman Table 1", make_detector("kalman").fit(None)))
+    for name, det in detectors:
         t = time.perf_counter()
         dets = _detect(det, test, args.jobs)
         results[name] = summarise(test, dets)

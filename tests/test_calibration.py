@@ -13,6 +13,7 @@ from damperwatch.detectors.calibration import (
     calibrate,
     check_calibration_records,
     identify_bogie,
+    noise_margin,
     required_records,
     tail_margin,
 )
@@ -43,6 +44,26 @@ def test_tail_margin_errs_high_for_a_bounded_tail():
     assert tail_margin(e, 0.01) > 0.485
     # all-negative evidence: the margin is floored at 0
     assert tail_margin(e - 100.0, 0.01) == 0.0
+
+
+def test_noise_margin_recovers_a_normal_quantile():
+    """Evidence N(0, s^2) per record, halves N(e, 2 s^2) each around the record's mean: the
+    kernel mixture is N(0, 2 s^2) (the kernels' own noise counted once more), so the 1 %
+    point is sqrt(2) s z_0.99."""
+    from scipy.stats import norm
+
+    rng = np.random.default_rng(3)
+    n, s = 4000, 0.7
+    mean = np.zeros(n)
+    # halves h1, h2 with e = (h1 + h2) / 2 and var(h1 - h2) = 4 s^2
+    d = rng.normal(0.0, 2 * s, n)
+    common = mean + rng.normal(0.0, s, n)
+    half = np.column_stack([common + d / 2, common - d / 2])
+    m = noise_margin(common, half, np.full(n, 3000), 0.01)
+    assert m == pytest.approx(np.sqrt(2) * s * norm.ppf(0.99), rel=0.05)
+    # the same with records half as long has twice the variance per record
+    assert noise_margin(common, half, np.full(n, 1500), 0.01) == pytest.approx(m, rel=1e-9)
+    assert noise_margin(common - 50.0, half - 50.0, np.full(n, 3000), 0.01) == 0.0
 
 
 def _noise_records(n, seconds, speed=120.0):

@@ -51,7 +51,10 @@ from damperwatch.records import Record
 from damperwatch.simulators.parameters import BogieParameters
 
 __all__ = ["IDENTIFIED", "MIN_RECORD_LENGTH", "Calibration", "calibrate", "fault_evidence",
-           "identify_bogie", "required_records", "tail_margin"]
+           "halves", "identify_bogie", "noise_margin", "required_records", "tail_margin"]
+
+#: Margin rules of :func:`calibrate`.
+MARGIN_RULES = ("halves", "tail")
 
 #: Bogie parameters identified from healthy records: name in the detector's
 #: ``REDUCED_NUISANCE`` -> ``BogieParameters`` field.
@@ -170,6 +173,70 @@ def fault_evidence(detector, records: Sequence[Record]) -> np.ndarray:
     return np.log(scores[:, 1:].sum(axis=1)) - np.log(scores[:, 0])
 
 
+def halves(record: Record) -> tuple[Record, Record]:
+    """The analysed part of a record cut in two equal halves (each a record of its own).
+
+    Parameters
+    ----------
+    record : Record
+        A record with its lead-in marked.
+    """
+    start = min(math.ceil(record.analysis_start * record.fs - 1e-9), record.n_samples - 2)
+    mid = (start + record.n_samples) // 2
+    return record.window(start, mid), record.window(mid, record.n_samples)
+
+
+def _exceedance(m: float, e: np.ndarray, sd: np.ndarray) -> float:
+    from scipy.stats import norm
+
+    return float(np.mean(norm.sf((m - e) / sd)))
+
+
+def noise_margin(evidence: np.ndarray, half_evidence: np.ndarray, n_samples: np.ndarray,
+                 false_alarm_rate: float) -> float:
+    """The margin at which new healthy records like these exceed it at ``rate``.
+
+    Each record's evidence is taken as its condition's mean plus a normal
+    noise whose spread the record's two halves measure: their evidence (per
+    sample, like the whole's) differs by ``d`` with variance ``4 s^2``, ``s^2`` the
+    whole record's noise variance.  Pooled over the records in per-sample units
+    (``s_i^2 = mean_j(d_j^2 n_j) / (4 n_i)``), the expected exceedance of ``m`` is
+    ``mean_i P(N(e_i, s_i^2) > m)`` -- a smoothed empirical distribution whose
+    kernels are the records' own noise (conservative: ``e_i`` carries that
+    noise once more).  The margin solves ``mean_i P(...) = rate``; never below 0.
+
+    Parameters
+    ----------
+    evidence : ndarray, shape (n,)
+        Healthy records' fault evidence at margin 0.
+    half_evidence : ndarray, shape (n, 2)
+        The same for each record's two halves.
+    n_samples : ndarray, shape (n,)
+        Analysed samples of each record.
+    false_alarm_rate : float
+        Target exceedance rate.
+    """
+    e = np.asarray(evidence, dtype=float)
+    h = np.asarray(half_evidence, dtype=float)
+    n = np.asarray(n_samples, dtype=float)
+    if h.shape != (e.size, 2) or n.shape != e.shape:
+        raise InputDataError(f"half_evidence must have shape ({e.size}, 2) and n_samples "
+                             f"({e.size},), got {h.shape} and {n.shape}")
+    d = h[:, 0] - h[:, 1]
+    per_sample = float(np.mean(d**2 * n)) / 4.0
+    sd = np.sqrt(per_sample / n)
+    lo, hi = float(e.min() - 10 * sd.max()), float(e.max() + 10 * sd.max())
+    if _exceedance(0.0, e, sd) <= false_alarm_rate:
+        return 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if _exceedance(mid, e, sd) > false_alarm_rate:
+            lo = mid
+        else:
+            hi = mid
+    return float(max(hi, 0.0))
+
+
 def tail_margin(evidence: np.ndarray, false_alarm_rate: float) -> float:
     """The ``1 - rate`` point of the evidence from its upper third, as exponential exceedances.
 
@@ -231,7 +298,7 @@ class Calibration:
 def calibrate(records: Sequence[Record], detector: str = "kalman",
               points: Sequence[str] | None = None, params: BogieParameters | None = None,
               false_alarm_rate: float = 0.01, identify: bool | None = None,
-              **detector_params) -> Calibration:
+              rule: str = "halves", **detector_params) -> Calibration:
     """Calibrate a detector on healthy records of one bogie (see the module docstring).
 
     Parameters
@@ -249,6 +316,10 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
         Target false-alarm rate on healthy records as long as these.
     identify : bool, optional
         Identify bogie parameters (default: when the detector can).
+    rule : {"halves", "tail"}
+        How the margin is set: :func:`noise_margin` (default; the records' own
+        noise, measured from their halves) or :func:`tail_margin` (an exponential
+        upper tail; more conservative).
     **detector_params
         Other parameters of the detector.
 
@@ -264,6 +335,8 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
     ParameterError
         A detector that has no decision margin (the classifier).
     """
+    if rule not in MARGIN_RULES:
+        raise ParameterError(f"unknown margin rule {rule!r}; choose one of {list(MARGIN_RULES)}")
     if detector == "classifier":
         raise ParameterError("the classifier is trained on labelled datasets "
                              "(damperwatch train); calibrate a model-based detector")
@@ -288,10 +361,18 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
     if can_identify if identify is None else identify:
         found, history = identify_bogie(records, make, start)
     det = make(found).set_params(margin=0.0).fit(None)
-    evidence = fault_evidence(det, records)
+    if rule == "halves":
+        parts = [h for r in records for h in halves(r)]
+        both = fault_evidence(det, [*records, *parts])
+        evidence, half = both[:len(records)], both[len(records):].reshape(-1, 2)
+        n = np.array([r.analysed().shape[1] for r in records])
+        point = noise_margin(evidence, half, n, false_alarm_rate)
+    else:
+        evidence = fault_evidence(det, records)
+        point = tail_margin(evidence, false_alarm_rate)
     # The margin shifts the evidence by margin / temperature (log-odds per unit margin).
     scale = float(det.get_params().get("temperature", 1.0))
-    margin = tail_margin(evidence, false_alarm_rate) * scale
+    margin = point * scale
     det = make(found).set_params(margin=margin, false_alarm_rate=false_alarm_rate).fit(None)
     return Calibration(det, found, start, margin, evidence, len(records),
                        float(sum(_analysed_distance(r) for r in records)), history)
