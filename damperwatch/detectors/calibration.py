@@ -18,18 +18,16 @@ any speeds and on any track:
    zero, each healthy record's fault evidence ``e = log(sum_f P_f / P_none)``
    is computed from the detector's class scores; a damper is declared failed
    when ``e >= 0`` (fault score >= 0.5), and the margin shifts ``e`` by
-   ``margin / temperature``.  The healthy evidence is far from normal (a long
-   tail of records where the healthy bogie wins by hundreds, a short upper
-   tail near zero), so the ``1 - rate`` point is extrapolated from its upper
-   tail: the top ``k = n // 3`` values over the next one, ``u``, are taken as
-   exponential exceedances (a generalised Pareto tail of shape 0), giving
-   ``u + mean_excess * ln((k / n) / rate)``.  For a tail that is in fact
-   bounded, as here, this over-estimates the point: the false-alarm rate errs
-   low.  An empirical quantile would need about ``1 / rate`` records (100 for
-   1 %); this needs ``required_records(rate)`` = ``max(30, ceil(0.3 / rate))``
-   (30 for 1 %: 10 exceedances, an extrapolation by a factor 33 at most).  The
-   margin holds for records as long as the calibration's (longer ones give
-   fewer false alarms); it is never below 0.
+   ``margin / temperature``.  The healthy evidence is far from normal (its
+   spread over records is set by how much each record tells), so the default
+   rule, :func:`noise_margin`, models a new healthy record as one of the
+   calibration records' conditions plus the noise of its evidence, measured
+   within each record from its two halves; :func:`tail_margin` (an exponential
+   upper tail) is the other, more conservative rule.  Both need
+   ``required_records(rate)`` = ``max(30, ceil(0.3 / rate))`` records (30 for
+   1 %) of at least ``MIN_RECORD_LENGTH`` each; an empirical quantile would
+   need about ``1 / rate`` (100 for 1 %).  The margin holds for records as long
+   as the calibration's (longer ones give fewer false alarms).
 
 Only the detectors' public API is used (``make_detector``, ``fit``,
 ``nuisance_estimates``, ``class_scores``, ``get_params``/``set_params``).
