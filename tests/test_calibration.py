@@ -99,7 +99,7 @@ def test_rms_calibration_keeps_the_vehicle_and_sets_the_margin(healthy_runs):
     params, runs = healthy_runs
     cal = calibrate(runs, "rms", params=params)
     assert cal.detector.params == params and cal.history == []
-    assert cal.n_records == 30 and cal.margin >= 0
+    assert cal.n_records == 30 and cal.margin >= make_detector("rms").margin
     # no healthy calibration run is called failed once the margin is set
     assert np.all(cal.detector.predict(runs) == "none")
 

@@ -89,7 +89,7 @@ def test_simulate_does_not_overwrite_without_the_option(tmp_path, capsys):
     assert main(base) == 2
     assert "--overwrite" in capsys.readouterr().err and out.read_text() == "precious"
     assert main([*base, "--overwrite"]) == 0
-    assert [ln for ln in out.read_text().splitlines() if not ln.startswith("#")][0].startswith(
+    assert next(ln for ln in out.read_text().splitlines() if not ln.startswith("#")).startswith(
         "time_s,B,B11")  # after the "# key: value" metadata lines
 
 

@@ -18,16 +18,19 @@ any speeds and on any track:
    zero, each healthy record's fault evidence ``e = log(sum_f P_f / P_none)``
    is computed from the detector's class scores; a damper is declared failed
    when ``e >= 0`` (fault score >= 0.5), and the margin shifts ``e`` by
-   ``margin / temperature``.  The healthy evidence is far from normal (its
-   spread over records is set by how much each record tells), so the default
-   rule, :func:`noise_margin`, models a new healthy record as one of the
-   calibration records' conditions plus the noise of its evidence, measured
-   within each record from its two halves; :func:`tail_margin` (an exponential
-   upper tail) is the other, more conservative rule.  Both need
-   ``required_records(rate)`` = ``max(30, ceil(0.3 / rate))`` records (30 for
-   1 %) of at least ``MIN_RECORD_LENGTH`` each; an empirical quantile would
-   need about ``1 / rate`` (100 for 1 %).  The margin holds for records as long
-   as the calibration's (longer ones give fewer false alarms).
+   ``margin / temperature``.  The default rule (``"prior"``) keeps the
+   detector's own margin, the 99 % point of a large healthy population (200
+   hard-condition records for the Kalman bank), unless the bogie's own healthy
+   runs demand more: then their largest evidence.  The bogie's 30 runs cannot
+   set a 1 % point by themselves; they check the population's.  The healthy
+   evidence is far from normal (its spread over records is set by how much each
+   record tells), and the two rules that estimate the point from the bogie's
+   runs alone, :func:`noise_margin` (the records' own noise, measured from their
+   halves) and :func:`tail_margin` (an exponential upper tail), set it far too
+   high (``docs/evaluation.md``).  All need ``required_records(rate)`` =
+   ``max(30, ceil(0.3 / rate))`` records (30 for 1 %) of at least
+   ``MIN_RECORD_LENGTH`` each; an empirical quantile would need about
+   ``1 / rate`` (100 for 1 %).
 
 Only the detectors' public API is used (``make_detector``, ``fit``,
 ``nuisance_estimates``, ``class_scores``, ``get_params``/``set_params``).
@@ -52,7 +55,7 @@ __all__ = ["IDENTIFIED", "MIN_RECORD_LENGTH", "Calibration", "calibrate", "fault
            "halves", "identify_bogie", "noise_margin", "required_records", "tail_margin"]
 
 #: Margin rules of :func:`calibrate`.
-MARGIN_RULES = ("halves", "tail")
+MARGIN_RULES = ("prior", "halves", "tail")
 
 #: Bogie parameters identified from healthy records: name in the detector's
 #: ``REDUCED_NUISANCE`` -> ``BogieParameters`` field.
@@ -296,7 +299,7 @@ class Calibration:
 def calibrate(records: Sequence[Record], detector: str = "kalman",
               points: Sequence[str] | None = None, params: BogieParameters | None = None,
               false_alarm_rate: float = 0.01, identify: bool | None = None,
-              rule: str = "halves", **detector_params) -> Calibration:
+              rule: str = "prior", **detector_params) -> Calibration:
     """Calibrate a detector on healthy records of one bogie (see the module docstring).
 
     Parameters
@@ -314,10 +317,12 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
         Target false-alarm rate on healthy records as long as these.
     identify : bool, optional
         Identify bogie parameters (default: when the detector can).
-    rule : {"halves", "tail"}
-        How the margin is set: :func:`noise_margin` (default; the records' own
-        noise, measured from their halves) or :func:`tail_margin` (an exponential
-        upper tail; more conservative).
+    rule : {"prior", "halves", "tail"}
+        How the margin is set: ``"prior"`` (default) keeps the detector's own
+        ``margin`` (set on a large healthy population) unless the bogie's
+        healthy runs demand more (their largest evidence); :func:`noise_margin`
+        (the records' own noise, measured from their halves); or
+        :func:`tail_margin` (an exponential upper tail).  See ``docs/detectors.md``.
     **detector_params
         Other parameters of the detector.
 
@@ -358,8 +363,14 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
     found = start
     if can_identify if identify is None else identify:
         found, history = identify_bogie(records, make, start)
+    default_margin = float(make(found).get_params()["margin"])
     det = make(found).set_params(margin=0.0).fit(None)
-    if rule == "halves":
+    scale = float(det.get_params().get("temperature", 1.0))
+    if rule == "prior":
+        evidence = fault_evidence(det, records)
+        # Strictly above the largest: a run at exactly the margin is called failed.
+        point = max(default_margin / scale, float(evidence.max()) + 1e-6)
+    elif rule == "halves":
         parts = [h for r in records for h in halves(r)]
         both = fault_evidence(det, [*records, *parts])
         evidence, half = both[:len(records)], both[len(records):].reshape(-1, 2)
@@ -369,7 +380,6 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
         evidence = fault_evidence(det, records)
         point = tail_margin(evidence, false_alarm_rate)
     # The margin shifts the evidence by margin / temperature (log-odds per unit margin).
-    scale = float(det.get_params().get("temperature", 1.0))
     margin = point * scale
     det = make(found).set_params(margin=margin, false_alarm_rate=false_alarm_rate).fit(None)
     return Calibration(det, found, start, margin, evidence, len(records),
