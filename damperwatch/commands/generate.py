@@ -161,8 +161,10 @@ def register(subparsers) -> None:
                    help="worker processes (default -1: all cores)")
     g.add_argument("--dask", metavar="ADDRESS",
                    help="run on a Dask cluster through joblib, e.g. tcp://host:8786")
-    g.add_argument("--compression", choices=["gzip", "none"],
-                   help="chunk compression of a new file (default gzip)")
+    g.add_argument("--compression", choices=["blosc2-lz4", "blosc2-zstd", "gzip", "none"],
+                   help="chunk compression of a new file (default blosc2-lz4, which readers "
+                        "open with h5py after `import hdf5plugin`; gzip for readers without "
+                        "the plugin, e.g. MATLAB)")
     g.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar (default: on a terminal only)")
     g.add_argument("--overwrite", action="store_true",
@@ -251,7 +253,6 @@ def check_dataset_size(spec, out, overwrite: bool = False) -> int:
     int
         Upper estimate of the file size [bytes].
     """
-    import logging
     import shutil
 
     from damperwatch.exceptions import ParameterError
@@ -262,9 +263,6 @@ def check_dataset_size(spec, out, overwrite: bool = False) -> int:
     folder = out.parent if str(out.parent) else Path(".")
     reusable = out.stat().st_size if out.is_file() and not overwrite else 0
     needed = max(estimate - reusable, 0)
-    logging.getLogger("damperwatch").info(
-        "%d records of up to %d samples x %d channels: up to %.3g GB uncompressed",
-        spec.n_records, spec.max_samples, len(spec.channels), estimate / 1e9)
     if folder.is_dir():
         free = shutil.disk_usage(folder).free
         if needed > free:
@@ -300,6 +298,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from damperwatch.atomic import atomic_output, check_writable, file_lock, remove_stale
+    from damperwatch.commands._common import note
     from damperwatch.datasets.generate import check_feasible
     from damperwatch.datasets.store import open_dataset
     from damperwatch.exceptions import DamperwatchError, ParameterError
@@ -327,9 +326,9 @@ def run(args: argparse.Namespace) -> int:
                 already = ds.n_done
         except DamperwatchError:
             pass  # generate() says what is wrong with the file
-    print(spec.summary())
+    note(spec.summary())
     estimate = spec.n_records * len(spec.channels) * spec.max_samples * 4
-    print(f"size: {spec.n_records} records, up to {estimate / 1e9:.3g} GB before compression")
+    note(f"size: {spec.n_records} records, up to {estimate / 1e9:.3g} GB before compression")
     start = time.perf_counter()
     try:
         # The lock keeps a second run from writing (or replacing) the file meanwhile.

@@ -1,28 +1,37 @@
 """Generate a dataset: any record on its own, or all of them in parallel into HDF5.
 
-Work split: joblib workers (processes, or Dask workers through joblib's Dask
-backend) simulate a batch of records each and compress their chunks; the
-calling process is the only one that writes the file
+Work split: worker processes simulate a batch of records each and compress
+their chunks; the calling process is the only one that writes the file
 (:class:`~damperwatch.datasets.writer.DatasetWriter`), so HDF5 needs no locking.
-Tasks are submitted in windows of a few per worker, which bounds the results
-in flight: memory stays flat whatever the number of records.
+At most a few tasks per worker are in flight, which bounds the results waiting
+to be written: memory stays flat whatever the number of records.
+
+Workers.  On Linux the local workers are forked from this process before the
+output file is opened: they start in milliseconds with every module already
+imported, where a fresh interpreter (joblib's loky) spends about a second of
+CPU per worker importing numpy, scipy and h5py -- as long as the whole
+450-record benchmark run takes once the records are fast.  Elsewhere, with
+``backend="loky"``, or with ``backend="dask"`` the tasks go through joblib.
+A record depends on ``(spec.seed, index)`` only, so every backend and number
+of workers writes the same file.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
 import time
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
 from damperwatch.atomic import check_writable
 from damperwatch.datasets.labels import LABEL_COLUMNS, noise_rng, record_draws
-from damperwatch.datasets.schema import COMPRESSIONS, encode_chunk
+from damperwatch.datasets.schema import COMPRESSIONS, DEFAULT_COMPRESSION, encode_chunk
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.datasets.writer import DatasetWriter
 from damperwatch.exceptions import DamperwatchError, ParameterError, SamplingRateError
@@ -34,8 +43,8 @@ from damperwatch.simulators.track import synthesise
 
 __all__ = ["check_feasible", "fill", "generate", "record_for"]
 
-#: Tasks per worker in one submission window: enough that the wait for a window's
-#: last task (half a task per worker on average) costs about 3 %.
+#: Tasks per worker in flight (forked workers) or in one submission window (joblib):
+#: enough that the wait for a window's last task costs about 3 %.
 TASKS_PER_WORKER = 16
 #: Largest number of records per joblib task (a task then takes ~0.1 s).
 MAX_BATCH = 4
@@ -64,16 +73,16 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
     draws = record_draws(spec, index)
     labels = dict(draws["labels"])
     profile = synthesise(draws["track"], draws["track_seed"])
+    # Simulated at the true speed; the record carries the logged one (label speed_kmh).
+    v_true = labels["true_speed_kmh"]
     if spec.speed_ramp:
         from damperwatch.simulators.variable_speed import SpeedProfile, simulate_varying_speed
 
-        v0 = labels["speed_kmh"]
-        ramp = SpeedProfile.ramp(v0, v0 + spec.speed_ramp, spec.length)
+        ramp = SpeedProfile.ramp(v_true, v_true + spec.speed_ramp, spec.length)
         record = simulate_varying_speed(ramp, draws["damper"], draws["params"], profile,
                                         fs=spec.fs)
     else:
-        record = simulate(labels["speed_kmh"], draws["damper"], draws["params"], profile,
-                          fs=spec.fs)
+        record = simulate(v_true, draws["damper"], draws["params"], profile, fs=spec.fs)
     acc = record.accelerations
     if spec.noise_abs > 0 or spec.noise_rel > 0:
         rms = np.sqrt(np.mean(record.analysed() ** 2, axis=1))
@@ -81,6 +90,7 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
         # Drawn for all five points, so the noise of a point does not depend on `channels`.
         acc = acc + std[:, None] * noise_rng(spec, index).standard_normal(acc.shape)
     rows = [POINTS.index(c) for c in spec.channels]
+    acc = acc if rows == list(range(len(POINTS))) else acc[rows]  # no copy for all five
     labels["n_samples"] = record.n_samples
     labels["analysis_start"] = record.analysis_start
     labels = {name: labels[name] for name in LABEL_COLUMNS}
@@ -88,8 +98,10 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
     metadata.update(failed=labels["failed"], labels=labels, dataset_index=int(index),
                     dataset_seed=spec.seed)
     trace = record.speed_trace
-    return Record(acc[rows], record.fs, spec.channels, None if trace is not None
-                  else record.speed_kmh, record.analysis_start, metadata, trace)
+    if trace is not None:  # the logged trace carries the record's logged-speed error
+        trace = trace * (labels["speed_kmh"] / v_true)
+    return Record(acc, record.fs, spec.channels, None if trace is not None
+                  else labels["speed_kmh"], record.analysis_start, metadata, trace)
 
 
 def check_feasible(spec: DatasetSpec) -> None:
@@ -179,28 +191,177 @@ def _window(workers: int, batch: int) -> int:
     return max(workers, min(TASKS_PER_WORKER * workers, MAX_IN_FLIGHT // batch))
 
 
+def _fork_available() -> bool:
+    """Whether local workers are forked (Linux), rather than started by loky."""
+    import multiprocessing
+
+    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+
+
+def _forked_worker_init() -> None:
+    """In each forked worker: leave Ctrl-C to the parent, and die with it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the pool and reports
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG: a killed parent kills us
+    except (OSError, AttributeError):
+        pass
+
+
+#: Tasks per forked worker in flight: enough to keep it busy while the parent writes.
+FORKED_TASKS_PER_WORKER = 4
+#: The shared buffer of the forked pool (set before forking, so workers inherit it).
+_SLOTS: _SlotBuffer | None = None
+
+
+class _SlotBuffer:
+    """Shared memory through which forked workers hand their chunks to the writer.
+
+    A chunk (about 0.6 MB) pickled through a pipe is copied four times and
+    costs the parent as much CPU as writing it; a worker instead copies it into
+    a slot of this anonymous shared mapping and returns the slot number, and the
+    parent writes straight from it.  Slots are assigned to a task when it is
+    submitted and freed once its records are written.
+    """
+
+    def __init__(self, n_slots: int, slot_bytes: int) -> None:
+        import mmap
+
+        self.slot_bytes = slot_bytes
+        self.memory = mmap.mmap(-1, n_slots * slot_bytes)  # MAP_SHARED | MAP_ANONYMOUS
+        self.free = list(range(n_slots))
+
+    def view(self, slot: int, size: int) -> memoryview:
+        start = slot * self.slot_bytes
+        return memoryview(self.memory)[start:start + size]
+
+
+def _into_slots(task: Callable, spec: DatasetSpec, indices: list[int], compression: str,
+                slots: list[int]) -> tuple[list, dict]:
+    """Worker side: run the task, move each chunk into its slot (bytes if it does not fit)."""
+    results, timings = task(spec, indices, compression)
+    out = []
+    for (index, chunk, labels, crc), slot in zip(results, slots):
+        if len(chunk) <= _SLOTS.slot_bytes:
+            start = slot * _SLOTS.slot_bytes
+            _SLOTS.memory[start:start + len(chunk)] = chunk
+            chunk = (slot, len(chunk))
+        out.append((index, chunk, labels, crc))
+    return out, timings
+
+
+class _ForkedPool:
+    """Worker processes forked from this one, all started at construction.
+
+    Parameters
+    ----------
+    workers : int
+        Number of processes.
+    spec : DatasetSpec
+        Sizes the shared slots (one raw chunk each, the most a codec can need).
+    batch : int
+        Most records per task.
+    """
+
+    def __init__(self, workers: int, spec: DatasetSpec, batch: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        global _SLOTS
+        self.workers = workers
+        self.in_flight = FORKED_TASKS_PER_WORKER * workers
+        self.batch = batch
+        _SLOTS = self.slots = _SlotBuffer(
+            self.in_flight * batch, 4 * len(spec.channels) * spec.max_samples + 65536)
+        self.executor = ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("fork"),
+            initializer=_forked_worker_init)
+        self.executor.submit(int).result()  # with fork, the first submit starts every worker
+
+    def results(self, task: Callable, spec: DatasetSpec, batches: list[list[int]],
+                compression: str) -> Iterator[tuple[list, dict]]:
+        """Results as they finish, ``in_flight`` tasks submitted (a sliding window).
+
+        Chunks come as memoryviews of the shared slots, valid until the next result.
+        """
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        if max(len(b) for b in batches) > self.batch:
+            raise ParameterError(f"batches of more than {self.batch} records for this pool")
+        todo = iter(batches)
+        pending: dict = {}
+
+        def submit() -> None:
+            batch = next(todo, None)
+            if batch is not None:
+                slots = [self.slots.free.pop() for _ in batch]
+                future = self.executor.submit(_into_slots, task, spec, batch, compression,
+                                              slots)
+                pending[future] = slots
+
+        for _ in range(self.in_flight):
+            submit()
+        try:
+            while pending:
+                done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                for future in done:
+                    results, timings = future.result()
+                    views = [self.slots.view(*chunk) if isinstance(chunk, tuple) else None
+                             for _, chunk, _, _ in results]
+                    try:
+                        yield ([(i, v if v is not None else c, lab, crc)
+                                for (i, c, lab, crc), v in zip(results, views)], timings)
+                    finally:  # the views must not outlive the mapping
+                        for v in views:
+                            if v is not None:
+                                v.release()
+                    self.slots.free.extend(pending.pop(future))
+                    submit()
+        finally:
+            for future in pending:
+                future.cancel()
+
+    def shutdown(self) -> None:
+        """Stop the workers (after their current task) and free the shared slots."""
+        global _SLOTS
+        self.executor.shutdown(wait=True, cancel_futures=True)
+        self.slots.memory.close()
+        _SLOTS = None
+
+
 def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jobs: int,
-             backend: str | None, task: Callable | None = None
+             backend: str | None, task: Callable | None = None, pool=None
              ) -> Iterable[tuple[list, dict]]:
     """Yield task results as they finish, with a bounded number of tasks in flight.
 
     ``task(spec, indices, compression)`` defaults to :func:`_compute_batch`
     (the benchmark substitutes a stand-in to measure the storage pipeline alone).
+    ``pool`` is a started :class:`_ForkedPool`, if any.
     """
     task = task or _compute_batch
     if backend is None and n_jobs == 1:
         for batch in batches:
             yield task(spec, batch, compression)
         return
+    batch_max = max(len(b) for b in batches)
+    if pool is not None:
+        yield from pool.results(task, spec, batches, compression)
+        return
     import joblib
 
     with joblib.parallel_config(backend=backend or "loky", n_jobs=n_jobs):
         workers = joblib.effective_n_jobs(n_jobs)
-        window = _window(workers, max(len(b) for b in batches))
+        window = _window(workers, batch_max)
         with joblib.Parallel(return_as="generator_unordered", pre_dispatch="all") as parallel:
             delayed = joblib.delayed(task)
             for k in range(0, len(batches), window):
                 yield from parallel(delayed(spec, b, compression) for b in batches[k:k + window])
+
+
+def _workers(n_jobs: int) -> int:
+    return n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
 
 
 def _progress_bar(total: int, progress: bool | None, desc: str):
@@ -236,11 +397,16 @@ def generate(
     progress : bool or None
         Show a tqdm progress bar; None (default) shows it on a terminal only.
     backend : {None, "loky", "dask"}
-        joblib backend; ``"dask"`` runs the workers on the current
-        ``dask.distributed`` Client's cluster (``pip install 'damperwatch[distributed]'``).
-    compression : {"gzip", "none"}, optional
-        Chunk compression of a new file (default ``"gzip"``: deflate level 1
-        after shuffle); on resume, the file's own (asking for another is an error).
+        None: local workers, forked on Linux (see the module docstring), loky
+        elsewhere; ``"loky"``: joblib's loky processes; ``"dask"`` runs the
+        workers on the current ``dask.distributed`` Client's cluster
+        (``pip install 'damperwatch[distributed]'``).  All give the same file.
+    compression : str, optional
+        Chunk compression of a new file, one of
+        :data:`~damperwatch.datasets.schema.COMPRESSIONS` (default
+        ``"blosc2-lz4"``: byte shuffle + Blosc2/LZ4 through ``hdf5plugin``;
+        ``"gzip"`` for readers without the plugin, e.g. MATLAB); on resume, the
+        file's own (asking for another is an error).
     batch_size : int, optional
         Records per joblib task (default: up to 8, fewer for small datasets).
 
@@ -267,14 +433,22 @@ def generate(
     path = check_writable(path, overwrite=True)
     if path.exists() and overwrite:
         path.unlink()
-    if path.exists():
-        writer = DatasetWriter.resume(path, spec, compression)
-    else:
-        writer = DatasetWriter.create(path, spec, compression or "gzip")
-    with writer:
-        fill(writer, n_jobs=n_jobs, backend=backend, progress=progress, batch_size=batch_size)
-        if not writer.finish():
-            raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
+    pool = None
+    if backend is None and _workers(n_jobs) > 1 and _fork_available():
+        # Before the file is open: no worker inherits it.
+        pool = _ForkedPool(_workers(n_jobs), spec, batch_size or MAX_BATCH)
+    try:
+        if path.exists():
+            writer = DatasetWriter.resume(path, spec, compression)
+        else:
+            writer = DatasetWriter.create(path, spec, compression or DEFAULT_COMPRESSION)
+        with writer:
+            _fill(writer, n_jobs, backend, progress, batch_size, None, pool)
+            if not writer.finish():
+                raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return path
 
 
@@ -299,16 +473,29 @@ def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
         Worker-side seconds spent simulating and encoding, summed over records,
         and the number of records written.
     """
+    pool = None
+    if backend is None and _workers(n_jobs) > 1 and _fork_available():
+        # Forked with the file open; the workers never touch it.
+        pool = _ForkedPool(_workers(n_jobs), writer.spec, batch_size or MAX_BATCH)
+    try:
+        return _fill(writer, n_jobs, backend, progress, batch_size, task, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+
+def _fill(writer: DatasetWriter, n_jobs: int, backend: str | None, progress: bool | None,
+          batch_size: int | None, task: Callable | None, pool) -> dict[str, float]:
     missing = writer.missing()
     totals = {"simulate": 0.0, "encode": 0.0, "records": 0}
     if not missing.size:
         return totals
-    workers = n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
+    workers = _workers(n_jobs)
     size = batch_size or max(1, min(MAX_BATCH, math.ceil(
         missing.size / (TASKS_PER_WORKER * max(1, workers)))))
     with _progress_bar(missing.size, progress, writer.path.name) as bar:
         for results, timings in _results(writer.spec, _batches(missing, size),
-                                          writer.compression, n_jobs, backend, task):
+                                          writer.compression, n_jobs, backend, task, pool):
             for index, chunk, labels, crc in results:
                 writer.write(index, chunk, labels, crc)
             bar.update(len(results))
