@@ -9,12 +9,12 @@ import pytest
 from sklearn.base import clone
 
 from damperwatch.detectors.base import LABELS
+from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.filterpy_adapter import run_filterpy
 from damperwatch.detectors.hypotheses import Hypothesis
 from damperwatch.detectors.kalman import (
     REDUCED_NUISANCE,
     KalmanDetector,
-    _box_qp,
     filter_model,
     nuisance_design,
     solve_riccati,
@@ -28,6 +28,7 @@ from damperwatch.detectors.shaping import (
     vertical_filter,
 )
 from damperwatch.exceptions import InputDataError, ParameterError
+from damperwatch.records import Record
 from damperwatch.simulators import BogieParameters, DamperState, TrackSettings, simulate
 from damperwatch.simulators.track import cross_level_psd, quality_constant, vertical_psd
 
@@ -206,7 +207,7 @@ def test_box_qp_matches_scipy_bounded_least_squares():
         M[:, 0] = M[:, 1:5].sum(axis=1)  # redundant, like the common + per-corner changes
         A, u = M.T @ M, 5 * rng.standard_normal(9)
         lo = -rng.uniform(0.01, 0.1, 9)
-        x = _box_qp(A, u, lo, -lo)
+        x = box_qp(A, u, lo, -lo)
         w, V = np.linalg.eigh(A)
         w = np.maximum(w, 1e-12 * w.max())
         ref = scipy.optimize.lsq_linear(np.sqrt(w)[:, None] * V.T, -(V.T @ u) / np.sqrt(w),
@@ -371,3 +372,40 @@ def test_clone_and_params_round_trip():
     assert len(fitted.hypothesis_labels_) == 1 + 4 * 2
     # The levels tile the failed range [0, 0.5]: [0, 0.25] and [0.25, 0.5].
     np.testing.assert_allclose(fitted.hypothesis_intervals_[1:3], [[0.0, 0.25], [0.25, 0.5]])
+
+
+# one evidence pass, nothing cached between calls ------------------------------------------
+
+def test_records_reusing_one_buffer_get_their_own_verdicts(detector):
+    """Record B is built in the very array record A used (same id, same speed, fs and
+    lead-in): B must be scored on its own data, not handed A's verdict."""
+    healthy = _record(seed=41)
+    failed = _record(DamperState({"21": 0.0}), seed=42)
+    buffer = healthy.accelerations.copy()
+    a = Record(buffer, healthy.fs, healthy.channels, healthy.speed_kmh, healthy.analysis_start)
+    verdict_a = detector.detect([a])[0]
+    del a
+    buffer[...] = failed.accelerations  # B occupies A's address
+    b = Record(buffer, failed.fs, failed.channels, failed.speed_kmh, failed.analysis_start)
+    assert id(b.accelerations) == id(buffer)
+    verdict_b = detector.detect([b])[0]
+    assert verdict_a.damper == "none" and verdict_b.damper == "21"
+    assert verdict_b.remaining_fraction < 0.1 < verdict_a.remaining_fraction
+
+
+def test_detect_scans_each_record_once(monkeypatch):
+    det = KalmanDetector().fit()
+    calls = []
+    scan = KalmanDetector._scan
+
+    def counted(self, records):
+        calls.append(len(records))
+        return scan(self, records)
+
+    monkeypatch.setattr(KalmanDetector, "_scan", counted)
+    recs = [_record(seed=43), _record(DamperState({"12": 0.2}), seed=44)]
+    verdicts = det.detect(recs)
+    assert calls == [2]  # one pass gives class scores and severity together
+    assert [v.damper for v in verdicts] == ["none", "12"]
+    det.predict(recs)
+    assert calls == [2, 2]  # and nothing is memoised between calls

@@ -202,3 +202,17 @@ def test_margin_shifts_the_fault_log_odds_and_is_learned_from_healthy_records():
         RMSDetector(calibrate="all").fit()
     with pytest.raises(ParameterError, match="false_alarm_rate"):
         RMSDetector(false_alarm_rate=1.0).fit()
+
+
+def test_detect_scores_each_record_once(detector, monkeypatch):
+    calls = []
+    ll = RMSDetector.log_likelihood
+
+    def counted(self, records):
+        calls.append(len(records))
+        return ll(self, records)
+
+    monkeypatch.setattr(RMSDetector, "log_likelihood", counted)
+    verdicts = detector.detect([_record(), _record(DamperState({"11": 0.0}), seed=4)])
+    assert calls == [2]
+    assert [v.damper for v in verdicts] == ["none", "11"]

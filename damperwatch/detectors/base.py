@@ -231,6 +231,15 @@ class DamperDetector(BaseEstimator):
         """
         return self._decide(self.class_scores(records))
 
+    def _scores_and_remaining(self, records: list[Record]):
+        """Class scores and a function of the labels giving the remaining fractions.
+
+        Subclasses whose evidence yields both override this to score each
+        record once (:class:`~damperwatch.detectors.model_based.ModelBasedDetector`).
+        """
+        return self.class_scores(records), lambda labels: self.remaining_fraction(records,
+                                                                                  labels)
+
     def detect(self, records: Sequence[Record]) -> list[Detection]:
         """Full verdicts (label, remaining fraction, scores) for each record.
 
@@ -241,9 +250,9 @@ class DamperDetector(BaseEstimator):
         """
         check_is_fitted(self)
         records = check_records(records)
-        scores = self.class_scores(records)
+        scores, remaining_of = self._scores_and_remaining(records)
         labels = self._decide(scores)
-        remaining = self.remaining_fraction(records, labels)
+        remaining = remaining_of(labels)
         return [
             Detection(str(lab), float(rem), float(1.0 - s[0]), dict(zip(LABELS, s.tolist())),
                       self.name)

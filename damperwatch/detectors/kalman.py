@@ -50,14 +50,13 @@ from functools import lru_cache
 import numpy as np
 import scipy.linalg
 import scipy.signal
+from sklearn.utils.validation import check_is_fitted
 
-from damperwatch.detectors.base import LABELS, DamperDetector, check_points, check_records
-from damperwatch.detectors.hypotheses import (
-    Hypothesis,
-    check_levels,
-    hypothesis_grid,
-    parabola_vertex,
-)
+from damperwatch.detectors.base import LABELS
+from damperwatch.detectors.boxqp import box_qp
+from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
+from damperwatch.detectors.model_based import Evidence, ModelBasedDetector, check_positive
+from damperwatch.detectors.riccati import solve_riccati
 from damperwatch.detectors.shaping import track_input_model
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
@@ -215,52 +214,6 @@ class SteadyStateFilter:
         return y - (self.output.real @ z.real - self.output.imag @ z.imag)
 
 
-def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
-                  tol: float = 1e-13, max_iter: int = 64) -> np.ndarray:
-    """Steady-state prior covariance of the Kalman filter: the stabilising solution of
-
-        P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q,
-
-    by the structured doubling algorithm (Chu, Fan, Lin 2005; quadratic
-    convergence, each step a few n x n solves) and one Newton step, falling back on
-    :func:`scipy.linalg.solve_discrete_are` if it does not converge.  About 50
-    times faster than that Schur method for these models, and it does not
-    share its failure on ill-conditioned pencils (``ordqz`` "reordering
-    failed", seen at 112 km/h with damper 21 at 0.7).
-
-    Parameters
-    ----------
-    F : ndarray, shape (n, n)
-    H : ndarray, shape (m, n)
-    Q : ndarray, shape (n, n)
-    R : ndarray, shape (m, m)
-
-    Returns
-    -------
-    ndarray, shape (n, n)
-    """
-    A = F.T.copy()
-    G = H.T @ np.linalg.solve(R, H)
-    X = Q.copy()
-    eye = np.eye(F.shape[0])
-    for _ in range(max_iter):
-        W = eye + G @ X
-        WA, WG = np.linalg.solve(W, A), np.linalg.solve(W, G)
-        X_new = X + A.T @ X @ WA
-        G = G + A @ WG @ A.T
-        A = A @ WA
-        done = np.abs(X_new - X).max() <= tol * np.abs(X_new).max()
-        X = X_new
-        if done and np.all(np.isfinite(X)):
-            # One Newton (Kleinman) step, a Stein equation with the closed loop: the
-            # doubling's rounding error left in the residual falls about fivefold.
-            L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
-            X = scipy.linalg.solve_discrete_lyapunov(F - L @ H, L @ R @ L.T + Q)
-            return 0.5 * (X + X.T)
-    X = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
-    return 0.5 * (X + X.T)
-
-
 @lru_cache(maxsize=512)
 def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
     """Solve the Riccati equation and diagonalise the closed-loop predictor.
@@ -285,15 +238,6 @@ def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
     output = (H @ V)[:, keep] * weight
     return SteadyStateFilter(model=model, P=P, S=S, K=K, mu=lam[keep], forcing=forcing,
                              output=output)
-
-
-def _positive(name: str, value: float, unit: str, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.floating)) and math.isfinite(value) and (
-        value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise ParameterError(f"{name} must be {'>=' if allow_zero else '>'} 0 {unit}, "
-                             f"got {value!r}")
-    return float(value)
 
 
 # Nuisance profile -----------------------------------------------------------------------
@@ -398,58 +342,6 @@ def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], toler
     return NuisanceDesign(T=full[:, free], lower=lower[free], upper=upper[free], free=free)
 
 
-def _box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-            max_iter: int = 100) -> np.ndarray:
-    """Minimise ``x'Ax / 2 + u'x`` over ``lower <= x <= upper`` (A symmetric PSD).
-
-    Projected Newton with an epsilon-active set (Bertsekas 1982): each step
-    solves the Newton system on the variables not held at a bound, then
-    backtracks along the projected arc; where that does not descend (a
-    singular A, as the redundant common + per-corner changes make it), a
-    projected steepest-descent step is taken instead.  A few steps for these
-    8-12 variables.
-    """
-    n = u.size
-    x = np.clip(np.zeros(n), lower, upper)
-
-    def objective(z):
-        return 0.5 * z @ A @ z + u @ z
-
-    def search(x, f, g, d):
-        s = 1.0
-        while s > 1e-12:
-            z = np.clip(x + s * d, lower, upper)
-            fz = objective(z)
-            if fz <= f + 1e-4 * g @ (z - x):
-                return z, fz
-            s *= 0.5
-        return x, f
-
-    f = objective(x)
-    ridge = 1e-10 * max(np.trace(A) / max(n, 1), 1e-300)
-    for _ in range(max_iter):
-        g = A @ x + u
-        step = x - np.clip(x - g, lower, upper)
-        if np.abs(step).max() <= 1e-13 * (np.abs(x).max() + np.abs(upper - lower).max()):
-            break
-        eps = min(float(np.linalg.norm(step)), 1e-3 * float(np.min(upper - lower)))
-        move = ~(((x <= lower + eps) & (g > 0)) | ((x >= upper - eps) & (g < 0)))
-        x_new, f_new = x, f
-        if move.any():
-            d = np.zeros(n)
-            Af = A[np.ix_(move, move)]
-            d[move] = -np.linalg.solve(Af + ridge * np.eye(int(move.sum())), g[move])
-            x_new, f_new = search(x, f, g, d)
-        if f_new >= f:
-            curvature = float(g @ A @ g)
-            x_new, f_new = search(x, f, g, -g * (float(g @ g) / curvature if curvature > 0
-                                                  else 1.0))
-        if f_new >= f:
-            break
-        x, f = x_new, f_new
-    return x
-
-
 def _profiled_ll(q: float, logdet_sum: float, n: int, m: int) -> float:
     """Gaussian log-likelihood of ``n`` innovations of dimension ``m`` with the intensity
     scale profiled out: ``q`` is their sum of ``nu' S^-1 nu``, ``logdet_sum`` of ``log det S``."""
@@ -485,7 +377,7 @@ class _Innovations:
     logdet_sum: float  # sum over the n steps of log det S_k
 
 
-class KalmanDetector(DamperDetector):
+class KalmanDetector(ModelBasedDetector):
     """Bank of Kalman filters, one per damper hypothesis, scored by innovation likelihood.
 
     Each hypothesis's log-likelihood is *profiled* over the nuisance of a real
@@ -574,7 +466,6 @@ class KalmanDetector(DamperDetector):
     """
 
     name = "kalman"
-    _scratch = ("_memo",)
 
     def __init__(self, points: Sequence[str] = ("B11", "B12", "B21", "B22"),
                  levels: Sequence[float] = (0.0, 0.2, 0.4, 0.6, 0.8),
@@ -608,30 +499,15 @@ class KalmanDetector(DamperDetector):
     # fitting ---------------------------------------------------------------------------
 
     def _validate(self) -> None:
-        check_points(self.points)
-        if self.params is not None and not isinstance(self.params, BogieParameters):
-            raise ParameterError("params must be a BogieParameters or None")
-        _positive("sigma", self.sigma, "m")
-        _positive("cross_level_sigma", self.cross_level_sigma, "m", allow_zero=True)
-        _positive("measurement_noise", self.measurement_noise, "m/s^2")
-        _positive("speed_resolution", self.speed_resolution, "km/h")
-        _positive("max_fs", self.max_fs, "Hz")
-        _positive("temperature", self.temperature, "per sample")
-        if not (isinstance(self.margin, (int, float, np.floating)) and math.isfinite(self.margin)):
-            raise ParameterError(f"margin must be a finite log-likelihood per sample, "
-                                 f"got {self.margin!r}")
-        for name in ("tolerance", "mismatch"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.floating)) and 0 <= value < 0.25):
-                raise ParameterError(f"{name} must be a fraction in [0, 0.25), got {value!r}")
-        if not (isinstance(self.false_alarm_rate, (int, float, np.floating))
-                and 0 < self.false_alarm_rate < 1):
-            raise ParameterError(f"false_alarm_rate must be in (0, 1), "
-                                 f"got {self.false_alarm_rate!r}")
+        self._validate_common()
+        check_positive("sigma", self.sigma, "m")
+        check_positive("cross_level_sigma", self.cross_level_sigma, "m", allow_zero=True)
+        check_positive("measurement_noise", self.measurement_noise, "m/s^2")
+        check_positive("speed_resolution", self.speed_resolution, "km/h")
+        check_positive("max_fs", self.max_fs, "Hz")
+        check_positive("temperature", self.temperature, "per sample")
         if self.method not in METHODS:
             raise ParameterError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
-        if not 0.0 < self.threshold < 1.0:
-            raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
         healthy = 1.0 - self.tolerance - self.mismatch
         lv = check_levels(self.levels)
         if lv.max() >= healthy:
@@ -662,42 +538,26 @@ class KalmanDetector(DamperDetector):
         self
         """
         self._validate()
-        hyps = hypothesis_grid(self.levels)
+        hyps = self._set_hypotheses()
         lv = check_levels(self.levels)
         top = lv[-1]
         edges = np.concatenate([[0.0], 0.5 * (lv[1:] + lv[:-1]), [top]])
-        self.points_ = tuple(self.points)
-        self.hypothesis_labels_ = np.array([h.label for h in hyps])
-        self.hypothesis_corners_ = np.array([h.corner for h in hyps])
-        self.hypothesis_levels_ = np.array([h.level for h in hyps])
         self.hypothesis_intervals_ = np.array(
             [(1.0, 1.0) if not h.corner else
              (edges[np.searchsorted(lv, h.level)], edges[np.searchsorted(lv, h.level) + 1])
              for h in hyps])
         self.margin_ = float(self.margin)
         self.n_training_records_ = 0
-        if records is None or len(records) == 0:
-            return self
-        records = check_records(records, self.points_)
-        if y is not None:
-            y = list(y)
-            if len(y) != len(records):
-                raise InputDataError(f"{len(y)} labels for {len(records)} records")
-            records = [r for r, lab in zip(records, y) if lab == "none"]
+        records = self._healthy_records(records, y)
         if not records:
             return self
         prof = self._scan(records)
         cls = self._class_ll(prof.ll)
-        gaps = (cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
-        self.margin_ = float(np.quantile(gaps, 1.0 - self.false_alarm_rate, method="higher"))
+        self.margin_ = self._margin_quantile((cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n)
         self.n_training_records_ = len(records)
         return self
 
     # scoring ---------------------------------------------------------------------------
-
-    def _hypotheses(self) -> list[Hypothesis]:
-        return [Hypothesis(str(lab), str(c), float(lev)) for lab, c, lev in
-                zip(self.hypothesis_labels_, self.hypothesis_corners_, self.hypothesis_levels_)]
 
     def _profiled(self) -> bool:
         return self.tolerance > 0 or self.mismatch > 0
@@ -717,13 +577,11 @@ class KalmanDetector(DamperDetector):
             One per hypothesis (order of ``hypothesis_labels_``), then, when the
             nuisance is profiled, one per ``NUISANCE`` direction.
         """
-        from sklearn.utils.validation import check_is_fitted
-
         check_is_fitted(self)
         v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution
         if v <= 0:
             raise InputDataError(f"speed {speed_kmh!r} km/h is not a running speed")
-        p = self.params or BogieParameters()
+        p = self._bogie()
         models = [self._model(p, h.damper, float(v), fs) for h in self._hypotheses()]
         if self._profiled():
             models += [self._model(q, d, float(v), fs) for q, d in _sensitivity_states(p)]
@@ -802,7 +660,7 @@ class KalmanDetector(DamperDetector):
                 At, bt, gt = design.T.T @ A @ design.T, design.T.T @ b, design.T.T @ g
                 # One majorise-minimise step of (n m / 2) log q + (n / 2) g' theta, with
                 # q(theta) = c + 2 b' theta + theta' A theta (innovations linear in theta).
-                r = _box_qp(At, bt + gt * c / (2 * m), design.lower, design.upper)
+                r = box_qp(At, bt + gt * c / (2 * m), design.lower, design.upper)
                 q = max(c + 2 * bt @ r + r @ At @ r, 1e-12 * c)
                 ll[row] = _profiled_ll(q, run.logdet_sum + n * float(gt @ r), n, m)
                 theta[row, design.free] = r
@@ -819,6 +677,11 @@ class KalmanDetector(DamperDetector):
     def nuisance_estimates(self, records: Sequence[Record]) -> np.ndarray:
         """The profiled nuisance of every hypothesis: how the bogie differs from the model.
 
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+
         Returns
         -------
         ndarray, shape (n_records, n_hypotheses, len(REDUCED_NUISANCE))
@@ -828,74 +691,54 @@ class KalmanDetector(DamperDetector):
             failed damper's offset from its grid level (fraction of c_b).  Zero
             where a hypothesis holds a parameter fixed.
         """
-        return self._posterior(records)[0].theta
+        return self._scored(records).details.theta
 
     def log_likelihood(self, records: Sequence[Record]) -> np.ndarray:
         """Innovation log-likelihood of each hypothesis, profiled over the nuisance.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
 
         Returns
         -------
         ndarray, shape (n_records, n_hypotheses)
             Hypotheses in the order of ``hypothesis_labels_`` / ``hypothesis_levels_``.
         """
-        return self._posterior(records)[0].ll
+        return self._scored(records).details.ll
 
     def _class_ll(self, ll: np.ndarray) -> np.ndarray:
         """Best log-likelihood of each class, shape (n_records, 5) over ``LABELS``."""
         return np.column_stack([ll[:, self.hypothesis_labels_ == lab].max(axis=1)
                                 for lab in LABELS])
 
-    def _posterior(self, records: Sequence[Record]) -> tuple[_Profile, np.ndarray]:
-        from sklearn.utils.validation import check_is_fitted
+    def _evidence(self, records: list[Record]) -> Evidence:
+        """One pass of the bank over the records: class scores and severities.
 
-        check_is_fitted(self)
-        records = check_records(records, self.points_)
-        key = tuple((id(r.accelerations), r.speed_kmh, r.fs, r.analysis_start) for r in records)
-        memo = getattr(self, "_memo", None)
-        if memo is not None and memo[0] == key and memo[1] == self.get_params().__repr__():
-            return memo[2]
+        Class scores are a softmax of each class's best profiled log-likelihood
+        per sample, at ``temperature``, with ``margin_`` added to "none".  Not a
+        Bayesian posterior: a 2 km record's likelihood is so sharp (differences
+        of thousands between hypotheses) and the model never exact, so the
+        evidence is tempered per sample and calibrated by the margin instead.
+        """
         prof = self._scan(records)
         logit = self._class_ll(prof.ll) / (prof.n[:, None] * self.temperature)
         logit[:, 0] += self.margin_ / self.temperature
         logit -= logit.max(axis=1, keepdims=True)
         classes = np.exp(logit)
         classes /= classes.sum(axis=1, keepdims=True)
-        result = (prof, classes)
-        self._memo = (key, self.get_params().__repr__(), result)
-        return result
+        return Evidence(classes, lambda labels: self._severity(prof, labels), prof)
 
-    def class_scores(self, records: Sequence[Record]) -> np.ndarray:
-        """Class scores over ``LABELS``, shape (n_records, 5); rows sum to 1.
-
-        A softmax of each class's best profiled log-likelihood per sample, at
-        ``temperature``, with ``margin_`` added to "none".  Not a Bayesian
-        posterior: a 2 km record's likelihood is so sharp (differences of
-        thousands between hypotheses) and the model never exact, so the
-        evidence is tempered per sample and calibrated by the margin instead.
-        """
-        return self._posterior(records)[1]
-
-    def remaining_fraction(self, records: Sequence[Record], labels: Sequence[str]) -> np.ndarray:
+    def _severity(self, prof: _Profile, labels: list[str]) -> np.ndarray:
         """Remaining damping of the damper in ``labels``, as a fraction of the bogie's own c_b.
 
         The vertex of a parabola through the profiled log-likelihoods of that
         damper's grid levels (the failed damper held at each level, the healthy
         bogie with that corner held at 1), levels being fractions of the bogie's
         own c_b (``(level + delta) (1 + g_d)``): a bogie whose dampers all sit
-        above or below the model's c_b is measured against its own.
-
-        Returns
-        -------
-        ndarray, shape (n_records,)
-            In [0, 1]; 1.0 for "none".
+        above or below the model's c_b is measured against its own.  In [0, 1].
         """
-        prof = self._posterior(records)[0]
-        labels = list(labels)
-        if len(labels) != prof.ll.shape[0]:
-            raise InputDataError(f"{len(labels)} labels for {prof.ll.shape[0]} records")
-        bad = [lab for lab in labels if lab not in LABELS]
-        if bad:
-            raise InputDataError(f"unknown damper label(s) {bad}; valid: {list(LABELS)}")
         out = np.ones(len(labels))
         for i, lab in enumerate(labels):
             if lab == "none":

@@ -65,13 +65,14 @@ from functools import lru_cache
 import numpy as np
 import scipy.optimize
 
-from damperwatch.detectors.base import LABELS, DamperDetector, check_points, check_records
+from damperwatch.detectors.base import check_records
 from damperwatch.detectors.hypotheses import (
     Hypothesis,
     class_posterior,
     hypothesis_grid,
     severity,
 )
+from damperwatch.detectors.model_based import Evidence, ModelBasedDetector, check_positive
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
 from damperwatch.simulators import (
@@ -263,15 +264,7 @@ def band_mean_squares(record: Record, points: Sequence[str], band_edges: Sequenc
     return (spec @ masks.T.astype(float)).ravel(), n / record.fs
 
 
-def _check_positive(name: str, value, unit: str, allow_zero: bool = False) -> None:
-    ok = isinstance(value, (int, float, np.floating)) and math.isfinite(value) and (
-        value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise ParameterError(f"{name} must be {'>=' if allow_zero else '>'} 0 {unit}, "
-                             f"got {value!r}")
-
-
-class RMSDetector(DamperDetector):
+class RMSDetector(ModelBasedDetector):
     """Failed damper from band RMS at two frame points against closed-form references.
 
     Parameters
@@ -350,6 +343,7 @@ class RMSDetector(DamperDetector):
 
     name = "rms"
     _scratch = ("_logdet",)
+    _max_fraction = 0.5
 
     def __init__(self, points: Sequence[str] = DEFAULT_POINTS,
                  levels: Sequence[float] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
@@ -380,9 +374,7 @@ class RMSDetector(DamperDetector):
     # fitting ---------------------------------------------------------------------------
 
     def _validate(self) -> None:
-        check_points(self.points)
-        if self.params is not None and not isinstance(self.params, BogieParameters):
-            raise ParameterError("params must be a BogieParameters or None")
+        self._validate_common()
         try:
             edges = np.asarray(self.band_edges, dtype=float)
         except (TypeError, ValueError):
@@ -391,23 +383,13 @@ class RMSDetector(DamperDetector):
         if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0) or edges[0] <= 0:
             raise ParameterError(f"band_edges must be increasing wavelengths > 0 m, "
                                  f"got {self.band_edges!r}")
-        _check_positive("tolerance", self.tolerance, "", allow_zero=True)
-        _check_positive("mismatch", self.mismatch, "", allow_zero=True)
-        _check_positive("model_error", self.model_error, "", allow_zero=True)
-        _check_positive("record_scatter", self.record_scatter, "")
-        _check_positive("cross_level_ratio", self.cross_level_ratio, "", allow_zero=True)
-        _check_positive("max_cross_level", self.max_cross_level, "", allow_zero=True)
-        _check_positive("speed_step", self.speed_step, "km/h")
-        if not 0.0 < self.threshold < 1.0:
-            raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
+        check_positive("model_error", self.model_error, "", allow_zero=True)
+        check_positive("record_scatter", self.record_scatter, "")
+        check_positive("cross_level_ratio", self.cross_level_ratio, "", allow_zero=True)
+        check_positive("max_cross_level", self.max_cross_level, "", allow_zero=True)
+        check_positive("speed_step", self.speed_step, "km/h")
         if not 0.0 < self.prior_none < 1.0:
             raise ParameterError(f"prior_none must be in (0, 1), got {self.prior_none!r}")
-        if not (isinstance(self.margin, (int, float, np.floating)) and math.isfinite(self.margin)):
-            raise ParameterError(f"margin must be a finite log-odds, got {self.margin!r}")
-        if not (isinstance(self.false_alarm_rate, (int, float, np.floating))
-                and 0 < self.false_alarm_rate < 1):
-            raise ParameterError(f"false_alarm_rate must be in (0, 1), "
-                                 f"got {self.false_alarm_rate!r}")
         if self.calibrate not in ("references", "margin"):
             raise ParameterError(f"calibrate must be 'references' or 'margin', "
                                  f"got {self.calibrate!r}")
@@ -436,12 +418,8 @@ class RMSDetector(DamperDetector):
         self
         """
         self._validate()
-        hyps = hypothesis_grid(self.levels)
-        self.points_ = tuple(self.points)
+        self._set_hypotheses()
         self.band_edges_ = np.asarray(self.band_edges, dtype=float)
-        self.hypothesis_labels_ = np.array([h.label for h in hyps])
-        self.hypothesis_corners_ = np.array([h.corner for h in hyps])
-        self.hypothesis_levels_ = np.array([h.level for h in hyps])
         n_feat = len(self.points_) * (self.band_edges_.size - 1)
         self.log_correction_ = np.zeros(n_feat)
         self.scatter_scale_ = 1.0
@@ -449,12 +427,7 @@ class RMSDetector(DamperDetector):
         self.n_training_records_ = 0
         if records is None or len(records) == 0:
             return self
-        records = check_records(records, self.points_)
-        if y is not None:
-            y = list(y)
-            if len(y) != len(records):
-                raise InputDataError(f"{len(y)} labels for {len(records)} records")
-            records = [r for r, lab in zip(records, y) if lab == "none"]
+        records = self._healthy_records(records, y)
         if len(records) < 3:
             raise InputDataError(
                 f"calibrating the healthy reference needs at least 3 healthy records, got "
@@ -475,24 +448,18 @@ class RMSDetector(DamperDetector):
             self.scatter_scale_ = float(max(np.median(chi2_after) / dof, 0.25))
         # Margin: the healthy records' fault log-odds at the target rate.
         self.margin_ = 0.0
-        odds = self._fault_log_odds(self.log_likelihood(records))
-        self.margin_ = float(np.quantile(odds, 1.0 - self.false_alarm_rate, method="higher"))
+        self.margin_ = self._margin_quantile(self._fault_log_odds(self.log_likelihood(records)))
         self.n_training_records_ = len(records)
         return self
 
     # references ------------------------------------------------------------------------
-
-    def _hypotheses(self) -> tuple[Hypothesis, ...]:
-        return tuple(Hypothesis(str(lab), str(c), float(lev)) for lab, c, lev in
-                     zip(self.hypothesis_labels_, self.hypothesis_corners_,
-                         self.hypothesis_levels_))
 
     def references(self, speed_kmh: float) -> ReferenceTable:
         """Reference table at a speed [km/h], interpolated between grid nodes."""
         step = float(self.speed_step)
         lo = math.floor(speed_kmh / step) * step
         frac = (speed_kmh - lo) / step
-        p = self.params or BogieParameters()
+        p = self._bogie()
         key = (p, self.points_, tuple(float(e) for e in self.band_edges_), self._hypotheses())
         a = reference_table(p, max(lo, step), *key[1:])
         if frac < 1e-9:
@@ -618,26 +585,8 @@ class RMSDetector(DamperDetector):
         return (logsumexp(ll[:, ~healthy], axis=1) + math.log((1 - p) / n_fault)
                 - logsumexp(ll[:, healthy], axis=1) - math.log(p / int(healthy.sum())))
 
-    def _posterior(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray]:
+    def _evidence(self, records: list[Record]) -> Evidence:
+        """Posterior over the hypotheses once: class scores and posterior-mean severity."""
         ll = self.log_likelihood(records)
-        return class_posterior(ll, self._hypotheses(), self._prior_none())
-
-    def class_scores(self, records: Sequence[Record]) -> np.ndarray:
-        """Posterior over ``LABELS``, shape (n_records, 5); rows sum to 1."""
-        return self._posterior(records)[1]
-
-    def remaining_fraction(self, records: Sequence[Record], labels: Sequence[str]) -> np.ndarray:
-        """Posterior-mean remaining damping of the damper in ``labels`` (1.0 for "none").
-
-        Returns
-        -------
-        ndarray, shape (n_records,)
-        """
-        post = self._posterior(records)[0]
-        labels = list(labels)
-        if len(labels) != post.shape[0]:
-            raise InputDataError(f"{len(labels)} labels for {post.shape[0]} records")
-        bad = [lab for lab in labels if lab not in LABELS]
-        if bad:
-            raise InputDataError(f"unknown damper label(s) {bad}; valid: {list(LABELS)}")
-        return severity(post, self._hypotheses(), labels)
+        post, classes = class_posterior(ll, self._hypotheses(), self._prior_none())
+        return Evidence(classes, lambda labels: severity(post, self._hypotheses(), labels), ll)
