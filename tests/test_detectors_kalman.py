@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
+import scipy.signal
 from sklearn.base import clone
 
 from damperwatch.detectors.base import LABELS
@@ -249,8 +251,10 @@ def test_profile_absorbs_a_mismatched_healthy_bogie():
     frame mass and the springs move the right way."""
     bogie = BogieParameters().with_changes(m_b=2700.0 * 1.04, k_b=0.616e6 * 0.96)
     rec = _record(params=bogie, seed=4, speed=80.0, length=1000.0)
-    plain = KalmanDetector(tolerance=0.0, mismatch=0.0).fit()
-    profiled = KalmanDetector().fit()
+    # The plain bank: neither the bogie nor the track and sensor profiled.
+    plain = KalmanDetector(tolerance=0.0, mismatch=0.0, delay_range=0.0,
+                           profile_track=False).fit()
+    profiled = KalmanDetector(delay_range=0.0, profile_track=False).fit()
 
     def gap(det):
         ll = det.log_likelihood([rec])[0]
@@ -269,15 +273,23 @@ def test_severity_is_relative_to_the_bogie_own_damping():
     bogie's own c_b, not 0.54 of the model's."""
     damping = {"11": 1.08, "12": 0.5 * 1.08, "21": 1.08, "22": 1.08}
     rec = _record(DamperState(damping, allow_above_one=True), seed=6, length=1000.0)
-    det = KalmanDetector().fit()
+    # The nuisance design alone (track and sensor at the model's): levels are fractions
+    # of the bogie's own c_b.
+    det = KalmanDetector(delay_range=0.0, profile_track=False).fit()
     assert det.predict([rec])[0] == "12"
     assert det.remaining_fraction([rec], ["12"])[0] == pytest.approx(0.5, abs=0.025)
+    # With the track and sensor profiled too, their best healthy fit takes up a little
+    # of the damping change (0.53 here): within 0.035 of the bogie's own 0.5.
+    default = KalmanDetector().fit()
+    assert default.predict([rec])[0] == "12"
+    assert default.remaining_fraction([rec], ["12"])[0] == pytest.approx(0.5, abs=0.035)
 
 
 def test_fit_on_healthy_records_learns_the_margin():
     recs = [_record(seed=s) for s in (31, 32, 33)]
     failed = _record(DamperState({"22": 0.0}), seed=34)
-    det = KalmanDetector(false_alarm_rate=0.01).fit([*recs, failed], ["none"] * 3 + ["22"])
+    det = KalmanDetector(false_alarm_rate=0.01, gap_sigmas=0.0).fit([*recs, failed],
+                                                                     ["none"] * 3 + ["22"])
     assert det.n_training_records_ == 3
     ll = det.log_likelihood(recs)
     labels = det.hypothesis_labels_
@@ -290,6 +302,38 @@ def test_fit_on_healthy_records_learns_the_margin():
     # The decision at 0.5 is "the best fault beats healthy by more than margin_".
     scores = det.class_scores(recs)
     np.testing.assert_array_equal(1 - scores[:, 0] >= 0.5, gaps >= det.margin_ - 1e-12)
+
+
+def test_batch_standard_error_of_a_correlated_sum():
+    """Against the closed forms: white noise, sd sqrt(n); AR(1) with coefficient rho,
+    sd sqrt(n (1 + rho) / (1 - rho)) (its long-run variance)."""
+    from damperwatch.detectors.kalman import _batch_se
+
+    rng = np.random.default_rng(0)
+    n, rho = 16000, 0.8
+    white = [_batch_se(rng.standard_normal(n)) / math.sqrt(n) for _ in range(40)]
+    assert np.mean(white) == pytest.approx(1.0, rel=0.1)
+    ar = []
+    for _ in range(40):
+        e = rng.standard_normal(n) * math.sqrt(1 - rho**2)
+        x = scipy.signal.lfilter([1.0], [1.0, -rho], e)
+        ar.append(_batch_se(x) / math.sqrt(n * (1 + rho) / (1 - rho)))
+    assert np.mean(ar) == pytest.approx(1.0, rel=0.1)
+
+
+def test_fault_needs_a_lead_beyond_its_standard_error():
+    """The decision at 0.5: the best fault leads the healthy bogie by more than
+    margin_ plus gap_sigmas standard errors of that lead, per sample."""
+    recs = [_record(seed=35), _record(DamperState({"11": 0.6}), seed=36)]
+    det = KalmanDetector(gap_sigmas=3.0).fit()
+    evidence = det._scored(recs)
+    prof = evidence.details
+    cls = det._class_ll(prof.ll) / prof.n[:, None]
+    gap = cls[:, 1:].max(axis=1) - cls[:, 0]
+    assert np.all(prof.gap_se > 0)
+    need = det.margin_ + 3.0 * prof.gap_se / prof.n
+    np.testing.assert_array_equal(1 - evidence.classes[:, 0] >= 0.5, gap >= need - 1e-12)
+    assert list(det._decide(evidence.classes)) == ["none", "11"]
 
 
 # detection ------------------------------------------------------------------------------
@@ -409,3 +453,44 @@ def test_detect_scans_each_record_once(monkeypatch):
     assert [v.damper for v in verdicts] == ["none", "12"]
     det.predict(recs)
     assert calls == [2, 2]  # and nothing is memoised between calls
+
+
+# varying speed ---------------------------------------------------------------------------
+
+def test_speed_segments_stay_within_their_band():
+    from damperwatch.detectors.kalman import speed_segments
+
+    trace = np.concatenate([np.full(300, 80.0), np.linspace(80, 120, 50), np.full(400, 120.0)])
+    segs = speed_segments(trace, spread=0.02, min_samples=20)
+    assert segs[0][0] == 0 and segs[-1][1] == trace.size
+    assert all(b == a2 for (_, b), (a2, _) in itertools.pairwise(segs))  # contiguous
+    for a, b in segs:
+        assert b - a >= 20 or len(segs) == 1
+    # The two plateaus are segments of their own, a constant trace is one segment.
+    assert (0, 300) in [(a, min(b, 300)) for a, b in segs] and segs[-1][1] - segs[-1][0] >= 400
+    assert speed_segments(np.full(100, 90.0)) == [(0, 100)]
+
+
+def _two_speed_record(damper, seed):
+    """80 km/h then 120 km/h: two runs of one bogie joined, with their speed trace."""
+    slow, fast = (_record(damper, seed=seed + k, speed=v, length=500.0)
+                  for k, v in enumerate((80.0, 120.0)))
+    acc = np.hstack([slow.accelerations, fast.accelerations])
+    trace = np.concatenate([np.full(slow.n_samples, 80.0), np.full(fast.n_samples, 120.0)])
+    rec = Record(acc, FS, slow.channels, float(trace.mean()), slow.analysis_start)
+    object.__setattr__(rec, "speed_trace", trace)  # the optional field of varying speed
+    return rec
+
+
+def test_a_varying_speed_is_scored_segment_by_segment(detector):
+    healthy = _two_speed_record(None, seed=51)
+    failed = _two_speed_record(DamperState({"21": 0.2}), seed=53)
+    verdicts = detector.detect([healthy, failed])
+    assert [v.damper for v in verdicts] == ["none", "21"]
+    assert abs(verdicts[1].remaining_fraction - 0.2) < 0.1
+    # Scored as one run at the mean speed (100 km/h), the faulty record's evidence is
+    # weaker than segment by segment: the bank then models neither speed.
+    plain = Record(failed.accelerations, FS, failed.channels, failed.speed_kmh,
+                   failed.analysis_start)
+    seg, one = detector.log_likelihood([failed]), detector.log_likelihood([plain])
+    assert seg.max() > one.max()

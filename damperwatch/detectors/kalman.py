@@ -55,7 +55,12 @@ from sklearn.utils.validation import check_is_fitted
 from damperwatch.detectors.base import LABELS
 from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
-from damperwatch.detectors.model_based import Evidence, ModelBasedDetector, check_positive
+from damperwatch.detectors.model_based import (
+    Evidence,
+    ModelBasedDetector,
+    check_fraction,
+    check_positive,
+)
 from damperwatch.detectors.riccati import solve_riccati
 from damperwatch.detectors.shaping import track_input_model
 from damperwatch.exceptions import InputDataError, ParameterError
@@ -63,9 +68,11 @@ from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["METHODS", "NUISANCE", "REDUCED_NUISANCE", "FilterModel", "KalmanDetector",
+__all__ = ["CROSS_LEVEL_RATIOS", "METHODS", "NOISE_RATIOS", "NUISANCE", "REDUCED_NUISANCE",
+           "SEGMENT_SPREAD",
+           "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "nuisance_design",
-           "solve_riccati", "steady_state_filter"]
+           "solve_riccati", "speed_segments", "steady_state_filter"]
 
 #: Ways of computing the innovations.
 METHODS = ("steady-state", "filterpy")
@@ -103,7 +110,8 @@ class FilterModel:
 def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float, fs: float,
                  points: tuple[str, ...], sigma: float, cross_level_sigma: float,
                  measurement_noise: float, pade_order: int,
-                 wavelength_min: float | None = None, lowpass_order: int = 4) -> FilterModel:
+                 wavelength_min: float | None = None, lowpass_order: int = 4,
+                 delay_factor: float = 1.0) -> FilterModel:
     """Discretise the bogie plus track-input model of one hypothesis (cached).
 
     Parameters
@@ -129,13 +137,17 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
         (:func:`~damperwatch.detectors.shaping.track_input_model`).
     lowpass_order : int
         Order of that low-pass.
+    delay_factor : float
+        The trailing wheelset's delay is ``delay_factor * 2 a_b / V``: a record's
+        delay is off the model's when its speed or its wheelbase is.
 
     Returns
     -------
     FilterModel
     """
     ss = state_space(params, damper)
-    track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma, 2 * params.a_b,
+    track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma,
+                              2 * params.a_b * delay_factor,
                               pade_order, wavelength_min, lowpass_order)
     nb, nt = ss.A.shape[0], track.A.shape[0]
     A = np.block([[ss.A, ss.B @ track.E], [np.zeros((nt, nb)), track.A]])
@@ -248,6 +260,12 @@ def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
 #: healthy-versus-fault log-likelihood gap by less than 0.01 per sample at +/-5 %.
 NUISANCE: tuple[str, ...] = (*(f"damping {c}" for c in CORNERS),
                              *(f"stiffness {c}" for c in CORNERS), "m_b", "J_btheta")
+#: Cross-level sigmas the track profile tries, as multiples of ``sigma`` (0.05: both rails
+#: alike; a record's cross-level is unknown, from none to as rough as the level).
+CROSS_LEVEL_RATIOS: tuple[float, ...] = (0.05, 0.2, 0.5, 1.0)
+#: Sensor noise levels the track profile tries, as multiples of ``measurement_noise``
+#: (the noise-to-track ratio of a record is unknown too).
+NOISE_RATIOS: tuple[float, ...] = (0.35, 0.7, 1.4, 2.8)
 #: Relative step of the finite-difference sensitivities.
 _SENSITIVITY_STEP = 0.03
 
@@ -342,6 +360,69 @@ def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], toler
     return NuisanceDesign(T=full[:, free], lower=lower[free], upper=upper[free], free=free)
 
 
+#: Largest relative speed spread (max / min - 1 is at most about twice this) within one
+#: segment of a record's ``speed_trace``: within +/-2 % the bank at the mean speed fits.
+SEGMENT_SPREAD = 0.02
+
+
+def speed_segments(trace: np.ndarray, spread: float = SEGMENT_SPREAD,
+                   min_samples: int = 10) -> list[tuple[int, int]]:
+    """Cut a speed trace into consecutive near-constant-speed segments.
+
+    Each segment's speeds stay within ``1 +/- spread`` of one centre
+    (``max / min <= (1 + spread) / (1 - spread)``); a segment shorter than
+    ``min_samples`` is merged into the previous one.
+
+    Parameters
+    ----------
+    trace : ndarray, shape (n_samples,)
+        Speed per sample [km/h] (> 0).
+    spread : float
+        Half-width of a segment's speed band, fraction.
+    min_samples : int
+        Shortest segment kept on its own.
+
+    Returns
+    -------
+    list of (int, int)
+        ``[start, stop)`` sample indices covering ``trace``.
+    """
+    ratio = (1 + spread) / (1 - spread)
+    out: list[list[int]] = []
+    a, lo, hi = 0, trace[0], trace[0]
+    for k in range(1, trace.size):
+        lo, hi = min(lo, trace[k]), max(hi, trace[k])
+        if hi > ratio * lo:
+            out.append([a, k])
+            a, lo, hi = k, trace[k], trace[k]
+    out.append([a, trace.size])
+    merged: list[list[int]] = []
+    for seg in out:
+        if merged and seg[1] - seg[0] < min_samples:
+            merged[-1][1] = seg[1]
+        else:
+            merged.append(seg)
+    if len(merged) > 1 and merged[0][1] - merged[0][0] < min_samples:
+        merged[1][0] = 0
+        merged.pop(0)
+    return [(a, b) for a, b in merged]
+
+
+def _interval(det, h: int) -> tuple[float, float]:
+    """Damping interval of hypothesis ``h`` of a fitted bank."""
+    return tuple(det.hypothesis_intervals_[h])
+
+
+def _batch_se(d: np.ndarray, n_batches: int = 16) -> float:
+    """Standard error of ``d.sum()`` for a correlated series, from batch sums."""
+    n = d.size
+    if n < 2 * n_batches:
+        return float(np.std(d) * math.sqrt(n))
+    length = n // n_batches
+    sums = d[:length * n_batches].reshape(n_batches, length).sum(axis=1)
+    return float(np.std(sums, ddof=1) * math.sqrt(n / length))
+
+
 def _profiled_ll(q: float, logdet_sum: float, n: int, m: int) -> float:
     """Gaussian log-likelihood of ``n`` innovations of dimension ``m`` with the intensity
     scale profiled out: ``q`` is their sum of ``nu' S^-1 nu``, ``logdet_sum`` of ``log det S``."""
@@ -356,7 +437,9 @@ class _Profile:
     ``ll``/``theta``: the failed damper free within its interval; ``ll_grid``/
     ``theta_grid``: held at its grid level (the nominal bogie as in ``ll``);
     ``ll_held``/``theta_held``: the healthy bogie with each corner in turn held at
-    the bogie's own c_b.  ``n``: innovations scored.
+    the bogie's own c_b.  ``n``: innovations scored.  ``track``: delay factor,
+    cross-level sigma [m] and sensor noise [m/s^2] the bank ran at.  ``gap_se``:
+    standard error of the best fault's log-likelihood lead over the healthy bogie.
     """
 
     ll: np.ndarray
@@ -366,6 +449,8 @@ class _Profile:
     ll_held: np.ndarray
     theta_held: np.ndarray
     n: int
+    track: np.ndarray
+    gap_se: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -447,6 +532,24 @@ class KalmanDetector(ModelBasedDetector):
         soft the class scores are; does not move the decision at 0.5).
     threshold : float
         Fault score ``1 - P(none)`` above which a damper is declared failed.
+    delay_range : float
+        Half-width of the trailing wheelset's delay profile, as a fraction of
+        the model's ``2 a_b / V``: the delay is searched on seven points over
+        ``1 +/- delay_range`` (then half a step either side of the best) with
+        the healthy model.  A given speed off by a few per cent, or a wheelbase
+        that is not the model's, moves the delay; 0 uses the model's.
+    profile_track : bool
+        Also profile the cross-level intensity (``CROSS_LEVEL_RATIOS`` of
+        ``sigma``, from both rails alike to as rough as the level) and the
+        sensor noise (``NOISE_RATIOS`` of ``measurement_noise``) with the
+        healthy model, so that the healthy class is the best member of that
+        family.
+    gap_sigmas : float
+        Standard errors of the best fault's log-likelihood lead over the
+        healthy bogie (per record, from batch means of the per-sample
+        differences: Vuong's test of two non-nested models) that a fault needs
+        on top of ``margin``: the threshold scales with the record's own
+        evidence, so it holds for any points, length and speed.
 
     Attributes
     ----------
@@ -476,7 +579,8 @@ class KalmanDetector(ModelBasedDetector):
                  pade_order: int = 6, max_fs: float = 100.0, speed_resolution: float = 1.0,
                  method: str = "steady-state", margin: float = 0.0034,
                  false_alarm_rate: float = 0.01, temperature: float = 0.005,
-                 threshold: float = 0.5) -> None:
+                 threshold: float = 0.5, delay_range: float = 0.05,
+                 profile_track: bool = True, gap_sigmas: float = 3.0) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -495,6 +599,9 @@ class KalmanDetector(ModelBasedDetector):
         self.false_alarm_rate = false_alarm_rate
         self.temperature = temperature
         self.threshold = threshold
+        self.delay_range = delay_range
+        self.profile_track = profile_track
+        self.gap_sigmas = gap_sigmas
 
     # fitting ---------------------------------------------------------------------------
 
@@ -508,6 +615,10 @@ class KalmanDetector(ModelBasedDetector):
         check_positive("temperature", self.temperature, "per sample")
         if self.method not in METHODS:
             raise ParameterError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
+        check_fraction("delay_range", self.delay_range, 0.5)
+        check_positive("gap_sigmas", self.gap_sigmas, "", allow_zero=True)
+        if not isinstance(self.profile_track, (bool, np.bool_)):
+            raise ParameterError(f"profile_track must be True or False, got {self.profile_track!r}")
         healthy = 1.0 - self.tolerance - self.mismatch
         lv = check_levels(self.levels)
         if lv.max() >= healthy:
@@ -553,7 +664,9 @@ class KalmanDetector(ModelBasedDetector):
             return self
         prof = self._scan(records)
         cls = self._class_ll(prof.ll)
-        self.margin_ = self._margin_quantile((cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n)
+        self.margin_ = 0.0
+        self.margin_ = self._margin_quantile((cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
+                                             - self._threshold_gap(prof))
         self.n_training_records_ = len(records)
         return self
 
@@ -563,13 +676,32 @@ class KalmanDetector(ModelBasedDetector):
         return self.tolerance > 0 or self.mismatch > 0
 
     def _model(self, params: BogieParameters, damper: DamperState, speed: float,
-               fs: float) -> FilterModel:
+               fs: float, track: tuple[float, float, float] | None = None) -> FilterModel:
+        delay, xl, noise = track or (1.0, self.cross_level_sigma, self.measurement_noise)
         return filter_model(params, damper, speed, float(fs), self.points_, float(self.sigma),
-                            float(self.cross_level_sigma), float(self.measurement_noise),
-                            int(self.pade_order), self.wavelength_min, int(self.lowpass_order))
+                            float(xl), float(noise), int(self.pade_order), self.wavelength_min,
+                            int(self.lowpass_order), float(delay))
 
-    def filter_models(self, speed_kmh: float, fs: float) -> list[FilterModel]:
+    def _speed(self, speed_kmh: float) -> float:
+        v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution
+        if v <= 0:
+            raise InputDataError(f"speed {speed_kmh!r} km/h is not a running speed")
+        return float(v)
+
+    def filter_models(self, speed_kmh: float, fs: float,
+                      track: tuple[float, float, float] | None = None) -> list[FilterModel]:
         """The bank's discrete models at a speed [km/h] and sampling rate [Hz] (cached).
+
+        Parameters
+        ----------
+        speed_kmh : float
+            Running speed [km/h].
+        fs : float
+            Sampling rate of the filters [Hz].
+        track : (float, float, float), optional
+            Delay factor, cross-level sigma [m] and sensor noise [m/s^2] of the
+            track and sensor model (:meth:`track_estimates`); the parameters'
+            values by default.
 
         Returns
         -------
@@ -578,14 +710,51 @@ class KalmanDetector(ModelBasedDetector):
             nuisance is profiled, one per ``NUISANCE`` direction.
         """
         check_is_fitted(self)
-        v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution
-        if v <= 0:
-            raise InputDataError(f"speed {speed_kmh!r} km/h is not a running speed")
+        v = self._speed(speed_kmh)
         p = self._bogie()
-        models = [self._model(p, h.damper, float(v), fs) for h in self._hypotheses()]
+        models = [self._model(p, h.damper, v, fs, track) for h in self._hypotheses()]
         if self._profiled():
-            models += [self._model(q, d, float(v), fs) for q, d in _sensitivity_states(p)]
+            models += [self._model(q, d, v, fs, track) for q, d in _sensitivity_states(p)]
         return models
+
+    def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float
+                       ) -> tuple[float, float, float]:
+        """Delay factor, cross-level sigma and sensor noise that fit the healthy model best.
+
+        Coordinate search of the nominal healthy filter's likelihood (its
+        intensity scale profiled out) over ``DELAY_FACTORS`` (then half a step
+        either side of the best), ``CROSS_LEVEL_RATIOS`` and ``NOISE_RATIOS``.
+        The bank then runs at that track: the healthy class is the best member
+        of a family of tracks, delays and sensors, and a fault must explain the
+        record better than that member does.
+        """
+        p = self._bogie()
+        m, n = y.shape[0], y.shape[1] - start
+        cache: dict = {}
+
+        def ll(track):
+            key = tuple(round(x, 12) for x in track)
+            if key not in cache:
+                run = self._innovations(self._model(p, DamperState(), speed, fs, key), y, start)
+                c = float(np.sum((run.nu @ run.nu.T) * np.linalg.inv(run.S)))
+                cache[key] = _profiled_ll(c, run.logdet_sum, n, m)
+            return cache[key]
+
+        best = (1.0, float(self.cross_level_sigma), float(self.measurement_noise))
+        if self.delay_range > 0:
+            step = self.delay_range / 3
+            grid = [1.0 + k * step for k in range(-3, 4)]
+            d = max(grid, key=lambda x: ll((x, *best[1:])))
+            d = max((d - step / 2, d, d + step / 2), key=lambda x: ll((x, *best[1:])))
+            best = (d, *best[1:])
+        if self.profile_track:
+            xl = max((r * self.sigma for r in CROSS_LEVEL_RATIOS),
+                     key=lambda x: ll((best[0], x, best[2])))
+            best = (best[0], xl, best[2])
+            noise = max((r * self.measurement_noise for r in NOISE_RATIOS),
+                        key=lambda x: ll((*best[:2], x)))
+            best = (*best[:2], noise)
+        return best
 
     def _innovations(self, model: FilterModel, y: np.ndarray, start: int) -> _Innovations:
         if self.method == "steady-state":
@@ -609,7 +778,14 @@ class KalmanDetector(ModelBasedDetector):
         return _Innovations(run.innovations[start:].T, run.S, logdet)
 
     def _record_profile(self, rec: Record) -> _Profile:
-        """Profile every hypothesis of the bank over the nuisance, for one record."""
+        """Profile every hypothesis of the bank over the nuisance, for one record.
+
+        A record with a ``speed_trace`` that varies by more than
+        ``SEGMENT_SPREAD`` is cut into near-constant-speed segments, each
+        scored by its own bank at its mean speed (filters started
+        ``rec.analysis_start`` before the segment, that much run-in discarded);
+        the segments' log-likelihoods add up.
+        """
         step = max(1, math.floor(rec.fs / self.max_fs + 1e-9))
         y = rec.select(self.points_).accelerations[:, ::step]
         fs = rec.fs / step
@@ -619,15 +795,45 @@ class KalmanDetector(ModelBasedDetector):
                 f"record has {y.shape[1]} samples but its lead-in ends at sample {start}; "
                 "it needs samples after the lead-in to be scored"
             )
+        trace = getattr(rec, "speed_trace", None)
+        if trace is None:
+            return self._segment_profile(y, start, float(rec.speed_kmh), fs)
+        trace = np.asarray(trace, dtype=float)[::step]
+        if trace.shape != (y.shape[1],) or not np.all(np.isfinite(trace) & (trace > 0)):
+            raise InputDataError(f"speed_trace must hold {rec.n_samples} positive speeds in "
+                                 "km/h, one per sample")
+        bounds = speed_segments(trace[start:], min_samples=max(10, start))
+        parts = []
+        for a, b in bounds:
+            a, b = a + start, b + start
+            run_in = min(a, start)
+            parts.append(self._segment_profile(y[:, a - run_in:b], run_in,
+                                               float(np.mean(trace[a:b])), fs))
+        n = np.array([p.n for p in parts])
+        w = n / n.sum()
+        return _Profile(
+            ll=sum(p.ll for p in parts), theta=sum(wk * p.theta for wk, p in zip(w, parts)),
+            ll_grid=sum(p.ll_grid for p in parts),
+            theta_grid=sum(wk * p.theta_grid for wk, p in zip(w, parts)),
+            ll_held=sum(p.ll_held for p in parts),
+            theta_held=sum(wk * p.theta_held for wk, p in zip(w, parts)), n=int(n.sum()),
+            track=sum(wk * p.track for wk, p in zip(w, parts)),
+            gap_se=np.sqrt(sum(p.gap_se**2 for p in parts)))
+
+    def _segment_profile(self, y: np.ndarray, start: int, speed_kmh: float,
+                         fs: float) -> _Profile:
+        """The bank over ``y[:, start:]`` at one speed [km/h] (``y`` shape (m, n_samples))."""
         m, n = y.shape[0], y.shape[1] - start
-        models = self.filter_models(rec.speed_kmh, fs)
+        track = self._track_profile(y, start, self._speed(speed_kmh), fs)
+        models = self.filter_models(speed_kmh, fs, track)
         n_hyp = self.hypothesis_labels_.size
         runs = [self._innovations(model, y, start) for model in models]
         bank, sens = runs[:n_hyp], runs[n_hyp:]
         out = _Profile(ll=np.empty(n_hyp), theta=np.zeros((n_hyp, _N_REDUCED)),
                        ll_grid=np.empty(n_hyp), theta_grid=np.zeros((n_hyp, _N_REDUCED)),
                        ll_held=np.empty(len(CORNERS)),
-                       theta_held=np.zeros((len(CORNERS), _N_REDUCED)), n=n)
+                       theta_held=np.zeros((len(CORNERS), _N_REDUCED)), n=n,
+                       track=np.array(track), gap_se=np.zeros(()))
         if sens:
             nominal = bank[int(np.flatnonzero(self.hypothesis_corners_ == "")[0])]
             J = np.stack([(s.nu - nominal.nu) / _SENSITIVITY_STEP for s in sens])  # (p, m, n)
@@ -664,7 +870,33 @@ class KalmanDetector(ModelBasedDetector):
                 q = max(c + 2 * bt @ r + r @ At @ r, 1e-12 * c)
                 ll[row] = _profiled_ll(q, run.logdet_sum + n * float(gt @ r), n, m)
                 theta[row, design.free] = r
+        # How much of the best fault's lead over the healthy bogie is chance: the
+        # standard error of the summed per-sample log-likelihood differences (Vuong's
+        # statistic for non-nested models), from batch means (the differences are
+        # correlated over a few filter time constants).
+        faults = np.flatnonzero(self.hypothesis_corners_ != "")
+        best = int(faults[np.argmax(out.ll[faults])])
+        d = (self._sample_ll(bank[best], out.theta[best], self._hypotheses()[best], _interval(
+            self, best), J if sens else None, g if sens else None)
+             - self._sample_ll(bank[0], out.theta[0], self._hypotheses()[0], (1.0, 1.0),
+                               J if sens else None, g if sens else None))
+        out.gap_se[...] = _batch_se(d)
         return out
+
+    def _sample_ll(self, run: _Innovations, theta: np.ndarray, hyp: Hypothesis,
+                   interval: tuple[float, float], J: np.ndarray | None,
+                   g: np.ndarray | None) -> np.ndarray:
+        """Per-sample log-likelihood of one profiled hypothesis, shape (n,); sums to its LL."""
+        nu, logdet = run.nu, run.logdet_sum / run.nu.shape[1]
+        if J is not None:
+            design = nuisance_design(hyp, interval, self.tolerance, self.mismatch)
+            direction = design.T @ theta[design.free]
+            nu = nu + np.tensordot(direction, J, axes=1)
+            logdet += float(g @ direction)
+        m, n = nu.shape
+        q = np.einsum("an,ab,bn->n", nu, np.linalg.inv(run.S), nu)
+        alpha = max(q.sum() / (n * m), 1e-300)
+        return -0.5 * (m * math.log(2 * math.pi * alpha) + logdet + q / alpha)
 
     def _scan(self, records: Sequence[Record]) -> _Profile:
         from threadpoolctl import threadpool_limits
@@ -708,6 +940,15 @@ class KalmanDetector(ModelBasedDetector):
         """
         return self._scored(records).details.ll
 
+    def _threshold_gap(self, prof: _Profile) -> np.ndarray:
+        """Per-sample lead the best fault needs over the healthy bogie, per record.
+
+        ``margin_`` plus ``gap_sigmas`` standard errors of the lead: a record's
+        chance lead falls as 1 / sqrt(n) and grows with how many hypotheses
+        compete, whatever the points, the speed and the record length.
+        """
+        return self.margin_ + self.gap_sigmas * prof.gap_se / prof.n
+
     def _class_ll(self, ll: np.ndarray) -> np.ndarray:
         """Best log-likelihood of each class, shape (n_records, 5) over ``LABELS``."""
         return np.column_stack([ll[:, self.hypothesis_labels_ == lab].max(axis=1)
@@ -724,7 +965,7 @@ class KalmanDetector(ModelBasedDetector):
         """
         prof = self._scan(records)
         logit = self._class_ll(prof.ll) / (prof.n[:, None] * self.temperature)
-        logit[:, 0] += self.margin_ / self.temperature
+        logit[:, 0] += self._threshold_gap(prof) / self.temperature
         logit -= logit.max(axis=1, keepdims=True)
         classes = np.exp(logit)
         classes /= classes.sum(axis=1, keepdims=True)
