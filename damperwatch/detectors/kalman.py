@@ -23,9 +23,18 @@ profiled over ``NUISANCE`` (every corner's damping and stiffness within the
 tolerance, the whole bogie's c_b, k_b, m_b, J_btheta within the mismatch):
 ten more filters give the innovations' sensitivities at the nominal bogie, and
 the best bounded change is a small box-constrained least-squares problem
-(:func:`nuisance_design`).  A failed damper is declared when its best
-hypothesis beats the healthy bogie by ``margin`` log-likelihood per sample,
-calibrated on healthy records for a target false-alarm rate.
+(:func:`nuisance_design`).
+
+Nor is a real record the model's track, speed and sensor: before the bank
+runs, the nominal healthy filter's likelihood is maximised over the trailing
+wheelset's delay (the logged speed is a few per cent off), the cross-level
+intensity (from both rails alike to as rough as the level) and the sensor
+noise, and the bank runs at that track, so the healthy class is the best
+member of that family.  A failed damper is declared when its best hypothesis
+beats the healthy bogie by ``margin`` log-likelihood per sample plus
+``gap_sigmas`` standard errors of that lead (from the record's own per-sample
+differences, so a short or noisy record's chance lead is discounted).  A
+record whose ``speed_trace`` varies is scored segment by segment.
 
 Two paths compute the innovations:
 
@@ -68,9 +77,8 @@ from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["CROSS_LEVEL_RATIOS", "METHODS", "NOISE_RATIOS", "NUISANCE", "REDUCED_NUISANCE",
-           "SEGMENT_SPREAD",
-           "FilterModel", "KalmanDetector",
+__all__ = ["CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "METHODS", "NOISE_RATIOS", "NUISANCE",
+           "REDUCED_NUISANCE", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "nuisance_design",
            "solve_riccati", "speed_segments", "steady_state_filter"]
 
@@ -266,6 +274,10 @@ CROSS_LEVEL_RATIOS: tuple[float, ...] = (0.05, 0.2, 0.5, 1.0)
 #: Sensor noise levels the track profile tries, as multiples of ``measurement_noise``
 #: (the noise-to-track ratio of a record is unknown too).
 NOISE_RATIOS: tuple[float, ...] = (0.35, 0.7, 1.4, 2.8)
+#: Default per-sample margin by number of points (``margin=None``): measured on the
+#: field-like tuning records of ``analysis/robust_kalman.py`` (four points, and the
+#: rear pair B21,B22 for fewer), at the default ``gap_sigmas``.
+DEFAULT_MARGINS: dict[int, float] = {1: 0.02, 2: 0.02, 3: 0.02, 4: 0.0034}
 #: Relative step of the finite-difference sensitivities.
 _SENSITIVITY_STEP = 0.03
 
@@ -519,11 +531,15 @@ class KalmanDetector(ModelBasedDetector):
     method : {"steady-state", "filterpy"}
         Fast constant-gain path, or filterpy's predict/update loop started at the
         steady-state covariance (the reference implementation of the same filter).
-    margin : float
+    margin : float or None
         Log-likelihood per sample by which the best failed damper must beat the
-        healthy bogie for a fault score of 0.5, without training records.  The
-        default is the 99 % point of 200 healthy hard-condition records of
-        ``analysis/hard_conditions.py`` (seed 1, not the evaluation seed).
+        healthy bogie (on top of ``gap_sigmas`` standard errors) for a fault
+        score of 0.5, without training records.  None (default): by the number
+        of points, ``DEFAULT_MARGINS`` (0.0034 with four or more points, 0.02
+        with fewer: two points on one wheelset leave the healthy family a
+        systematic misfit of that size), chosen on the tuning records of
+        ``analysis/robust_kalman.py`` (seeds 100 and 200, never the evaluation
+        seeds).
     false_alarm_rate : float
         Target false-alarm rate of ``fit(healthy_records)``: the learned margin
         is that quantile of the healthy records' gaps.
@@ -577,7 +593,7 @@ class KalmanDetector(ModelBasedDetector):
                  tolerance: float = 0.05, mismatch: float = 0.05,
                  wavelength_min: float | None = 3.0, lowpass_order: int = 4,
                  pade_order: int = 6, max_fs: float = 100.0, speed_resolution: float = 1.0,
-                 method: str = "steady-state", margin: float = 0.0034,
+                 method: str = "steady-state", margin: float | None = None,
                  false_alarm_rate: float = 0.01, temperature: float = 0.005,
                  threshold: float = 0.5, delay_range: float = 0.05,
                  profile_track: bool = True, gap_sigmas: float = 3.0) -> None:
@@ -657,7 +673,7 @@ class KalmanDetector(ModelBasedDetector):
             [(1.0, 1.0) if not h.corner else
              (edges[np.searchsorted(lv, h.level)], edges[np.searchsorted(lv, h.level) + 1])
              for h in hyps])
-        self.margin_ = float(self.margin)
+        self.margin_ = self._default_margin()
         self.n_training_records_ = 0
         records = self._healthy_records(records, y)
         if not records:
@@ -669,6 +685,11 @@ class KalmanDetector(ModelBasedDetector):
                                              - self._threshold_gap(prof))
         self.n_training_records_ = len(records)
         return self
+
+    def _default_margin(self) -> float:
+        if self.margin is not None:
+            return float(self.margin)
+        return DEFAULT_MARGINS[min(len(self.points_), 4)]
 
     # scoring ---------------------------------------------------------------------------
 

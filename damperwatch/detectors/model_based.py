@@ -100,8 +100,9 @@ class ModelBasedDetector(DamperDetector):
             raise ParameterError("params must be a BogieParameters or None")
         for name in ("tolerance", "mismatch"):
             check_fraction(name, getattr(self, name), self._max_fraction)
-        if not (isinstance(self.margin, (int, float, np.floating)) and math.isfinite(self.margin)):
-            raise ParameterError(f"margin must be a finite number, got {self.margin!r}")
+        if self.margin is not None and not (isinstance(self.margin, (int, float, np.floating))
+                                            and math.isfinite(self.margin)):
+            raise ParameterError(f"margin must be a finite number or None, got {self.margin!r}")
         if not (isinstance(self.false_alarm_rate, (int, float, np.floating))
                 and 0 < self.false_alarm_rate < 1):
             raise ParameterError(f"false_alarm_rate must be in (0, 1), "
