@@ -480,9 +480,8 @@ def _two_speed_record(damper, seed):
                   for k, v in enumerate((80.0, 120.0)))
     acc = np.hstack([slow.accelerations, fast.accelerations])
     trace = np.concatenate([np.full(slow.n_samples, 80.0), np.full(fast.n_samples, 120.0)])
-    rec = Record(acc, FS, slow.channels, float(trace.mean()), slow.analysis_start)
-    object.__setattr__(rec, "speed_trace", trace)  # the optional field of varying speed
-    return rec
+    return Record(acc, FS, slow.channels, float(trace.mean()), slow.analysis_start,
+                  speed_trace=trace)
 
 
 def test_a_varying_speed_is_scored_segment_by_segment(detector):

@@ -585,6 +585,8 @@ class KalmanDetector(ModelBasedDetector):
     """
 
     name = "kalman"
+    #: Types a saved model holds beyond skops' safe set (collected by persistence.py).
+    trusted_types: tuple[str, ...] = ("damperwatch.simulators.parameters.BogieParameters",)
 
     def __init__(self, points: Sequence[str] = ("B11", "B12", "B21", "B22"),
                  levels: Sequence[float] = (0.0, 0.2, 0.4, 0.6, 0.8),

@@ -342,6 +342,8 @@ class RMSDetector(ModelBasedDetector):
     """
 
     name = "rms"
+    #: Types a saved model holds beyond skops' safe set (collected by persistence.py).
+    trusted_types: tuple[str, ...] = ("damperwatch.simulators.parameters.BogieParameters",)
     _scratch = ("_logdet",)
     _max_fraction = 0.5
 

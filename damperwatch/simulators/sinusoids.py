@@ -3,40 +3,106 @@
 Both the track profile (wavenumbers ``Omega_p`` over positions) and the
 steady-state response (frequencies ``omega_p = V Omega_p`` over time) are sums
 ``Re sum_p c_p exp(i k_p s_m)`` with ``k_p = k_0 + p dk`` and ``s_m = s_0 + m ds``.
-Directly that costs ``P x n`` complex exponentials; as a chirp-z transform it
-costs a few FFTs of length ``n + P``.
+Directly that costs ``P x n`` complex exponentials.  Bluestein's identity
+``p m = (p^2 + m^2 - (m - p)^2) / 2`` turns the sum into the convolution of the
+``P`` coefficients (times the chirp ``w^(p^2/2)``, ``w = exp(i dk ds)``) with the
+long chirp ``w^(-j^2/2)``, followed by ``w^(m^2/2)``.
+
+The long chirp depends on the grid only, so it is cut into overlapping
+segments whose FFTs are cached (overlap-save, FFT length ``BLOCK_FFT_LENGTH``,
+small enough to stay in cache): a record pays one forward FFT of its
+coefficients per row and one inverse FFT per block of ``L - P + 1`` samples.
+A record of a speed seen before reuses the plan.
+
+Accuracy.  The chirp phases ``delta j^2 / 2`` are reduced modulo ``2 pi`` in
+extended precision (``numpy.longdouble``) before the exponential, so they stay
+exact to about 1e-13 rad up to the longest records; the FFT round-off adds
+about ``eps log2 L`` of the rows' RMS.  :func:`cosine_sum_direct` is the plain
+summation the tests compare with (agreement ~1e-12 of the RMS).
 """
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 
 import numpy as np
-import scipy.signal
 
-__all__ = ["cosine_sum"]
-
-#: Largest phase error [rad] accepted from the chirp ``exp(i dk ds m^2 / 2)``,
-#: whose floating-point error grows as ``eps * m^2 * dk ds``.
-_MAX_CHIRP_PHASE_ERROR = 1e-11
+__all__ = ["BLOCK_FFT_LENGTH", "cosine_sum", "cosine_sum_direct", "fft_length"]
 
 
-@lru_cache(maxsize=32)
-def _chirp_z(n_terms: int, block: int, step: float) -> scipy.signal.CZT:
-    """The transform ``X_m = sum_p d_p exp(i p step m)``, m < block (cached)."""
-    return scipy.signal.CZT(n_terms, m=block, w=np.exp(1j * step))
+@lru_cache(maxsize=64)
+def fft_length(target: int) -> int:
+    """Smallest ``2^a 3^b 5^c >= target``: an FFT length pocketfft handles fastest.
+
+    Parameters
+    ----------
+    target : int
+        Minimum length, >= 1.
+    """
+    best = 1 << max(0, (int(target) - 1).bit_length())
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            n = p35
+            while n < target:
+                n *= 2
+            best = min(best, n)
+            p35 *= 3
+        p5 *= 5
+    return best
 
 
-@lru_cache(maxsize=32)
-def _carrier(phase_step: float, block: int) -> np.ndarray:
-    """``exp(i phase_step m)`` for m < block (cached, read-only)."""
-    out = np.exp(1j * phase_step * np.arange(block))
-    out.flags.writeable = False
-    return out
+#: FFT length of one block: small enough to stay in cache, long enough that the
+#: ``P - 1`` samples each block overlaps the next are a few per cent.
+BLOCK_FFT_LENGTH = 4096
+
+#: 2 pi in extended precision, for the reduction of the chirp phases.
+_TWO_PI = np.longdouble("6.283185307179586476925286766559005768")
 
 
-def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int) -> np.ndarray:
+def _unit_phasors(step: float, carrier_step: float, j: np.ndarray) -> np.ndarray:
+    """``exp(i (step j^2 / 2 + carrier_step j))`` with the phase reduced mod 2 pi first."""
+    jl = j.astype(np.longdouble)
+    phase = (np.longdouble(step) * (jl * jl) / 2 + np.longdouble(carrier_step) * jl) % _TWO_PI
+    return np.exp(1j * phase.astype(float))
+
+
+@lru_cache(maxsize=16)
+def _plan(n_terms: int, n: int, step: float, carrier_step: float
+          ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray]:
+    """Grid-only parts of the transform (cached, read-only arrays).
+
+    Returns ``(L, block, pre, segments_fft, post)``: ``pre[p] = w^(p^2/2)`` (P,);
+    the FFTs of the overlapping segments of ``w^(-j^2/2)``, j from ``b block - (P-1)``
+    to ``b block + block - 1`` (n_blocks, L); ``post[m] = w^(m^2/2) exp(i carrier_step m)``
+    (n_blocks block,); ``w = exp(i step)``.
+    """
+    length = fft_length(BLOCK_FFT_LENGTH) if n + n_terms - 1 > BLOCK_FFT_LENGTH \
+        else fft_length(n + n_terms - 1)
+    block = length - n_terms + 1
+    n_blocks = -(-n // block)
+    j = np.arange(-(n_terms - 1), n_blocks * block, dtype=np.int64)
+    kernel = np.conj(_unit_phasors(step, 0.0, j))
+    windows = np.lib.stride_tricks.sliding_window_view(kernel, length)[::block]
+    segments_fft = np.fft.fft(windows[:n_blocks], axis=-1)
+    pre = _unit_phasors(step, 0.0, np.arange(n_terms, dtype=np.int64))
+    post = _unit_phasors(step, carrier_step, np.arange(n_blocks * block, dtype=np.int64))
+    for array in (pre, segments_fft, post):
+        array.flags.writeable = False
+    return length, block, pre, segments_fft, post
+
+
+def _ifft_in_place(x: np.ndarray) -> np.ndarray:
+    """Inverse FFT along the last axis, into ``x`` where numpy can (>= 2.0)."""
+    try:
+        return np.fft.ifft(x, axis=-1, out=x)
+    except TypeError:  # numpy < 2.0: no ``out``
+        return np.fft.ifft(x, axis=-1)
+
+
+def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
+               out: np.ndarray | None = None) -> np.ndarray:
     """``Re sum_p coeffs[r, p] exp(i k_p (s0 + m ds))`` for m = 0 .. n-1.
 
     Parameters
@@ -49,20 +115,53 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int) 
         Grid start and spacing (m or s).
     n : int
         Number of grid points.
+    out : ndarray, shape (rows, n), float, optional
+        Where to write the sums (e.g. a slice of a record), instead of a new array.
+
+    Returns
+    -------
+    ndarray, shape (rows, n)
+        ``out`` if given.
+    """
+    coeffs = np.atleast_2d(coeffs)
+    rows = coeffs.shape[0]
+    if out is None:
+        out = np.empty((rows, max(int(n), 0)))
+    if n <= 0:
+        return out
+    k = np.asarray(k, dtype=float)
+    step = float((k[1] - k[0]) * ds) if k.size > 1 else 0.0
+    length, block, pre, segments_fft, post = _plan(k.size, int(n), step, float(k[0] * ds))
+    n_blocks = segments_fft.shape[0]
+    # The grid start goes into the coefficients: one cached plan serves every start
+    # on the grid (both wheelsets, any junction time).
+    a = coeffs * (np.exp(1j * k * s0) * pre)
+    spectrum = np.fft.fft(a, n=length, axis=-1)  # (rows, L): once per row
+    products = spectrum[:, None, :] * segments_fft  # (rows, n_blocks, L)
+    conv = _ifft_in_place(products)[..., k.size - 1:]  # overlap-save: the valid part
+    conv *= post.reshape(n_blocks, block)
+    full = (n_blocks - 1) * block
+    blocks = out[:, :full]
+    blocks.shape = (rows, n_blocks - 1, block)  # a view of ``out``, or an error, never a copy
+    blocks[...] = conv.real[:, :-1]
+    out[:, full:] = conv.real[:, -1, :n - full]
+    return out
+
+
+def cosine_sum_direct(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int
+                      ) -> np.ndarray:
+    """The same sum by direct summation, ``P x n`` exponentials (reference for tests).
+
+    Parameters
+    ----------
+    coeffs, k, s0, ds, n
+        As in :func:`cosine_sum`.
 
     Returns
     -------
     ndarray, shape (rows, n)
     """
     coeffs = np.atleast_2d(coeffs)
-    if n <= 0:
-        return np.zeros((coeffs.shape[0], 0))
-    step = (k[1] - k[0]) * ds if k.size > 1 else 0.0
-    limit = math.sqrt(_MAX_CHIRP_PHASE_ERROR / (2.2e-16 * abs(step) + 1e-300))
-    block = int(min(n, max(256, limit)))
-    n_blocks = -(-n // block)
-    starts = s0 + ds * block * np.arange(n_blocks)
-    # Coefficients of each block (rows, blocks, P), shifted to the block's start.
-    d = coeffs[:, None, :] * np.exp(1j * np.outer(starts, k))[None]
-    sums = _chirp_z(k.size, block, step)(d, axis=-1) * _carrier(k[0] * ds, block)
-    return sums.real.reshape(coeffs.shape[0], -1)[:, :n]
+    s = s0 + ds * np.arange(int(n))
+    return (coeffs @ np.exp(1j * np.outer(np.asarray(k, dtype=float), s))).real
+
