@@ -53,16 +53,17 @@ def _records(speed: float, n: int, seed: int):
     return [record_for(spec, first + k) for k in range(n)]
 
 
-def _timed(fn, repeats: int) -> tuple[float, float]:
+def _timed(fn, repeats: int) -> tuple[float, float, object]:
+    """Cold time, median warm time, and the first call's result."""
     start = time.perf_counter()
-    fn(0)
+    first = fn(0)
     cold = time.perf_counter() - start
     warm = []
     for k in range(1, repeats + 1):
         start = time.perf_counter()
         fn(k)
         warm.append(time.perf_counter() - start)
-    return cold, statistics.median(warm)
+    return cold, statistics.median(warm), first
 
 
 def _csd_baseline(record, points, segment_s=4.0, band=(0.5, 20.0)):
@@ -88,6 +89,9 @@ def _csd_baseline(record, points, segment_s=4.0, band=(0.5, 20.0)):
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="warm calls (default 5)")
+    parser.add_argument("--baseline-repeats", type=int, default=1,
+                        help="warm calls of the filterpy baseline (about 100 s each under "
+                             "load; default 1)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
     out: dict = {"detectors": {}}
@@ -121,8 +125,9 @@ def main(argv=None) -> dict:
                 continue
         else:
             det = make_detector(name).fit(None)
-        cold, warm = _timed(lambda k, d=det: d.detect([records[k]]), args.repeats)
-        verdict = det.detect([rec])[0]
+        repeats = args.baseline_repeats if "baseline" in name else args.repeats
+        cold, warm, verdicts = _timed(lambda k, d=det: d.detect([records[k]]), repeats)
+        verdict = verdicts[0]
         print(f"{name:28s} {cold:10.3f} {warm:10.3f}  {verdict.damper} "
               f"({verdict.remaining_fraction:.2f} of c_b, fault score "
               f"{verdict.fault_score:.2f}){extra}")
@@ -136,8 +141,7 @@ def main(argv=None) -> dict:
         print(f"kalman steady-state path vs its filterpy baseline, same run: "
               f"{base['warm_s'] / fast['warm_s']:.1f}x faster warm, "
               f"{base['cold_s'] / fast['cold_s']:.1f}x cold")
-    cold, warm = _timed(lambda k: estimate_speed(records[k]), args.repeats)
-    est = estimate_speed(rec)
+    cold, warm, est = _timed(lambda k: estimate_speed(records[k]), args.repeats)
     print(f"{'speed from the data':28s} {cold:10.3f} {warm:10.3f}  {est.speed_kmh:.1f} "
           f"+/- {est.uncertainty_kmh:.1f} km/h (true {rec.speed_kmh:g})")
     out["estimate_speed"] = {"cold_s": cold, "warm_s": warm, "speed_kmh": est.speed_kmh}
@@ -148,10 +152,10 @@ def main(argv=None) -> dict:
     rel = float(np.max(np.abs(S_ours - S_base)) / np.max(np.abs(S_base)))
     if not (np.allclose(f_ours, f_base) and rel < 1e-10):
         raise SystemExit(f"cross-spectra differ from scipy.signal.csd (relative {rel:.1e})")
-    _, t_ours = _timed(lambda k: cross_spectra(records[k], POINTS), args.repeats)
-    _, t_base = _timed(lambda k: _csd_baseline(records[k], POINTS), args.repeats)
+    _, t_ours, _ = _timed(lambda k: cross_spectra(records[k], POINTS), args.repeats)
+    _, t_base, _ = _timed(lambda k: _csd_baseline(records[k], POINTS), args.repeats)
     features = RecordFeatures().fit()
-    _, t_feat = _timed(lambda k: features.transform([records[k]]), args.repeats)
+    _, t_feat, _ = _timed(lambda k: features.transform([records[k]]), args.repeats)
     print(f"\ncross-spectral matrix of the 5 points (15 spectra), equal to scipy.signal.csd "
           f"within {rel:.1e}:")
     print(f"  one STFT, all pairs     {1e3 * t_ours:8.2f} ms")

@@ -284,8 +284,12 @@ def _search(record: Record, params: BogieParameters, tau_lo: float, tau_hi: floa
     """The delay [s] with its statistical standard deviation, the peak ratio, and
     whether the peak lies on the edge of the lags searched."""
     f, c12, coh, duration = _inputs(record, params, nperseg)
-    keep = f > 0
+    keep = (f > 0) & (coh > 0)  # only bins with weight enter the lag scan (speed)
     f, c12, coh = f[keep], c12[keep], coh[keep]
+    if not f.size:
+        raise InputDataError("the front and rear points share no coherent band below "
+                             f"{MAX_FREQUENCY:g} Hz: no speed in the data; give the speed "
+                             "(--speed)")
     weight = coh / (1.0 - coh) / np.maximum(np.abs(c12), np.finfo(float).tiny)
     taus = np.linspace(tau_lo, tau_hi, N_LAGS)
     # R(tau) = sum_f W C(f) exp(+i 2 pi f tau), C = E[conj(U1) U2] = |U1|^2 exp(-i 2 pi f t_true).
@@ -305,7 +309,7 @@ def _search(record: Record, params: BogieParameters, tau_lo: float, tau_hi: floa
         denom = a - 2 * b + c
         if denom < 0:
             tau += 0.5 * (a - c) / denom * (taus[1] - taus[0])
-    df = f[1] - f[0] if f.size > 1 else 1.0 / duration
+    df = record.fs / nperseg  # Welch bin width
     fisher = 2.0 * duration * np.sum((2 * np.pi * f) ** 2 * coh / (1.0 - coh)) * df
     sigma_tau = math.sqrt(1.0 / fisher) + 0.5 * (taus[1] - taus[0]) if fisher > 0 else math.inf
     return float(tau), float(sigma_tau), ratio, best in (0, N_LAGS - 1)
