@@ -100,10 +100,38 @@ def row_specs(row: str, n_healthy: int, n_per_cell: int, seed: int):
     return condition_specs(n_healthy, n_per_cell, seed, base=base, levels=LEVELS, **changes)
 
 
+#: The DatasetSpec fields when the cache began; later fields enter the key only when
+#: they differ from their default, so a run on a newer branch finds the same records.
+_KEY_FIELDS = (
+    "corners", "levels", "healthy", "healthy_repeats", "combinations", "speeds", "sigma",
+    "synthesis", "cross_level", "damper_tolerance", "spring_tolerance", "noise_abs",
+    "noise_rel", "length", "fs", "realisations", "seed", "params", "parameter_perturbation",
+    "perturbed", "paired", "channels", "n_components", "wavelength_min", "wavelength_max",
+    "smoothing_length", "perturbation_widths", "track_factors", "cross_level_zero_share",
+    "speed_error", "speed_bias")
+
+
+def _cache_key(spec) -> str:
+    from damperwatch.datasets.spec import DatasetSpec
+
+    settings, defaults = spec.to_dict(), DatasetSpec().to_dict()
+    settings = {k: v for k, v in settings.items()
+                if k in _KEY_FIELDS or v != defaults.get(k)}
+    if "params" in settings:  # parameters added later, at their defaults, change nothing
+        nominal = defaults["params"]
+        settings["params"] = {k: v for k, v in settings["params"].items()
+                              if k in _PARAM_FIELDS or v != nominal.get(k)}
+    return hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+
+
+_PARAM_FIELDS = ("m_b", "m_w", "m_r", "a_b", "b", "e", "J_btheta", "J_bphi", "J_w", "k_b",
+                 "c_b", "k_r", "c_r", "k_H", "track_factor")
+
+
 def _cached(spec, cache: Path, jobs: int) -> Path:
     from damperwatch.datasets.generate import generate
 
-    key = hashlib.sha1(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    key = _cache_key(spec)
     path = cache / f"{key}.h5"
     if not path.exists():
         cache.mkdir(parents=True, exist_ok=True)
