@@ -133,10 +133,17 @@ def _cached(spec, cache: Path, jobs: int) -> Path:
 
     key = _cache_key(spec)
     path = cache / f"{key}.h5"
-    if not path.exists():
-        cache.mkdir(parents=True, exist_ok=True)
-        generate(spec, path, n_jobs=jobs, progress=False)
+    cache.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or not _complete(path):
+        generate(spec, path, n_jobs=jobs, progress=False)  # resumes an interrupted file
     return path
+
+
+def _complete(path: Path) -> bool:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return bool(f.attrs.get("complete", 0))
 
 
 def load_records(specs, cache: Path, jobs: int) -> list:
@@ -353,8 +360,11 @@ def markdown(runs: list[dict]) -> str:
         head = ("| condition | detector | right damper %, before | after "
                 "| false alarms %, before | after | severity MAE, before | after |")
     lines = [head, "|" + " --- |" * (head.count("|") - 1)]
-    for row in runs[-1]["rows"]:
-        for name in runs[-1]["rows"][row]["detectors"]:
+    rows = [r for r in ROWS if any(r in run["rows"] for run in runs)]
+    for row in rows:
+        names = [n for n in ("rms", "kalman", "classifier")
+                 if any(n in run["rows"].get(row, {}).get("detectors", {}) for run in runs)]
+        for name in names:
             cells = [_cells(r["rows"][row]["detectors"][name])
                      if row in r["rows"] and name in r["rows"][row]["detectors"]
                      else ("-", "-", "-", "-") for r in runs]
@@ -372,7 +382,8 @@ def pairs_markdown(runs: list[dict]) -> str:
     cols = " | ".join(f"right damper % 0 / 0.2 / 0.4 / 0.6 / 0.8, {lab} | false alarms, {lab}"
                       for lab in (["before", "after"] if len(runs) == 2 else ["kalman"]))
     lines = [f"| points | {cols} |", "|" + " --- |" * (1 + 2 * len(runs))]
-    for pair in runs[-1].get("pairs", {}):
+    pairs = [",".join(p) for p in itertools.combinations(POINTS, 2)]
+    for pair in [p for p in pairs if any(p in r.get("pairs", {}) for r in runs)]:
         cells = []
         for r in runs:
             c = _cells(r["pairs"][pair]) if pair in r.get("pairs", {}) else ("-",) * 4
