@@ -222,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-per-cell", type=int, default=2,
                     help="records per damper and level per row (x4 dampers per level)")
     ap.add_argument("--seed", type=int, default=1000, help="held-out seed (>= 1000)")
-    ap.add_argument("--rows", default="all", help="row names separated by ';', or all")
+    ap.add_argument("--rows", default="all",
+                    help="row names separated by ';', all, or none (e.g. pairs only)")
     ap.add_argument("--detectors", default="rms,kalman,classifier")
     ap.add_argument("--train-realisations", type=int, default=16,
                     help="classifier training set: 25 records per realisation")
@@ -246,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed < 1000:
         print("stress_table: --seed must be >= 1000 (held out from tuning)", file=sys.stderr)
         return 2
-    rows = list(ROWS) if args.rows == "all" else [r.strip() for r in args.rows.split(";")]
+    rows = list(ROWS) if args.rows == "all" else [] if args.rows == "none" else [
+        r.strip() for r in args.rows.split(";")]
     bad = [r for r in rows if r not in ROWS]
     if bad:
         print(f"stress_table: unknown rows {bad}; choose among {list(ROWS)}", file=sys.stderr)
