@@ -11,8 +11,10 @@ def test_simulate_writes_csv_matching_the_python_api(tmp_path, capsys):
     out = tmp_path / "run.csv"
     assert main(["simulate", "--speed", "120", "--seed", "3", "--length", "600",
                  "-o", str(out)]) == 0
-    table = np.loadtxt(out, delimiter=",", skiprows=1)
-    header = out.read_text().splitlines()[0]
+    # after the "# key: value" metadata lines (speed, lead-in)
+    lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]
+    table = np.loadtxt(lines[1:], delimiter=",")
+    header = lines[0]
     assert header == "time_s,B,B11,B12,B21,B22"
     record = simulate(120.0, seed=3, track=TrackSettings(length=600))
     np.testing.assert_allclose(table[:, 1:].T, record.accelerations, rtol=1e-7, atol=1e-9)

@@ -8,10 +8,10 @@ Time domain
     enlarged matrix exponential of
     :func:`~damperwatch.simulators.state_space.discretise` is diagonal and
     reduces to the exponential-integrator functions ``phi_1 .. phi_4`` of each
-    eigenvalue.  The recurrence ``z[n+1] = mu z[n] + f[n]`` then runs as one
-    real second-order :func:`scipy.signal.lfilter` per complex-conjugate mode
-    pair.  No general-purpose ODE solver is involved, and the stiff contact
-    modes cost nothing extra.
+    eigenvalue.  The recurrence ``z[n+1] = mu z[n] + f[n]`` of each complex mode
+    then runs as a blocked scan: small triangular matrix products for all blocks
+    at once, then the same recurrence over the block starts.  No general-purpose
+    ODE solver is involved, and the stiff contact modes cost nothing extra.
 
     By default (``method="superposition"``) the recurrence covers the lead-in
     only.  Once both wheelsets are past the smoothing length the input is a
@@ -32,14 +32,15 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.signal
 from threadpoolctl import ThreadpoolController
 
 from damperwatch import __version__
 from damperwatch.exceptions import ParameterError, SamplingRateError
 from damperwatch.records import Record
-from damperwatch.simulators.dofs import POINTS
+from damperwatch.simulators.checks import check_record_size, check_speed, coerce_simulation_inputs
+from damperwatch.simulators.dofs import N_DOF, POINTS
 from damperwatch.simulators.frequency_response import track_response
+from damperwatch.simulators.matrices import point_vectors
 from damperwatch.simulators.parameters import BogieParameters, DamperState
 from damperwatch.simulators.sinusoids import cosine_sum
 from damperwatch.simulators.state_space import state_space
@@ -79,10 +80,7 @@ def kmh_to_ms(speed_kmh: float) -> float:
     return speed_kmh / 3.6
 
 
-def _check_speed(speed_kmh: float) -> None:
-    if not (isinstance(speed_kmh, (int, float)) and math.isfinite(speed_kmh)
-            and 0 < speed_kmh <= 500):
-        raise ParameterError(f"speed must be in (0, 500] km/h, got {speed_kmh!r}")
+_check_speed = check_speed
 
 
 def excitation_band(speed_kmh: float, track: TrackSettings | None = None) -> tuple[float, float]:
@@ -120,6 +118,11 @@ class _ModalRecurrence:
     modal_B: np.ndarray  # (n_modes, 4) rows of V^-1 B
     modal_C: np.ndarray  # (5, n_modes) columns of C V (no pair weight)
     paired: np.ndarray  # (n_modes,) True where the mode stands for a conjugate pair
+    # The points sit on the rigid frame: accelerations = kinematics @ (frame bounce,
+    # pitch, roll accelerations).  The closed form synthesises those 3 rows, not 5.
+    kinematics: np.ndarray  # (5, 3) rows of point_vectors on the frame coordinates
+    frame_C: np.ndarray  # (3, n_modes) modal state -> frame accelerations (no pair weight)
+    frame_D: np.ndarray  # (3, 4) feedthrough to the frame accelerations
 
 
 @lru_cache(maxsize=1)
@@ -165,6 +168,8 @@ def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _Mod
     matrix exponential per damper state (tests compare both).
     """
     model = state_space(params, damper)
+    H = point_vectors(params)
+    frame = np.flatnonzero(np.any(H != 0, axis=0))  # the coordinates the points move with
     lam, V = np.linalg.eig(model.A)
     cond = np.linalg.cond(V)
     if cond > 1e10:
@@ -197,6 +202,9 @@ def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _Mod
         modal_B=modal_B,
         modal_C=model.C @ V_keep,
         paired=lam.imag > 0,
+        kinematics=H[:, frame],
+        frame_C=model.A[N_DOF + frame] @ V_keep,
+        frame_D=model.B[N_DOF + frame],
     )
 
 
@@ -297,6 +305,7 @@ def simulate(
         raise ParameterError(
             f"unknown simulation method {method!r}; choose 'superposition' or 'recurrence'"
         )
+    damper, params, track = coerce_simulation_inputs(damper, params, track)
     p, d = params or BogieParameters(), damper or DamperState()
     profile = track if isinstance(track, TrackProfile) else synthesise(track, seed)
     settings = profile.settings
@@ -309,7 +318,7 @@ def simulate(
             f"{math.ceil(fs_min)} Hz"
         )
     v = kmh_to_ms(speed_kmh)
-    n = round(settings.length / v * fs) + 1
+    n = check_record_size(settings.length, speed_kmh, fs)
     start = lead_in_time(speed_kmh, p, d, settings)
     if start >= (n - 1) / fs * 0.9:
         raise ParameterError(
@@ -332,8 +341,8 @@ def simulate(
         acc = np.empty((len(POINTS), n))
         acc[:, :junction + 1] = lead[:, ::substeps]
         if junction < n - 1:
-            acc[:, junction:] = _superpose(rec, profile, v, 2 * p.a_b, junction / fs, fs,
-                                           n - junction, z_junction)
+            _superpose(rec, profile, v, 2 * p.a_b, junction / fs, fs, z_junction,
+                       acc[:, junction:])
     return Record(acc, float(fs), POINTS, float(speed_kmh), float(start),
                   _metadata(speed_kmh, p, d, profile, fs))
 
@@ -349,18 +358,23 @@ def _wheel_phasors(profile: TrackProfile, wheelbase: float) -> np.ndarray:
 
 
 def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheelbase: float,
-               t0: float, fs: float, count: int, z0: np.ndarray) -> np.ndarray:
-    """Exact response (5, count) from ``t0`` on: steady state plus the modal transient.
+               t0: float, fs: float, z0: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Exact response from ``t0`` on, written into ``out`` (5, count): steady state
+    plus the modal transient.
 
     For a sum of sinusoids the solution is ``x = x_ss + exp(A (t - t0)) (x(t0) - x_ss(t0))``.
     In modal coordinates, with ``u = Re sum_p W_p exp(i omega_p t)`` and a complex
     mode ``zdot = lambda z + b . u``, the steady state is
     ``z_ss = 1/2 sum_p [b.W_p e^{i omega t} / (i omega - lambda) + b.conj(W_p) e^{-i omega t}
     / (-i omega - lambda)]``.
+
+    The reference points are on the rigid frame, so the sums are taken for the
+    frame's bounce, pitch and roll accelerations (3 rows) and mapped onto the
+    5 points with the kinematic vectors: 40 % fewer FFTs, the same numbers.
     """
     omega = speed * profile.wavenumbers  # the one spatial -> temporal step of the closed form
     W = _wheel_phasors(profile, wheelbase)
-    lam, b, c = rec.lam, rec.modal_B, rec.modal_C
+    lam, b, c = rec.lam, rec.modal_B, rec.frame_C
     bw, bw_conj = W @ b.T, W.conj() @ b.T  # (P, n_modes)
     iw = 1j * omega[:, None]
     phase = np.exp(iw * t0)
@@ -368,16 +382,30 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     # Output phasors: each kept mode plus its conjugate partner, plus the feedthrough.
     modal = bw / (iw - lam)
     partner = np.where(rec.paired, 1.0, 0.0) * bw_conj.conj() / (iw - lam.conj())
-    Y = modal @ c.T + partner @ c.conj().T + W @ rec.feedthrough.T  # (P, 5)
-    out = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
+    Y = modal @ c.T + partner @ c.conj().T + W @ rec.frame_D.T  # (P, 3) frame accelerations
+    count = out.shape[1]
+    frame = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
     # The transient decays: evaluate it only until it is far below round-off.
     decay = float(np.min(-lam.real))
     m = min(count, math.ceil(40.0 / decay * fs) if decay > 0 else count)
     weight = np.where(rec.paired, 2.0, 1.0)
-    amplitude = c * (weight * (z0 - z_ss))  # (5, n_modes)
-    tau = np.arange(m) / fs
-    out[:, :m] += (amplitude @ np.exp(lam[:, None] * tau[None])).real
+    amplitude = c * (weight * (z0 - z_ss))  # (3, n_modes)
+    frame[:, :m] += (amplitude @ _modal_powers(lam / fs, m)).real
+    out[...] = rec.kinematics @ frame
     return out
+
+
+def _modal_powers(lam_dt: np.ndarray, m: int) -> np.ndarray:
+    """``exp(lam_dt[k] j)`` for j < m, shape (n_modes, m), from two short tables.
+
+    ``exp(l (a B + b)) = exp(l a B) exp(l b)``: ``2 sqrt(m)`` exponentials and
+    one product per entry instead of an exponential per entry (relative error
+    about 2 eps).
+    """
+    block = max(1, math.isqrt(max(m - 1, 0)) + 1)
+    coarse = np.exp(np.outer(lam_dt, block * np.arange(-(-m // block))))  # (n_modes, A)
+    fine = np.exp(np.outer(lam_dt, np.arange(block)))  # (n_modes, B)
+    return (coarse[:, :, None] * fine[:, None, :]).reshape(lam_dt.size, -1)[:, :m]
 
 
 def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray
@@ -385,27 +413,53 @@ def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray
     """Recurrence from rest for inputs u, udot of shape (4, n).
 
     Returns the outputs (5, n) and the complex modal state (n_modes,) at the last step.
-
-    Each complex mode ``z[n+1] = mu z[n] + f[n]`` is run as a real recursion on
-    its real and imaginary parts: ``z = (1 - conj(mu) q^-1) f / (1 - 2 Re(mu) q^-1
-    + |mu|^2 q^-2)``, which real ``lfilter`` does three times faster than complex.
+    Each complex mode runs ``z[n+1] = mu z[n] + f[n]`` (:func:`_modal_scan`).
     """
     hud = rec.dt * udot
     stacked = np.vstack([u[:, :-1], u[:, 1:], hud[:, :-1], hud[:, 1:]])  # (16, n-1)
     f = rec.forcing.T @ stacked  # (2 n_modes, n-1): Re f_0, Im f_0, Re f_1, ...
-    n = u.shape[1]
-    z = np.zeros((2 * rec.mu.size, n))  # the bogie starts at rest on a flat track
-    for i, mu in enumerate(rec.mu):
-        fr, fi = f[2 * i], f[2 * i + 1]
-        if mu.imag == 0.0:  # a real (overdamped) mode: first order, real forcing
-            z[2 * i, 1:] = scipy.signal.lfilter([1.0], [1.0, -mu.real], fr)
-            continue
-        g = f[2 * i:2 * i + 2].copy()
-        g[0, 1:] -= mu.real * fr[:-1] + mu.imag * fi[:-1]
-        g[1, 1:] -= mu.real * fi[:-1] - mu.imag * fr[:-1]
-        z[2 * i:2 * i + 2, 1:] = scipy.signal.lfilter(
-            [1.0], [1.0, -2.0 * mu.real, abs(mu) ** 2], g, axis=-1)
-    return rec.output.T @ z + rec.feedthrough @ u, z[0::2, -1] + 1j * z[1::2, -1]
+    z = _modal_scan(np.log(rec.mu), f[0::2] + 1j * f[1::2])  # (n_modes, n); from rest
+    weighted = rec.output[0::2].T + 1j * -rec.output[1::2].T  # (5, n_modes): w C V
+    return (weighted @ z).real + rec.feedthrough @ u, z[:, -1]
+
+
+#: Samples per block of :func:`_modal_scan`.
+SCAN_BLOCK = 8
+
+
+def _modal_scan(lam_dt: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """``z[:, m+1] = exp(lam_dt) z[:, m] + f[:, m]`` from ``z[:, 0] = 0``, shape (K, N+1).
+
+    Exact up to round-off, in blocks of ``SCAN_BLOCK`` samples: inside a block
+    ``z = T f`` with the lower-triangular ``T[j, i] = mu^(j-i)`` (one batched
+    matrix product for all blocks), and the states at the block starts obey the
+    same recurrence with ``mu^SCAN_BLOCK`` over the block-end values, solved the
+    same way.  Plain numpy (no per-sample Python loop, no scipy.signal).
+
+    Parameters
+    ----------
+    lam_dt : ndarray, shape (K,), complex
+        ``lambda dt`` of each mode (``mu = exp(lambda dt)``).
+    f : ndarray, shape (K, N), complex
+        Forcing of each step.
+    """
+    K, N = f.shape
+    block = SCAN_BLOCK
+    nb = -(-N // block)
+    F = np.zeros((K, nb * block), dtype=complex)
+    F[:, :N] = f
+    F = F.reshape(K, nb, block)
+    j = np.arange(block)
+    lag = j[None, :] - j[:, None]  # [i, j] -> j - i
+    Tt = np.where(lag >= 0, np.exp(lam_dt[:, None, None] * np.maximum(lag, 0)), 0.0)
+    local = F @ Tt  # (K, nb, block): the block's own forcing, from a zero start
+    if nb > 1:
+        starts = _modal_scan(lam_dt * block, local[:, :-1, -1])  # (K, nb)
+        local += np.exp(lam_dt[:, None] * (j + 1))[:, None, :] * starts[:, :, None]
+    z = np.empty((K, N + 1), dtype=complex)
+    z[:, 0] = 0.0
+    z[:, 1:] = local.reshape(K, -1)[:, :N]
+    return z
 
 
 def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,
