@@ -100,15 +100,50 @@ def row_specs(row: str, n_healthy: int, n_per_cell: int, seed: int):
     return condition_specs(n_healthy, n_per_cell, seed, base=base, levels=LEVELS, **changes)
 
 
+#: The DatasetSpec fields when the cache began; later fields enter the key only when
+#: they differ from their default, so a run on a newer branch finds the same records.
+_KEY_FIELDS = (
+    "corners", "levels", "healthy", "healthy_repeats", "combinations", "speeds", "sigma",
+    "synthesis", "cross_level", "damper_tolerance", "spring_tolerance", "noise_abs",
+    "noise_rel", "length", "fs", "realisations", "seed", "params", "parameter_perturbation",
+    "perturbed", "paired", "channels", "n_components", "wavelength_min", "wavelength_max",
+    "smoothing_length", "perturbation_widths", "track_factors", "cross_level_zero_share",
+    "speed_error", "speed_bias")
+
+
+def _cache_key(spec) -> str:
+    from damperwatch.datasets.spec import DatasetSpec
+
+    settings, defaults = spec.to_dict(), DatasetSpec().to_dict()
+    settings = {k: v for k, v in settings.items()
+                if k in _KEY_FIELDS or v != defaults.get(k)}
+    if "params" in settings:  # parameters added later, at their defaults, change nothing
+        nominal = defaults["params"]
+        settings["params"] = {k: v for k, v in settings["params"].items()
+                              if k in _PARAM_FIELDS or v != nominal.get(k)}
+    return hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+
+
+_PARAM_FIELDS = ("m_b", "m_w", "m_r", "a_b", "b", "e", "J_btheta", "J_bphi", "J_w", "k_b",
+                 "c_b", "k_r", "c_r", "k_H", "track_factor")
+
+
 def _cached(spec, cache: Path, jobs: int) -> Path:
     from damperwatch.datasets.generate import generate
 
-    key = hashlib.sha1(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    key = _cache_key(spec)
     path = cache / f"{key}.h5"
-    if not path.exists():
-        cache.mkdir(parents=True, exist_ok=True)
-        generate(spec, path, n_jobs=jobs, progress=False)
+    cache.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or not _complete(path):
+        generate(spec, path, n_jobs=jobs, progress=False)  # resumes an interrupted file
     return path
+
+
+def _complete(path: Path) -> bool:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return bool(f.attrs.get("complete", 0))
 
 
 def load_records(specs, cache: Path, jobs: int) -> list:
@@ -187,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-per-cell", type=int, default=2,
                     help="records per damper and level per row (x4 dampers per level)")
     ap.add_argument("--seed", type=int, default=1000, help="held-out seed (>= 1000)")
-    ap.add_argument("--rows", default="all", help="row names separated by ';', or all")
+    ap.add_argument("--rows", default="all",
+                    help="row names separated by ';', all, or none (e.g. pairs only)")
     ap.add_argument("--detectors", default="rms,kalman,classifier")
     ap.add_argument("--train-realisations", type=int, default=16,
                     help="classifier training set: 25 records per realisation")
@@ -211,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed < 1000:
         print("stress_table: --seed must be >= 1000 (held out from tuning)", file=sys.stderr)
         return 2
-    rows = list(ROWS) if args.rows == "all" else [r.strip() for r in args.rows.split(";")]
+    rows = list(ROWS) if args.rows == "all" else [] if args.rows == "none" else [
+        r.strip() for r in args.rows.split(";")]
     bad = [r for r in rows if r not in ROWS]
     if bad:
         print(f"stress_table: unknown rows {bad}; choose among {list(ROWS)}", file=sys.stderr)
@@ -325,8 +362,11 @@ def markdown(runs: list[dict]) -> str:
         head = ("| condition | detector | right damper %, before | after "
                 "| false alarms %, before | after | severity MAE, before | after |")
     lines = [head, "|" + " --- |" * (head.count("|") - 1)]
-    for row in runs[-1]["rows"]:
-        for name in runs[-1]["rows"][row]["detectors"]:
+    rows = [r for r in ROWS if any(r in run["rows"] for run in runs)]
+    for row in rows:
+        names = [n for n in ("rms", "kalman", "classifier")
+                 if any(n in run["rows"].get(row, {}).get("detectors", {}) for run in runs)]
+        for name in names:
             cells = [_cells(r["rows"][row]["detectors"][name])
                      if row in r["rows"] and name in r["rows"][row]["detectors"]
                      else ("-", "-", "-", "-") for r in runs]
@@ -344,7 +384,8 @@ def pairs_markdown(runs: list[dict]) -> str:
     cols = " | ".join(f"right damper % 0 / 0.2 / 0.4 / 0.6 / 0.8, {lab} | false alarms, {lab}"
                       for lab in (["before", "after"] if len(runs) == 2 else ["kalman"]))
     lines = [f"| points | {cols} |", "|" + " --- |" * (1 + 2 * len(runs))]
-    for pair in runs[-1].get("pairs", {}):
+    pairs = [",".join(p) for p in itertools.combinations(POINTS, 2)]
+    for pair in [p for p in pairs if any(p in r.get("pairs", {}) for r in runs)]:
         cells = []
         for r in runs:
             c = _cells(r["pairs"][pair]) if pair in r.get("pairs", {}) else ("-",) * 4
