@@ -38,6 +38,13 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help="one JSON object per file and line: file, damper, remaining_fraction, "
                         "fault_score, scores, detector (or file, error)")
+    p.add_argument("--history", metavar="DB.sqlite",
+                   help="append each scored file to this monitoring history (SQLite; created "
+                        "if missing; see damperwatch trend)")
+    p.add_argument("--vehicle-id", metavar="ID", help="vehicle the files were recorded on "
+                   "(needed with --history)")
+    p.add_argument("--time", metavar="ISO-8601", help="start time of the runs for --history "
+                   "(default: each file's '# start_time:' line, else its modification time)")
     p.set_defaults(run=run)
 
 
@@ -94,8 +101,11 @@ def format_detection(path: str, det: dict) -> str:
 
 def score_files(detector, files: list[str], speed_kmh: float, fs: float | None = None,
                 units: str = "m/s2", skip: float = 0.0, as_json: bool = False,
-                out=None, err=None) -> int:
+                out=None, err=None, history=None) -> int:
     """Score each file, print its verdict; a bad file is reported and skipped.
+
+    ``history``: a :class:`~damperwatch.monitoring.record.HistoryWriter` (entered)
+    that each scored file is appended to.
 
     Returns
     -------
@@ -114,6 +124,8 @@ def score_files(detector, files: list[str], speed_kmh: float, fs: float | None =
             record = read_csv(path, fs=fs, units=units, speed_kmh=speed_kmh,
                               required=required or None, analysis_start=skip)
             result = detector.detect([record])[0].to_dict()
+            if history is not None:
+                history.add(path, record)
         except (DamperwatchError, OSError) as exc:
             failures += 1
             message = str(exc) if isinstance(exc, DamperwatchError) else \
@@ -139,8 +151,17 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.skip) and args.skip >= 0):
         raise ParameterError(f"--skip must be >= 0 s, got {args.skip:g}")
     detector = scoring_detector(args.detector, args.model, split_points(args.points))
-    failures = score_files(detector, args.files, args.speed, fs=args.fs, units=args.units,
-                           skip=args.skip, as_json=args.json)
+    import contextlib
+
+    from damperwatch.monitoring.record import HistoryWriter
+
+    if args.history is None and (args.vehicle_id is not None or args.time is not None):
+        raise ParameterError("--vehicle-id and --time go with --history DB.sqlite")
+    with contextlib.ExitStack() as stack:
+        history = None if args.history is None else stack.enter_context(HistoryWriter(
+            args.history, args.vehicle_id, detector, model=args.model, time=args.time))
+        failures = score_files(detector, args.files, args.speed, fs=args.fs, units=args.units,
+                               skip=args.skip, as_json=args.json, history=history)
     if failures:
         print(f"damperwatch score: {failures} of {len(args.files)} file(s) could not be scored",
               file=sys.stderr)

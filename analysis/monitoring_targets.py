@@ -1,0 +1,206 @@
+"""Monitoring targets: false alarms over healthy runs, alarm delays after a damper loses damping.
+
+One simulated vehicle (``damperwatch.monitoring.simulated``: the bogie's
+parameters within +/-5 % of the model, each corner within +/-5 %), 1 km runs at
+60-160 km/h on Gaussian track of unknown quality, scored by the Kalman bank.
+
+* Calibration: ``--n-calibration`` healthy runs (their own seeds): the Kalman
+  detector's margin is fitted on them (``KalmanDetector().fit``), and the
+  sequential test's baseline too (condition "calibrated").
+* False alarms: ``--n-healthy`` further healthy runs in one history; alarms
+  counted over all four dampers.  Also with the baseline from the first
+  ``--reference-runs`` runs of the history itself, as ``damperwatch trend``
+  does by default (condition "self-referenced"; the reference runs are not tested).
+* Delays: for each damper and level (0.8, 0.9 of its own c_b), ``--n-histories``
+  histories of ``--prefix`` healthy runs (consecutive runs of the healthy set)
+  then faulty runs; the delay is the number of faulty runs scored up to and
+  including the one that raises the alarm on the right damper (1 = at once;
+  None = not within the faulty runs simulated).
+
+Usage::
+
+    nice -n 10 python analysis/monitoring_targets.py [--n-healthy 1000] [--n-calibration 100]
+        [--n-histories 8] [--jobs 2] [-o analysis/output/monitoring_targets.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from damperwatch.monitoring.evidence import DAMPERS, run_evidence
+from damperwatch.monitoring.sequential import SequentialTest
+from damperwatch.monitoring.simulated import simulated_vehicle, vehicle_run
+
+LEVELS = {0.8: 3, 0.9: 10}  # level -> target: alarm within this many faulty runs
+FAULTY_RUNS = {0.8: 6, 0.9: 14}  # faulty runs simulated per history
+
+
+def _score_chunk(detector, vehicle, jobs):
+    records = [vehicle_run(vehicle, seed, damper, level) for seed, damper, level in jobs]
+    ev = run_evidence(detector, records)
+    return [[e.remaining[d] for d in DAMPERS] for e in ev], \
+        [[e.llr[d] for d in DAMPERS] for e in ev], [e.verdict for e in ev], \
+        [r.speed_kmh for r in records]
+
+
+def score(detector, vehicle, jobs, n_jobs):
+    """Remaining fractions (n, 4), LLRs (n, 4), verdicts and speeds of the runs in ``jobs``."""
+    from joblib import Parallel, delayed
+
+    size = 20
+    chunks = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+    parts = Parallel(n_jobs=n_jobs)(delayed(_score_chunk)(detector, vehicle, c)
+                                    for c in chunks)
+    return (np.array([x for p in parts for x in p[0]]), np.array([x for p in parts for x in p[1]]),
+            [x for p in parts for x in p[2]], [x for p in parts for x in p[3]])
+
+
+def delay(test: SequentialTest, prefix: np.ndarray, faulty: np.ndarray, damper: str):
+    """Faulty runs up to the right damper's alarm (None: none), and any wrong alarms."""
+    trends = test.run(np.vstack([prefix, faulty]))
+    n0 = len(prefix)
+    j = DAMPERS.index(damper)
+    hits = [t for t in trends[j].alarms if t >= n0]
+    early = sum(1 for t in trends[j].alarms if t < n0)
+    wrong = sum(len(tr.alarms) for k, tr in enumerate(trends) if k != j)
+    return (hits[0] - n0 + 1 if hits else None), early, wrong
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicle-seed", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=2026, help="seed of the runs")
+    ap.add_argument("--n-healthy", type=int, default=1000)
+    ap.add_argument("--n-calibration", type=int, default=100)
+    ap.add_argument("--n-histories", type=int, default=8)
+    ap.add_argument("--prefix", type=int, default=10)
+    ap.add_argument("--reference-runs", type=int, default=20)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("-o", "--output", default="analysis/output/monitoring_targets.json")
+    args = ap.parse_args(argv)
+
+    from damperwatch.detectors.kalman import KalmanDetector
+
+    t0 = time.perf_counter()
+    vehicle = simulated_vehicle(args.vehicle_seed)
+    faults = [(d, lv) for lv in LEVELS for d in DAMPERS]
+    n_fault = args.n_histories * sum(FAULTY_RUNS[lv] for _, lv in faults)
+    seeds = [int(s) for s in np.random.SeedSequence(args.seed).generate_state(
+        args.n_calibration + args.n_healthy + n_fault)]
+    cal_jobs = [(s, None, 1.0) for s in seeds[:args.n_calibration]]
+    healthy_jobs = [(s, None, 1.0) for s in
+                    seeds[args.n_calibration:args.n_calibration + args.n_healthy]]
+    fault_jobs, k = [], args.n_calibration + args.n_healthy
+    for d, lv in faults:
+        for _ in range(args.n_histories * FAULTY_RUNS[lv]):
+            fault_jobs.append((seeds[k], d, lv))
+            k += 1
+
+    # Calibration: the detector's margin on the vehicle's healthy runs, then its evidence.
+    cal_records = [vehicle_run(vehicle, *j) for j in cal_jobs]
+    detector = KalmanDetector().fit(cal_records)
+    del cal_records
+    cal_r, _, _, _ = score(detector, vehicle, cal_jobs, args.jobs)
+    print(f"calibration: {len(cal_jobs)} runs, margin {detector.margin_:.5f} "
+          f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    h_r, h_llr, h_verdict, h_speed = score(detector, vehicle, healthy_jobs, args.jobs)
+    print(f"healthy: {len(healthy_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
+    f_r, f_llr, f_verdict, _ = score(detector, vehicle, fault_jobs, args.jobs)
+    print(f"faulty: {len(fault_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+    test = SequentialTest().fit(cal_r)
+    result = {"vehicle_seed": args.vehicle_seed, "seed": args.seed,
+              "vehicle": {"params": vehicle.params.to_dict(), "damping": vehicle.damping,
+                          "stiffness": vehicle.stiffness},
+              "test": test.get_params(), "threshold_nats": test.threshold_,
+              "baseline": dict(zip(DAMPERS, test.baseline_.tolist())),
+              "scale": dict(zip(DAMPERS, test.scale_.tolist())),
+              "detector_margin": detector.margin_, "n_calibration": len(cal_jobs),
+              "single_run_false_alarms": int(sum(v != "none" for v in h_verdict)),
+              "conditions": {}}
+
+    # False alarms, calibrated baseline.
+    trends = test.run(h_r)
+    fa = {d: t.alarms for d, t in zip(DAMPERS, trends)}
+    result["conditions"]["calibrated"] = {
+        "n_healthy_runs": len(h_r), "false_alarms": sum(map(len, fa.values())),
+        "false_alarm_runs": fa,
+        "max_statistic_over_threshold": float(max(t.statistic.max() for t in trends)
+                                              / test.threshold_),
+        "watch_runs": int(sum((t.status == "watch").sum() for t in trends))}
+    # False alarms, self-referenced: the history's first runs as the baseline.
+    m = args.reference_runs
+    self_test = SequentialTest().fit(h_r[:m])
+    trends = self_test.run(h_r, start=m)
+    fa = {d: t.alarms for d, t in zip(DAMPERS, trends)}
+    result["conditions"]["self-referenced"] = {
+        "reference_runs": m, "n_healthy_runs": len(h_r) - m,
+        "false_alarms": sum(map(len, fa.values())), "false_alarm_runs": fa}
+
+    # Delays.
+    delays = {}
+    k = 0
+    for d, lv in faults:
+        rows = []
+        for h in range(args.n_histories):
+            n = FAULTY_RUNS[lv]
+            faulty = f_r[k:k + n]
+            k += n
+            start = (h * 97) % (len(h_r) - args.prefix - m)
+            prefix = h_r[start:start + args.prefix]
+            cal = delay(test, prefix, faulty, d)
+            ref = h_r[start:start + m + args.prefix]  # self-referenced: its own first m runs
+            st = SequentialTest().fit(ref[:m])
+            trends = st.run(np.vstack([ref, faulty]), start=m)
+            j = DAMPERS.index(d)
+            hits = [t for t in trends[j].alarms if t >= len(ref)]
+            rows.append({"calibrated": cal[0], "calibrated_wrong_alarms": cal[2],
+                         "self_referenced": hits[0] - len(ref) + 1 if hits else None,
+                         "single_run_detected": int(sum(
+                             v == d for v in f_verdict[k - n:k])), "faulty_runs": n})
+        delays[f"{d}@{lv}"] = rows
+    result["delays"] = delays
+    summary = {}
+    for lv, target in LEVELS.items():
+        for cond in ("calibrated", "self_referenced"):
+            ds = [r[cond] for d in DAMPERS for r in delays[f"{d}@{lv}"]]
+            ok = [x is not None and x <= target for x in ds]
+            summary[f"{lv}/{cond}"] = {
+                "target_runs": target, "histories": len(ds),
+                "within_target": int(sum(ok)),
+                "median_delay": float(np.median([x if x is not None else np.inf
+                                                 for x in ds])),
+                "max_delay": None if any(x is None for x in ds) else int(max(ds)),
+                "per_damper_max": {d: (None if any(r[cond] is None
+                                                   for r in delays[f"{d}@{lv}"]) else
+                                       max(r[cond] for r in delays[f"{d}@{lv}"]))
+                                   for d in DAMPERS}}
+        summary[f"{lv}/single_run_detection"] = {
+            "runs": sum(r["faulty_runs"] for d in DAMPERS for r in delays[f"{d}@{lv}"]),
+            "detected": sum(r["single_run_detected"] for d in DAMPERS
+                            for r in delays[f"{d}@{lv}"])}
+    result["summary"] = summary
+    result["per_run"] = {"calibration_remaining": cal_r.tolist(),
+                         "healthy_remaining": h_r.tolist(), "healthy_llr": h_llr.tolist(),
+                         "healthy_speed": h_speed, "faulty_remaining": f_r.tolist(),
+                         "faulty_llr": f_llr.tolist(), "fault_jobs": fault_jobs}
+    result["seconds"] = time.perf_counter() - t0
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1, default=float))
+    print(json.dumps({k: result[k] for k in ("threshold_nats", "baseline", "scale",
+                                              "single_run_false_alarms")}, default=float))
+    for name, cond in result["conditions"].items():
+        print(name, {k: v for k, v in cond.items() if k != "false_alarm_runs"})
+    for name, s in summary.items():
+        print(name, s)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,99 @@
+"""The one call ``damperwatch score --history`` makes after each scored file."""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+from pathlib import Path
+
+from damperwatch.monitoring.evidence import run_evidence
+from damperwatch.monitoring.store import (
+    DEFAULT_BUSY_TIMEOUT,
+    HistoryError,
+    RunRow,
+    append_run,
+    file_sha256,
+    file_time,
+    normalise_time,
+    open_history,
+)
+from damperwatch.records import Record
+
+__all__ = ["HistoryWriter"]
+
+
+class HistoryWriter:
+    """Append scored runs of one vehicle to a history database.
+
+    Use as a context manager: the database is opened (created if missing) and
+    its schema checked on entry, so a foreign, newer or locked database is
+    reported before any file is scored.
+
+    Parameters
+    ----------
+    path : path-like
+        The history database (SQLite).
+    vehicle_id : str
+        The vehicle the files were recorded on.
+    detector : DamperDetector
+        The fitted detector that scores the files.
+    model : path-like, optional
+        The model file the detector came from (its SHA-256 is stored).
+    time : str, optional
+        ISO 8601 start time for every file (else each file's own, see
+        :func:`~damperwatch.monitoring.store.file_time`).
+    busy_timeout : float
+        Seconds to wait for another process's lock [s].
+    """
+
+    def __init__(self, path: str | os.PathLike, vehicle_id: str, detector,
+                 model: str | os.PathLike | None = None, time: str | None = None,
+                 busy_timeout: float = DEFAULT_BUSY_TIMEOUT) -> None:
+        if not str(vehicle_id or "").strip():
+            raise HistoryError("--history needs --vehicle-id ID (the vehicle the files were "
+                               "recorded on)")
+        self.path = Path(path)
+        self.vehicle_id = str(vehicle_id)
+        self.detector = detector
+        self.model_sha256 = file_sha256(model) if model is not None else None
+        self.time = normalise_time(time) if time is not None else None
+        self.busy_timeout = busy_timeout
+        self._context = None
+        self._con: sqlite3.Connection | None = None
+
+    def __enter__(self) -> HistoryWriter:
+        self._context = open_history(self.path, busy_timeout=self.busy_timeout)
+        self._con = self._context.__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        context, self._context, self._con = self._context, None, None
+        if context is not None:
+            context.__exit__(*exc)
+
+    def add(self, file: str | os.PathLike, record: Record) -> bool:
+        """Score ``record`` (the contents of ``file``) for the history and append its row.
+
+        Parameters
+        ----------
+        file : path-like
+            The scored file (hashed; its name and start time are stored).
+        record : Record
+            The record read from it, as scored.
+
+        Returns
+        -------
+        bool
+            False if the file was already in the vehicle's history.
+        """
+        if self._con is None:
+            raise HistoryError("HistoryWriter.add called outside its 'with' block")
+        evidence = run_evidence(self.detector, [record])[0]
+        points = getattr(self.detector, "points_", None) or getattr(self.detector, "points", ())
+        row = RunRow(vehicle_id=self.vehicle_id, time=file_time(file, self.time),
+                     file_name=str(file), file_sha256=file_sha256(file),
+                     speed_kmh=float(record.speed_kmh), detector=self.detector.name,
+                     model_sha256=self.model_sha256, points=",".join(points),
+                     verdict=evidence.verdict, fault_score=evidence.fault_score,
+                     scores=evidence.scores, remaining=evidence.remaining, llr=evidence.llr)
+        return append_run(self._con, row)

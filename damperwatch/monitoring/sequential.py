@@ -1,0 +1,272 @@
+"""A sequential decision per damper: CUSUM of per-run log-likelihood ratios.
+
+For each damper the per-run evidence is :func:`~damperwatch.monitoring.evidence.loss_llr`,
+the log-likelihood ratio of "its remaining-fraction estimate dropped by
+``design_loss``" against the vehicle's healthy baseline (mean and spread of the
+estimate learned by :meth:`SequentialTest.fit` on healthy runs).  The CUSUM
+
+    S[0] = 0,    S[t] = min(max(0, S[t-1] + l[t]), 2 h)
+
+raises an alarm when ``S`` reaches ``h = ln(arl)``.  For a CUSUM of the true
+log-likelihood ratio the average run length to a false alarm is at least
+``e^h`` (Lorden 1971: each excursion from 0 is a one-sided sequential
+probability-ratio test whose false crossing has probability at most
+``e^-h``), so ``h`` follows from the target ``arl`` per damper; the
+false-alarm rate per run and damper is at most ``1 / arl``.  Two guards keep
+that bound where the Gaussian model of the estimate is only approximate:
+
+* each run's ``l`` is clipped above at ``0.55 h``, so no single run, however
+  odd, raises an alarm (it takes at least two); clipping only lowers ``S``,
+  so the bound still holds;
+* the estimate's healthy spread is floored at ``min_scale`` (fraction of c_b).
+
+States: "alarm" from the crossing until ``S`` falls back to 0 (the damper
+looks healthy again, e.g. replaced); "watch" while ``S >= h / 2`` (its
+false-watch run length is at least ``e^(h/2)``); "ok" otherwise.  The run at
+which ``S`` last stood at 0 before now estimates the onset of the change
+(the maximum-likelihood change point of the CUSUM); ``runs_since_change``
+counts the runs after it.  The remaining fraction over time is the mean of
+the last ``window`` runs' estimates, or of the runs since the change when
+that is fewer, with its standard error.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
+
+from damperwatch.exceptions import InputDataError, ParameterError
+from damperwatch.monitoring.evidence import DAMPERS, loss_llr
+
+__all__ = ["STATES", "DamperTrend", "SequentialTest", "cusum"]
+
+#: The states of a damper, in rising order of concern.
+STATES: tuple[str, ...] = ("ok", "watch", "alarm")
+#: Largest single-run increment, as a fraction of the threshold h.
+CLIP = 0.55
+
+
+def cusum(llr: np.ndarray, threshold: float, clip: float = CLIP
+          ) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Latched CUSUM of one damper's per-run log-likelihood ratios.
+
+    Parameters
+    ----------
+    llr : ndarray, shape (n_runs,)
+        Per-run log-likelihood ratio [nats].
+    threshold : float
+        Alarm threshold ``h`` [nats].
+    clip : float
+        Each increment is clipped above at ``clip * h``.
+
+    Returns
+    -------
+    statistic : ndarray, shape (n_runs,)
+        ``S`` after each run.
+    status : ndarray of str, shape (n_runs,)
+        "ok", "watch" or "alarm" after each run.
+    alarms : list of int
+        Runs (indices) at which an alarm was raised.
+    """
+    llr = np.minimum(np.asarray(llr, float), clip * threshold)
+    s = 0.0
+    latched = False
+    stat = np.empty(llr.size)
+    status = np.empty(llr.size, dtype=object)
+    alarms: list[int] = []
+    for t, value in enumerate(llr):
+        s = min(max(0.0, s + value), 2.0 * threshold)
+        if s >= threshold and not latched:
+            latched = True
+            alarms.append(t)
+        elif s == 0.0:
+            latched = False
+        stat[t] = s
+        status[t] = "alarm" if latched else "watch" if s >= threshold / 2 else "ok"
+    return stat, status, alarms
+
+
+@dataclass(frozen=True)
+class DamperTrend:
+    """One damper's sequential test over a vehicle's runs.
+
+    Attributes
+    ----------
+    damper : str
+        Corner name.
+    evidence : ndarray, shape (n_runs,)
+        Per-run log-likelihood ratio of the loss against healthy [nats]
+        (0 for the reference runs).
+    statistic : ndarray, shape (n_runs,)
+        CUSUM ``S`` after each run [nats].
+    status : ndarray of str, shape (n_runs,)
+        "ok", "watch" or "alarm" after each run.
+    alarms : list of int
+        Runs at which an alarm was raised.
+    remaining : ndarray, shape (n_runs,)
+        Each run's remaining-fraction estimate (fraction of c_b).
+    remaining_mean, remaining_se : ndarray, shape (n_runs,)
+        Its running mean and standard error (see the module docstring).
+    runs_since_change : ndarray of int, shape (n_runs,)
+        Runs since ``S`` last stood at 0 (0 while it is at 0).
+    """
+
+    damper: str
+    evidence: np.ndarray
+    statistic: np.ndarray
+    status: np.ndarray
+    alarms: list
+    remaining: np.ndarray
+    remaining_mean: np.ndarray
+    remaining_se: np.ndarray
+    runs_since_change: np.ndarray
+
+
+class SequentialTest(BaseEstimator):
+    """Per-damper CUSUM on the remaining-fraction evidence, calibrated on healthy runs.
+
+    Parameters
+    ----------
+    arl : float
+        Target average run length to a false alarm, per damper [runs]; the
+        threshold is ``h = ln(arl)`` nats.  The default 1e5 bounds the expected
+        false alarms of a bogie's four dampers over 1000 healthy runs by 0.04.
+    design_loss : float
+        Loss of the remaining-fraction estimate the test is tuned to (fraction
+        of c_b).  0.05: what a damper at 0.9 of c_b does to the Kalman bank's
+        estimate (``docs/monitoring.md``).
+    min_scale : float
+        Floor of the healthy spread of the estimate (fraction of c_b).
+    window : int
+        Runs averaged for the remaining fraction over time.
+
+    Attributes
+    ----------
+    baseline_ : ndarray, shape (4,)
+        Healthy mean of each damper's estimate (columns ``DAMPERS``).
+    scale_ : ndarray, shape (4,)
+        Its healthy standard deviation, floored at ``min_scale``.
+    threshold_ : float
+        ``h = ln(arl)`` [nats].
+    n_reference_ : int
+        Healthy runs it was fitted on.
+    """
+
+    def __init__(self, arl: float = 1e5, design_loss: float = 0.05, min_scale: float = 0.01,
+                 window: int = 10) -> None:
+        self.arl = arl
+        self.design_loss = design_loss
+        self.min_scale = min_scale
+        self.window = window
+
+    def _validate(self) -> None:
+        if not (isinstance(self.arl, (int, float)) and math.isfinite(self.arl)
+                and self.arl > 1):
+            raise ParameterError(f"arl must be a number of runs > 1, got {self.arl!r}")
+        for name in ("design_loss", "min_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 < value < 1):
+                raise ParameterError(f"{name} must be a fraction of c_b in (0, 1), "
+                                     f"got {value!r}")
+        if not (isinstance(self.window, (int, np.integer)) and self.window >= 1):
+            raise ParameterError(f"window must be an integer >= 1, got {self.window!r}")
+
+    def fit(self, remaining: np.ndarray, y=None) -> SequentialTest:
+        """Learn each damper's healthy baseline from healthy runs.
+
+        Parameters
+        ----------
+        remaining : ndarray, shape (n_runs, 4)
+            Remaining-fraction estimates of healthy runs, columns ``DAMPERS``.
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self
+        """
+        self._validate()
+        r = np.asarray(remaining, float)
+        if r.ndim != 2 or r.shape[1] != len(DAMPERS):
+            raise InputDataError(f"remaining must have shape (n_runs, {len(DAMPERS)}), got "
+                                 f"{r.shape}")
+        if r.shape[0] < 3:
+            raise InputDataError(f"the healthy reference needs at least 3 runs, got "
+                                 f"{r.shape[0]}")
+        if not np.all(np.isfinite(r)):
+            raise InputDataError("remaining fractions of the reference are not all finite")
+        self.baseline_ = r.mean(axis=0)
+        self.scale_ = np.maximum(r.std(axis=0, ddof=1), self.min_scale)
+        self.threshold_ = math.log(self.arl)
+        self.n_reference_ = int(r.shape[0])
+        return self
+
+    def evidence(self, remaining: np.ndarray) -> np.ndarray:
+        """Per-run log-likelihood ratio of the design loss, shape (n_runs, 4) [nats].
+
+        Parameters
+        ----------
+        remaining : ndarray, shape (n_runs, 4)
+            Remaining-fraction estimates, columns ``DAMPERS``.
+        """
+        check_is_fitted(self)
+        return loss_llr(remaining, self.baseline_, self.scale_, self.design_loss)
+
+    def run(self, remaining: np.ndarray, start: int = 0) -> list[DamperTrend]:
+        """The test over a vehicle's runs in time order.
+
+        Parameters
+        ----------
+        remaining : ndarray, shape (n_runs, 4)
+            Each run's remaining-fraction estimates, columns ``DAMPERS``.
+        start : int
+            Runs before this index are the healthy reference: no evidence, "ok".
+
+        Returns
+        -------
+        list of DamperTrend
+            One per damper, in ``DAMPERS`` order.
+        """
+        check_is_fitted(self)
+        r = np.atleast_2d(np.asarray(remaining, float))
+        if r.ndim != 2 or r.shape[1] != len(DAMPERS):
+            raise InputDataError(f"remaining must have shape (n_runs, {len(DAMPERS)}), got "
+                                 f"{r.shape}")
+        ev = self.evidence(r)
+        ev[:start] = 0.0
+        out = []
+        for j, damper in enumerate(DAMPERS):
+            stat, status, alarms = cusum(ev[:, j], self.threshold_)
+            since = _runs_since_zero(stat)
+            mean, se = _running_mean(r[:, j], since, status, self.window, self.scale_[j])
+            out.append(DamperTrend(damper, ev[:, j], stat, status, alarms, r[:, j], mean, se,
+                                   since))
+        return out
+
+
+def _runs_since_zero(stat: np.ndarray) -> np.ndarray:
+    t = np.arange(stat.size)
+    last_zero = np.maximum.accumulate(np.where(stat == 0, t, -1))
+    return t - last_zero
+
+
+def _running_mean(r: np.ndarray, since: np.ndarray, status: Sequence[str], window: int,
+                  scale: float) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(r.size)
+    k = np.minimum(window, t + 1)
+    after = (np.asarray(status) != "ok") & (since >= 1)
+    k = np.where(after, np.minimum(k, since), k)  # only the runs after the estimated onset
+    c1 = np.concatenate([[0.0], np.cumsum(r)])
+    c2 = np.concatenate([[0.0], np.cumsum((r - r.mean()) ** 2 if r.size else r)])
+    c1c = np.concatenate([[0.0], np.cumsum(r - (r.mean() if r.size else 0.0))])
+    mean = (c1[t + 1] - c1[t + 1 - k]) / k
+    # Sample variance from centred sums (numerically safe for values near 1).
+    s1, s2 = c1c[t + 1] - c1c[t + 1 - k], c2[t + 1] - c2[t + 1 - k]
+    var = np.maximum(s2 - s1**2 / k, 0.0) / np.maximum(k - 1, 1)
+    spread = np.where(k >= 3, np.sqrt(var), scale)
+    return mean, spread / np.sqrt(k)

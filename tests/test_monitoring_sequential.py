@@ -1,0 +1,109 @@
+"""The per-damper CUSUM: false-alarm rate on healthy evidence, detection, states."""
+
+import math
+
+import numpy as np
+import pytest
+
+from damperwatch.exceptions import InputDataError, ParameterError
+from damperwatch.monitoring.evidence import loss_llr
+from damperwatch.monitoring.sequential import SequentialTest, cusum
+
+MU0 = np.array([0.95, 0.97, 1.0, 0.99])
+SD = np.array([0.02, 0.025, 0.012, 0.02])
+
+
+def healthy(rng, n):
+    return MU0 + SD * rng.standard_normal((n, 4))
+
+
+def test_loss_llr_is_the_gaussian_log_ratio():
+    # Against scipy's normal densities, an independent route to the same ratio.
+    from scipy.stats import norm
+    r = np.array([[0.93, 0.99, 0.95, 1.0]])
+    got = loss_llr(r, MU0, SD, 0.05)
+    want = norm.logpdf(r, MU0 - 0.05, SD) - norm.logpdf(r, MU0, SD)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("arl", [50.0, 200.0])
+def test_false_alarm_rate_on_healthy_runs_within_the_bound(arl):
+    """Lorden's bound: a CUSUM of the true LLR has ARL0 >= e^h, so in n healthy runs per
+    damper the expected alarms are at most n / arl.  Drawn from the healthy model."""
+    rng = np.random.default_rng(11)
+    test = SequentialTest(arl=arl).fit(healthy(rng, 20000))  # baseline known to ~0.7 %
+    n, vehicles = 5000, 4
+    alarms = sum(len(t.alarms) for _ in range(vehicles)
+                 for t in test.run(healthy(rng, n)))
+    bound = vehicles * 4 * n / arl
+    # Poisson noise on top of the bound: mean + 4 sd.
+    assert alarms <= bound + 4 * math.sqrt(bound)
+    # The test can fail: a far lower threshold on the same data alarms far more often.
+    loose = SequentialTest(arl=2.0).fit(healthy(np.random.default_rng(1), 20000))
+    more = sum(len(t.alarms) for t in loose.run(healthy(np.random.default_rng(2), n)))
+    assert more > 4 * alarms / vehicles + 10
+
+
+def test_default_threshold_no_alarm_in_1000_healthy_runs():
+    # Default arl 1e5: at most 4 * 1000 / 1e5 = 0.04 expected alarms per 1000-run
+    # history; over 25 histories at most 1, so 4 or more has probability < 2 %.
+    rng = np.random.default_rng(5)
+    alarms = 0
+    for _ in range(25):
+        test = SequentialTest().fit(healthy(rng, 50))
+        alarms += sum(len(t.alarms) for t in test.run(healthy(rng, 1000)))
+    assert alarms <= 3
+
+
+def test_detects_a_design_loss_and_marks_the_onset():
+    rng = np.random.default_rng(3)
+    test = SequentialTest().fit(healthy(rng, 50))
+    r = healthy(rng, 60)
+    r[40:, 2] -= 0.05  # damper 21 loses 0.05 of c_b at run 40
+    trends = test.run(r)
+    t21 = trends[2]
+    assert len(t21.alarms) == 1 and 41 <= t21.alarms[0] <= 45
+    assert t21.status[-1] == "alarm"
+    assert 38 <= 59 - t21.runs_since_change[-1] + 1 <= 42  # onset estimate near run 40
+    assert abs(t21.remaining_mean[-1] - (MU0[2] - 0.05)) < 3 * t21.remaining_se[-1] + 0.005
+    assert all(t.alarms == [] for k, t in enumerate(trends) if k != 2)
+
+
+def test_one_odd_run_never_alarms_alone():
+    test = SequentialTest().fit(healthy(np.random.default_rng(4), 50))
+    r = np.tile(MU0, (10, 1))
+    r[5, 0] = 0.2  # one absurd estimate
+    t11 = test.run(r)[0]
+    assert t11.alarms == [] and t11.status[5] == "watch"
+    r[6, 0] = 0.2  # a second one in a row does
+    assert test.run(r)[0].alarms == [6]
+
+
+def test_cusum_states_and_latch():
+    stat, status, alarms = cusum(np.array([3.0, 3.0, 3.0, -20.0, 1.0]), threshold=10.0,
+                                 clip=1.0)
+    np.testing.assert_allclose(stat, [3, 6, 9, 0, 1])
+    assert list(status) == ["ok", "watch", "watch", "ok", "ok"] and alarms == []
+    stat, status, alarms = cusum(np.array([6.0, 6.0, -4.0, -4.0, -9.0, 6.0, 6.0]), 10.0)
+    # Clipped at 5.5 per run; alarm latched until S returns to 0, then a new one.
+    assert alarms == [1, 6]
+    assert list(status) == ["watch", "alarm", "alarm", "alarm", "ok", "watch", "alarm"]
+
+
+def test_reference_runs_carry_no_evidence():
+    test = SequentialTest().fit(healthy(np.random.default_rng(6), 50))
+    r = np.tile(MU0 - 0.2, (8, 1))
+    trends = test.run(r, start=5)
+    assert all(t.alarms == [6] for t in trends)
+    assert all((t.evidence[:5] == 0).all() for t in trends)
+
+
+def test_bad_parameters_and_input():
+    with pytest.raises(ParameterError, match="arl"):
+        SequentialTest(arl=1).fit(np.ones((5, 4)))
+    with pytest.raises(ParameterError, match="design_loss"):
+        SequentialTest(design_loss=0).fit(np.ones((5, 4)))
+    with pytest.raises(InputDataError, match="at least 3"):
+        SequentialTest().fit(np.ones((2, 4)))
+    with pytest.raises(InputDataError, match="shape"):
+        SequentialTest().fit(np.ones((5, 3)))
