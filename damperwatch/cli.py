@@ -20,7 +20,7 @@ __all__ = ["COMMANDS", "main"]
 
 #: Command modules, in the order the help lists them.
 COMMANDS = (
-    "simulate", "modes", "generate", "dataset", "train", "evaluate", "score", "demo",
+    "simulate", "modes", "generate", "dataset", "train", "evaluate", "score", "trend", "demo",
     "reproduce",
 )
 
