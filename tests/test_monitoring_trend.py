@@ -159,3 +159,22 @@ def test_score_history_bad_input(csv_files, tmp_path, capsys):
     assert main([*base, "--history", str(foreign), "--vehicle-id", "V"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a damperwatch history" in err[0]
+
+
+def test_demo_history_small(tmp_path, monkeypatch):
+    import damperwatch.monitoring.demo as demo
+    from damperwatch.exceptions import DamperwatchError
+
+    monkeypatch.setattr(demo, "DEMO_HEALTHY_RUNS", 3)
+    monkeypatch.setattr(demo, "DEMO_LOSS_RUNS", 2)
+    lines = []
+    out = demo.demo_history(tmp_path, seed=1, speeds=(120.0,), print_=lines.append)
+    assert out["runs"] == 5 and set(out["dampers"]) == set(DAMPERS)
+    figure = tmp_path / "trend_demo.png"
+    assert figure.read_bytes()[:4] == b"\x89PNG"
+    assert len(list((tmp_path / "history").glob("run*.csv"))) == 5
+    assert any("damper 21 losing 2 %" in line for line in lines)
+    before = figure.read_bytes()
+    with pytest.raises(DamperwatchError, match="already exists"):
+        demo.demo_history(tmp_path, seed=1, speeds=(120.0,), print_=lines.append)
+    assert figure.read_bytes() == before and (tmp_path / "history.sqlite").exists()

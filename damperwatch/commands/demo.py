@@ -4,7 +4,9 @@ Generate a small training dataset and a held-out test dataset under the hard
 conditions (Gaussian track of unknown quality, cross-level, tolerances, a
 bogie a few per cent off the model, sensor noise), train the classifier, save
 it, evaluate the three detectors on the held-out records, export one record
-to CSV and score it as a user would score a measured file.
+to CSV and score it as a user would score a measured file; end with a short
+monitoring history of one vehicle (healthy runs, then a damper slowly losing
+damping) and its trend figure.
 """
 
 from __future__ import annotations
@@ -82,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
             folder = Path(stack.enter_context(tempfile.TemporaryDirectory(
                 prefix="damperwatch-demo-")))
         paths = {"train": folder / "train.h5", "test": folder / "test.h5",
-                 "model": folder / "classifier.skops", "csv": folder / "record.csv"}
+                 "model": folder / "classifier.skops", "csv": folder / "record.csv",
+                 "history": folder / "history.sqlite", "trend": folder / "trend_demo.png"}
         if not args.overwrite:
             clash = [p for p in paths.values() if p.exists()]
             if clash:
@@ -128,10 +131,14 @@ def run(args: argparse.Namespace) -> int:
         unknown = [lab for lab in LABELS if result["label_counts"].get(lab, 0) == 0]
         if unknown:
             print(f"(no test records labelled {', '.join(unknown)})")
+        step("monitoring history: one vehicle's runs scored into a database ...")
+        from damperwatch.monitoring.demo import demo_history
+
+        demo_history(folder, seed=args.seed, speeds=DEMO_SPEEDS, overwrite=args.overwrite)
         step("done")
         if args.output:
             print(f"files in {folder}: {', '.join(p.name for p in paths.values())}, "
-                  + ", ".join(f"evaluation/{f.name}" for f in files))
+                  + ", ".join(f"evaluation/{f.name}" for f in files) + ", history/")
         else:
             print("(files were in a temporary folder; pass -o DIR to keep them)")
     return 0

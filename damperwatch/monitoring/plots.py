@@ -57,10 +57,8 @@ def plot_trend(trend: VehicleTrend, path: str | os.PathLike) -> None:
         top.axhline(h / 2, color="0.5", lw=1.0, ls=":", label="watch h/2")
     if trend.reference_runs and trend.runs:
         end = times[min(trend.reference_runs, len(times)) - 1]
-        for ax in (top, bottom):
-            ax.axvspan(times[0], end, color="0.9", lw=0, zorder=0)
-        top.text(times[0], 0.98, " healthy reference", transform=top.get_xaxis_transform(),
-                 va="top", fontsize=8, color="0.4")
+        top.axvspan(times[0], end, color="0.9", lw=0, zorder=0, label="healthy reference")
+        bottom.axvspan(times[0], end, color="0.9", lw=0, zorder=0)
     top.set_ylabel("CUSUM of the loss LLR [nats]")
     top.set_title(f"vehicle {trend.vehicle_id}: {len(trend.runs)} runs, "
                   f"{len(trend.alarms())} alarm(s)")
