@@ -90,7 +90,10 @@ class HistoryWriter:
             raise HistoryError("HistoryWriter.add called outside its 'with' block")
         evidence = run_evidence(self.detector, [record])[0]
         points = getattr(self.detector, "points_", None) or getattr(self.detector, "points", ())
-        row = RunRow(vehicle_id=self.vehicle_id, time=file_time(file, self.time),
+        # A start time the reader found in the file's metadata, else the file's own lines.
+        meta_time = record.metadata.get("start_time") if self.time is None else None
+        time = normalise_time(str(meta_time)) if meta_time else file_time(file, self.time)
+        row = RunRow(vehicle_id=self.vehicle_id, time=time,
                      file_name=str(file), file_sha256=file_sha256(file),
                      speed_kmh=float(record.speed_kmh), detector=self.detector.name,
                      model_sha256=self.model_sha256, points=",".join(points),
