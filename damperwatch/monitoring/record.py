@@ -19,7 +19,7 @@ from damperwatch.monitoring.store import (
 )
 from damperwatch.records import Record
 
-__all__ = ["HistoryWriter"]
+__all__ = ["HistoryWriter", "history_payload"]
 
 
 class HistoryWriter:
@@ -86,17 +86,58 @@ class HistoryWriter:
         bool
             False if the file was already in the vehicle's history.
         """
+        return self.append(history_payload(self.detector, file, record, self.time))
+
+    def append(self, payload: dict) -> bool:
+        """Append the row of a :func:`history_payload` (computed here or in a worker).
+
+        Parameters
+        ----------
+        payload : dict
+            From :func:`history_payload` with this writer's detector.
+
+        Returns
+        -------
+        bool
+            False if the file was already in the vehicle's history.
+        """
         if self._con is None:
-            raise HistoryError("HistoryWriter.add called outside its 'with' block")
-        evidence = run_evidence(self.detector, [record])[0]
-        points = getattr(self.detector, "points_", None) or getattr(self.detector, "points", ())
-        # A start time the reader found in the file's metadata, else the file's own lines.
-        meta_time = record.metadata.get("start_time") if self.time is None else None
-        time = normalise_time(str(meta_time)) if meta_time else file_time(file, self.time)
-        row = RunRow(vehicle_id=self.vehicle_id, time=time,
-                     file_name=str(file), file_sha256=file_sha256(file),
-                     speed_kmh=float(record.speed_kmh), detector=self.detector.name,
-                     model_sha256=self.model_sha256, points=",".join(points),
-                     verdict=evidence.verdict, fault_score=evidence.fault_score,
-                     scores=evidence.scores, remaining=evidence.remaining, llr=evidence.llr)
+            raise HistoryError("HistoryWriter.append called outside its 'with' block")
+        row = RunRow(vehicle_id=self.vehicle_id, model_sha256=self.model_sha256, **payload)
         return append_run(self._con, row)
+
+
+def history_payload(detector, file: str | os.PathLike, record: Record,
+                    time: str | None = None) -> dict:
+    """Everything a history row needs from one scored file, except the vehicle and model.
+
+    A plain dict, so that a worker process that read and scored the file can
+    return it to the process that writes the history.
+
+    Parameters
+    ----------
+    detector : DamperDetector
+        The fitted detector that scored the file.
+    file : path-like
+        The scored file (hashed; its name and start time are stored).
+    record : Record
+        The record read from it, as scored.
+    time : str, optional
+        ISO 8601 start time overriding the file's own.
+
+    Returns
+    -------
+    dict
+        :class:`~damperwatch.monitoring.store.RunRow` fields but ``vehicle_id``
+        and ``model_sha256``.
+    """
+    evidence = run_evidence(detector, [record])[0]
+    points = getattr(detector, "points_", None) or getattr(detector, "points", ())
+    # A start time the reader found in the file's metadata, else the file's own lines.
+    meta_time = record.metadata.get("start_time") if time is None else None
+    when = normalise_time(str(meta_time)) if meta_time else file_time(file, time)
+    return {"time": when, "file_name": str(file), "file_sha256": file_sha256(file),
+            "speed_kmh": float(record.speed_kmh), "detector": detector.name,
+            "points": ",".join(points), "verdict": evidence.verdict,
+            "fault_score": evidence.fault_score, "scores": evidence.scores,
+            "remaining": evidence.remaining, "llr": evidence.llr}
