@@ -60,9 +60,10 @@ def score(detector, vehicle, jobs, n_jobs):
             [x for p in parts for x in p[2]], [x for p in parts for x in p[3]])
 
 
-def delay(test: SequentialTest, prefix: np.ndarray, faulty: np.ndarray, damper: str):
+def delay(test: SequentialTest, prefix: np.ndarray, faulty: np.ndarray, damper: str,
+          speeds: np.ndarray):
     """Faulty runs up to the right damper's alarm (None: none), and any wrong alarms."""
-    trends = test.run(np.vstack([prefix, faulty]))
+    trends = test.run(np.vstack([prefix, faulty]), speed_kmh=speeds)
     n0 = len(prefix)
     j = DAMPERS.index(damper)
     hits = [t for t in trends[j].alarms if t >= n0]
@@ -105,18 +106,20 @@ def main(argv: list[str] | None = None) -> int:
     cal_records = [vehicle_run(vehicle, *j) for j in cal_jobs]
     detector = KalmanDetector().fit(cal_records)
     del cal_records
-    cal_r, _, _, _ = score(detector, vehicle, cal_jobs, args.jobs)
+    cal_r, _, _, cal_speed = score(detector, vehicle, cal_jobs, args.jobs)
     print(f"calibration: {len(cal_jobs)} runs, margin {detector.margin_:.5f} "
           f"({time.perf_counter() - t0:.0f} s)", flush=True)
     h_r, h_llr, h_verdict, h_speed = score(detector, vehicle, healthy_jobs, args.jobs)
     print(f"healthy: {len(healthy_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
-    f_r, f_llr, f_verdict, _ = score(detector, vehicle, fault_jobs, args.jobs)
+    f_r, f_llr, f_verdict, f_speed = score(detector, vehicle, fault_jobs, args.jobs)
     print(f"faulty: {len(fault_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
 
-    test = SequentialTest().fit(cal_r)
+    h_speed, f_speed = np.asarray(h_speed), np.asarray(f_speed)
+    test = SequentialTest().fit(cal_r, speed_kmh=cal_speed)
     result = {"vehicle_seed": args.vehicle_seed, "seed": args.seed,
               "vehicle": {"params": vehicle.params.to_dict(), "damping": vehicle.damping,
                           "stiffness": vehicle.stiffness},
+              "slope": dict(zip(DAMPERS, test.slope_.tolist())),
               "test": test.get_params(), "threshold_nats": test.threshold_,
               "baseline": dict(zip(DAMPERS, test.baseline_.tolist())),
               "scale": dict(zip(DAMPERS, test.scale_.tolist())),
@@ -125,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
               "conditions": {}}
 
     # False alarms, calibrated baseline.
-    trends = test.run(h_r)
+    trends = test.run(h_r, speed_kmh=h_speed)
     fa = {d: t.alarms for d, t in zip(DAMPERS, trends)}
     result["conditions"]["calibrated"] = {
         "n_healthy_runs": len(h_r), "false_alarms": sum(map(len, fa.values())),
@@ -135,8 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         "watch_runs": int(sum((t.status == "watch").sum() for t in trends))}
     # False alarms, self-referenced: the history's first runs as the baseline.
     m = args.reference_runs
-    self_test = SequentialTest().fit(h_r[:m])
-    trends = self_test.run(h_r, start=m)
+    self_test = SequentialTest().fit(h_r[:m], speed_kmh=h_speed[:m])
+    trends = self_test.run(h_r, start=m, speed_kmh=h_speed)
     fa = {d: t.alarms for d, t in zip(DAMPERS, trends)}
     result["conditions"]["self-referenced"] = {
         "reference_runs": m, "n_healthy_runs": len(h_r) - m,
@@ -149,14 +152,17 @@ def main(argv: list[str] | None = None) -> int:
         rows = []
         for h in range(args.n_histories):
             n = FAULTY_RUNS[lv]
-            faulty = f_r[k:k + n]
+            faulty, fv = f_r[k:k + n], f_speed[k:k + n]
             k += n
             start = (h * 97) % (len(h_r) - args.prefix - m)
             prefix = h_r[start:start + args.prefix]
-            cal = delay(test, prefix, faulty, d)
+            pv = h_speed[start:start + args.prefix]
+            cal = delay(test, prefix, faulty, d, np.concatenate([pv, fv]))
             ref = h_r[start:start + m + args.prefix]  # self-referenced: its own first m runs
-            st = SequentialTest().fit(ref[:m])
-            trends = st.run(np.vstack([ref, faulty]), start=m)
+            rv = h_speed[start:start + m + args.prefix]
+            st = SequentialTest().fit(ref[:m], speed_kmh=rv[:m])
+            trends = st.run(np.vstack([ref, faulty]), start=m,
+                            speed_kmh=np.concatenate([rv, fv]))
             j = DAMPERS.index(d)
             hits = [t for t in trends[j].alarms if t >= len(ref)]
             rows.append({"calibrated": cal[0], "calibrated_wrong_alarms": cal[2],
@@ -187,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     result["summary"] = summary
     result["per_run"] = {"calibration_remaining": cal_r.tolist(),
                          "healthy_remaining": h_r.tolist(), "healthy_llr": h_llr.tolist(),
-                         "healthy_speed": h_speed, "faulty_remaining": f_r.tolist(),
+                         "healthy_speed": h_speed.tolist(), "calibration_speed": cal_speed,
+                         "faulty_speed": f_speed.tolist(), "faulty_remaining": f_r.tolist(),
                          "faulty_llr": f_llr.tolist(), "fault_jobs": fault_jobs}
     result["seconds"] = time.perf_counter() - t0
     out = Path(args.output)

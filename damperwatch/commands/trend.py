@@ -33,9 +33,9 @@ def register(subparsers) -> None:
     p.add_argument("--arl", type=float, default=1e5, metavar="RUNS",
                    help="target average run length to a false alarm per damper; the alarm "
                         "threshold is ln(RUNS) (default 1e5)")
-    p.add_argument("--design-loss", type=float, default=0.05, metavar="FRACTION",
+    p.add_argument("--design-loss", type=float, default=0.03, metavar="FRACTION",
                    help="loss of remaining damping the test is tuned to, fraction of c_b "
-                        "(default 0.05)")
+                        "(default 0.03)")
     p.set_defaults(run=run)
 
 

@@ -43,12 +43,17 @@ from sklearn.utils.validation import check_is_fitted
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.monitoring.evidence import DAMPERS, loss_llr
 
-__all__ = ["STATES", "DamperTrend", "SequentialTest", "cusum"]
+__all__ = ["CLIP", "MIN_SPEED_SPAN", "STATES", "V_REF", "DamperTrend", "SequentialTest",
+           "cusum"]
 
 #: The states of a damper, in rising order of concern.
 STATES: tuple[str, ...] = ("ok", "watch", "alarm")
 #: Largest single-run increment, as a fraction of the threshold h.
 CLIP = 0.55
+#: Reference speed of the baseline [km/h].
+V_REF = 100.0
+#: Speed range [km/h] a reference must span for a speed-dependent baseline.
+MIN_SPEED_SPAN = 20.0
 
 
 def cusum(llr: np.ndarray, threshold: float, clip: float = CLIP
@@ -141,23 +146,29 @@ class SequentialTest(BaseEstimator):
         of c_b).  0.05: what a damper at 0.9 of c_b does to the Kalman bank's
         estimate (``docs/monitoring.md``).
     min_scale : float
-        Floor of the healthy spread of the estimate (fraction of c_b).
+        Floor of the healthy spread of the estimate (fraction of c_b).  0.015:
+        on the calibration runs of ``analysis/monitoring_targets.py`` (100
+        healthy runs of one bogie) the worst residual of the speed-corrected
+        baseline was -0.036 to -0.043, and two such runs in a row must stay
+        well below the threshold.
     window : int
         Runs averaged for the remaining fraction over time.
 
     Attributes
     ----------
     baseline_ : ndarray, shape (4,)
-        Healthy mean of each damper's estimate (columns ``DAMPERS``).
+        Healthy mean of each damper's estimate at ``V_REF`` (columns ``DAMPERS``).
+    slope_ : ndarray, shape (4,)
+        Its change per unit of ``V_REF / v - 1`` (0 without speeds).
     scale_ : ndarray, shape (4,)
-        Its healthy standard deviation, floored at ``min_scale``.
+        The healthy residual standard deviation, floored at ``min_scale``.
     threshold_ : float
         ``h = ln(arl)`` [nats].
     n_reference_ : int
         Healthy runs it was fitted on.
     """
 
-    def __init__(self, arl: float = 1e5, design_loss: float = 0.05, min_scale: float = 0.01,
+    def __init__(self, arl: float = 1e5, design_loss: float = 0.03, min_scale: float = 0.015,
                  window: int = 10) -> None:
         self.arl = arl
         self.design_loss = design_loss
@@ -176,8 +187,14 @@ class SequentialTest(BaseEstimator):
         if not (isinstance(self.window, (int, np.integer)) and self.window >= 1):
             raise ParameterError(f"window must be an integer >= 1, got {self.window!r}")
 
-    def fit(self, remaining: np.ndarray, y=None) -> SequentialTest:
+    def fit(self, remaining: np.ndarray, y=None, speed_kmh: np.ndarray | None = None
+            ) -> SequentialTest:
         """Learn each damper's healthy baseline from healthy runs.
+
+        With speeds, the baseline is linear in ``V_REF / v - 1`` (least squares)
+        when the reference has at least 4 runs spanning ``MIN_SPEED_SPAN``: the
+        estimate is biased low at low speed, where the track excites the frame
+        below its pitch mode (``docs/monitoring.md``).
 
         Parameters
         ----------
@@ -185,6 +202,8 @@ class SequentialTest(BaseEstimator):
             Remaining-fraction estimates of healthy runs, columns ``DAMPERS``.
         y : None
             Ignored.
+        speed_kmh : ndarray, shape (n_runs,), optional
+            Their speeds [km/h].
 
         Returns
         -------
@@ -200,24 +219,40 @@ class SequentialTest(BaseEstimator):
                                  f"{r.shape[0]}")
         if not np.all(np.isfinite(r)):
             raise InputDataError("remaining fractions of the reference are not all finite")
-        self.baseline_ = r.mean(axis=0)
-        self.scale_ = np.maximum(r.std(axis=0, ddof=1), self.min_scale)
+        x = _speed_term(speed_kmh, r.shape[0])
+        if r.shape[0] >= 4 and speed_kmh is not None and \
+                np.ptp(np.asarray(speed_kmh, float)) >= MIN_SPEED_SPAN:
+            design = np.column_stack([np.ones(r.shape[0]), x])
+            coef, *_ = np.linalg.lstsq(design, r, rcond=None)
+            self.baseline_, self.slope_ = coef[0], coef[1]
+            dof = r.shape[0] - 2
+        else:
+            self.baseline_, self.slope_ = r.mean(axis=0), np.zeros(r.shape[1])
+            dof = r.shape[0] - 1
+        resid = r - self.baseline_ - x[:, None] * self.slope_
+        self.scale_ = np.maximum(np.sqrt((resid**2).sum(axis=0) / dof), self.min_scale)
         self.threshold_ = math.log(self.arl)
         self.n_reference_ = int(r.shape[0])
         return self
 
-    def evidence(self, remaining: np.ndarray) -> np.ndarray:
+    def evidence(self, remaining: np.ndarray, speed_kmh: np.ndarray | None = None
+                 ) -> np.ndarray:
         """Per-run log-likelihood ratio of the design loss, shape (n_runs, 4) [nats].
 
         Parameters
         ----------
         remaining : ndarray, shape (n_runs, 4)
             Remaining-fraction estimates, columns ``DAMPERS``.
+        speed_kmh : ndarray, shape (n_runs,), optional
+            Their speeds [km/h] (the baseline at ``V_REF`` without).
         """
         check_is_fitted(self)
-        return loss_llr(remaining, self.baseline_, self.scale_, self.design_loss)
+        r = np.atleast_2d(np.asarray(remaining, float))
+        mu0 = self.baseline_ + _speed_term(speed_kmh, r.shape[0])[:, None] * self.slope_
+        return loss_llr(r, mu0, self.scale_, self.design_loss)
 
-    def run(self, remaining: np.ndarray, start: int = 0) -> list[DamperTrend]:
+    def run(self, remaining: np.ndarray, start: int = 0,
+            speed_kmh: np.ndarray | None = None) -> list[DamperTrend]:
         """The test over a vehicle's runs in time order.
 
         Parameters
@@ -226,6 +261,8 @@ class SequentialTest(BaseEstimator):
             Each run's remaining-fraction estimates, columns ``DAMPERS``.
         start : int
             Runs before this index are the healthy reference: no evidence, "ok".
+        speed_kmh : ndarray, shape (n_runs,), optional
+            Their speeds [km/h].
 
         Returns
         -------
@@ -237,7 +274,7 @@ class SequentialTest(BaseEstimator):
         if r.ndim != 2 or r.shape[1] != len(DAMPERS):
             raise InputDataError(f"remaining must have shape (n_runs, {len(DAMPERS)}), got "
                                  f"{r.shape}")
-        ev = self.evidence(r)
+        ev = self.evidence(r, speed_kmh)
         ev[:start] = 0.0
         out = []
         for j, damper in enumerate(DAMPERS):
@@ -247,6 +284,16 @@ class SequentialTest(BaseEstimator):
             out.append(DamperTrend(damper, ev[:, j], stat, status, alarms, r[:, j], mean, se,
                                    since))
         return out
+
+
+def _speed_term(speed_kmh, n: int) -> np.ndarray:
+    """``V_REF / v - 1`` per run (zeros without speeds)."""
+    if speed_kmh is None:
+        return np.zeros(n)
+    v = np.asarray(speed_kmh, float).reshape(-1)
+    if v.size != n or not np.all(np.isfinite(v) & (v > 0)):
+        raise InputDataError(f"speed_kmh must be {n} positive speeds, got {v.size} values")
+    return V_REF / v - 1.0
 
 
 def _runs_since_zero(stat: np.ndarray) -> np.ndarray:

@@ -97,10 +97,12 @@ def vehicle_trend(vehicle_id: str, runs: list[RunRow],
 
     test = clone(test) if test is not None else SequentialTest()
     r = np.array([[run.remaining[d] for d in DAMPERS] for run in runs], float).reshape(-1, 4)
+    v = np.array([run.speed_kmh for run in runs], float)
     m = min(int(reference_runs), len(runs))
     if m >= _MIN_REFERENCE:
-        test.fit(r[:m])
-        return VehicleTrend(vehicle_id, list(runs), m, test.run(r, start=m), test.threshold_)
+        test.fit(r[:m], speed_kmh=v[:m])
+        return VehicleTrend(vehicle_id, list(runs), m, test.run(r, start=m, speed_kmh=v),
+                            test.threshold_)
     n = len(runs)
     zeros = np.zeros(n)
     dampers = []
