@@ -60,6 +60,11 @@ def score(detector, vehicle, jobs, n_jobs):
             [x for p in parts for x in p[2]], [x for p in parts for x in p[3]])
 
 
+def run_speed(seed: int) -> float:
+    """A run's speed [km/h]: the first draw of :func:`vehicle_run` from its seed."""
+    return float(np.random.default_rng(seed).uniform(60.0, 160.0))
+
+
 def delay(test: SequentialTest, prefix: np.ndarray, faulty: np.ndarray, damper: str,
           speeds: np.ndarray):
     """Faulty runs up to the right damper's alarm (None: none), and any wrong alarms."""
@@ -80,9 +85,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-calibration", type=int, default=100)
     ap.add_argument("--n-histories", type=int, default=8)
     ap.add_argument("--prefix", type=int, default=10)
-    ap.add_argument("--reference-runs", type=int, default=20)
+    ap.add_argument("--reference-runs", type=int, default=50)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("-o", "--output", default="analysis/output/monitoring_targets.json")
+    ap.add_argument("--reanalyse", metavar="JSON",
+                    help="rerun the sequential test on the runs stored in an earlier output "
+                         "(same vehicle, seeds and sizes) instead of simulating and scoring")
     args = ap.parse_args(argv)
 
     from damperwatch.detectors.kalman import KalmanDetector
@@ -102,17 +110,38 @@ def main(argv: list[str] | None = None) -> int:
             fault_jobs.append((seeds[k], d, lv))
             k += 1
 
-    # Calibration: the detector's margin on the vehicle's healthy runs, then its evidence.
-    cal_records = [vehicle_run(vehicle, *j) for j in cal_jobs]
-    detector = KalmanDetector().fit(cal_records)
-    del cal_records
-    cal_r, _, _, cal_speed = score(detector, vehicle, cal_jobs, args.jobs)
-    print(f"calibration: {len(cal_jobs)} runs, margin {detector.margin_:.5f} "
-          f"({time.perf_counter() - t0:.0f} s)", flush=True)
-    h_r, h_llr, h_verdict, h_speed = score(detector, vehicle, healthy_jobs, args.jobs)
-    print(f"healthy: {len(healthy_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
-    f_r, f_llr, f_verdict, f_speed = score(detector, vehicle, fault_jobs, args.jobs)
-    print(f"faulty: {len(fault_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
+    if args.reanalyse:
+        # The test's parameters changed after scoring: rerun the decision on the stored runs.
+        old = json.loads(Path(args.reanalyse).read_text())
+        pr = old["per_run"]
+        cal_r = np.array(pr["calibration_remaining"])
+        cal_speed = pr.get("calibration_speed") or [run_speed(j[0]) for j in cal_jobs]
+        h_r, h_llr, h_speed = (np.array(pr["healthy_remaining"]), np.array(pr["healthy_llr"]),
+                               pr["healthy_speed"])
+        fault_jobs = [tuple(j) for j in pr["fault_jobs"]]
+        f_r, f_llr = np.array(pr["faulty_remaining"]), np.array(pr["faulty_llr"])
+        f_speed = pr.get("faulty_speed") or [run_speed(j[0]) for j in fault_jobs]
+        margin, single_fa = old["detector_margin"], old["single_run_false_alarms"]
+        h_verdict = pr.get("healthy_verdict")
+        f_verdict = pr.get("faulty_verdict")
+        single = {k: [r["single_run_detected"] for r in rows]
+                  for k, rows in old["delays"].items()}
+    else:
+        # Calibration: the detector's margin on the vehicle's healthy runs, then its evidence.
+        cal_records = [vehicle_run(vehicle, *j) for j in cal_jobs]
+        detector = KalmanDetector().fit(cal_records)
+        del cal_records
+        cal_r, _, _, cal_speed = score(detector, vehicle, cal_jobs, args.jobs)
+        margin = detector.margin_
+        print(f"calibration: {len(cal_jobs)} runs, margin {margin:.5f} "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+        h_r, h_llr, h_verdict, h_speed = score(detector, vehicle, healthy_jobs, args.jobs)
+        print(f"healthy: {len(healthy_jobs)} runs ({time.perf_counter() - t0:.0f} s)",
+              flush=True)
+        f_r, f_llr, f_verdict, f_speed = score(detector, vehicle, fault_jobs, args.jobs)
+        print(f"faulty: {len(fault_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
+        single_fa = int(sum(v != "none" for v in h_verdict))
+        single = None
 
     h_speed, f_speed = np.asarray(h_speed), np.asarray(f_speed)
     test = SequentialTest().fit(cal_r, speed_kmh=cal_speed)
@@ -123,9 +152,8 @@ def main(argv: list[str] | None = None) -> int:
               "test": test.get_params(), "threshold_nats": test.threshold_,
               "baseline": dict(zip(DAMPERS, test.baseline_.tolist())),
               "scale": dict(zip(DAMPERS, test.scale_.tolist())),
-              "detector_margin": detector.margin_, "n_calibration": len(cal_jobs),
-              "single_run_false_alarms": int(sum(v != "none" for v in h_verdict)),
-              "conditions": {}}
+              "detector_margin": margin, "n_calibration": len(cal_r),
+              "single_run_false_alarms": single_fa, "conditions": {}}
 
     # False alarms, calibrated baseline.
     trends = test.run(h_r, speed_kmh=h_speed)
@@ -165,10 +193,11 @@ def main(argv: list[str] | None = None) -> int:
                             speed_kmh=np.concatenate([rv, fv]))
             j = DAMPERS.index(d)
             hits = [t for t in trends[j].alarms if t >= len(ref)]
+            detected = single[f"{d}@{lv}"][h] if single is not None else int(sum(
+                v == d for v in f_verdict[k - n:k]))
             rows.append({"calibrated": cal[0], "calibrated_wrong_alarms": cal[2],
                          "self_referenced": hits[0] - len(ref) + 1 if hits else None,
-                         "single_run_detected": int(sum(
-                             v == d for v in f_verdict[k - n:k])), "faulty_runs": n})
+                         "single_run_detected": detected, "faulty_runs": n})
         delays[f"{d}@{lv}"] = rows
     result["delays"] = delays
     summary = {}
@@ -195,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
                          "healthy_remaining": h_r.tolist(), "healthy_llr": h_llr.tolist(),
                          "healthy_speed": h_speed.tolist(), "calibration_speed": cal_speed,
                          "faulty_speed": f_speed.tolist(), "faulty_remaining": f_r.tolist(),
-                         "faulty_llr": f_llr.tolist(), "fault_jobs": fault_jobs}
+                         "faulty_llr": f_llr.tolist(), "fault_jobs": fault_jobs,
+                         "healthy_verdict": h_verdict, "faulty_verdict": f_verdict}
     result["seconds"] = time.perf_counter() - t0
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -70,8 +70,8 @@ def test_other_detectors_use_the_log_class_score_ratio():
 
 
 def test_sequential_test_on_simulated_runs():
-    """Kalman-scored runs of one vehicle: baseline on 8 healthy runs, then 4 more healthy
-    runs (no alarm) and damper 12 at 0.8 of its damping (alarm within 3 runs)."""
+    """Kalman-scored runs of one vehicle: baseline on 8 healthy runs (speed-dependent), then
+    4 more healthy runs (no alarm) and damper 12 at 0.8 of its damping (alarm within 3 runs)."""
     from damperwatch.monitoring.sequential import SequentialTest
 
     vehicle = simulated_vehicle(4)
@@ -81,6 +81,7 @@ def test_sequential_test_on_simulated_runs():
                 for i in range(3)]
     ev = run_evidence(KalmanDetector().fit(None), records)
     r = np.array([[e.remaining[d] for d in DAMPERS] for e in ev])
-    trends = SequentialTest().fit(r[:8]).run(r, start=8)
+    v = np.array([rec.speed_kmh for rec in records])
+    trends = SequentialTest().fit(r[:8], speed_kmh=v[:8]).run(r, start=8, speed_kmh=v)
     assert all(t.alarms == [] for k, t in enumerate(trends) if k != 1)
     assert len(trends[1].alarms) == 1 and 12 <= trends[1].alarms[0] <= 14

@@ -44,13 +44,17 @@ def test_false_alarm_rate_on_healthy_runs_within_the_bound(arl):
     assert more > 4 * alarms / vehicles + 10
 
 
-def test_default_threshold_no_alarm_in_1000_healthy_runs():
+@pytest.mark.parametrize("reference", [20000, 50])
+def test_default_threshold_no_alarm_in_1000_healthy_runs(reference):
     # Default arl 1e5: at most 4 * 1000 / 1e5 = 0.04 expected alarms per 1000-run
-    # history; over 25 histories at most 1, so 4 or more has probability < 2 %.
+    # history with the baseline known; over 25 histories at most 1, so 4 or more has
+    # probability < 2 %.  With the baseline from 50 runs (trend's default) the spread's
+    # upper confidence bound keeps the count within the same limit (measured: 0.035 false
+    # alarms per 1000-run history over 200 histories; 0.18 with 20 reference runs).
     rng = np.random.default_rng(5)
     alarms = 0
     for _ in range(25):
-        test = SequentialTest().fit(healthy(rng, 50))
+        test = SequentialTest().fit(healthy(rng, reference))
         alarms += sum(len(t.alarms) for t in test.run(healthy(rng, 1000)))
     assert alarms <= 3
 

@@ -40,7 +40,8 @@ def history(tmp_path):
 
 
 def trend_json(capsys, *argv):
-    assert main(["trend", *map(str, argv), "--json"]) == 0
+    # A 20-run baseline: the fixture's change comes at run 25.
+    assert main(["trend", *map(str, argv), "--json", "--reference-runs", "20"]) == 0
     return [json.loads(line) for line in capsys.readouterr().out.splitlines()]
 
 
@@ -59,9 +60,12 @@ def test_json_contract(history, capsys):
         assert set(state) == {"status", "remaining_fraction", "runs_since_change"}
         assert state["status"] in ("ok", "watch", "alarm")
     s21 = a["dampers"]["21"]
-    assert s21["status"] == "alarm" and s21["runs_since_change"] == 5
-    # The mean over the 5 runs since the change: 1.0 - 0.15, within the noise.
-    assert abs(s21["remaining_fraction"] - 0.85) < 0.02
+    # The onset is estimated, from noisy runs: at the change or one run before.
+    assert s21["status"] == "alarm" and s21["runs_since_change"] in (5, 6)
+    # The mean over the runs since the estimated onset: 5 at 1.0 - 0.15 (and one at 1.0
+    # if the onset is placed a run early), within the noise (sd 0.01 per run).
+    k = s21["runs_since_change"]
+    assert abs(s21["remaining_fraction"] - (5 * 0.85 + (k - 5) * 1.0) / k) < 0.015
     assert all(a["dampers"][d]["status"] == "ok" for d in ("11", "12", "22"))
     assert b["alarms"] == [] and b["dampers"]["11"]["remaining_fraction"] == pytest.approx(0.95)
 
@@ -78,7 +82,7 @@ def test_one_vehicle_and_unknown_vehicle(history, capsys):
 def test_figures_written_once(history, tmp_path, capsys):
     db, _ = history
     figs = tmp_path / "figs"
-    assert main(["trend", str(db), "-o", str(figs)]) == 0
+    assert main(["trend", str(db), "-o", str(figs), "--reference-runs", "20"]) == 0
     out = capsys.readouterr().out
     assert "ALARM damper 21 at run 26" in out
     png = figs / "trend_A.png"

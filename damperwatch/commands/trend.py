@@ -29,7 +29,7 @@ def register(subparsers) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace existing figures")
     p.add_argument("--reference-runs", type=int, default=None, metavar="N",
                    help="runs at the start of each vehicle's history taken as its healthy "
-                        "baseline (default 20)")
+                        "baseline (default 50)")
     p.add_argument("--arl", type=float, default=1e5, metavar="RUNS",
                    help="target average run length to a false alarm per damper; the alarm "
                         "threshold is ln(RUNS) (default 1e5)")

@@ -43,13 +43,15 @@ from sklearn.utils.validation import check_is_fitted
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.monitoring.evidence import DAMPERS, loss_llr
 
-__all__ = ["CLIP", "MIN_SPEED_SPAN", "STATES", "V_REF", "DamperTrend", "SequentialTest",
-           "cusum"]
+__all__ = ["CLIP", "MIN_SPEED_SPAN", "SCALE_CONFIDENCE_TAIL", "STATES", "V_REF", "DamperTrend",
+           "SequentialTest", "cusum"]
 
 #: The states of a damper, in rising order of concern.
 STATES: tuple[str, ...] = ("ok", "watch", "alarm")
 #: Largest single-run increment, as a fraction of the threshold h.
 CLIP = 0.55
+#: The healthy spread is taken at its upper (1 - this) confidence bound.
+SCALE_CONFIDENCE_TAIL = 0.1
 #: Reference speed of the baseline [km/h].
 V_REF = 100.0
 #: Speed range [km/h] a reference must span for a speed-dependent baseline.
@@ -161,7 +163,8 @@ class SequentialTest(BaseEstimator):
     slope_ : ndarray, shape (4,)
         Its change per unit of ``V_REF / v - 1`` (0 without speeds).
     scale_ : ndarray, shape (4,)
-        The healthy residual standard deviation, floored at ``min_scale``.
+        The healthy residual standard deviation at its upper 90 % confidence
+        bound, floored at ``min_scale``.
     threshold_ : float
         ``h = ln(arl)`` [nats].
     n_reference_ : int
@@ -230,7 +233,14 @@ class SequentialTest(BaseEstimator):
             self.baseline_, self.slope_ = r.mean(axis=0), np.zeros(r.shape[1])
             dof = r.shape[0] - 1
         resid = r - self.baseline_ - x[:, None] * self.slope_
-        self.scale_ = np.maximum(np.sqrt((resid**2).sum(axis=0) / dof), self.min_scale)
+        # An upper 90 % confidence bound of the spread (chi-square, dof degrees of freedom):
+        # a short reference understates it about as often as not, and the false-alarm rate
+        # grows fast when it does.
+        from scipy.stats import chi2
+
+        upper = math.sqrt(dof / chi2.ppf(SCALE_CONFIDENCE_TAIL, dof))
+        self.scale_ = np.maximum(np.sqrt((resid**2).sum(axis=0) / dof) * upper,
+                                 self.min_scale)
         self.threshold_ = math.log(self.arl)
         self.n_reference_ = int(r.shape[0])
         return self

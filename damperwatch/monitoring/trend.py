@@ -20,7 +20,7 @@ from damperwatch.monitoring.store import RunRow
 __all__ = ["DEFAULT_REFERENCE_RUNS", "VehicleTrend", "vehicle_trend"]
 
 #: Runs at the start of a vehicle's history that define its healthy baseline.
-DEFAULT_REFERENCE_RUNS = 20
+DEFAULT_REFERENCE_RUNS = 50
 _MIN_REFERENCE = 3
 
 
