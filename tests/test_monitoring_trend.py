@@ -114,7 +114,7 @@ def csv_files(tmp_path_factory):
     paths = []
     for i in range(2):
         path = folder / f"run{i}.csv"
-        write_csv(vehicle_run(vehicle, i, length=600.0, speeds=(120.0, 120.0)), path)
+        write_csv(vehicle_run(vehicle, i, length=800.0, speeds=(120.0, 120.0)), path)
         paths.append(path)
     # A start time in the file's metadata line.
     text = paths[1].read_text()
@@ -147,7 +147,6 @@ def test_score_history_bad_input(csv_files, tmp_path, capsys):
     db = str(tmp_path / "h.sqlite")
     cases = [
         ([*base, "--vehicle-id", "V"], "go with --history"),
-        ([*base, "--history", db], "needs --vehicle-id"),
         ([*base, "--history", db, "--vehicle-id", "V", "--time", "noon"], "not ISO 8601"),
     ]
     for argv, message in cases:
@@ -155,6 +154,12 @@ def test_score_history_bad_input(csv_files, tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0], err
     assert not (tmp_path / "h.sqlite").exists()  # nothing created by a refused run
+    # No --vehicle-id and no '# vehicle_id:' line in the file: that file is refused.
+    assert main([*base, "--history", db]) == 2
+    assert "no vehicle id; pass --vehicle-id" in capsys.readouterr().err
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT count(*) FROM runs").fetchone()[0] == 0
+    con.close()
     foreign = tmp_path / "f.sqlite"
     con = sqlite3.connect(foreign)
     con.execute("CREATE TABLE t (x)")

@@ -4,11 +4,25 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["build_detectors", "register", "run"]
+__all__ = ["EVALUATION_FILES", "build_detectors", "register", "run"]
+
+#: The files ``evaluate`` writes into its output folder; ``evaluation.json``,
+#: published last, marks the folder as complete.
+EVALUATION_FILES = ("evaluation.json", "confusion.png", "accuracy_vs_severity.png",
+                    "accuracy_vs_speed.png")
 
 
 def register(subparsers) -> None:
-    """Add the ``evaluate`` parser."""
+    """Add the ``evaluate`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``damperwatch`` parser's subcommands.
+    """
+    from damperwatch.commands._common import ListAction, jobs_type, positive_int, seed_type
+    from damperwatch.detectors.registry import detector_names
+
     p = subparsers.add_parser(
         "evaluate", help="measure detectors on a held-out dataset (report, JSON, PNG figures)",
         description="Run detectors on the records of a dataset and report the confusion matrix "
@@ -16,28 +30,42 @@ def register(subparsers) -> None:
                     "the false-alarm rate on healthy records and the severity error, against "
                     "the targets.  Writes evaluation.json and PNG figures to the output folder.")
     p.add_argument("dataset", metavar="DATASET.h5")
-    p.add_argument("--detector", nargs="+", choices=["rms", "kalman", "classifier"],
+    p.add_argument("--detector", action=ListAction, vocabulary=detector_names(),
                    metavar="NAME",
-                   help="detectors to run: rms, kalman (model-based) and/or classifier (needs "
-                        "--model); default rms and kalman, plus those of --model")
-    p.add_argument("--model", nargs="+", default=[], metavar="MODEL",
+                   help=f"detectors to run, any of {', '.join(detector_names())} (space- or "
+                        "comma-separated; those that need training need --model); default the "
+                        "model-based ones, plus those of --model")
+    p.add_argument("--model", action=ListAction, default=[], metavar="MODEL",
                    help="trained model file(s) from damperwatch train")
     p.add_argument("-o", "--output", metavar="DIR",
                    help="folder for evaluation.json and the figures (default "
                         "DATASET-evaluation)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace existing evaluation files in the folder")
-    p.add_argument("--max-records", type=int, metavar="N",
+    p.add_argument("--max-records", type=positive_int, metavar="N",
                    help="evaluate a random subset of N records (seeded by --seed)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
+    p.add_argument("--seed", type=seed_type, default=0, metavar="N",
                    help="seed of the --max-records subset (default 0)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=jobs_type, default=1, metavar="N",
                    help="worker processes (default 1; -1 = all cores)")
+    from damperwatch.commands.vehicle import add_vehicle_argument
+
+    add_vehicle_argument(p)
     p.set_defaults(run=run)
 
 
-def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
+def build_detectors(names: list[str] | None, model_paths: list[str], params=None) -> dict:
     """Fitted detectors by name: loaded models, and model-based ones fitted with no data.
+
+    Parameters
+    ----------
+    names : list of str or None
+        Detectors asked for; None: the model-based ones.
+    model_paths : list of str
+        Model files from ``damperwatch train``.
+    params : BogieParameters, optional
+        The model of the model-based detectors made here (``--vehicle``); a
+        loaded model keeps its own vehicle.
 
     Raises
     ------
@@ -46,7 +74,12 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
         whose module is missing.
     """
     from damperwatch.detectors.persistence import load_detector
-    from damperwatch.detectors.registry import available_detectors, make_detector
+    from damperwatch.detectors.registry import (
+        check_fitted_without_data,
+        make_detector,
+        model_based_detectors,
+        needs_training,
+    )
     from damperwatch.exceptions import ParameterError
 
     loaded = {}
@@ -56,25 +89,56 @@ def build_detectors(names: list[str] | None, model_paths: list[str]) -> dict:
             raise ParameterError(f"two model files hold a {det.name} detector; give one")
         loaded[det.name] = det
     if names is None:
-        names = [n for n in ("rms", "kalman") if n in available_detectors()]
+        names = list(model_based_detectors())
     out = {}
     for name in dict.fromkeys([*names, *loaded]):
         if name in loaded:
             out[name] = loaded[name]
-        elif name == "classifier":
-            raise ParameterError("the classifier needs a trained model: pass --model MODEL "
-                                 "(make one with damperwatch train)")
+        elif needs_training(name):
+            check_fitted_without_data(name)
         else:
-            out[name] = make_detector(name).fit(None)
+            out[name] = make_detector(name, **({} if params is None else
+                                                {"params": params})).fit(None)
     return out
 
 
+class _Counted:
+    """A dataset whose ``records`` advance a progress bar (one step per record read)."""
+
+    def __init__(self, dataset, bar) -> None:
+        self._dataset, self._bar = dataset, bar
+
+    def __len__(self) -> int:
+        return len(self._dataset)
+
+    def __getattr__(self, name):
+        return getattr(self._dataset, name)
+
+    def records(self, indices=None):
+        for record in self._dataset.records(indices):
+            yield record
+            self._bar.update(1)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Evaluate and report."""
+    """Evaluate and report.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success, 2 user error).
+    """
     from pathlib import Path
 
     import numpy as np
 
+    from damperwatch.atomic import atomic_folder, check_outputs
+    from damperwatch.commands._common import note, progress_bar
     from damperwatch.datasets.store import open_dataset
     from damperwatch.detectors.evaluation import evaluate, format_report, write_evaluation
     from damperwatch.exceptions import ParameterError
@@ -84,21 +148,22 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output) if args.output else Path(f"{Path(args.dataset).stem}-evaluation")
     if output.exists() and not output.is_dir():
         raise ParameterError(f"output folder {str(output)!r} is a file; give a folder")
-    if output.is_dir() and not args.overwrite:
-        clash = [n for n in ("evaluation.json", "confusion.png") if (output / n).exists()]
-        if clash:
-            raise ParameterError(f"{str(output / clash[0])!r} already exists; pass --overwrite "
-                                 "to replace it or -o to write elsewhere")
-    detectors = build_detectors(args.detector, args.model)
+    check_outputs([output / n for n in EVALUATION_FILES], overwrite=args.overwrite,
+                  inputs=[args.dataset, *args.model])
+    from damperwatch.commands.vehicle import vehicle_from_args
+
+    detectors = build_detectors(args.detector, args.model, vehicle_from_args(args))
     with open_dataset(args.dataset) as ds:
         indices = np.flatnonzero(ds.done)
         if args.max_records is not None and args.max_records < len(indices):
             rng = np.random.default_rng(args.seed)
             indices = np.sort(rng.choice(indices, args.max_records, replace=False))
-        print(f"evaluating {', '.join(detectors)} on {len(indices)} records of {args.dataset}")
-        result = evaluate(detectors, ds, indices=indices, n_jobs=args.jobs)
+        note(f"evaluating {', '.join(detectors)} on {len(indices)} records of {args.dataset}")
+        with progress_bar(len(indices) * len(detectors), "evaluate") as bar:
+            result = evaluate(detectors, _Counted(ds, bar), indices=indices, n_jobs=args.jobs)
     result["dataset"] = str(args.dataset)
-    files = write_evaluation(result, output, overwrite=True)
+    with atomic_folder(output, marker=EVALUATION_FILES[0]) as staged:
+        files = write_evaluation(result, staged, overwrite=True)
     print(format_report(result))
-    print(f"wrote {', '.join(str(f) for f in files)}")
+    note(f"wrote {', '.join(str(output / f.name) for f in files)}")
     return 0

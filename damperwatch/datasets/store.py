@@ -14,7 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from damperwatch.datasets.schema import FORMAT, FORMAT_VERSION, check_format, open_h5
+from damperwatch.datasets.schema import (
+    FORMAT,
+    FORMAT_VERSION,
+    check_filters,
+    check_format,
+    open_h5,
+)
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.exceptions import InputDataError
 from damperwatch.records import Record
@@ -85,10 +91,21 @@ class Dataset:
             self.version = str(attrs["damperwatch_version"])
             self.compression = str(attrs["compression"])
             self._acc = self._file["accelerations"]
+            check_filters(self._acc, self.path)
             self.done = self._file["done"][()] == 1
             self.complete = bool(attrs["complete"]) and bool(self.done.all())
             self.killed = bool(attrs.get("writer_open", 0)) and not self.complete
             self.labels = _decode_labels(self._file["labels"][()], self.done)
+        except InputDataError:  # already a message that names the problem and the fix
+            self._file.close()
+            raise
+        except (KeyError, ValueError, TypeError) as exc:
+            self._file.close()
+            what = exc.args[0] if exc.args else type(exc).__name__
+            raise InputDataError(
+                f"{str(self.path)!r} carries damperwatch's format attributes but its contents "
+                f"are damaged or incomplete ({str(what)[:120]}); regenerate it with damperwatch "
+                "generate") from None
         except BaseException:
             self._file.close()
             raise
@@ -198,9 +215,20 @@ class Dataset:
         (i,) = self._indices([int(index)])
         labels = self.label_row(i)
         acc = self._acc[i, :, :labels["n_samples"]].astype(np.float64)
+        meta = {"labels": labels, "failed": labels["failed"], "index": int(i),
+                "dataset": str(self.path)}
+        ramp = self.spec.speed_ramp
+        if ramp:
+            # The speed of a ramp record is known in closed form from its label.
+            from damperwatch.simulators.variable_speed import SpeedProfile
+
+            v0 = labels["speed_kmh"]
+            plan = SpeedProfile.ramp(v0, v0 + ramp, self.spec.length)
+            trace = plan.motion(np.arange(acc.shape[1]) / self.fs)[1] * 3.6
+            return Record(acc, self.fs, self.channels, None, labels["analysis_start"], meta,
+                          trace)
         return Record(acc, self.fs, self.channels, labels["speed_kmh"], labels["analysis_start"],
-                      {"labels": labels, "failed": labels["failed"], "index": int(i),
-                       "dataset": str(self.path)})
+                      meta)
 
     def records(self, indices=None) -> Iterator[Record]:
         """Records lazily, one at a time (all done records by default).

@@ -61,6 +61,7 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
     from damperwatch.monitoring.simulated import simulated_vehicle, vehicle_run
     from damperwatch.monitoring.store import read_runs
     from damperwatch.monitoring.trend import vehicle_trend
+    from damperwatch.records import Record
 
     folder = Path(folder)
     db, figure, csv_dir = folder / "history.sqlite", folder / "trend_demo.png", folder / "history"
@@ -83,11 +84,12 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
             record = vehicle_run(vehicle, int(run_seed), "21" if loss else None, _level(k),
                                  speeds=(speed, speed))
             path = csv_dir / f"run{k:02d}.csv"
-            with atomic_output(path, overwrite=True) as tmp:
-                write_csv(record, tmp)
-                text = tmp.read_text()
-                tmp.write_text(f"# start_time: {(start + _dt.timedelta(days=k)).isoformat()}\n"
-                               + text)
+            # The start time and vehicle go into the file's '# key: value' lines.
+            record = Record(record.accelerations, record.fs, record.channels, record.speed_kmh,
+                            record.analysis_start,
+                            {**record.metadata, "vehicle_id": "demo",
+                             "start_time": (start + _dt.timedelta(days=k)).isoformat()})
+            write_csv(record, path, overwrite=True)
             out = io.StringIO()
             score_files(detector, [str(path)], speed, skip=record.analysis_start,
                         as_json=True, out=out, history=history)

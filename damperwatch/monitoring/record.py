@@ -33,8 +33,9 @@ class HistoryWriter:
     ----------
     path : path-like
         The history database (SQLite).
-    vehicle_id : str
-        The vehicle the files were recorded on.
+    vehicle_id : str or None
+        The vehicle the files were recorded on; None: each file's own
+        (``# vehicle_id:`` line, read into ``record.metadata``).
     detector : DamperDetector
         The fitted detector that scores the files.
     model : path-like, optional
@@ -46,14 +47,14 @@ class HistoryWriter:
         Seconds to wait for another process's lock [s].
     """
 
-    def __init__(self, path: str | os.PathLike, vehicle_id: str, detector,
+    def __init__(self, path: str | os.PathLike, vehicle_id: str | None, detector,
                  model: str | os.PathLike | None = None, time: str | None = None,
                  busy_timeout: float = DEFAULT_BUSY_TIMEOUT) -> None:
-        if not str(vehicle_id or "").strip():
-            raise HistoryError("--history needs --vehicle-id ID (the vehicle the files were "
-                               "recorded on)")
         self.path = Path(path)
-        self.vehicle_id = str(vehicle_id)
+        self.vehicle_id = str(vehicle_id).strip() if vehicle_id is not None else None
+        if self.vehicle_id == "":
+            raise HistoryError("--vehicle-id is empty; give the vehicle the files were "
+                               "recorded on")
         self.detector = detector
         self.model_sha256 = file_sha256(model) if model is not None else None
         self.time = normalise_time(time) if time is not None else None
@@ -103,7 +104,13 @@ class HistoryWriter:
         """
         if self._con is None:
             raise HistoryError("HistoryWriter.append called outside its 'with' block")
-        row = RunRow(vehicle_id=self.vehicle_id, model_sha256=self.model_sha256, **payload)
+        payload = dict(payload)
+        own = payload.pop("file_vehicle_id", None)
+        vehicle = self.vehicle_id or own
+        if not vehicle:
+            raise HistoryError(f"{payload['file_name']}: no vehicle id; pass --vehicle-id ID "
+                               "or give the file a '# vehicle_id:' line")
+        row = RunRow(vehicle_id=vehicle, model_sha256=self.model_sha256, **payload)
         return append_run(self._con, row)
 
 
@@ -129,14 +136,16 @@ def history_payload(detector, file: str | os.PathLike, record: Record,
     -------
     dict
         :class:`~damperwatch.monitoring.store.RunRow` fields but ``vehicle_id``
-        and ``model_sha256``.
+        and ``model_sha256``, and ``file_vehicle_id`` (the file's own, or None).
     """
     evidence = run_evidence(detector, [record])[0]
     points = getattr(detector, "points_", None) or getattr(detector, "points", ())
     # A start time the reader found in the file's metadata, else the file's own lines.
     meta_time = record.metadata.get("start_time") if time is None else None
     when = normalise_time(str(meta_time)) if meta_time else file_time(file, time)
-    return {"time": when, "file_name": str(file), "file_sha256": file_sha256(file),
+    own = record.metadata.get("vehicle_id")
+    return {"file_vehicle_id": None if own is None else str(own), "time": when,
+            "file_name": str(file), "file_sha256": file_sha256(file),
             "speed_kmh": float(record.speed_kmh), "detector": detector.name,
             "points": ",".join(points), "verdict": evidence.verdict,
             "fault_score": evidence.fault_score, "scores": evidence.scores,
