@@ -19,14 +19,15 @@ def runs():
 
 def test_kalman_llr_matches_its_class_scores(runs):
     """The class scores are a softmax of each class's best profiled log-likelihood per
-    sample at ``temperature``, with ``margin_`` added to "none": so
-    ``T log(score_d / score_none) + margin_`` is the per-sample LLR, and the record's LLR
-    over it is the same number of innovations for every damper."""
+    sample at ``temperature``, with a per-record threshold added to "none": so between two
+    dampers ``T log(score_a / score_b) = (llr_a - llr_b) / n``, with ``n`` the record's
+    number of innovations, the same for every pair of dampers."""
     det = KalmanDetector().fit(None)
     llr = detector_llr(det, runs)
-    scores = det.class_scores(runs)
-    per_sample = det.temperature * np.log(scores[:, 1:] / scores[:, [0]]) + det.margin_
-    n = llr / per_sample
+    x = det.temperature * np.log(det.class_scores(runs))[:, 1:]
+    pairs = [(a, b) for a in range(4) for b in range(a + 1, 4)]
+    n = np.array([[(llr[i, a] - llr[i, b]) / (x[i, a] - x[i, b]) for a, b in pairs]
+                  for i in range(len(runs))])
     np.testing.assert_allclose(n, np.broadcast_to(n[:, [0]], n.shape), rtol=1e-6)
     np.testing.assert_allclose(n, np.round(n), atol=1e-3)  # a whole number of samples
     # 1 km at 120 km/h is 30 s; after the lead-in, at most 100 Hz.
@@ -39,10 +40,11 @@ def test_run_evidence_remaining_fractions(runs):
     det = KalmanDetector().fit(None)
     ev = run_evidence(det, runs)
     assert ev[0].verdict == "none" and ev[1].verdict == "21"
-    # The failed damper's estimate falls by most of the 0.2 loss; the others barely move.
+    # The failed damper's estimate falls by most of the 0.2 loss, and by clearly more than
+    # any other damper's estimate moves between the two runs (single-run noise).
     drop = {d: ev[0].remaining[d] - ev[1].remaining[d] for d in DAMPERS}
     assert 0.08 < drop["21"] < 0.3
-    assert all(abs(drop[d]) < 0.06 for d in DAMPERS if d != "21")
+    assert all(abs(drop[d]) < drop["21"] - 0.05 for d in DAMPERS if d != "21")
     assert set(ev[1].scores) == {"none", *DAMPERS}
     assert abs(sum(ev[1].scores.values()) - 1) < 1e-9
 

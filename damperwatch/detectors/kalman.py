@@ -23,9 +23,18 @@ profiled over ``NUISANCE`` (every corner's damping and stiffness within the
 tolerance, the whole bogie's c_b, k_b, m_b, J_btheta within the mismatch):
 ten more filters give the innovations' sensitivities at the nominal bogie, and
 the best bounded change is a small box-constrained least-squares problem
-(:func:`nuisance_design`).  A failed damper is declared when its best
-hypothesis beats the healthy bogie by ``margin`` log-likelihood per sample,
-calibrated on healthy records for a target false-alarm rate.
+(:func:`nuisance_design`).
+
+Nor is a real record the model's track, speed and sensor: before the bank
+runs, the nominal healthy filter's likelihood is maximised over the trailing
+wheelset's delay (the logged speed is a few per cent off), the cross-level
+intensity (from both rails alike to as rough as the level) and the sensor
+noise, and the bank runs at that track, so the healthy class is the best
+member of that family.  A failed damper is declared when its best hypothesis
+beats the healthy bogie by ``margin`` log-likelihood per sample plus
+``gap_sigmas`` standard errors of that lead (from the record's own per-sample
+differences, so a short or noisy record's chance lead is discounted).  A
+record whose ``speed_trace`` varies is scored segment by segment.
 
 Two paths compute the innovations:
 
@@ -50,23 +59,28 @@ from functools import lru_cache
 import numpy as np
 import scipy.linalg
 import scipy.signal
+from sklearn.utils.validation import check_is_fitted
 
-from damperwatch.detectors.base import LABELS, DamperDetector, check_points, check_records
-from damperwatch.detectors.hypotheses import (
-    Hypothesis,
-    check_levels,
-    hypothesis_grid,
-    parabola_vertex,
+from damperwatch.detectors.base import LABELS
+from damperwatch.detectors.boxqp import box_qp
+from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
+from damperwatch.detectors.model_based import (
+    Evidence,
+    ModelBasedDetector,
+    check_fraction,
+    check_positive,
 )
+from damperwatch.detectors.riccati import solve_riccati
 from damperwatch.detectors.shaping import track_input_model
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["METHODS", "NUISANCE", "REDUCED_NUISANCE", "FilterModel", "KalmanDetector",
+__all__ = ["CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "METHODS", "NOISE_RATIOS", "NUISANCE",
+           "REDUCED_NUISANCE", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "nuisance_design",
-           "solve_riccati", "steady_state_filter"]
+           "solve_riccati", "speed_segments", "steady_state_filter"]
 
 #: Ways of computing the innovations.
 METHODS = ("steady-state", "filterpy")
@@ -104,7 +118,8 @@ class FilterModel:
 def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float, fs: float,
                  points: tuple[str, ...], sigma: float, cross_level_sigma: float,
                  measurement_noise: float, pade_order: int,
-                 wavelength_min: float | None = None, lowpass_order: int = 4) -> FilterModel:
+                 wavelength_min: float | None = None, lowpass_order: int = 4,
+                 delay_factor: float = 1.0) -> FilterModel:
     """Discretise the bogie plus track-input model of one hypothesis (cached).
 
     Parameters
@@ -130,13 +145,17 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
         (:func:`~damperwatch.detectors.shaping.track_input_model`).
     lowpass_order : int
         Order of that low-pass.
+    delay_factor : float
+        The trailing wheelset's delay is ``delay_factor * 2 a_b / V``: a record's
+        delay is off the model's when its speed or its wheelbase is.
 
     Returns
     -------
     FilterModel
     """
     ss = state_space(params, damper)
-    track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma, 2 * params.a_b,
+    track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma,
+                              2 * params.a_b * delay_factor,
                               pade_order, wavelength_min, lowpass_order)
     nb, nt = ss.A.shape[0], track.A.shape[0]
     A = np.block([[ss.A, ss.B @ track.E], [np.zeros((nt, nb)), track.A]])
@@ -215,52 +234,6 @@ class SteadyStateFilter:
         return y - (self.output.real @ z.real - self.output.imag @ z.imag)
 
 
-def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
-                  tol: float = 1e-13, max_iter: int = 64) -> np.ndarray:
-    """Steady-state prior covariance of the Kalman filter: the stabilising solution of
-
-        P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q,
-
-    by the structured doubling algorithm (Chu, Fan, Lin 2005; quadratic
-    convergence, each step a few n x n solves) and one Newton step, falling back on
-    :func:`scipy.linalg.solve_discrete_are` if it does not converge.  About 50
-    times faster than that Schur method for these models, and it does not
-    share its failure on ill-conditioned pencils (``ordqz`` "reordering
-    failed", seen at 112 km/h with damper 21 at 0.7).
-
-    Parameters
-    ----------
-    F : ndarray, shape (n, n)
-    H : ndarray, shape (m, n)
-    Q : ndarray, shape (n, n)
-    R : ndarray, shape (m, m)
-
-    Returns
-    -------
-    ndarray, shape (n, n)
-    """
-    A = F.T.copy()
-    G = H.T @ np.linalg.solve(R, H)
-    X = Q.copy()
-    eye = np.eye(F.shape[0])
-    for _ in range(max_iter):
-        W = eye + G @ X
-        WA, WG = np.linalg.solve(W, A), np.linalg.solve(W, G)
-        X_new = X + A.T @ X @ WA
-        G = G + A @ WG @ A.T
-        A = A @ WA
-        done = np.abs(X_new - X).max() <= tol * np.abs(X_new).max()
-        X = X_new
-        if done and np.all(np.isfinite(X)):
-            # One Newton (Kleinman) step, a Stein equation with the closed loop: the
-            # doubling's rounding error left in the residual falls about fivefold.
-            L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
-            X = scipy.linalg.solve_discrete_lyapunov(F - L @ H, L @ R @ L.T + Q)
-            return 0.5 * (X + X.T)
-    X = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
-    return 0.5 * (X + X.T)
-
-
 @lru_cache(maxsize=512)
 def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
     """Solve the Riccati equation and diagonalise the closed-loop predictor.
@@ -287,15 +260,6 @@ def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
                              output=output)
 
 
-def _positive(name: str, value: float, unit: str, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.floating)) and math.isfinite(value) and (
-        value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise ParameterError(f"{name} must be {'>=' if allow_zero else '>'} 0 {unit}, "
-                             f"got {value!r}")
-    return float(value)
-
-
 # Nuisance profile -----------------------------------------------------------------------
 
 #: Nuisance directions whose innovation sensitivities the bank computes at the nominal
@@ -304,6 +268,16 @@ def _positive(name: str, value: float, unit: str, allow_zero: bool = False) -> f
 #: healthy-versus-fault log-likelihood gap by less than 0.01 per sample at +/-5 %.
 NUISANCE: tuple[str, ...] = (*(f"damping {c}" for c in CORNERS),
                              *(f"stiffness {c}" for c in CORNERS), "m_b", "J_btheta")
+#: Cross-level sigmas the track profile tries, as multiples of ``sigma`` (0.05: both rails
+#: alike; a record's cross-level is unknown, from none to as rough as the level).
+CROSS_LEVEL_RATIOS: tuple[float, ...] = (0.05, 0.2, 0.5, 1.0)
+#: Sensor noise levels the track profile tries, as multiples of ``measurement_noise``
+#: (the noise-to-track ratio of a record is unknown too).
+NOISE_RATIOS: tuple[float, ...] = (0.35, 0.7, 1.4, 2.8)
+#: Default per-sample margin by number of points (``margin=None``): measured on the
+#: field-like tuning records of ``analysis/robust_kalman.py`` (four points, and the
+#: rear pair B21,B22 for fewer), at the default ``gap_sigmas``.
+DEFAULT_MARGINS: dict[int, float] = {1: 0.02, 2: 0.02, 3: 0.02, 4: 0.0034}
 #: Relative step of the finite-difference sensitivities.
 _SENSITIVITY_STEP = 0.03
 
@@ -398,56 +372,67 @@ def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], toler
     return NuisanceDesign(T=full[:, free], lower=lower[free], upper=upper[free], free=free)
 
 
-def _box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-            max_iter: int = 100) -> np.ndarray:
-    """Minimise ``x'Ax / 2 + u'x`` over ``lower <= x <= upper`` (A symmetric PSD).
+#: Largest relative speed spread (max / min - 1 is at most about twice this) within one
+#: segment of a record's ``speed_trace``: within +/-2 % the bank at the mean speed fits.
+SEGMENT_SPREAD = 0.02
 
-    Projected Newton with an epsilon-active set (Bertsekas 1982): each step
-    solves the Newton system on the variables not held at a bound, then
-    backtracks along the projected arc; where that does not descend (a
-    singular A, as the redundant common + per-corner changes make it), a
-    projected steepest-descent step is taken instead.  A few steps for these
-    8-12 variables.
+
+def speed_segments(trace: np.ndarray, spread: float = SEGMENT_SPREAD,
+                   min_samples: int = 10) -> list[tuple[int, int]]:
+    """Cut a speed trace into consecutive near-constant-speed segments.
+
+    Each segment's speeds stay within ``1 +/- spread`` of one centre
+    (``max / min <= (1 + spread) / (1 - spread)``); a segment shorter than
+    ``min_samples`` is merged into the previous one.
+
+    Parameters
+    ----------
+    trace : ndarray, shape (n_samples,)
+        Speed per sample [km/h] (> 0).
+    spread : float
+        Half-width of a segment's speed band, fraction.
+    min_samples : int
+        Shortest segment kept on its own.
+
+    Returns
+    -------
+    list of (int, int)
+        ``[start, stop)`` sample indices covering ``trace``.
     """
-    n = u.size
-    x = np.clip(np.zeros(n), lower, upper)
+    ratio = (1 + spread) / (1 - spread)
+    out: list[list[int]] = []
+    a, lo, hi = 0, trace[0], trace[0]
+    for k in range(1, trace.size):
+        lo, hi = min(lo, trace[k]), max(hi, trace[k])
+        if hi > ratio * lo:
+            out.append([a, k])
+            a, lo, hi = k, trace[k], trace[k]
+    out.append([a, trace.size])
+    merged: list[list[int]] = []
+    for seg in out:
+        if merged and seg[1] - seg[0] < min_samples:
+            merged[-1][1] = seg[1]
+        else:
+            merged.append(seg)
+    if len(merged) > 1 and merged[0][1] - merged[0][0] < min_samples:
+        merged[1][0] = 0
+        merged.pop(0)
+    return [(a, b) for a, b in merged]
 
-    def objective(z):
-        return 0.5 * z @ A @ z + u @ z
 
-    def search(x, f, g, d):
-        s = 1.0
-        while s > 1e-12:
-            z = np.clip(x + s * d, lower, upper)
-            fz = objective(z)
-            if fz <= f + 1e-4 * g @ (z - x):
-                return z, fz
-            s *= 0.5
-        return x, f
+def _interval(det, h: int) -> tuple[float, float]:
+    """Damping interval of hypothesis ``h`` of a fitted bank."""
+    return tuple(det.hypothesis_intervals_[h])
 
-    f = objective(x)
-    ridge = 1e-10 * max(np.trace(A) / max(n, 1), 1e-300)
-    for _ in range(max_iter):
-        g = A @ x + u
-        step = x - np.clip(x - g, lower, upper)
-        if np.abs(step).max() <= 1e-13 * (np.abs(x).max() + np.abs(upper - lower).max()):
-            break
-        eps = min(float(np.linalg.norm(step)), 1e-3 * float(np.min(upper - lower)))
-        move = ~(((x <= lower + eps) & (g > 0)) | ((x >= upper - eps) & (g < 0)))
-        x_new, f_new = x, f
-        if move.any():
-            d = np.zeros(n)
-            Af = A[np.ix_(move, move)]
-            d[move] = -np.linalg.solve(Af + ridge * np.eye(int(move.sum())), g[move])
-            x_new, f_new = search(x, f, g, d)
-        if f_new >= f:
-            curvature = float(g @ A @ g)
-            x_new, f_new = search(x, f, g, -g * (float(g @ g) / curvature if curvature > 0
-                                                  else 1.0))
-        if f_new >= f:
-            break
-        x, f = x_new, f_new
-    return x
+
+def _batch_se(d: np.ndarray, n_batches: int = 16) -> float:
+    """Standard error of ``d.sum()`` for a correlated series, from batch sums."""
+    n = d.size
+    if n < 2 * n_batches:
+        return float(np.std(d) * math.sqrt(n))
+    length = n // n_batches
+    sums = d[:length * n_batches].reshape(n_batches, length).sum(axis=1)
+    return float(np.std(sums, ddof=1) * math.sqrt(n / length))
 
 
 def _profiled_ll(q: float, logdet_sum: float, n: int, m: int) -> float:
@@ -464,7 +449,9 @@ class _Profile:
     ``ll``/``theta``: the failed damper free within its interval; ``ll_grid``/
     ``theta_grid``: held at its grid level (the nominal bogie as in ``ll``);
     ``ll_held``/``theta_held``: the healthy bogie with each corner in turn held at
-    the bogie's own c_b.  ``n``: innovations scored.
+    the bogie's own c_b.  ``n``: innovations scored.  ``track``: delay factor,
+    cross-level sigma [m] and sensor noise [m/s^2] the bank ran at.  ``gap_se``:
+    standard error of the best fault's log-likelihood lead over the healthy bogie.
     """
 
     ll: np.ndarray
@@ -474,6 +461,8 @@ class _Profile:
     ll_held: np.ndarray
     theta_held: np.ndarray
     n: int
+    track: np.ndarray
+    gap_se: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -485,7 +474,7 @@ class _Innovations:
     logdet_sum: float  # sum over the n steps of log det S_k
 
 
-class KalmanDetector(DamperDetector):
+class KalmanDetector(ModelBasedDetector):
     """Bank of Kalman filters, one per damper hypothesis, scored by innovation likelihood.
 
     Each hypothesis's log-likelihood is *profiled* over the nuisance of a real
@@ -542,11 +531,15 @@ class KalmanDetector(DamperDetector):
     method : {"steady-state", "filterpy"}
         Fast constant-gain path, or filterpy's predict/update loop started at the
         steady-state covariance (the reference implementation of the same filter).
-    margin : float
+    margin : float or None
         Log-likelihood per sample by which the best failed damper must beat the
-        healthy bogie for a fault score of 0.5, without training records.  The
-        default is the 99 % point of 200 healthy hard-condition records of
-        ``analysis/hard_conditions.py`` (seed 1, not the evaluation seed).
+        healthy bogie (on top of ``gap_sigmas`` standard errors) for a fault
+        score of 0.5, without training records.  None (default): by the number
+        of points, ``DEFAULT_MARGINS`` (0.0034 with four or more points, 0.02
+        with fewer: two points on one wheelset leave the healthy family a
+        systematic misfit of that size), chosen on the tuning records of
+        ``analysis/robust_kalman.py`` (seeds 100 and 200, never the evaluation
+        seeds).
     false_alarm_rate : float
         Target false-alarm rate of ``fit(healthy_records)``: the learned margin
         is that quantile of the healthy records' gaps.
@@ -555,6 +548,24 @@ class KalmanDetector(DamperDetector):
         soft the class scores are; does not move the decision at 0.5).
     threshold : float
         Fault score ``1 - P(none)`` above which a damper is declared failed.
+    delay_range : float
+        Half-width of the trailing wheelset's delay profile, as a fraction of
+        the model's ``2 a_b / V``: the delay is searched on seven points over
+        ``1 +/- delay_range`` (then half a step either side of the best) with
+        the healthy model.  A given speed off by a few per cent, or a wheelbase
+        that is not the model's, moves the delay; 0 uses the model's.
+    profile_track : bool
+        Also profile the cross-level intensity (``CROSS_LEVEL_RATIOS`` of
+        ``sigma``, from both rails alike to as rough as the level) and the
+        sensor noise (``NOISE_RATIOS`` of ``measurement_noise``) with the
+        healthy model, so that the healthy class is the best member of that
+        family.
+    gap_sigmas : float
+        Standard errors of the best fault's log-likelihood lead over the
+        healthy bogie (per record, from batch means of the per-sample
+        differences: Vuong's test of two non-nested models) that a fault needs
+        on top of ``margin``: the threshold scales with the record's own
+        evidence, so it holds for any points, length and speed.
 
     Attributes
     ----------
@@ -576,7 +587,6 @@ class KalmanDetector(DamperDetector):
     name = "kalman"
     #: Types a saved model holds beyond skops' safe set (collected by persistence.py).
     trusted_types: tuple[str, ...] = ("damperwatch.simulators.parameters.BogieParameters",)
-    _scratch = ("_memo",)
 
     def __init__(self, points: Sequence[str] = ("B11", "B12", "B21", "B22"),
                  levels: Sequence[float] = (0.0, 0.2, 0.4, 0.6, 0.8),
@@ -585,9 +595,10 @@ class KalmanDetector(DamperDetector):
                  tolerance: float = 0.05, mismatch: float = 0.05,
                  wavelength_min: float | None = 3.0, lowpass_order: int = 4,
                  pade_order: int = 6, max_fs: float = 100.0, speed_resolution: float = 1.0,
-                 method: str = "steady-state", margin: float = 0.0034,
+                 method: str = "steady-state", margin: float | None = None,
                  false_alarm_rate: float = 0.01, temperature: float = 0.005,
-                 threshold: float = 0.5) -> None:
+                 threshold: float = 0.5, delay_range: float = 0.05,
+                 profile_track: bool = True, gap_sigmas: float = 3.0) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -606,34 +617,26 @@ class KalmanDetector(DamperDetector):
         self.false_alarm_rate = false_alarm_rate
         self.temperature = temperature
         self.threshold = threshold
+        self.delay_range = delay_range
+        self.profile_track = profile_track
+        self.gap_sigmas = gap_sigmas
 
     # fitting ---------------------------------------------------------------------------
 
     def _validate(self) -> None:
-        check_points(self.points)
-        if self.params is not None and not isinstance(self.params, BogieParameters):
-            raise ParameterError("params must be a BogieParameters or None")
-        _positive("sigma", self.sigma, "m")
-        _positive("cross_level_sigma", self.cross_level_sigma, "m", allow_zero=True)
-        _positive("measurement_noise", self.measurement_noise, "m/s^2")
-        _positive("speed_resolution", self.speed_resolution, "km/h")
-        _positive("max_fs", self.max_fs, "Hz")
-        _positive("temperature", self.temperature, "per sample")
-        if not (isinstance(self.margin, (int, float, np.floating)) and math.isfinite(self.margin)):
-            raise ParameterError(f"margin must be a finite log-likelihood per sample, "
-                                 f"got {self.margin!r}")
-        for name in ("tolerance", "mismatch"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.floating)) and 0 <= value < 0.25):
-                raise ParameterError(f"{name} must be a fraction in [0, 0.25), got {value!r}")
-        if not (isinstance(self.false_alarm_rate, (int, float, np.floating))
-                and 0 < self.false_alarm_rate < 1):
-            raise ParameterError(f"false_alarm_rate must be in (0, 1), "
-                                 f"got {self.false_alarm_rate!r}")
+        self._validate_common()
+        check_positive("sigma", self.sigma, "m")
+        check_positive("cross_level_sigma", self.cross_level_sigma, "m", allow_zero=True)
+        check_positive("measurement_noise", self.measurement_noise, "m/s^2")
+        check_positive("speed_resolution", self.speed_resolution, "km/h")
+        check_positive("max_fs", self.max_fs, "Hz")
+        check_positive("temperature", self.temperature, "per sample")
         if self.method not in METHODS:
             raise ParameterError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
-        if not 0.0 < self.threshold < 1.0:
-            raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
+        check_fraction("delay_range", self.delay_range, 0.5)
+        check_positive("gap_sigmas", self.gap_sigmas, "", allow_zero=True)
+        if not isinstance(self.profile_track, (bool, np.bool_)):
+            raise ParameterError(f"profile_track must be True or False, got {self.profile_track!r}")
         healthy = 1.0 - self.tolerance - self.mismatch
         lv = check_levels(self.levels)
         if lv.max() >= healthy:
@@ -664,54 +667,64 @@ class KalmanDetector(DamperDetector):
         self
         """
         self._validate()
-        hyps = hypothesis_grid(self.levels)
+        hyps = self._set_hypotheses()
         lv = check_levels(self.levels)
         top = lv[-1]
         edges = np.concatenate([[0.0], 0.5 * (lv[1:] + lv[:-1]), [top]])
-        self.points_ = tuple(self.points)
-        self.hypothesis_labels_ = np.array([h.label for h in hyps])
-        self.hypothesis_corners_ = np.array([h.corner for h in hyps])
-        self.hypothesis_levels_ = np.array([h.level for h in hyps])
         self.hypothesis_intervals_ = np.array(
             [(1.0, 1.0) if not h.corner else
              (edges[np.searchsorted(lv, h.level)], edges[np.searchsorted(lv, h.level) + 1])
              for h in hyps])
-        self.margin_ = float(self.margin)
+        self.margin_ = self._default_margin()
         self.n_training_records_ = 0
-        if records is None or len(records) == 0:
-            return self
-        records = check_records(records, self.points_)
-        if y is not None:
-            y = list(y)
-            if len(y) != len(records):
-                raise InputDataError(f"{len(y)} labels for {len(records)} records")
-            records = [r for r, lab in zip(records, y) if lab == "none"]
+        records = self._healthy_records(records, y)
         if not records:
             return self
         prof = self._scan(records)
         cls = self._class_ll(prof.ll)
-        gaps = (cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
-        self.margin_ = float(np.quantile(gaps, 1.0 - self.false_alarm_rate, method="higher"))
+        self.margin_ = 0.0
+        self.margin_ = self._margin_quantile((cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
+                                             - self._threshold_gap(prof))
         self.n_training_records_ = len(records)
         return self
 
-    # scoring ---------------------------------------------------------------------------
+    def _default_margin(self) -> float:
+        if self.margin is not None:
+            return float(self.margin)
+        return DEFAULT_MARGINS[min(len(self.points_), 4)]
 
-    def _hypotheses(self) -> list[Hypothesis]:
-        return [Hypothesis(str(lab), str(c), float(lev)) for lab, c, lev in
-                zip(self.hypothesis_labels_, self.hypothesis_corners_, self.hypothesis_levels_)]
+    # scoring ---------------------------------------------------------------------------
 
     def _profiled(self) -> bool:
         return self.tolerance > 0 or self.mismatch > 0
 
     def _model(self, params: BogieParameters, damper: DamperState, speed: float,
-               fs: float) -> FilterModel:
+               fs: float, track: tuple[float, float, float] | None = None) -> FilterModel:
+        delay, xl, noise = track or (1.0, self.cross_level_sigma, self.measurement_noise)
         return filter_model(params, damper, speed, float(fs), self.points_, float(self.sigma),
-                            float(self.cross_level_sigma), float(self.measurement_noise),
-                            int(self.pade_order), self.wavelength_min, int(self.lowpass_order))
+                            float(xl), float(noise), int(self.pade_order), self.wavelength_min,
+                            int(self.lowpass_order), float(delay))
 
-    def filter_models(self, speed_kmh: float, fs: float) -> list[FilterModel]:
+    def _speed(self, speed_kmh: float) -> float:
+        v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution
+        if v <= 0:
+            raise InputDataError(f"speed {speed_kmh!r} km/h is not a running speed")
+        return float(v)
+
+    def filter_models(self, speed_kmh: float, fs: float,
+                      track: tuple[float, float, float] | None = None) -> list[FilterModel]:
         """The bank's discrete models at a speed [km/h] and sampling rate [Hz] (cached).
+
+        Parameters
+        ----------
+        speed_kmh : float
+            Running speed [km/h].
+        fs : float
+            Sampling rate of the filters [Hz].
+        track : (float, float, float), optional
+            Delay factor, cross-level sigma [m] and sensor noise [m/s^2] of the
+            track and sensor model (:meth:`track_estimates`); the parameters'
+            values by default.
 
         Returns
         -------
@@ -719,17 +732,52 @@ class KalmanDetector(DamperDetector):
             One per hypothesis (order of ``hypothesis_labels_``), then, when the
             nuisance is profiled, one per ``NUISANCE`` direction.
         """
-        from sklearn.utils.validation import check_is_fitted
-
         check_is_fitted(self)
-        v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution
-        if v <= 0:
-            raise InputDataError(f"speed {speed_kmh!r} km/h is not a running speed")
-        p = self.params or BogieParameters()
-        models = [self._model(p, h.damper, float(v), fs) for h in self._hypotheses()]
+        v = self._speed(speed_kmh)
+        p = self._bogie()
+        models = [self._model(p, h.damper, v, fs, track) for h in self._hypotheses()]
         if self._profiled():
-            models += [self._model(q, d, float(v), fs) for q, d in _sensitivity_states(p)]
+            models += [self._model(q, d, v, fs, track) for q, d in _sensitivity_states(p)]
         return models
+
+    def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float
+                       ) -> tuple[float, float, float]:
+        """Delay factor, cross-level sigma and sensor noise that fit the healthy model best.
+
+        Coordinate search of the nominal healthy filter's likelihood (its
+        intensity scale profiled out) over ``DELAY_FACTORS`` (then half a step
+        either side of the best), ``CROSS_LEVEL_RATIOS`` and ``NOISE_RATIOS``.
+        The bank then runs at that track: the healthy class is the best member
+        of a family of tracks, delays and sensors, and a fault must explain the
+        record better than that member does.
+        """
+        p = self._bogie()
+        m, n = y.shape[0], y.shape[1] - start
+        cache: dict = {}
+
+        def ll(track):
+            key = tuple(round(x, 12) for x in track)
+            if key not in cache:
+                run = self._innovations(self._model(p, DamperState(), speed, fs, key), y, start)
+                c = float(np.sum((run.nu @ run.nu.T) * np.linalg.inv(run.S)))
+                cache[key] = _profiled_ll(c, run.logdet_sum, n, m)
+            return cache[key]
+
+        best = (1.0, float(self.cross_level_sigma), float(self.measurement_noise))
+        if self.delay_range > 0:
+            step = self.delay_range / 3
+            grid = [1.0 + k * step for k in range(-3, 4)]
+            d = max(grid, key=lambda x: ll((x, *best[1:])))
+            d = max((d - step / 2, d, d + step / 2), key=lambda x: ll((x, *best[1:])))
+            best = (d, *best[1:])
+        if self.profile_track:
+            xl = max((r * self.sigma for r in CROSS_LEVEL_RATIOS),
+                     key=lambda x: ll((best[0], x, best[2])))
+            best = (best[0], xl, best[2])
+            noise = max((r * self.measurement_noise for r in NOISE_RATIOS),
+                        key=lambda x: ll((*best[:2], x)))
+            best = (*best[:2], noise)
+        return best
 
     def _innovations(self, model: FilterModel, y: np.ndarray, start: int) -> _Innovations:
         if self.method == "steady-state":
@@ -753,7 +801,14 @@ class KalmanDetector(DamperDetector):
         return _Innovations(run.innovations[start:].T, run.S, logdet)
 
     def _record_profile(self, rec: Record) -> _Profile:
-        """Profile every hypothesis of the bank over the nuisance, for one record."""
+        """Profile every hypothesis of the bank over the nuisance, for one record.
+
+        A record with a ``speed_trace`` that varies by more than
+        ``SEGMENT_SPREAD`` is cut into near-constant-speed segments, each
+        scored by its own bank at its mean speed (filters started
+        ``rec.analysis_start`` before the segment, that much run-in discarded);
+        the segments' log-likelihoods add up.
+        """
         step = max(1, math.floor(rec.fs / self.max_fs + 1e-9))
         y = rec.select(self.points_).accelerations[:, ::step]
         fs = rec.fs / step
@@ -763,15 +818,45 @@ class KalmanDetector(DamperDetector):
                 f"record has {y.shape[1]} samples but its lead-in ends at sample {start}; "
                 "it needs samples after the lead-in to be scored"
             )
+        trace = getattr(rec, "speed_trace", None)
+        if trace is None:
+            return self._segment_profile(y, start, float(rec.speed_kmh), fs)
+        trace = np.asarray(trace, dtype=float)[::step]
+        if trace.shape != (y.shape[1],) or not np.all(np.isfinite(trace) & (trace > 0)):
+            raise InputDataError(f"speed_trace must hold {rec.n_samples} positive speeds in "
+                                 "km/h, one per sample")
+        bounds = speed_segments(trace[start:], min_samples=max(10, start))
+        parts = []
+        for a, b in bounds:
+            a, b = a + start, b + start
+            run_in = min(a, start)
+            parts.append(self._segment_profile(y[:, a - run_in:b], run_in,
+                                               float(np.mean(trace[a:b])), fs))
+        n = np.array([p.n for p in parts])
+        w = n / n.sum()
+        return _Profile(
+            ll=sum(p.ll for p in parts), theta=sum(wk * p.theta for wk, p in zip(w, parts)),
+            ll_grid=sum(p.ll_grid for p in parts),
+            theta_grid=sum(wk * p.theta_grid for wk, p in zip(w, parts)),
+            ll_held=sum(p.ll_held for p in parts),
+            theta_held=sum(wk * p.theta_held for wk, p in zip(w, parts)), n=int(n.sum()),
+            track=sum(wk * p.track for wk, p in zip(w, parts)),
+            gap_se=np.sqrt(sum(p.gap_se**2 for p in parts)))
+
+    def _segment_profile(self, y: np.ndarray, start: int, speed_kmh: float,
+                         fs: float) -> _Profile:
+        """The bank over ``y[:, start:]`` at one speed [km/h] (``y`` shape (m, n_samples))."""
         m, n = y.shape[0], y.shape[1] - start
-        models = self.filter_models(rec.speed_kmh, fs)
+        track = self._track_profile(y, start, self._speed(speed_kmh), fs)
+        models = self.filter_models(speed_kmh, fs, track)
         n_hyp = self.hypothesis_labels_.size
         runs = [self._innovations(model, y, start) for model in models]
         bank, sens = runs[:n_hyp], runs[n_hyp:]
         out = _Profile(ll=np.empty(n_hyp), theta=np.zeros((n_hyp, _N_REDUCED)),
                        ll_grid=np.empty(n_hyp), theta_grid=np.zeros((n_hyp, _N_REDUCED)),
                        ll_held=np.empty(len(CORNERS)),
-                       theta_held=np.zeros((len(CORNERS), _N_REDUCED)), n=n)
+                       theta_held=np.zeros((len(CORNERS), _N_REDUCED)), n=n,
+                       track=np.array(track), gap_se=np.zeros(()))
         if sens:
             nominal = bank[int(np.flatnonzero(self.hypothesis_corners_ == "")[0])]
             J = np.stack([(s.nu - nominal.nu) / _SENSITIVITY_STEP for s in sens])  # (p, m, n)
@@ -804,11 +889,37 @@ class KalmanDetector(DamperDetector):
                 At, bt, gt = design.T.T @ A @ design.T, design.T.T @ b, design.T.T @ g
                 # One majorise-minimise step of (n m / 2) log q + (n / 2) g' theta, with
                 # q(theta) = c + 2 b' theta + theta' A theta (innovations linear in theta).
-                r = _box_qp(At, bt + gt * c / (2 * m), design.lower, design.upper)
+                r = box_qp(At, bt + gt * c / (2 * m), design.lower, design.upper)
                 q = max(c + 2 * bt @ r + r @ At @ r, 1e-12 * c)
                 ll[row] = _profiled_ll(q, run.logdet_sum + n * float(gt @ r), n, m)
                 theta[row, design.free] = r
+        # How much of the best fault's lead over the healthy bogie is chance: the
+        # standard error of the summed per-sample log-likelihood differences (Vuong's
+        # statistic for non-nested models), from batch means (the differences are
+        # correlated over a few filter time constants).
+        faults = np.flatnonzero(self.hypothesis_corners_ != "")
+        best = int(faults[np.argmax(out.ll[faults])])
+        d = (self._sample_ll(bank[best], out.theta[best], self._hypotheses()[best], _interval(
+            self, best), J if sens else None, g if sens else None)
+             - self._sample_ll(bank[0], out.theta[0], self._hypotheses()[0], (1.0, 1.0),
+                               J if sens else None, g if sens else None))
+        out.gap_se[...] = _batch_se(d)
         return out
+
+    def _sample_ll(self, run: _Innovations, theta: np.ndarray, hyp: Hypothesis,
+                   interval: tuple[float, float], J: np.ndarray | None,
+                   g: np.ndarray | None) -> np.ndarray:
+        """Per-sample log-likelihood of one profiled hypothesis, shape (n,); sums to its LL."""
+        nu, logdet = run.nu, run.logdet_sum / run.nu.shape[1]
+        if J is not None:
+            design = nuisance_design(hyp, interval, self.tolerance, self.mismatch)
+            direction = design.T @ theta[design.free]
+            nu = nu + np.tensordot(direction, J, axes=1)
+            logdet += float(g @ direction)
+        m, n = nu.shape
+        q = np.einsum("an,ab,bn->n", nu, np.linalg.inv(run.S), nu)
+        alpha = max(q.sum() / (n * m), 1e-300)
+        return -0.5 * (m * math.log(2 * math.pi * alpha) + logdet + q / alpha)
 
     def _scan(self, records: Sequence[Record]) -> _Profile:
         from threadpoolctl import threadpool_limits
@@ -821,6 +932,11 @@ class KalmanDetector(DamperDetector):
     def nuisance_estimates(self, records: Sequence[Record]) -> np.ndarray:
         """The profiled nuisance of every hypothesis: how the bogie differs from the model.
 
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+
         Returns
         -------
         ndarray, shape (n_records, n_hypotheses, len(REDUCED_NUISANCE))
@@ -830,74 +946,63 @@ class KalmanDetector(DamperDetector):
             failed damper's offset from its grid level (fraction of c_b).  Zero
             where a hypothesis holds a parameter fixed.
         """
-        return self._posterior(records)[0].theta
+        return self._scored(records).details.theta
 
     def log_likelihood(self, records: Sequence[Record]) -> np.ndarray:
         """Innovation log-likelihood of each hypothesis, profiled over the nuisance.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
 
         Returns
         -------
         ndarray, shape (n_records, n_hypotheses)
             Hypotheses in the order of ``hypothesis_labels_`` / ``hypothesis_levels_``.
         """
-        return self._posterior(records)[0].ll
+        return self._scored(records).details.ll
+
+    def _threshold_gap(self, prof: _Profile) -> np.ndarray:
+        """Per-sample lead the best fault needs over the healthy bogie, per record.
+
+        ``margin_`` plus ``gap_sigmas`` standard errors of the lead: a record's
+        chance lead falls as 1 / sqrt(n) and grows with how many hypotheses
+        compete, whatever the points, the speed and the record length.
+        """
+        return self.margin_ + self.gap_sigmas * prof.gap_se / prof.n
 
     def _class_ll(self, ll: np.ndarray) -> np.ndarray:
         """Best log-likelihood of each class, shape (n_records, 5) over ``LABELS``."""
         return np.column_stack([ll[:, self.hypothesis_labels_ == lab].max(axis=1)
                                 for lab in LABELS])
 
-    def _posterior(self, records: Sequence[Record]) -> tuple[_Profile, np.ndarray]:
-        from sklearn.utils.validation import check_is_fitted
+    def _evidence(self, records: list[Record]) -> Evidence:
+        """One pass of the bank over the records: class scores and severities.
 
-        check_is_fitted(self)
-        records = check_records(records, self.points_)
-        key = tuple((id(r.accelerations), r.speed_kmh, r.fs, r.analysis_start) for r in records)
-        memo = getattr(self, "_memo", None)
-        if memo is not None and memo[0] == key and memo[1] == self.get_params().__repr__():
-            return memo[2]
+        Class scores are a softmax of each class's best profiled log-likelihood
+        per sample, at ``temperature``, with ``margin_`` added to "none".  Not a
+        Bayesian posterior: a 2 km record's likelihood is so sharp (differences
+        of thousands between hypotheses) and the model never exact, so the
+        evidence is tempered per sample and calibrated by the margin instead.
+        """
         prof = self._scan(records)
         logit = self._class_ll(prof.ll) / (prof.n[:, None] * self.temperature)
-        logit[:, 0] += self.margin_ / self.temperature
+        logit[:, 0] += self._threshold_gap(prof) / self.temperature
         logit -= logit.max(axis=1, keepdims=True)
         classes = np.exp(logit)
         classes /= classes.sum(axis=1, keepdims=True)
-        result = (prof, classes)
-        self._memo = (key, self.get_params().__repr__(), result)
-        return result
+        return Evidence(classes, lambda labels: self._severity(prof, labels), prof)
 
-    def class_scores(self, records: Sequence[Record]) -> np.ndarray:
-        """Class scores over ``LABELS``, shape (n_records, 5); rows sum to 1.
-
-        A softmax of each class's best profiled log-likelihood per sample, at
-        ``temperature``, with ``margin_`` added to "none".  Not a Bayesian
-        posterior: a 2 km record's likelihood is so sharp (differences of
-        thousands between hypotheses) and the model never exact, so the
-        evidence is tempered per sample and calibrated by the margin instead.
-        """
-        return self._posterior(records)[1]
-
-    def remaining_fraction(self, records: Sequence[Record], labels: Sequence[str]) -> np.ndarray:
+    def _severity(self, prof: _Profile, labels: list[str]) -> np.ndarray:
         """Remaining damping of the damper in ``labels``, as a fraction of the bogie's own c_b.
 
         The vertex of a parabola through the profiled log-likelihoods of that
         damper's grid levels (the failed damper held at each level, the healthy
         bogie with that corner held at 1), levels being fractions of the bogie's
         own c_b (``(level + delta) (1 + g_d)``): a bogie whose dampers all sit
-        above or below the model's c_b is measured against its own.
-
-        Returns
-        -------
-        ndarray, shape (n_records,)
-            In [0, 1]; 1.0 for "none".
+        above or below the model's c_b is measured against its own.  In [0, 1].
         """
-        prof = self._posterior(records)[0]
-        labels = list(labels)
-        if len(labels) != prof.ll.shape[0]:
-            raise InputDataError(f"{len(labels)} labels for {prof.ll.shape[0]} records")
-        bad = [lab for lab in labels if lab not in LABELS]
-        if bad:
-            raise InputDataError(f"unknown damper label(s) {bad}; valid: {list(LABELS)}")
         out = np.ones(len(labels))
         for i, lab in enumerate(labels):
             if lab == "none":
