@@ -306,10 +306,11 @@ def run(args: argparse.Namespace) -> int:
         remove_stale,
     )
     from damperwatch.commands._common import input_paths, note
-    from damperwatch.datasets.generate import check_feasible
+    from damperwatch.datasets.generate import check_feasible, keep_large_arrays_mapped
     from damperwatch.datasets.store import open_dataset
     from damperwatch.exceptions import DamperwatchError, ParameterError
 
+    keep_large_arrays_mapped()  # this process is ours: record-sized arrays reuse their pages
     spec = spec_from_args(args)
     spec = _with_vehicle(spec, args)
     check_feasible(spec)
