@@ -11,25 +11,20 @@ import pytest
 #: Subpackages whose public API is checked.
 PACKAGES = ["damperwatch.simulators", "damperwatch.datasets", "damperwatch.experiments",
             "damperwatch.detectors", "damperwatch.commands", "damperwatch"]
-#: Known gaps in modules another engineer is rewriting this session (kalman: rms.py,
-#: kalman.py, shaping.py, hypotheses.py); listed by name so that nothing else slips.
+#: Known gaps in modules another engineer owns this session (kalman: the detector
+#: modules; realdata: records.py); listed by name so that nothing else slips.
 PENDING = {
+    "damperwatch.detectors.boxqp.box_qp",
     "damperwatch.detectors.hypotheses.check_levels",
-    "damperwatch.detectors.kalman.KalmanDetector.class_scores",
-    "damperwatch.detectors.kalman.KalmanDetector.filter_models",
-    "damperwatch.detectors.kalman.KalmanDetector.log_likelihood",
-    "damperwatch.detectors.kalman.KalmanDetector.nuisance_estimates",
-    "damperwatch.detectors.kalman.KalmanDetector.remaining_fraction",
-    "damperwatch.detectors.kalman.solve_riccati",
-    "damperwatch.detectors.rms.RMSDetector.class_scores",
+    "damperwatch.detectors.model_based.check_fraction",
+    "damperwatch.detectors.model_based.check_positive",
+    "damperwatch.detectors.riccati.solve_riccati",
     "damperwatch.detectors.rms.RMSDetector.log_likelihood",
     "damperwatch.detectors.rms.RMSDetector.references",
-    "damperwatch.detectors.rms.RMSDetector.remaining_fraction",
     "damperwatch.detectors.shaping.ShapingFilter.psd",
     "damperwatch.detectors.shaping.cross_level_constant",
     "damperwatch.detectors.shaping.cross_level_filter",
     "damperwatch.detectors.shaping.pade_delay",
-    # records.py: realdata is extending Record this session.
     "damperwatch.records.Record.channel",
     "damperwatch.records.Record.select",
 }
