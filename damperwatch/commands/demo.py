@@ -159,7 +159,8 @@ def run(args: argparse.Namespace) -> int:
         step("monitoring history: one vehicle's runs scored into a database ...")
         from damperwatch.monitoring.demo import demo_history
 
-        demo_history(folder, seed=args.seed, speeds=DEMO_SPEEDS, overwrite=args.overwrite)
+        demo_history(folder, seed=args.seed, speeds=DEMO_SPEEDS, overwrite=args.overwrite,
+                     shown=final if final is not None else folder)
         step("done")
         if final is not None:
             print(f"files in {final}: {', '.join(p.name for p in paths.values())}, "

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import io
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,8 @@ def _level(run: int) -> float:
 
 
 def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
-                 overwrite: bool = False, print_=print) -> dict:
+                 overwrite: bool = False, print_=print, shown: str | Path | None = None
+                 ) -> dict:
     """Simulate, score into a history and trend one vehicle; write the trend figure.
 
     Runs of 1 km at ``speeds`` in turn, one a day: ``DEMO_HEALTHY_RUNS`` healthy,
@@ -45,6 +45,9 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
         Replace an earlier demo history and figure.
     print_ : callable
         Where the report lines go.
+    shown : path-like, optional
+        The folder the files will be found in, if ``folder`` is a staging folder
+        published later (file names in the history and the report use it).
 
     Returns
     -------
@@ -52,18 +55,18 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
         The vehicle's ``trend --json`` object, plus the paths under "files".
     """
     from damperwatch.atomic import atomic_output, check_writable
-    from damperwatch.commands.score import score_files
     from damperwatch.commands.trend import format_trend
-    from damperwatch.datasets.csvio import write_csv
+    from damperwatch.datasets.csvio import read_csv, write_csv
     from damperwatch.detectors.kalman import KalmanDetector
     from damperwatch.monitoring.plots import plot_trend
-    from damperwatch.monitoring.record import HistoryWriter
+    from damperwatch.monitoring.record import HistoryWriter, history_payload
     from damperwatch.monitoring.simulated import simulated_vehicle, vehicle_run
     from damperwatch.monitoring.store import read_runs
     from damperwatch.monitoring.trend import vehicle_trend
     from damperwatch.records import Record
 
     folder = Path(folder)
+    place = Path(shown) if shown is not None else folder
     db, figure, csv_dir = folder / "history.sqlite", folder / "trend_demo.png", folder / "history"
     check_writable(db, overwrite)
     check_writable(figure, overwrite)
@@ -90,10 +93,11 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
                             {**record.metadata, "vehicle_id": "demo",
                              "start_time": (start + _dt.timedelta(days=k)).isoformat()})
             write_csv(record, path, overwrite=True)
-            out = io.StringIO()
-            score_files(detector, [str(path)], speed, skip=record.analysis_start,
-                        as_json=True, out=out, history=history)
-            if loss and '"damper": "21"' in out.getvalue():
+            # Read back and scored as 'damperwatch score FILE --history' does.
+            payload = history_payload(detector, path, read_csv(path, speed_kmh=speed))
+            payload["file_name"] = str(place / "history" / path.name)
+            history.append(payload)
+            if loss and payload["verdict"] == "21":
                 flagged.append(k)
     runs = read_runs(db)["demo"]
     trend = vehicle_trend("demo", runs, reference_runs=DEMO_HEALTHY_RUNS)
@@ -110,7 +114,8 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
     if alarm:
         print_(f"  the sequential test raised the alarm at run {alarm[0]['run']}, damper 21 at "
                f"{_level(alarm[0]['run']):.2f} of its damping")
-    print_(f"  figure: {figure}  (same as: damperwatch trend {db} --reference-runs "
-           f"{DEMO_HEALTHY_RUNS} -o {folder})")
-    result["files"] = {"history": str(db), "figure": str(figure), "csv": str(csv_dir)}
+    print_(f"  figure: {place / figure.name}  (same as: damperwatch trend "
+           f"{place / db.name} --reference-runs {DEMO_HEALTHY_RUNS} -o {place})")
+    result["files"] = {"history": str(place / db.name), "figure": str(place / figure.name),
+                       "csv": str(place / csv_dir.name)}
     return result
