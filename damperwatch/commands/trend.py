@@ -12,7 +12,13 @@ __all__ = ["format_trend", "register", "run"]
 
 
 def register(subparsers) -> None:
-    """Add the ``trend`` parser."""
+    """Add the ``trend`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The command line's subparsers.
+    """
     p = subparsers.add_parser(
         "trend", help="per-damper sequential test over a monitoring history",
         description="Read a monitoring history (damperwatch score --history) and, per vehicle "
@@ -74,7 +80,18 @@ def _figure_name(vehicle_id: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print (and plot) every vehicle's trend."""
+    """Print (and plot) every vehicle's trend.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        Exit status (0 success).
+    """
     from pathlib import Path
 
     from damperwatch.atomic import atomic_output, check_writable

@@ -8,17 +8,20 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEMO_HEALTHY_RUNS", "DEMO_LOSS_RUNS", "demo_history"]
+__all__ = ["DEMO_FINAL_LEVEL", "DEMO_HEALTHY_RUNS", "DEMO_LOSS_RUNS", "demo_history"]
 
 #: Healthy runs at the start of the demo history (its baseline).
-DEMO_HEALTHY_RUNS = 15
-#: Runs over which damper 21 then loses 2 % of its damping per run (to 0.8).
-DEMO_LOSS_RUNS = 10
+DEMO_HEALTHY_RUNS = 10
+#: Runs over which damper 21 then loses damping at a constant rate, to 0.8.
+DEMO_LOSS_RUNS = 8
+#: Damper 21's remaining fraction at the end of the demo history.
+DEMO_FINAL_LEVEL = 0.8
 
 
 def _level(run: int) -> float:
     """Damper 21's remaining fraction of its own damping in demo run ``run``."""
-    return 1.0 - 0.02 * max(0, run - DEMO_HEALTHY_RUNS + 1)
+    step = (1.0 - DEMO_FINAL_LEVEL) / DEMO_LOSS_RUNS
+    return 1.0 - step * max(0, run - DEMO_HEALTHY_RUNS + 1)
 
 
 def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
@@ -27,7 +30,8 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
     """Simulate, score into a history and trend one vehicle; write the trend figure.
 
     Runs of 1 km at ``speeds`` in turn, one a day: ``DEMO_HEALTHY_RUNS`` healthy,
-    then damper 21 losing 2 % of its damping per run.  Each run is written as a
+    then damper 21 losing damping steadily to ``DEMO_FINAL_LEVEL`` over
+    ``DEMO_LOSS_RUNS`` runs.  Each run is written as a
     CSV file with a ``# start_time:`` line, scored by the Kalman bank as
     ``damperwatch score FILE --history history.sqlite --vehicle-id demo`` does,
     and the history is trended as ``damperwatch trend`` does.
@@ -103,8 +107,10 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
     trend = vehicle_trend("demo", runs, reference_runs=DEMO_HEALTHY_RUNS)
     with atomic_output(figure, overwrite=True) as tmp:
         plot_trend(trend, tmp)
-    print_(f"history: {DEMO_HEALTHY_RUNS} healthy runs, then damper 21 losing 2 % of its "
-           f"damping per run ({DEMO_LOSS_RUNS} runs, to 0.80); single-run verdicts flagged "
+    step = (1.0 - DEMO_FINAL_LEVEL) / DEMO_LOSS_RUNS
+    print_(f"history: {DEMO_HEALTHY_RUNS} healthy runs, then damper 21 losing {step:.1%} of "
+           f"its damping per run ({DEMO_LOSS_RUNS} runs, to {DEMO_FINAL_LEVEL:.2f}); single-run "
+           "verdicts flagged "
            f"damper 21 in {len(flagged)} of those {DEMO_LOSS_RUNS}"
            + (f", first at run {flagged[0]} ({_level(flagged[0]):.2f} of its damping)"
               if flagged else ""))
