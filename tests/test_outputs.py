@@ -35,9 +35,15 @@ def test_stale_temporaries_of_dead_writers_are_removed_live_ones_kept(tmp_path):
         p.write_text("x")
     folder.mkdir()
     (folder / "f").write_text("x")
+    # Earlier versions named no pid: theirs go once an hour old, not before.
+    legacy_old = tmp_path / ".out.csv.k2j4x9_a.part"
+    legacy_new = tmp_path / ".out.csv.q8w7e6r5.part"
+    for p in (legacy_old, legacy_new):
+        p.write_text("x")
+    os.utime(legacy_old, (time.time() - 7200, time.time() - 7200))
     removed = remove_stale(target)
-    assert sorted(removed) == sorted([dead, folder])
-    assert live.exists() and other.exists()
+    assert sorted(removed) == sorted([dead, folder, legacy_old])
+    assert live.exists() and other.exists() and legacy_new.exists()
 
 
 def test_atomic_folder_publishes_all_files_at_once_or_none(tmp_path):
@@ -187,11 +193,21 @@ def _evaluation_looks_finished(folder) -> bool:
     return (folder / "evaluation.json").exists()
 
 
+@pytest.fixture(scope="module")
+def old_evaluation(tiny_dataset, tmp_path_factory):
+    """A finished evaluation folder of ``tiny_dataset`` (copy it before changing it)."""
+    out = tmp_path_factory.mktemp("old") / "ev"
+    assert main(["evaluate", str(tiny_dataset), "--detector", "rms", "-o", str(out)]) == 0
+    return out
+
+
 @pytest.mark.parametrize("after", [0, 1, 3])
 def test_evaluate_killed_over_an_old_run_never_mixes_runs_in_a_finished_looking_folder(
-        after, tiny_dataset, tmp_path):
+        after, tiny_dataset, old_evaluation, tmp_path):
+    import shutil
+
     out = tmp_path / "ev"
-    assert main(["evaluate", str(tiny_dataset), "--detector", "rms", "-o", str(out)]) == 0
+    shutil.copytree(old_evaluation, out)
     old = {p.name: p.read_bytes() for p in out.iterdir()}
     code = _SLOW_PUBLISH + textwrap.dedent(f"""
         from damperwatch.cli import main
@@ -213,6 +229,9 @@ def test_evaluate_killed_over_an_old_run_never_mixes_runs_in_a_finished_looking_
         assert sum(line.startswith("moved") and publishing(line.split(" ", 1)[1])
                    for line in lines) == after
         assert not _evaluation_looks_finished(out)
+    assert any(p.name.endswith(".tmp") for p in tmp_path.iterdir())  # the killed run's
+    if after != 1:
+        return
     # The next run cleans the stale staging folder and completes.
     assert main(["evaluate", str(tiny_dataset), "--detector", "rms", "-o", str(out),
                  "--overwrite", "--max-records", "1"]) == 0
@@ -290,3 +309,16 @@ def test_generate_overwrite_killed_keeps_the_old_file_whole(tiny_copy, tmp_path)
                  "--overwrite"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == \
         ["tiny.h5"]
+
+
+def test_demo_checks_all_its_outputs_before_any_work(tmp_path, capsys):
+    out = tmp_path / "demo"
+    (out / "evaluation").mkdir(parents=True)
+    (out / "evaluation" / "confusion.png").write_text("old")
+    started = time.perf_counter()
+    assert main(["demo", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "confusion.png" in err and "--overwrite" in err
+    assert time.perf_counter() - started < 30  # refused before generating anything
+    assert [p.name for p in out.rglob("*")] == ["evaluation", "confusion.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]

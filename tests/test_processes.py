@@ -56,7 +56,8 @@ def test_generate_workers_die_when_the_parent_is_killed(tmp_path):
         deadline = time.monotonic() + 60
         workers: set[int] = set()
         while time.monotonic() < deadline and len(workers) < 2:
-            workers = {p for p in _children(proc.pid) if "LokyProcess" in _cmdline(p)}
+            # Forked workers (Linux) or loky processes, whichever the generator starts.
+            workers = {p for p in _children(proc.pid) if "resource_tracker" not in _cmdline(p)}
             time.sleep(0.2)
         assert len(workers) >= 2, "the workers did not start"
         workers |= _children(proc.pid)  # and the resource trackers
@@ -180,3 +181,17 @@ def test_quiet_leaves_out_the_notes_and_keeps_the_results(tmp_path, capsys):
     quiet = capsys.readouterr().out
     assert "wrote" in loud and "wrote" not in quiet
     assert "B22" in quiet and (tmp_path / "b.csv").exists()  # the table and the file remain
+
+
+def test_a_worker_whose_parent_died_before_it_started_exits_and_a_program_does_not():
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    env = dict(os.environ, DAMPERWATCH_PARENT_PID=str(dead.pid))
+    worker = subprocess.run(
+        [sys.executable, "-c", "import multiprocessing as mp\n"
+         "mp.current_process().name = 'LokyProcess-1'\nimport damperwatch\nprint('alive')"],
+        env=env, capture_output=True, text=True, timeout=60)
+    program = subprocess.run([sys.executable, "-c", "import damperwatch\nprint('alive')"],
+                             env=env, capture_output=True, text=True, timeout=60)
+    assert worker.returncode == 1 and worker.stdout == ""
+    assert program.returncode == 0 and program.stdout == "alive\n"

@@ -297,16 +297,24 @@ def run(args: argparse.Namespace) -> int:
     import sys
     import time
 
-    from damperwatch.atomic import atomic_output, check_writable, file_lock, remove_stale
-    from damperwatch.commands._common import note
-    from damperwatch.datasets.generate import check_feasible
+    from damperwatch.atomic import (
+        atomic_output,
+        check_not_input,
+        check_writable,
+        file_lock,
+        remove_stale,
+    )
+    from damperwatch.commands._common import input_paths, note
+    from damperwatch.datasets.generate import check_feasible, keep_large_arrays_mapped
     from damperwatch.datasets.store import open_dataset
     from damperwatch.exceptions import DamperwatchError, ParameterError
 
+    keep_large_arrays_mapped()  # this process is ours: record-sized arrays reuse their pages
     spec = spec_from_args(args)
     spec = _with_vehicle(spec, args)
     check_feasible(spec)
     out = Path(args.output)
+    check_not_input(out, input_paths(args))
     check_dataset_size(spec, out, overwrite=args.overwrite)
     client = None
     if args.dask:
