@@ -145,7 +145,7 @@ class SequentialTest(BaseEstimator):
         false alarms of a bogie's four dampers over 1000 healthy runs by 0.04.
     design_loss : float
         Loss of the remaining-fraction estimate the test is tuned to (fraction
-        of c_b).  0.05: what a damper at 0.9 of c_b does to the Kalman bank's
+        of c_b).  0.03: the mean drop a damper at 0.9 of c_b causes in the Kalman bank's
         estimate (``docs/monitoring.md``).
     min_scale : float
         Floor of the healthy spread of the estimate (fraction of c_b).  0.015:
