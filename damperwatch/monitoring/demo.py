@@ -4,30 +4,34 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import io
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEMO_HEALTHY_RUNS", "DEMO_LOSS_RUNS", "demo_history"]
+__all__ = ["DEMO_FINAL_LEVEL", "DEMO_HEALTHY_RUNS", "DEMO_LOSS_RUNS", "demo_history"]
 
 #: Healthy runs at the start of the demo history (its baseline).
-DEMO_HEALTHY_RUNS = 15
-#: Runs over which damper 21 then loses 2 % of its damping per run (to 0.8).
-DEMO_LOSS_RUNS = 10
+DEMO_HEALTHY_RUNS = 10
+#: Runs over which damper 21 then loses damping at a constant rate, to 0.8.
+DEMO_LOSS_RUNS = 8
+#: Damper 21's remaining fraction at the end of the demo history.
+DEMO_FINAL_LEVEL = 0.8
 
 
 def _level(run: int) -> float:
     """Damper 21's remaining fraction of its own damping in demo run ``run``."""
-    return 1.0 - 0.02 * max(0, run - DEMO_HEALTHY_RUNS + 1)
+    step = (1.0 - DEMO_FINAL_LEVEL) / DEMO_LOSS_RUNS
+    return 1.0 - step * max(0, run - DEMO_HEALTHY_RUNS + 1)
 
 
 def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
-                 overwrite: bool = False, print_=print) -> dict:
+                 overwrite: bool = False, print_=print, shown: str | Path | None = None
+                 ) -> dict:
     """Simulate, score into a history and trend one vehicle; write the trend figure.
 
     Runs of 1 km at ``speeds`` in turn, one a day: ``DEMO_HEALTHY_RUNS`` healthy,
-    then damper 21 losing 2 % of its damping per run.  Each run is written as a
+    then damper 21 losing damping steadily to ``DEMO_FINAL_LEVEL`` over
+    ``DEMO_LOSS_RUNS`` runs.  Each run is written as a
     CSV file with a ``# start_time:`` line, scored by the Kalman bank as
     ``damperwatch score FILE --history history.sqlite --vehicle-id demo`` does,
     and the history is trended as ``damperwatch trend`` does.
@@ -45,6 +49,9 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
         Replace an earlier demo history and figure.
     print_ : callable
         Where the report lines go.
+    shown : path-like, optional
+        The folder the files will be found in, if ``folder`` is a staging folder
+        published later (file names in the history and the report use it).
 
     Returns
     -------
@@ -52,18 +59,18 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
         The vehicle's ``trend --json`` object, plus the paths under "files".
     """
     from damperwatch.atomic import atomic_output, check_writable
-    from damperwatch.commands.score import score_files
     from damperwatch.commands.trend import format_trend
-    from damperwatch.datasets.csvio import write_csv
+    from damperwatch.datasets.csvio import read_csv, write_csv
     from damperwatch.detectors.kalman import KalmanDetector
     from damperwatch.monitoring.plots import plot_trend
-    from damperwatch.monitoring.record import HistoryWriter
+    from damperwatch.monitoring.record import HistoryWriter, history_payload
     from damperwatch.monitoring.simulated import simulated_vehicle, vehicle_run
     from damperwatch.monitoring.store import read_runs
     from damperwatch.monitoring.trend import vehicle_trend
     from damperwatch.records import Record
 
     folder = Path(folder)
+    place = Path(shown) if shown is not None else folder
     db, figure, csv_dir = folder / "history.sqlite", folder / "trend_demo.png", folder / "history"
     check_writable(db, overwrite)
     check_writable(figure, overwrite)
@@ -90,17 +97,20 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
                             {**record.metadata, "vehicle_id": "demo",
                              "start_time": (start + _dt.timedelta(days=k)).isoformat()})
             write_csv(record, path, overwrite=True)
-            out = io.StringIO()
-            score_files(detector, [str(path)], speed, skip=record.analysis_start,
-                        as_json=True, out=out, history=history)
-            if loss and '"damper": "21"' in out.getvalue():
+            # Read back and scored as 'damperwatch score FILE --history' does.
+            payload = history_payload(detector, path, read_csv(path, speed_kmh=speed))
+            payload["file_name"] = str(place / "history" / path.name)
+            history.append(payload)
+            if loss and payload["verdict"] == "21":
                 flagged.append(k)
     runs = read_runs(db)["demo"]
     trend = vehicle_trend("demo", runs, reference_runs=DEMO_HEALTHY_RUNS)
     with atomic_output(figure, overwrite=True) as tmp:
         plot_trend(trend, tmp)
-    print_(f"history: {DEMO_HEALTHY_RUNS} healthy runs, then damper 21 losing 2 % of its "
-           f"damping per run ({DEMO_LOSS_RUNS} runs, to 0.80); single-run verdicts flagged "
+    step = (1.0 - DEMO_FINAL_LEVEL) / DEMO_LOSS_RUNS
+    print_(f"history: {DEMO_HEALTHY_RUNS} healthy runs, then damper 21 losing {step:.1%} of "
+           f"its damping per run ({DEMO_LOSS_RUNS} runs, to {DEMO_FINAL_LEVEL:.2f}); single-run "
+           "verdicts flagged "
            f"damper 21 in {len(flagged)} of those {DEMO_LOSS_RUNS}"
            + (f", first at run {flagged[0]} ({_level(flagged[0]):.2f} of its damping)"
               if flagged else ""))
@@ -110,7 +120,8 @@ def demo_history(folder: str | Path, seed: int = 0, speeds=(80.0, 120.0, 160.0),
     if alarm:
         print_(f"  the sequential test raised the alarm at run {alarm[0]['run']}, damper 21 at "
                f"{_level(alarm[0]['run']):.2f} of its damping")
-    print_(f"  figure: {figure}  (same as: damperwatch trend {db} --reference-runs "
-           f"{DEMO_HEALTHY_RUNS} -o {folder})")
-    result["files"] = {"history": str(db), "figure": str(figure), "csv": str(csv_dir)}
+    print_(f"  figure: {place / figure.name}  (same as: damperwatch trend "
+           f"{place / db.name} --reference-runs {DEMO_HEALTHY_RUNS} -o {place})")
+    result["files"] = {"history": str(place / db.name), "figure": str(place / figure.name),
+                       "csv": str(place / csv_dir.name)}
     return result
