@@ -21,6 +21,21 @@ def box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
     singular A, as the redundant common + per-corner changes make it), a
     projected steepest-descent step is taken instead.  A few steps for these
     8-12 variables.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        Symmetric positive semi-definite.
+    u : ndarray, shape (n,)
+    lower, upper : ndarray, shape (n,)
+        Bounds, ``lower <= upper``.
+    max_iter : int
+        Most projected Newton steps.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The minimiser (within the bounds).
     """
     n = u.size
     x = np.clip(np.zeros(n), lower, upper)

@@ -31,6 +31,17 @@ __all__ = ["Evidence", "ModelBasedDetector", "check_fraction", "check_positive"]
 def check_positive(name: str, value: float, unit: str, allow_zero: bool = False) -> float:
     """Validate a finite positive (or non-negative) number; returns it as a float.
 
+    Parameters
+    ----------
+    name : str
+        Parameter name, for the message.
+    value : float
+        The value given.
+    unit : str
+        Its unit, for the message.
+    allow_zero : bool
+        Accept 0.
+
     Raises
     ------
     ParameterError
@@ -46,6 +57,15 @@ def check_positive(name: str, value: float, unit: str, allow_zero: bool = False)
 
 def check_fraction(name: str, value: float, upper: float = 0.25) -> float:
     """Validate a half-width fraction in ``[0, upper)``; returns it as a float.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name, for the message.
+    value : float
+        The value given.
+    upper : float
+        Exclusive upper bound.
 
     Raises
     ------

@@ -30,6 +30,10 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
     H : ndarray, shape (m, n)
     Q : ndarray, shape (n, n)
     R : ndarray, shape (m, m)
+    tol : float
+        Relative change of the iterate at which the doubling stops.
+    max_iter : int
+        Most doubling steps before falling back on scipy.
 
     Returns
     -------
