@@ -19,7 +19,21 @@ can be replayed offline.  Usage::
 
 Writes JSON (``analysis/output/robust_kalman*.json``): per configuration the
 false-alarm rate on the healthy records, the right-damper rate and severity MAE
-per level, with record counts.
+per level, with record counts, and every record's evidence.
+
+Runs behind ``docs/detectors.md`` (tuning seeds 100 and 200, held out 400-700)::
+
+    --n-healthy 120 --n-per-cell 4 --seed 100 --configs track,delay,baseline  # _steps
+    --n-healthy 120 --n-per-cell 4 --seed 100 --configs default               # _tune4
+    --n-healthy 120 --n-per-cell 4 --seed 100 --configs mismatch10            # _tune4_m10
+    --n-healthy 80 --n-per-cell 2 --seed 200 --points B21,B22 --configs default  # _b21b22_probe
+    --n-healthy 150 --n-per-cell 4 --seed 400 --configs default               # _eval4
+    --n-healthy 100 --n-per-cell 4 --seed 500 --points B21,B22 --configs default  # _eval_b21b22
+    --n-healthy 30 --n-per-cell 0 --seed 600 --length 500 --fs 1000            # _500m_1000hz
+    --n-healthy 20 --n-per-cell 0 --seed 700 --length 5000 --fs 100            # _5km_100hz
+
+(the b21b22 probe ran at margin 0.0034; its margins were replayed offline from
+the stored evidence, which is how ``DEFAULT_MARGINS`` was chosen.)
 """
 
 from __future__ import annotations

@@ -61,7 +61,7 @@ import scipy.linalg
 import scipy.signal
 from sklearn.utils.validation import check_is_fitted
 
-from damperwatch.detectors.base import LABELS
+from damperwatch.detectors.base import LABELS, check_records
 from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
 from damperwatch.detectors.model_based import (
@@ -740,8 +740,8 @@ class KalmanDetector(ModelBasedDetector):
             models += [self._model(q, d, v, fs, track) for q, d in _sensitivity_states(p)]
         return models
 
-    def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float
-                       ) -> tuple[float, float, float]:
+    def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float,
+                       family: bool = True) -> tuple[float, float, float]:
         """Delay factor, cross-level sigma and sensor noise that fit the healthy model best.
 
         Coordinate search of the nominal healthy filter's likelihood (its
@@ -770,7 +770,7 @@ class KalmanDetector(ModelBasedDetector):
             d = max(grid, key=lambda x: ll((x, *best[1:])))
             d = max((d - step / 2, d, d + step / 2), key=lambda x: ll((x, *best[1:])))
             best = (d, *best[1:])
-        if self.profile_track:
+        if self.profile_track and family:
             xl = max((r * self.sigma for r in CROSS_LEVEL_RATIOS),
                      key=lambda x: ll((best[0], x, best[2])))
             best = (best[0], xl, best[2])
@@ -800,7 +800,7 @@ class KalmanDetector(ModelBasedDetector):
                               - m * math.log(2 * math.pi)))
         return _Innovations(run.innovations[start:].T, run.S, logdet)
 
-    def _record_profile(self, rec: Record) -> _Profile:
+    def _record_profile(self, rec: Record, family: bool = True) -> _Profile:
         """Profile every hypothesis of the bank over the nuisance, for one record.
 
         A record with a ``speed_trace`` that varies by more than
@@ -820,7 +820,7 @@ class KalmanDetector(ModelBasedDetector):
             )
         trace = getattr(rec, "speed_trace", None)
         if trace is None:
-            return self._segment_profile(y, start, float(rec.speed_kmh), fs)
+            return self._segment_profile(y, start, float(rec.speed_kmh), fs, family)
         trace = np.asarray(trace, dtype=float)[::step]
         if trace.shape != (y.shape[1],) or not np.all(np.isfinite(trace) & (trace > 0)):
             raise InputDataError(f"speed_trace must hold {rec.n_samples} positive speeds in "
@@ -831,7 +831,7 @@ class KalmanDetector(ModelBasedDetector):
             a, b = a + start, b + start
             run_in = min(a, start)
             parts.append(self._segment_profile(y[:, a - run_in:b], run_in,
-                                               float(np.mean(trace[a:b])), fs))
+                                               float(np.mean(trace[a:b])), fs, family))
         n = np.array([p.n for p in parts])
         w = n / n.sum()
         return _Profile(
@@ -844,10 +844,10 @@ class KalmanDetector(ModelBasedDetector):
             gap_se=np.sqrt(sum(p.gap_se**2 for p in parts)))
 
     def _segment_profile(self, y: np.ndarray, start: int, speed_kmh: float,
-                         fs: float) -> _Profile:
+                         fs: float, family: bool = True) -> _Profile:
         """The bank over ``y[:, start:]`` at one speed [km/h] (``y`` shape (m, n_samples))."""
         m, n = y.shape[0], y.shape[1] - start
-        track = self._track_profile(y, start, self._speed(speed_kmh), fs)
+        track = self._track_profile(y, start, self._speed(speed_kmh), fs, family)
         models = self.filter_models(speed_kmh, fs, track)
         n_hyp = self.hypothesis_labels_.size
         runs = [self._innovations(model, y, start) for model in models]
@@ -921,12 +921,12 @@ class KalmanDetector(ModelBasedDetector):
         alpha = max(q.sum() / (n * m), 1e-300)
         return -0.5 * (m * math.log(2 * math.pi * alpha) + logdet + q / alpha)
 
-    def _scan(self, records: Sequence[Record]) -> _Profile:
+    def _scan(self, records: Sequence[Record], family: bool = True) -> _Profile:
         from threadpoolctl import threadpool_limits
 
         # Small matrices: threaded BLAS only adds overhead (4x slower on 2 busy cores).
         with threadpool_limits(limits=1, user_api="blas"):
-            out = [self._record_profile(r) for r in records]
+            out = [self._record_profile(r, family) for r in records]
         return _Profile(*(np.stack([getattr(o, f) for o in out]) for f in _Profile.__annotations__))
 
     def nuisance_estimates(self, records: Sequence[Record]) -> np.ndarray:
@@ -945,8 +945,16 @@ class KalmanDetector(ModelBasedDetector):
             change, each corner's stiffness change, m_b, J_btheta, and the
             failed damper's offset from its grid level (fraction of c_b).  Zero
             where a hypothesis holds a parameter fixed.
+
+        Notes
+        -----
+        Estimated at the model's cross-level and sensor-noise intensities (the
+        delay still profiled): the track family of the decision
+        (``profile_track``) would take up part of a bogie change in the sensor
+        noise (c_b 8 % up read as 11 % with it, 6-7 % without).
         """
-        return self._scored(records).details.theta
+        check_is_fitted(self)
+        return self._scan(check_records(records, self.points_), family=False).theta
 
     def log_likelihood(self, records: Sequence[Record]) -> np.ndarray:
         """Innovation log-likelihood of each hypothesis, profiled over the nuisance.
