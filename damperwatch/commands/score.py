@@ -161,6 +161,13 @@ def register(subparsers) -> None:
 
     add_vehicle_argument(p)
     _add_scale_arguments(p)
+    p.add_argument("--history", metavar="DB.sqlite",
+                   help="append each scored file to this monitoring history (SQLite; created "
+                        "if missing; see damperwatch trend)")
+    p.add_argument("--vehicle-id", metavar="ID", help="vehicle the files were recorded on, "
+                   "for --history (default: each file's '# vehicle_id:' line)")
+    p.add_argument("--time", metavar="ISO-8601", help="start time of the runs for --history "
+                   "(default: each file's '# start_time:' line, else its modification time)")
     p.set_defaults(run=run)
 
 
@@ -264,8 +271,11 @@ def format_detection(path: str, det: dict) -> str:
             f"[{det['detector']}]")
 
 
-def _score_one(detector, path: str, options: dict) -> dict:
-    """One file's verdict as a JSON-ready dict, or ``{"file", "error"}``."""
+def _score_one(detector, path: str, options: dict, history: tuple = (False, None)) -> dict:
+    """One file's verdict as a JSON-ready dict, or ``{"file", "error"}``.
+
+    ``history = (True, time)`` adds the file's monitoring-history row under "history".
+    """
     from damperwatch.datasets.csvio import read_csv
     from damperwatch.exceptions import DamperwatchError
 
@@ -274,6 +284,10 @@ def _score_one(detector, path: str, options: dict) -> dict:
         record = read_csv(path, required=required or None, **options)
         check_speed(record, path)
         result = detector.detect([record])[0].to_dict()
+        if history[0]:
+            from damperwatch.monitoring.record import history_payload
+
+            result["history"] = history_payload(detector, path, record, history[1])
     except (DamperwatchError, OSError) as exc:
         message = str(exc) if isinstance(exc, DamperwatchError) else \
             f"{exc.strerror or exc} {exc.filename or ''}".rstrip()
@@ -285,7 +299,7 @@ def _score_one(detector, path: str, options: dict) -> dict:
 def score_files(detector, files: list[str], speed_kmh: float | None = None,
                 fs: float | None = None, units: str = "m/s2", skip: float | None = None,
                 as_json: bool = False, out=None, err=None, options: dict | None = None,
-                jobs: int = 1, dask: str | None = None) -> int:
+                jobs: int = 1, dask: str | None = None, history=None) -> int:
     """Score each file, print its verdict in the order given; a bad file is reported.
 
     Parameters
@@ -308,19 +322,31 @@ def score_files(detector, files: list[str], speed_kmh: float | None = None,
         output order is the order of ``files`` whatever the workers.
     dask : str, optional
         Address of a Dask scheduler to score on instead (``joblib``'s dask backend).
+    history : HistoryWriter, optional
+        An entered :class:`~damperwatch.monitoring.record.HistoryWriter` each
+        scored file is appended to (a file it cannot take counts as failed).
 
     Returns
     -------
     int
         Number of files that could not be scored.
     """
+    from damperwatch.exceptions import DamperwatchError
+
     out = out or sys.stdout
     err = err or sys.stderr
     if options is None:
         options = {"speed_kmh": speed_kmh, "fs": fs, "units": units, "analysis_start": skip}
-    results = _map_files(detector, files, options, jobs, dask)
+    results = _map_files(detector, files, options, jobs, dask,
+                         (history is not None, getattr(history, "time", None)))
     failures = 0
     for result in results:
+        payload = result.pop("history", None)
+        if history is not None and payload is not None:
+            try:
+                history.append(payload)
+            except DamperwatchError as exc:
+                result = {"file": result["file"], "error": f"history: {exc}"}
         if "error" in result:
             failures += 1
             print(f"damperwatch score: error: {result['file']}: {result['error']}", file=err)
@@ -334,18 +360,18 @@ def score_files(detector, files: list[str], speed_kmh: float | None = None,
     return failures
 
 
-def _map_files(detector, files: list[str], options: dict, jobs: int, dask: str | None
-               ) -> list[dict]:
+def _map_files(detector, files: list[str], options: dict, jobs: int, dask: str | None,
+               history: tuple = (False, None)) -> list[dict]:
     """``_score_one`` over the files, serially, with joblib processes, or on Dask."""
     from damperwatch.exceptions import ParameterError
 
     if jobs == 0:
         raise ParameterError("--jobs must be a non-zero integer (-1 = all cores)")
     if dask is None and (jobs == 1 or len(files) == 1):
-        return [_score_one(detector, path, options) for path in files]
+        return [_score_one(detector, path, options, history) for path in files]
     import joblib
 
-    tasks = (joblib.delayed(_score_one)(detector, path, options) for path in files)
+    tasks = (joblib.delayed(_score_one)(detector, path, options, history) for path in files)
     if dask is None:
         return joblib.Parallel(n_jobs=jobs)(tasks)
     try:
@@ -383,13 +409,25 @@ def run(args: argparse.Namespace) -> int:
     options = read_options(args)
     detector = scoring_detector(args.detector, args.model, split_points(args.points),
                                 vehicle_from_args(args))
-    if args.window is not None:
-        from damperwatch.commands.score_windows import score_windows
+    import contextlib
 
-        failures = score_windows(detector, args.files, args.window, options, args.json)
-    else:
-        failures = score_files(detector, args.files, as_json=args.json, options=options,
-                               jobs=args.jobs, dask=args.dask)
+    from damperwatch.exceptions import ParameterError
+    from damperwatch.monitoring.record import HistoryWriter
+
+    if args.history is None and (args.vehicle_id is not None or args.time is not None):
+        raise ParameterError("--vehicle-id and --time go with --history DB.sqlite")
+    if args.history is not None and args.window is not None:
+        raise ParameterError("--history takes whole-file verdicts; drop --window")
+    with contextlib.ExitStack() as stack:
+        history = None if args.history is None else stack.enter_context(HistoryWriter(
+            args.history, args.vehicle_id, detector, model=args.model, time=args.time))
+        if args.window is not None:
+            from damperwatch.commands.score_windows import score_windows
+
+            failures = score_windows(detector, args.files, args.window, options, args.json)
+        else:
+            failures = score_files(detector, args.files, as_json=args.json, options=options,
+                                   jobs=args.jobs, dask=args.dask, history=history)
     if failures:
         print(f"damperwatch score: {failures} of {len(args.files)} file(s) could not be scored",
               file=sys.stderr)
