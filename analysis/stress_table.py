@@ -313,7 +313,10 @@ def main(argv: list[str] | None = None) -> int:
                           args.seed)
         records = load_records(specs, cache, args.jobs)
         out.setdefault("pairs", {})
-        for pair in itertools.combinations(POINTS, 2):
+        # The rear and the front pair first (issue 8's two-point targets), then the rest.
+        first = [("B21", "B22"), ("B11", "B12")]
+        order = first + [p for p in itertools.combinations(POINTS, 2) if p not in first]
+        for pair in order:
             if ",".join(pair) in out["pairs"]:
                 continue
             t0 = time.perf_counter()
@@ -330,8 +333,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _write(out: dict, path: str) -> None:
+    """Write ``out``, merging its rows and pairs into what the file holds (two runs of
+    the script may add rows and pairs to one file at the same time)."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
+    if target.exists():
+        on_disk = json.loads(target.read_text())
+        for key in ("rows", "pairs"):
+            if key in on_disk or key in out:
+                out[key] = {**on_disk.get(key, {}), **out.get(key, {})}
     tmp = target.with_suffix(".tmp")
     tmp.write_text(json.dumps(out, indent=1, allow_nan=False) + "\n")
     tmp.replace(target)
