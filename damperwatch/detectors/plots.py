@@ -23,7 +23,10 @@ def _save(fig, path: str | os.PathLike) -> None:
 
 def _bounds(result: dict) -> dict[str, float]:
     """The targets' bounds by metric key, as the evaluation recorded them."""
-    return {key: t["bound"] for key, t in result.get("targets", {}).items()}
+    targets = result.get("targets")
+    if targets is None:  # evaluate() keeps them per detector; all share the bounds
+        targets = next(iter(result.get("detectors", {}).values()), {}).get("targets", {})
+    return {key: t["bound"] for key, t in targets.items()}
 
 
 def plot_confusion(result: dict, path: str | os.PathLike) -> None:
