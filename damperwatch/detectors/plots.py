@@ -71,9 +71,10 @@ def _curve(ax, table: dict, label: str, marker: str) -> None:
 
 def _counts(tables: list[dict]) -> str:
     """``"n = lo-hi records per point"`` over the points of some rate tables."""
-    n = [v["n"] for t in tables for v in t.values() if v.get("value") is not None]
+    n = [v["n"] for t in tables for v in t.values()
+         if v.get("value") is not None and v.get("n") is not None]
     if not n:
-        return "no records"
+        return ""
     lo, hi = min(n), max(n)
     return f"n = {lo} records per point" if lo == hi else f"n = {lo}-{hi} records per point"
 
