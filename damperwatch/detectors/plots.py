@@ -23,7 +23,10 @@ def _save(fig, path: str | os.PathLike) -> None:
 
 def _bounds(result: dict) -> dict[str, float]:
     """The targets' bounds by metric key, as the evaluation recorded them."""
-    return {key: t["bound"] for key, t in result.get("targets", {}).items()}
+    targets = result.get("targets")
+    if targets is None:  # evaluate() keeps them per detector; all share the bounds
+        targets = next(iter(result.get("detectors", {}).values()), {}).get("targets", {})
+    return {key: t["bound"] for key, t in targets.items()}
 
 
 def plot_confusion(result: dict, path: str | os.PathLike) -> None:
@@ -68,9 +71,10 @@ def _curve(ax, table: dict, label: str, marker: str) -> None:
 
 def _counts(tables: list[dict]) -> str:
     """``"n = lo-hi records per point"`` over the points of some rate tables."""
-    n = [v["n"] for t in tables for v in t.values() if v.get("value") is not None]
+    n = [v["n"] for t in tables for v in t.values()
+         if v.get("value") is not None and v.get("n") is not None]
     if not n:
-        return "no records"
+        return ""
     lo, hi = min(n), max(n)
     return f"n = {lo} records per point" if lo == hi else f"n = {lo}-{hi} records per point"
 
