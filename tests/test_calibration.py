@@ -104,11 +104,6 @@ def test_rms_calibration_keeps_the_vehicle_and_sets_the_margin(healthy_runs):
     assert np.all(cal.detector.predict(runs) == "none")
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "with the Kalman rework merged at 06:30 (main 6f1ac2c) the healthy hypothesis' "
-    "nuisance estimates drift (c_b, k_b, m_b each +1.5-2 % per refit, c_b 1.05 -> 1.15 "
-    "in 5 steps) instead of converging to +8 %; passed with the Kalman detector of eb6e720 "
-    "on which docs/evaluation.md was measured"))
 def test_kalman_identifies_the_damping_constant(healthy_runs):
     """Starting from Table 1, three refits move c_b to the bogie's own (+8 %)."""
     _, runs = healthy_runs

@@ -18,6 +18,8 @@ from damperwatch.simulators import DamperState, TrackSettings, simulate
 
 KEYS = {"file", "damper", "remaining_fraction", "fault_score", "scores", "detector",
         "speed_kmh", "speed_source"}
+#: Added when the record's front-rear delay gives its speed (front and rear points).
+ESTIMATE_KEYS = {"speed_estimate_kmh", "speed_uncertainty_kmh"}
 SPEED = 120.0
 
 
@@ -33,6 +35,9 @@ def files(tmp_path_factory):
         clean = Record(rec.accelerations[:, start:], rec.fs, rec.channels, SPEED)
         write_csv(clean, folder / f"{name}.csv")
         out[name] = str(folder / f"{name}.csv")
+        if name == "healthy":  # as a logger writes it: no speed anywhere in the file
+            write_csv(Record(clean.accelerations, clean.fs, clean.channels), folder / "bare.csv")
+            out["bare"] = str(folder / "bare.csv")
     (folder / "semicolon.csv").write_text("time_s;B11\n0;0.1\n0.002;0.2\n")
     out["bad"] = str(folder / "semicolon.csv")
     out["missing"] = str(folder / "does-not-exist.csv")
@@ -49,7 +54,7 @@ def _json_lines(text):
     return [json.loads(line) for line in text.splitlines() if line.strip()]
 
 
-def test_default_rms_needs_no_model_and_prints_json(files, capsys):
+def test_default_kalman_needs_no_model_and_prints_json(files, capsys):
     code = main(["score", files["healthy"], files["failed21"], "--speed", str(SPEED),
                  "--json"])
     captured = capsys.readouterr()
@@ -57,7 +62,8 @@ def test_default_rms_needs_no_model_and_prints_json(files, capsys):
     lines = _json_lines(captured.out)
     assert [d["file"] for d in lines] == [files["healthy"], files["failed21"]]
     for d in lines:
-        assert set(d) == KEYS and d["detector"] == "rms"
+        assert set(d) == KEYS | ESTIMATE_KEYS and d["detector"] == "kalman"
+        assert d["speed_kmh"] == SPEED  # the given speed is used, the estimate reported
         assert set(d["scores"]) == {"none", "11", "12", "21", "22"}
         assert sum(d["scores"].values()) == pytest.approx(1.0)
         assert d["fault_score"] == pytest.approx(1 - d["scores"]["none"])
@@ -68,7 +74,7 @@ def test_default_rms_needs_no_model_and_prints_json(files, capsys):
 def test_text_output_names_the_damper(files, capsys):
     assert main(["score", files["failed21"], "--speed", str(SPEED)]) == 0
     out = capsys.readouterr().out
-    assert out.count("\n") == 1 and "damper 21 failed" in out and "[rms]" in out
+    assert out.count("\n") == 1 and "damper 21 failed" in out and "[kalman]" in out
 
 
 def test_one_bad_file_does_not_stop_the_others(files, capsys):
@@ -96,7 +102,27 @@ def test_chosen_points_are_used(files, capsys):
     assert main(["score", files["front"], "--speed", str(SPEED), "--points", "B11,B12",
                  "--json"]) == 0
     (line,) = _json_lines(capsys.readouterr().out)
-    assert line["detector"] == "rms" and line["damper"] in {"none", "11", "12", "21", "22"}
+    assert line["detector"] == "kalman" and line["damper"] in {"none", "11", "12", "21", "22"}
+    assert not set(line) & ESTIMATE_KEYS  # front points alone cannot give the speed
+
+
+def test_no_speed_is_estimated_from_the_front_rear_delay(files, capsys):
+    assert main(["score", files["bare"], "--json"]) == 0
+    (line,) = _json_lines(capsys.readouterr().out)
+    assert line["damper"] == "none"
+    assert line["speed_source"] == "estimated from the front-rear delay"
+    assert line["speed_kmh"] == line["speed_estimate_kmh"]
+    # The simulated record ran at SPEED; the estimate's own uncertainty bounds the error.
+    assert abs(line["speed_kmh"] - SPEED) <= max(line["speed_uncertainty_kmh"], 0.03 * SPEED)
+
+
+def test_a_given_speed_far_off_is_warned_about_and_kept(files, capsys):
+    assert main(["score", files["bare"], "--speed", str(1.08 * SPEED), "--json"]) == 0
+    captured = capsys.readouterr()
+    (line,) = _json_lines(captured.out)
+    assert line["speed_kmh"] == pytest.approx(1.08 * SPEED)
+    assert abs(line["speed_estimate_kmh"] - SPEED) < abs(line["speed_estimate_kmh"] - 1.08 * SPEED)
+    assert "speed_warning" in line and "check the speed" in captured.err
 
 
 def test_units_g_give_the_same_verdict(files, capsys):
@@ -121,11 +147,12 @@ def test_bad_options_are_one_line_and_exit_2(files, capsys, argv, message):
 
 
 def test_a_file_without_speed_names_both_ways_to_give_it(files, tmp_path, capsys):
-    text = "\n".join(line for line in open(files["healthy"]) if not line.startswith("#"))
+    """Front points alone cannot give the speed (no front-rear delay)."""
+    text = "\n".join(line for line in open(files["front"]) if not line.startswith("#"))
     (tmp_path / "nospeed.csv").write_text(text)
-    assert main(["score", str(tmp_path / "nospeed.csv")]) == 2
+    assert main(["score", str(tmp_path / "nospeed.csv"), "--points", "B11,B12"]) == 2
     err = capsys.readouterr().err
-    assert "--speed" in err and "speed_kmh column" in err
+    assert "--speed" in err and "speed_kmh column" in err and "Traceback" not in err
 
 
 def test_the_files_own_speed_line_is_used(files, capsys):

@@ -7,8 +7,9 @@ import json
 import math
 import sys
 
-__all__ = ["add_recording_arguments", "format_detection", "parse_columns", "read_options",
-           "register", "run", "score_files", "scoring_detector"]
+__all__ = ["SPEED_WARNING", "add_recording_arguments", "format_detection", "parse_columns",
+           "read_options", "register", "resolve_speed", "run", "score_files",
+           "scoring_detector"]
 
 
 def parse_columns(text: str) -> dict[str, str | None]:
@@ -55,7 +56,9 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("reading the files")
     g.add_argument("--speed", type=float, metavar="KMH",
                    help="running speed in km/h, for files without a speed_kmh column or a "
-                        "'# speed_kmh:' line (those use their own)")
+                        "'# speed_kmh:' line (those use their own).  Optional: without "
+                        "it the speed is estimated from the front-rear delay (needs a front "
+                        "and a rear point); a given speed is checked against that estimate")
     g.add_argument("--fs", type=float, metavar="HZ",
                    help="sampling rate, if the files have no time_s column")
     g.add_argument("--units", choices=["m/s2", "g"], default="m/s2",
@@ -125,6 +128,86 @@ def check_speed(record, path: str) -> None:
             "(--columns NAME=speed_kmh maps another name)")
 
 
+#: Relative difference between the given and the estimated speed above which ``score`` warns.
+SPEED_WARNING = 0.03
+
+
+def resolve_speed(record, path: str, params=None):
+    """The record with a running speed, and what the record itself says of it.
+
+    A record with no speed (no column, no ``# speed_kmh:`` line, no ``--speed``)
+    gets the speed estimated from the front-rear delay ``2 a_b / V``
+    (:func:`~damperwatch.detectors.speed.estimate_speed`, 20-250 km/h).  A
+    constant given speed is kept (the Kalman bank profiles the delay within
+    +/-5 % itself) and checked against the estimate (refined within +/-5 % of
+    it, else searched over the whole range); a logged speed trace is used as it is.
+
+    Parameters
+    ----------
+    record : Record
+        The record read.
+    path : str
+        Its file, for the messages.
+    params : BogieParameters, optional
+        The bogie (its half wheelbase ``a_b`` sets the delay); Table 1 by default.
+
+    Returns
+    -------
+    record : Record
+        With ``speed_kmh`` set; ``metadata["speed_source"]`` says where it came from.
+    info : dict
+        ``speed_estimate_kmh`` and ``speed_uncertainty_kmh`` when the data gave
+        one; ``speed_warning`` when it differs from the given speed by more than
+        ``SPEED_WARNING``.
+
+    Raises
+    ------
+    InputDataError
+        No speed given and the record cannot tell it (only front or only rear points).
+    """
+    import contextlib
+    import dataclasses
+
+    from damperwatch.detectors.speed import estimate_speed
+    from damperwatch.exceptions import InputDataError
+
+    info: dict = {}
+    if record.speed_trace is not None:
+        return record, info
+    given = record.speed_kmh
+    try:
+        est = estimate_speed(record, given, params=params)
+    except InputDataError as exc:
+        if given is not None:
+            return record, info
+        raise InputDataError(
+            f"{path} has no speed and the record cannot tell it ({exc}); give --speed KMH, "
+            "or log it in a speed_kmh column (--columns NAME=speed_kmh maps another name)"
+        ) from None
+    if given is not None and not est.from_data:
+        # The delay lies outside +/-5 % of the given speed (or the record cannot tell
+        # it): search the whole range.
+        with contextlib.suppress(InputDataError):
+            est = estimate_speed(record, None, params=params)
+    if est.from_data:
+        info = {"speed_estimate_kmh": float(est.speed_kmh),
+                "speed_uncertainty_kmh": float(est.uncertainty_kmh)}
+    if given is None:
+        if not est.from_data:
+            raise InputDataError(f"{path} has no speed and the record cannot tell it "
+                                 f"({est.reason}); give --speed KMH")
+        meta = {**record.metadata, "speed_source": "estimated from the front-rear delay"}
+        return dataclasses.replace(record, speed_kmh=float(est.speed_kmh), metadata=meta), info
+    # Only a difference the estimate itself resolves: a failed damper biases it (docs).
+    if (est.from_data and abs(est.speed_kmh / given - 1.0) > SPEED_WARNING
+            and abs(est.speed_kmh - given) > est.uncertainty_kmh):
+        info["speed_warning"] = (
+            f"the record's front-rear delay gives {est.speed_kmh:.1f} km/h "
+            f"(+/-{est.uncertainty_kmh:.1f}), {100 * (est.speed_kmh / given - 1):+.1f} % off "
+            f"the given {given:.1f} km/h; check the speed")
+    return record, info
+
+
 def register(subparsers) -> None:
     """Add the ``score`` parser.
 
@@ -142,12 +225,13 @@ def register(subparsers) -> None:
         description="Score CSV files of frame accelerations (time_s,B,B11,B12,B21,B22 or any "
                     "subset; m/s^2 or g): for each file, the failed damper (none, 11, 12, 21, "
                     "22), its remaining damping as a fraction of c_b and the per-class scores.  "
-                    "Works with no model file on the model-based rms detector.  A file that "
-                    "cannot be scored is reported and the others are still scored; the exit "
-                    "code is then 2.")
+                    "Works with no model file on the model-based kalman detector (the "
+                    "default); without --speed the speed comes from the record's "
+                    "front-rear delay.  A file that cannot be scored is reported and the "
+                    "others are still scored; the exit code is then 2.")
     p.add_argument("files", nargs="+", metavar="FILE.csv")
     p.add_argument("--detector", choices=detector_names(),
-                   help="detector (default rms, or the one in --model)")
+                   help="detector (default kalman, or the one in --model)")
     p.add_argument("--model", metavar="MODEL", help="trained model file from damperwatch train")
     p.add_argument("--points", action=ListAction, vocabulary=POINTS, metavar="POINT",
                    help="measured points the detector uses, e.g. B21 B22 or B21,B22 "
@@ -155,8 +239,9 @@ def register(subparsers) -> None:
     add_recording_arguments(p)
     p.add_argument("--json", action="store_true",
                    help="one JSON object per file and line: file, damper, remaining_fraction, "
-                        "fault_score, scores, detector, speed_kmh, speed_source (or file, "
-                        "error)")
+                        "fault_score, scores, detector, speed_kmh (the speed used), "
+                        "speed_source, speed_estimate_kmh, speed_uncertainty_kmh and "
+                        "speed_warning when the record gives its speed (or file, error)")
     from damperwatch.commands.vehicle import add_vehicle_argument
 
     add_vehicle_argument(p)
@@ -192,7 +277,7 @@ def scoring_detector(name: str | None, model: str | None, points: tuple[str, ...
     Parameters
     ----------
     name : str or None
-        Detector name; default the model's, or ``DEFAULT_DETECTOR`` (rms).
+        Detector name; default the model's, or ``DEFAULT_DETECTOR`` (kalman).
     model : str or None
         Model file (skops) from ``damperwatch train``.
     points : tuple of str or None
@@ -282,7 +367,7 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
     required = tuple(getattr(detector, "points_", ()) or getattr(detector, "points", ()))
     try:
         record = read_csv(path, required=required or None, **options)
-        check_speed(record, path)
+        record, speed_info = resolve_speed(record, path, getattr(detector, "params", None))
         result = detector.detect([record])[0].to_dict()
         if history[0]:
             from damperwatch.monitoring.record import history_payload
@@ -293,7 +378,7 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
             f"{exc.strerror or exc} {exc.filename or ''}".rstrip()
         return {"file": path, "error": message}
     return {"file": path, **result, "speed_kmh": float(record.speed_kmh),
-            "speed_source": record.metadata.get("speed_source")}
+            "speed_source": record.metadata.get("speed_source"), **speed_info}
 
 
 def score_files(detector, files: list[str], speed_kmh: float | None = None,
@@ -353,6 +438,9 @@ def score_files(detector, files: list[str], speed_kmh: float | None = None,
             if as_json:
                 print(json.dumps(result), file=out)
             continue
+        if "speed_warning" in result:
+            print(f"damperwatch score: warning: {result['file']}: {result['speed_warning']}",
+                  file=err)
         if as_json:
             print(json.dumps(result), file=out)
         else:

@@ -48,8 +48,9 @@ REGISTRY: tuple[DetectorEntry, ...] = (
 )
 #: ``name -> "module:Class"`` of every detector.
 DETECTORS: dict[str, str] = {e.name: e.target for e in REGISTRY}
-#: The detector used when none is named: model-based, so it needs no model file.
-DEFAULT_DETECTOR = "rms"
+#: The detector used when none is named: model-based, so it needs no model file; the one
+#: that holds its false-alarm rate on the stress set (docs/evaluation.md).
+DEFAULT_DETECTOR = "kalman"
 
 
 def _module_exists(module: str) -> bool:
