@@ -13,6 +13,7 @@ later record, whose arrays reuse a freed address, an earlier record's verdict).
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -164,7 +165,20 @@ class ModelBasedDetector(DamperDetector):
         return records
 
     def _margin_quantile(self, values: np.ndarray) -> float:
-        """The ``1 - false_alarm_rate`` point of healthy records' fault evidence."""
+        """The ``1 - false_alarm_rate`` point of healthy records' fault evidence.
+
+        Warns when there are too few records for that point to lie inside the
+        sample (fewer than ``1 / false_alarm_rate``): the margin is then about the
+        largest healthy value, which holds the target only on those records.
+        """
+        n, need = np.size(values), math.ceil(1.0 / self.false_alarm_rate - 1e-9)
+        if n < need:
+            warnings.warn(
+                f"the decision margin is learned from {n} healthy record(s), but a "
+                f"false-alarm rate of {self.false_alarm_rate:g} needs at least {need}; give "
+                "more healthy records, or calibrate with damperwatch calibrate "
+                "(damperwatch.detectors.calibration.calibrate), whose rule needs fewer",
+                UserWarning, stacklevel=3)
         return float(np.quantile(np.asarray(values, dtype=float), 1.0 - self.false_alarm_rate,
                                  method="higher"))
 
