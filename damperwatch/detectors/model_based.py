@@ -188,6 +188,24 @@ class ModelBasedDetector(DamperDetector):
         """Score validated records once: class scores and severity together."""
         raise NotImplementedError
 
+    def evidence(self, records: Sequence[Record]) -> Evidence:
+        """Class scores, severities and the detector's own evidence, from one pass.
+
+        For callers that need several of them (a monitoring history row wants
+        every damper's remaining fraction and likelihoods): ``class_scores``,
+        ``remaining_fraction`` and ``detect`` each make a pass of their own.
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+
+        Returns
+        -------
+        Evidence
+        """
+        return self._scored(records)
+
     def _scored(self, records: Sequence[Record]) -> Evidence:
         check_is_fitted(self)
         return self._evidence(check_records(records, self.points_))

@@ -113,11 +113,32 @@ def run_evidence(detector, records: Sequence[Record]) -> list[RunEvidence]:
         One per record.
     """
     records = list(records)
-    detections = detector.detect(records)
     n = len(records)
-    remaining = np.column_stack([detector.remaining_fraction(records, [d] * n)
-                                 for d in DAMPERS])
-    llr = detector_llr(detector, records)
+    if hasattr(detector, "evidence"):  # model-based: everything from one pass
+        from damperwatch.detectors.base import Detection
+
+        ev = detector.evidence(records)
+        verdicts = detector._decide(ev.classes)
+        own = ev.severity(list(verdicts))
+        detections = [Detection(str(v), float(r), float(1.0 - s[0]),
+                                dict(zip(LABELS, s.tolist())), detector.name)
+                      for v, r, s in zip(verdicts, own, ev.classes)]
+        remaining = np.column_stack([ev.severity([d] * n) for d in DAMPERS])
+        ll = ev.details if isinstance(ev.details, np.ndarray) else getattr(ev.details, "ll",
+                                                                             None)
+        labels = getattr(detector, "hypothesis_labels_", None)
+        if ll is not None and labels is not None:
+            best = np.column_stack([ll[:, np.asarray(labels) == lab].max(axis=1)
+                                    for lab in LABELS])
+            llr = best[:, 1:] - best[:, [0]]
+        else:
+            scores = np.maximum(ev.classes, _TINY)
+            llr = np.log(scores[:, 1:]) - np.log(scores[:, [0]])
+    else:
+        detections = detector.detect(records)
+        remaining = np.column_stack([detector.remaining_fraction(records, [d] * n)
+                                     for d in DAMPERS])
+        llr = detector_llr(detector, records)
     return [RunEvidence(det.damper, float(det.fault_score),
                         {k: float(v) for k, v in det.scores.items()},
                         dict(zip(DAMPERS, map(float, remaining[i]))),
