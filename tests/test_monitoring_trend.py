@@ -134,7 +134,7 @@ def test_score_appends_history(csv_files, tmp_path, capsys):
     got = con.execute("SELECT vehicle_id, file_name, detector, time, remaining_21, llr_21, "
                       "file_sha256 FROM runs ORDER BY id").fetchall()
     con.close()
-    assert len(got) == 2 and {g[0] for g in got} == {"V7"} and got[0][2] == "kalman"  # the default detector
+    assert len(got) == 2 and {g[0] for g in got} == {"V7"} and got[0][2] == "kalman"
     assert got[1][3] == "2026-03-01T07:00:00+00:00"  # from '# start_time', in UTC
     assert all(0 <= g[4] <= 1 and np.isfinite(g[5]) and len(g[6]) == 64 for g in got)
     out = trend_json(capsys, db)
