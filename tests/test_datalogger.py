@@ -154,7 +154,7 @@ def test_windows_tile_the_record_and_match_read_csv(measured, monkeypatch):
 
 
 def test_score_window_lines_and_whole_file(measured, capsys):
-    assert main(["score", measured["clean"], "--window", "400", "--json"]) == 0
+    assert main(["score", measured["clean"], "--window", "400", "--json", "--detector", "rms"]) == 0
     lines = _json(capsys.readouterr().out)
     *windows, whole = lines
     assert whole["window"] == "all" and whole["n_windows"] == len(windows) >= 2

@@ -283,7 +283,7 @@ def test_reproduce_refuses_a_folder_that_is_not_empty(tmp_path, capsys):
 def test_generate_overwrite_killed_keeps_the_old_file_whole(tiny_copy, tmp_path):
     before = tiny_copy.read_bytes()
     argv = ["generate", "-o", str(tiny_copy), "--dampers", "21", "--levels", "0.4", "0",
-            "--speeds", "140", "160", "--length", "1500", "--realisations", "6", "--jobs", "1",
+            "--speeds", "140", "160", "--length", "1500", "--realisations", "60", "--jobs", "1",
             "--overwrite", "--no-progress"]
     proc = subprocess.Popen([sys.executable, "-m", "damperwatch.cli", *argv],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
