@@ -141,10 +141,7 @@ def seed_type(text: str) -> int:
     text : str
         The option's value.
     """
-    value = _integer(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
-    return value
+    return nonnegative_int(text)
 
 
 def positive_int(text: str) -> int:
