@@ -219,7 +219,8 @@ def _fail(path, exc: sqlite3.Error, busy_timeout: float) -> HistoryError:
                             f"{busy_timeout:g} s); retry when it is free")
     if "not a database" in text or "malformed" in text or "encrypted" in text:
         return HistoryError(f"{str(path)!r} is not a damperwatch history (not an SQLite "
-                            "database); give another --history file")
+                            "database); give another history file (score --history DB, "
+                            "trend DB)")
     return HistoryError(f"history {str(path)!r}: {text}")
 
 
@@ -230,7 +231,8 @@ def _check_schema(con: sqlite3.Connection, path) -> bool:
         return False
     if not {"damperwatch_schema", "runs"} <= tables:
         raise HistoryError(f"{str(path)!r} is an SQLite database but not a damperwatch history "
-                           "(no damperwatch_schema table); give another --history file")
+                           "(no damperwatch_schema table); give another history file "
+                           "(score --history DB, trend DB)")
     row = con.execute("SELECT max(version) FROM damperwatch_schema").fetchone()
     if row is None or row[0] is None:
         raise HistoryError(f"{str(path)!r} has no schema version; it is not a damperwatch "
