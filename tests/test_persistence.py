@@ -148,6 +148,7 @@ def test_train_command_writes_atomically_and_never_overwrites(tmp_path, capsys):
     model = tmp_path / "m.skops"
     assert main(["train", str(data), "--detector", "rms", "-o", str(model)]) == 0
     assert isinstance(load_detector(model), type(make_detector("rms")))
+    capsys.readouterr()  # the first run's output (a warning: 8 healthy records for 1 %)
     stamp = model.stat().st_mtime_ns
     assert main(["train", str(data), "-o", str(model)]) == 2
     err = capsys.readouterr().err
