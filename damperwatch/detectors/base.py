@@ -250,9 +250,25 @@ class DamperDetector(BaseEstimator):
         """
         check_is_fitted(self)
         records = check_records(records)
-        scores, remaining_of = self._scores_and_remaining(records)
+        return self.verdicts(*self._scores_and_remaining(records))
+
+    def verdicts(self, scores: np.ndarray, remaining_of) -> list[Detection]:
+        """Verdicts from class scores already computed: the decision rule applied once.
+
+        Parameters
+        ----------
+        scores : ndarray, shape (n_records, 5)
+            Class scores over ``LABELS``.
+        remaining_of : callable
+            ``remaining_of(labels) -> ndarray (n_records,)``: remaining fraction of the
+            damper named per record, from the same evidence.
+
+        Returns
+        -------
+        list of Detection
+        """
         labels = self._decide(scores)
-        remaining = remaining_of(labels)
+        remaining = remaining_of(list(labels))
         return [
             Detection(str(lab), float(rem), float(1.0 - s[0]), dict(zip(LABELS, s.tolist())),
                       self.name)

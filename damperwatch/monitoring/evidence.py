@@ -89,11 +89,18 @@ def detector_llr(detector, records: Sequence[Record]) -> np.ndarray:
     """
     labels = getattr(detector, "hypothesis_labels_", None)
     if hasattr(detector, "log_likelihood") and labels is not None:
-        ll = np.asarray(detector.log_likelihood(records))
-        labels = np.asarray(labels)
+        return _llr(detector, detector.log_likelihood(records), None)
+    return _llr(detector, None, detector.class_scores(records))
+
+
+def _llr(detector, ll, scores) -> np.ndarray:
+    """Per-damper LLR from hypothesis log-likelihoods ``ll`` if given, else from ``scores``."""
+    labels = getattr(detector, "hypothesis_labels_", None)
+    if ll is not None and labels is not None:
+        ll, labels = np.asarray(ll), np.asarray(labels)
         best = np.column_stack([ll[:, labels == lab].max(axis=1) for lab in LABELS])
         return best[:, 1:] - best[:, [0]]
-    scores = np.maximum(np.asarray(detector.class_scores(records)), _TINY)
+    scores = np.maximum(np.asarray(scores), _TINY)
     return np.log(scores[:, 1:]) - np.log(scores[:, [0]])
 
 
@@ -115,25 +122,12 @@ def run_evidence(detector, records: Sequence[Record]) -> list[RunEvidence]:
     records = list(records)
     n = len(records)
     if hasattr(detector, "evidence"):  # model-based: everything from one pass
-        from damperwatch.detectors.base import Detection
-
         ev = detector.evidence(records)
-        verdicts = detector._decide(ev.classes)
-        own = ev.severity(list(verdicts))
-        detections = [Detection(str(v), float(r), float(1.0 - s[0]),
-                                dict(zip(LABELS, s.tolist())), detector.name)
-                      for v, r, s in zip(verdicts, own, ev.classes)]
+        detections = detector.verdicts(ev.classes, ev.severity)
         remaining = np.column_stack([ev.severity([d] * n) for d in DAMPERS])
         ll = ev.details if isinstance(ev.details, np.ndarray) else getattr(ev.details, "ll",
                                                                              None)
-        labels = getattr(detector, "hypothesis_labels_", None)
-        if ll is not None and labels is not None:
-            best = np.column_stack([ll[:, np.asarray(labels) == lab].max(axis=1)
-                                    for lab in LABELS])
-            llr = best[:, 1:] - best[:, [0]]
-        else:
-            scores = np.maximum(ev.classes, _TINY)
-            llr = np.log(scores[:, 1:]) - np.log(scores[:, [0]])
+        llr = _llr(detector, ll, ev.classes)
     else:
         detections = detector.detect(records)
         remaining = np.column_stack([detector.remaining_fraction(records, [d] * n)
