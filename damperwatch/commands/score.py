@@ -56,9 +56,10 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("reading the files")
     g.add_argument("--speed", type=float, metavar="KMH",
                    help="running speed in km/h, for files without a speed_kmh column or a "
-                        "'# speed_kmh:' line (those use their own).  Optional: without "
-                        "it the speed is estimated from the front-rear delay (needs a front "
-                        "and a rear point); a given speed is checked against that estimate")
+                        "'# speed_kmh:' line (those use their own).  Optional for whole-file "
+                        "scoring: without it the speed is estimated from the front-rear delay "
+                        "(needs a front and a rear point; not with --window); a given speed "
+                        "is checked against that estimate")
     g.add_argument("--fs", type=float, metavar="HZ",
                    help="sampling rate, if the files have no time_s column")
     g.add_argument("--units", choices=["m/s2", "g"], default="m/s2",
