@@ -153,6 +153,30 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
     -------
     FilterModel
     """
+    F, H, Q = _noise_free_model(params, damper, speed_kmh, fs, points, sigma,
+                                cross_level_sigma, pade_order, wavelength_min, lowpass_order,
+                                delay_factor)
+    R = measurement_noise**2 * np.eye(len(points))
+    dt = 1.0 / fs
+    return FilterModel(F=F, H=H, Q=Q, R=R, dt=dt)
+
+
+@lru_cache(maxsize=512)
+def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
+                      fs: float, points: tuple[str, ...], sigma: float,
+                      cross_level_sigma: float, pade_order: int, wavelength_min: float | None,
+                      lowpass_order: int, delay_factor: float) -> tuple[np.ndarray, ...]:
+    """``F``, ``H``, ``Q`` of :func:`filter_model`: all but the sensor noise (cached).
+
+    The track profile tries four sensor noises per model, and these are the
+    costly part (matrix exponential, Lyapunov equation).  Read-only arrays.
+
+    The arithmetic is kept as it is on purpose: ``Q = P - F P F'`` in the
+    scaled states cancels to rounding (its smallest eigenvalues are about
+    -1e-4 of its largest), so the likelihoods follow rounding-level changes
+    of ``P`` (tens on a 5 km record); any rewrite must be checked against
+    the likelihoods, not only against ``P``.
+    """
     ss = state_space(params, damper)
     track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma,
                               2 * params.a_b * delay_factor,
@@ -176,8 +200,9 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
     Q = Ti[:, None] * Q * Ti[None, :]
     Q = 0.5 * (Q + Q.T)
     H = H * scale[None, :]
-    R = measurement_noise**2 * np.eye(len(points))
-    return FilterModel(F=F, H=H, Q=Q, R=R, dt=dt)
+    for a in (F, H, Q):
+        a.setflags(write=False)
+    return F, H, Q
 
 
 @dataclass(frozen=True)
@@ -226,12 +251,7 @@ class SteadyStateFilter:
         -------
         ndarray, shape (m, n_samples)
         """
-        g = self.forcing @ y
-        z = np.empty_like(g)
-        for i, mu in enumerate(self.mu):
-            # z[k] = sum_{j<k} mu^(k-1-j) g[j]: the prior estimate uses y up to k-1.
-            z[i] = scipy.signal.lfilter([0.0, 1.0], [1.0, -mu], g[i])
-        return y - (self.output.real @ z.real - self.output.imag @ z.imag)
+        return modal_innovations([self], y)[0]
 
 
 @lru_cache(maxsize=512)
@@ -258,6 +278,110 @@ def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
     output = (H @ V)[:, keep] * weight
     return SteadyStateFilter(model=model, P=P, S=S, K=K, mu=lam[keep], forcing=forcing,
                              output=output)
+
+
+@dataclass(frozen=True)
+class _ModalFilter:
+    """What the innovations need of a :class:`SteadyStateFilter` (a few kB, cached)."""
+
+    mu: np.ndarray
+    forcing: np.ndarray
+    output: np.ndarray
+    S: np.ndarray
+    logdet_S: float
+
+
+@lru_cache(maxsize=4096)
+def _modal_filter(*model_args) -> _ModalFilter:
+    """The steady-state filter of ``filter_model(*model_args)``, kept compact.
+
+    The bank's models differ from record to record (the track profile picks
+    the delay, cross-level and noise), so the large caches of ``filter_model``
+    and ``steady_state_filter`` turn over; this one keeps, for thousands of
+    models in some 16 MB, only what :func:`modal_innovations` needs.
+    """
+    f = steady_state_filter.__wrapped__(filter_model(*model_args))
+    return _ModalFilter(mu=f.mu, forcing=f.forcing, output=f.output, S=f.S,
+                        logdet_S=f.logdet_S)
+
+
+#: Block length of :func:`modal_innovations`' recursion [samples] and the most modes
+#: it runs at once (the working set, 128 modes x 8 k samples, stays near the caches).
+_BLOCK = 64
+_MODES_PER_PASS = 128
+
+
+def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
+    """Innovations of several modal steady-state filters on one record, in one pass.
+
+    Each filter's prior estimate is a sum of first-order modes,
+    ``z[k] = mu z[k-1] + g[k-1]`` with ``g = forcing @ y``, and
+    ``nu = y - Re(output @ z)`` (:class:`SteadyStateFilter`).  Instead of one
+    :func:`scipy.signal.lfilter` per mode, the modes of all filters run
+    together: time is cut into blocks of ``_BLOCK`` samples laid side by side,
+    so one vector operation advances every mode in every block by one sample;
+    the block ends then carry over, ``s[b] = mu^L s[b-1] + end[b-1]``, and
+    ``mu^(j+1) s[b-1]`` is added at sample j of block b.  The same sums as the
+    sequential recursion in another order (only non-negative powers of
+    ``|mu| < 1``: no growth), equal to it within rounding.
+
+    Parameters
+    ----------
+    filters : sequence of SteadyStateFilter
+        Or any object with their ``mu``, ``forcing`` and ``output``.
+    y : ndarray, shape (m, n_samples)
+        Measured accelerations [m/s^2], channels first.
+
+    Returns
+    -------
+    list of ndarray, shape (m, n_samples)
+        Each filter's innovations ``y[k] - H x_prior[k]`` from a zero initial state.
+    """
+    y = np.asarray(y, dtype=float)
+    m, n = y.shape
+    L = _BLOCK
+    nb = max(1, -(-n // L))
+    # The input one sample late (the prior at k uses y up to k - 1), zero-padded to
+    # nb * L, sample k = b L + j stored at row j nb + b.
+    late = np.zeros((nb * L, m))
+    late[1:n] = y[:, :n - 1].T
+    late = late.reshape(nb, L, m).transpose(1, 0, 2).reshape(L * nb, m)
+    out: list[np.ndarray] = []
+    start = 0
+    while start < len(filters):
+        stop, modes = start, 0
+        while stop < len(filters) and (stop == start or
+                                       modes + filters[stop].mu.size <= _MODES_PER_PASS):
+            modes += filters[stop].mu.size
+            stop += 1
+        group = filters[start:stop]
+        mu = np.concatenate([f.mu for f in group])
+        z = (late @ np.concatenate([f.forcing for f in group]).T).reshape(L, nb, modes)
+        buf = np.empty((nb, modes), dtype=complex)
+        for j in range(1, L):  # within each block, from a zero start
+            np.multiply(z[j - 1], mu, out=buf)
+            z[j] += buf
+        power = np.cumprod(np.broadcast_to(mu, (L, modes)), axis=0)  # mu^(j+1)
+        carry = np.zeros((nb, modes), dtype=complex)  # state entering each block
+        for b in range(1, nb):
+            np.multiply(carry[b - 1], power[-1], out=carry[b])
+            carry[b] += z[-1, b - 1]
+        for j in range(L):
+            np.multiply(carry, power[j], out=buf)
+            z[j] += buf
+        # Re(output @ z) as one real product on the interleaved (re, im) view of z.
+        zr = z.reshape(L * nb, modes).view(float)
+        col = 0
+        for f in group:
+            k = f.mu.size
+            W = np.empty((2 * k, m))
+            W[0::2] = f.output.real.T
+            W[1::2] = -f.output.imag.T
+            hx = (zr[:, 2 * col:2 * (col + k)] @ W).reshape(L, nb, m)
+            out.append(y - hx.transpose(2, 1, 0).reshape(m, nb * L)[:, :n])
+            col += k
+        start = stop
+    return out
 
 
 # Nuisance profile -----------------------------------------------------------------------
@@ -700,10 +824,15 @@ class KalmanDetector(ModelBasedDetector):
 
     def _model(self, params: BogieParameters, damper: DamperState, speed: float,
                fs: float, track: tuple[float, float, float] | None = None) -> FilterModel:
+        return filter_model(*self._model_key(params, damper, speed, fs, track))
+
+    def _model_key(self, params: BogieParameters, damper: DamperState, speed: float,
+                   fs: float, track: tuple[float, float, float] | None = None) -> tuple:
+        """The arguments of :func:`filter_model` for one model (its cache key)."""
         delay, xl, noise = track or (1.0, self.cross_level_sigma, self.measurement_noise)
-        return filter_model(params, damper, speed, float(fs), self.points_, float(self.sigma),
-                            float(xl), float(noise), int(self.pade_order), self.wavelength_min,
-                            int(self.lowpass_order), float(delay))
+        return (params, damper, speed, float(fs), self.points_, float(self.sigma),
+                float(xl), float(noise), int(self.pade_order), self.wavelength_min,
+                int(self.lowpass_order), float(delay))
 
     def _speed(self, speed_kmh: float) -> float:
         v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution
@@ -733,12 +862,17 @@ class KalmanDetector(ModelBasedDetector):
             nuisance is profiled, one per ``NUISANCE`` direction.
         """
         check_is_fitted(self)
+        return [filter_model(*key) for key in self._bank_keys(speed_kmh, fs, track)]
+
+    def _bank_keys(self, speed_kmh: float, fs: float,
+                   track: tuple[float, float, float] | None = None) -> list[tuple]:
+        """:func:`filter_model` arguments of the bank's models, in ``filter_models`` order."""
         v = self._speed(speed_kmh)
         p = self._bogie()
-        models = [self._model(p, h.damper, v, fs, track) for h in self._hypotheses()]
+        keys = [self._model_key(p, h.damper, v, fs, track) for h in self._hypotheses()]
         if self._profiled():
-            models += [self._model(q, d, v, fs, track) for q, d in _sensitivity_states(p)]
-        return models
+            keys += [self._model_key(q, d, v, fs, track) for q, d in _sensitivity_states(p)]
+        return keys
 
     def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float,
                        family: bool = True) -> tuple[float, float, float]:
@@ -755,29 +889,38 @@ class KalmanDetector(ModelBasedDetector):
         m, n = y.shape[0], y.shape[1] - start
         cache: dict = {}
 
-        def ll(track):
-            key = tuple(round(x, 12) for x in track)
-            if key not in cache:
-                run = self._innovations(self._model(p, DamperState(), speed, fs, key), y, start)
+        def best_of(tracks):
+            """The first of ``tracks`` with the highest likelihood (new ones run at once)."""
+            keys = [tuple(round(x, 12) for x in track) for track in tracks]
+            todo = [k for k in dict.fromkeys(keys) if k not in cache]
+            runs = self._innovations_batch(
+                [self._model_key(p, DamperState(), speed, fs, k) for k in todo], y, start)
+            for k, run in zip(todo, runs):
                 c = float(np.sum((run.nu @ run.nu.T) * np.linalg.inv(run.S)))
-                cache[key] = _profiled_ll(c, run.logdet_sum, n, m)
-            return cache[key]
+                cache[k] = _profiled_ll(c, run.logdet_sum, n, m)
+            return tracks[int(np.argmax([cache[k] for k in keys]))]
 
         best = (1.0, float(self.cross_level_sigma), float(self.measurement_noise))
         if self.delay_range > 0:
             step = self.delay_range / 3
-            grid = [1.0 + k * step for k in range(-3, 4)]
-            d = max(grid, key=lambda x: ll((x, *best[1:])))
-            d = max((d - step / 2, d, d + step / 2), key=lambda x: ll((x, *best[1:])))
-            best = (d, *best[1:])
+            d = best_of([(1.0 + k * step, *best[1:]) for k in range(-3, 4)])[0]
+            best = best_of([(x, *best[1:]) for x in (d - step / 2, d, d + step / 2)])
         if self.profile_track and family:
-            xl = max((r * self.sigma for r in CROSS_LEVEL_RATIOS),
-                     key=lambda x: ll((best[0], x, best[2])))
-            best = (best[0], xl, best[2])
-            noise = max((r * self.measurement_noise for r in NOISE_RATIOS),
-                        key=lambda x: ll((*best[:2], x)))
-            best = (*best[:2], noise)
+            best = best_of([(best[0], r * self.sigma, best[2]) for r in CROSS_LEVEL_RATIOS])
+            best = best_of([(*best[:2], r * self.measurement_noise) for r in NOISE_RATIOS])
+        # As found (the bank's models are built at these values, not at the rounded
+        # ones of the profile's: likelihoods follow rounding-level changes of a
+        # model, see _noise_free_model).
         return best
+
+    def _innovations_batch(self, keys: list[tuple], y: np.ndarray,
+                           start: int) -> list[_Innovations]:
+        """Innovations after ``start`` of the models ``filter_model(*key)``, all in one pass."""
+        if self.method != "steady-state":
+            return [self._innovations(filter_model(*key), y, start) for key in keys]
+        filters = [_modal_filter(*key) for key in keys]
+        return [_Innovations(nu[:, start:], f.S, f.logdet_S * (nu.shape[1] - start))
+                for f, nu in zip(filters, modal_innovations(filters, y))]
 
     def _innovations(self, model: FilterModel, y: np.ndarray, start: int) -> _Innovations:
         if self.method == "steady-state":
@@ -848,9 +991,8 @@ class KalmanDetector(ModelBasedDetector):
         """The bank over ``y[:, start:]`` at one speed [km/h] (``y`` shape (m, n_samples))."""
         m, n = y.shape[0], y.shape[1] - start
         track = self._track_profile(y, start, self._speed(speed_kmh), fs, family)
-        models = self.filter_models(speed_kmh, fs, track)
         n_hyp = self.hypothesis_labels_.size
-        runs = [self._innovations(model, y, start) for model in models]
+        runs = self._innovations_batch(self._bank_keys(speed_kmh, fs, track), y, start)
         bank, sens = runs[:n_hyp], runs[n_hyp:]
         out = _Profile(ll=np.empty(n_hyp), theta=np.zeros((n_hyp, _N_REDUCED)),
                        ll_grid=np.empty(n_hyp), theta_grid=np.zeros((n_hyp, _N_REDUCED)),

@@ -1,6 +1,8 @@
 """Steady-state Kalman filter covariance: the discrete algebraic Riccati equation.
 
-Used by the Kalman bank (:mod:`damperwatch.detectors.kalman`) once per model.
+Used by the Kalman bank (:mod:`damperwatch.detectors.kalman`) once per model,
+about fifty models per record, so its cost is the bank's: each step is a few
+n x n products and one LU factorisation (n = 47 for the default bank).
 """
 
 from __future__ import annotations
@@ -18,10 +20,11 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
         P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q,
 
     by the structured doubling algorithm (Chu, Fan, Lin 2005; quadratic
-    convergence, each step a few n x n solves) and one Newton step, falling back on
-    :func:`scipy.linalg.solve_discrete_are` if it does not converge.  About 50
-    times faster than that Schur method for these models, and it does not
-    share its failure on ill-conditioned pencils (``ordqz`` "reordering
+    convergence, each step one LU factorisation and five n x n products) and
+    one Newton (Kleinman) step, falling back on
+    :func:`scipy.linalg.solve_discrete_are` if the doubling does not converge.
+    Several times faster than that Schur method for these models, and it does
+    not share its failure on ill-conditioned pencils (``ordqz`` "reordering
     failed", seen at 112 km/h with damper 21 at 0.7).
 
     Parameters
@@ -39,13 +42,15 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
     -------
     ndarray, shape (n, n)
     """
+    n = F.shape[0]
     A = F.T.copy()
     G = H.T @ np.linalg.solve(R, H)
     X = Q.copy()
-    eye = np.eye(F.shape[0])
+    eye = np.eye(n)
     for _ in range(max_iter):
-        W = eye + G @ X
-        WA, WG = np.linalg.solve(W, A), np.linalg.solve(W, G)
+        # One factorisation of W = I + G X for both right-hand sides.
+        WAG = np.linalg.solve(eye + G @ X, np.hstack([A, G]))
+        WA, WG = WAG[:, :n], WAG[:, n:]
         X_new = X + A.T @ X @ WA
         G = G + A @ WG @ A.T
         A = A @ WA
@@ -53,7 +58,9 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
         X = X_new
         if done and np.all(np.isfinite(X)):
             # One Newton (Kleinman) step, a Stein equation with the closed loop: the
-            # doubling's rounding error left in the residual falls about fivefold.
+            # doubling's residual falls about fivefold (checked in extended precision).
+            # By Schur's method: a squared Smith sum, three times cheaper, loses that
+            # gain to the rounding in the closed loop's powers.
             L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
             X = scipy.linalg.solve_discrete_lyapunov(F - L @ H, L @ R @ L.T + Q)
             return 0.5 * (X + X.T)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.integrate
@@ -105,8 +106,17 @@ def _lyapunov(A: np.ndarray, W: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def _from_poles(poles: list[float], gain: float, zero_at_origin: bool,
+def _read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
+
+@lru_cache(maxsize=64)
+def _from_poles(poles: tuple[float, ...], gain: float, zero_at_origin: bool,
                 wavelength_min: float | None = None, lowpass_order: int = 4) -> tuple:
+    # Cached (read-only arrays): the Kalman bank builds dozens of models per record,
+    # all with the same spectra shapes; only the intensities change.
     num = np.array([gain, 0.0] if zero_at_origin else [gain])
     den = np.poly(-np.asarray(poles))
     if wavelength_min is not None:
@@ -114,7 +124,7 @@ def _from_poles(poles: list[float], gain: float, zero_at_origin: bool,
         b, a = scipy.signal.butter(lowpass_order, 2 * math.pi / wavelength_min, analog=True)
         num, den = np.polymul(num, b), np.polymul(den, a)
     A, B, C, _ = scipy.signal.tf2ss(num, den)
-    return A, B, C
+    return _read_only(A, B, C)
 
 
 def _check_band(wavelength_min: float | None, lowpass_order: int) -> None:
@@ -144,15 +154,20 @@ def vertical_filter(sigma: float, wavelength_min: float | None = None,
         Order of that low-pass.
     """
     _check_band(wavelength_min, lowpass_order)
-    A, B, C = _from_poles([OMEGA_R, OMEGA_C], OMEGA_C, False, wavelength_min, lowpass_order)
+    A, B, C = _from_poles((OMEGA_R, OMEGA_C), OMEGA_C, False, wavelength_min, lowpass_order)
     return ShapingFilter(A, B, C, 0.5 * quality_constant(sigma))
 
 
 def cross_level_constant(sigma: float) -> float:
     """Scale of :func:`~damperwatch.simulators.track.cross_level_psd` for a 3-25 m sigma [m]."""
+    return 2 * math.pi * sigma**2 / _cross_level_band_integral()
+
+
+@lru_cache(maxsize=1)
+def _cross_level_band_integral() -> float:
+    """Integral of the unit cross-level PSD over the 3-25 m band (a constant, cached)."""
     lo, hi = 2 * math.pi / SIGMA_BAND[1], 2 * math.pi / SIGMA_BAND[0]
-    integral = scipy.integrate.quad(lambda w: float(cross_level_psd(w, 1.0)), lo, hi)[0]
-    return 2 * math.pi * sigma**2 / integral
+    return scipy.integrate.quad(lambda w: float(cross_level_psd(w, 1.0)), lo, hi)[0]
 
 
 def cross_level_filter(sigma: float, wavelength_min: float | None = None,
@@ -162,7 +177,7 @@ def cross_level_filter(sigma: float, wavelength_min: float | None = None,
     ``wavelength_min`` and ``lowpass_order`` as in :func:`vertical_filter`.
     """
     _check_band(wavelength_min, lowpass_order)
-    A, B, C = _from_poles([OMEGA_R, OMEGA_C, CROSS_LEVEL_OMEGA_S], OMEGA_C, True,
+    A, B, C = _from_poles((OMEGA_R, OMEGA_C, CROSS_LEVEL_OMEGA_S), OMEGA_C, True,
                           wavelength_min, lowpass_order)
     return ShapingFilter(A, B, C, 0.5 * cross_level_constant(sigma) if sigma > 0 else 0.0)
 
@@ -181,13 +196,16 @@ def pade_delay(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     """
     if not (isinstance(order, (int, np.integer)) and 1 <= order <= 12):
         raise ParameterError(f"pade_order must be an integer in [1, 12], got {order!r}")
-    n = int(order)
+    return tuple(x.copy() for x in _pade(int(order)))
+
+
+@lru_cache(maxsize=16)
+def _pade(n: int) -> tuple[np.ndarray, ...]:
     f = math.factorial
     c = np.array([f(2 * n - k) * f(n) / (f(2 * n) * f(k) * f(n - k)) for k in range(n + 1)])
     num = (c * (-1.0) ** np.arange(n + 1))[::-1]
     den = c[::-1]
-    A, B, C, D = scipy.signal.tf2ss(num, den)
-    return A, B, C, D
+    return _read_only(*scipy.signal.tf2ss(num, den))
 
 
 @dataclass(frozen=True)
@@ -249,7 +267,8 @@ def track_input_model(speed: float, sigma: float, cross_level_sigma: float, whee
         raise ParameterError(f"speed must be > 0 m/s, got {speed!r}")
     v = vertical_filter(sigma, wavelength_min, lowpass_order)
     c = cross_level_filter(cross_level_sigma, wavelength_min, lowpass_order)
-    Ad, Bd, Cd, Dd = pade_delay(pade_order)
+    pade_delay(pade_order)  # validates the order
+    Ad, Bd, Cd, Dd = _pade(int(pade_order))
     tau = wheelbase / speed
     Ad, Bd = Ad / tau, Bd / tau
     nv, nc, nd = v.A.shape[0], c.A.shape[0], Ad.shape[0]
