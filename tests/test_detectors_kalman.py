@@ -10,6 +10,7 @@ import pytest
 import scipy.signal
 from sklearn.base import clone
 
+from damperwatch.detectors import kalman
 from damperwatch.detectors.base import LABELS
 from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.filterpy_adapter import run_filterpy
@@ -19,6 +20,7 @@ from damperwatch.detectors.kalman import (
     REDUCED_NUISANCE,
     KalmanDetector,
     filter_model,
+    modal_innovations,
     nuisance_design,
     solve_riccati,
     steady_state_filter,
@@ -197,6 +199,120 @@ def test_both_methods_of_the_detector_give_the_same_likelihoods(kw):
     # (the profile's sensitivities, differences over 3 % steps, amplify it a little).
     np.testing.assert_allclose(fast, slow, rtol=1e-5)
     assert np.argmax(fast) == np.argmax(slow) == 1
+
+
+# the fast path against the straightforward computation ----------------------------------
+
+def _lfilter_innovations(filt, y):
+    """The modal recursion run sequentially, one scipy.signal.lfilter per mode."""
+    g = filt.forcing @ y
+    z = np.empty_like(g)
+    for i, mu in enumerate(filt.mu):
+        z[i] = scipy.signal.lfilter([0.0, 1.0], [1.0, -mu], g[i])
+    return y - (filt.output.real @ z.real - filt.output.imag @ z.imag)
+
+
+def _predictor_loop(filt, y):
+    """Innovations of the constant-gain predictor, state by state (no modal form)."""
+    F, H, K = filt.model.F, filt.model.H, filt.K
+    x = np.zeros(F.shape[0])
+    nu = np.empty_like(y)
+    for k in range(y.shape[1]):
+        nu[:, k] = y[:, k] - H @ x
+        x = F @ (x + K @ nu[:, k])
+    return nu
+
+
+def _filters():
+    return [steady_state_filter(filter_model(BogieParameters(), d, v, 100.0,
+                                             ("B11", "B12", "B21", "B22"), 1.4e-3, xl, 0.02, 6,
+                                             3.0, 4))
+            for d, v, xl in ((DamperState(), 140.0, 0.7e-3),
+                             (DamperState({"21": 0.0}), 60.0, 0.07e-3),
+                             (DamperState({"12": 0.4}), 100.0, 0.2e-3))]
+
+
+@pytest.mark.parametrize("n", [1, 37, 64, 65, 1000])
+def test_blocked_modal_pass_equals_the_sequential_recursion(n):
+    """All modes of several filters in one blocked pass: the same sums as the sequential
+    recursion in another order, so equal to it within rounding (observed 1e-15 of
+    |y| at 2100 samples), for lengths shorter than, equal to and not a multiple of the
+    block."""
+    filters = _filters()
+    y = _record().accelerations[1:, ::2][:, :n]
+    fast = modal_innovations(filters, y)
+    scale = np.abs(y).max()
+    for filt, nu in zip(filters, fast):
+        np.testing.assert_allclose(nu, _lfilter_innovations(filt, y), rtol=0, atol=1e-13 * scale)
+    # And against the predictor run state by state, with no eigen-decomposition: the
+    # modal form's own rounding is what is left (eigenvector condition numbers about
+    # 1e6 here; observed 1.3e-12 of |y|).
+    for filt, nu in zip(filters, fast[:2]):
+        np.testing.assert_allclose(nu[:, :300], _predictor_loop(filt, y[:, :300]), rtol=0,
+                                   atol=1e-9 * scale)
+
+
+def test_filter_model_arithmetic_is_the_plain_construction():
+    """filter_model's cached split (everything but the sensor noise) computes F, H, Q
+    exactly as the plain construction does: the likelihoods follow rounding-level
+    changes of Q (see kalman._noise_free_model), so the split must not move them."""
+    import scipy.linalg
+
+    from damperwatch.simulators import POINTS, state_space
+    from damperwatch.simulators.simulate import kmh_to_ms
+
+    p, d, v, pts = BogieParameters(), DamperState({"21": 0.4}), 140.0, ("B11", "B12", "B21")
+    ss = state_space(p, d)
+    track = track_input_model(kmh_to_ms(v), 1.4e-3, 0.28e-3, 2 * p.a_b * 0.975, 6, 3.0, 4)
+    nb, nt = ss.A.shape[0], track.A.shape[0]
+    A = np.block([[ss.A, ss.B @ track.E], [np.zeros((nt, nb)), track.A]])
+    G = np.vstack([np.zeros((nb, 2)), track.G])
+    rows = [POINTS.index(q) for q in pts]
+    H = np.hstack([ss.C[rows], ss.D[rows] @ track.E])
+    P = scipy.linalg.solve_continuous_lyapunov(A, -G @ track.Qc @ G.T)
+    P = 0.5 * (P + P.T)
+    scale = np.sqrt(np.clip(np.diag(P), 0.0, None))
+    scale[scale < 1e-12 * scale.max()] = 1.0
+    F = scipy.linalg.expm(A * (1.0 / 100.0))
+    Q = P - F @ P @ F.T
+    Ti = 1.0 / scale
+    F, Q = Ti[:, None] * F * scale[None, :], Ti[:, None] * Q * Ti[None, :]
+    for noise in (0.02, 0.056):  # the second shares the first's cached F, H, Q
+        model = filter_model(p, d, v, 100.0, pts, 1.4e-3, 0.28e-3, noise, 6, 3.0, 4, 0.975)
+        np.testing.assert_array_equal(model.F, F)
+        np.testing.assert_array_equal(model.Q, 0.5 * (Q + Q.T))
+        np.testing.assert_array_equal(model.H, H * scale[None, :])
+        np.testing.assert_array_equal(model.R, noise**2 * np.eye(3))
+
+
+def test_bank_likelihoods_equal_the_one_model_at_a_time_path(monkeypatch):
+    """The default path (cached compact filters, every model of a step in one blocked
+    pass) against the plain one: each model built and solved afresh, its innovations
+    by one lfilter per mode.  Same track chosen, same profiled log-likelihood of every
+    hypothesis to 1e-8 relative (at most 5e-10 on 40 widened hard-condition records in
+    analysis/kalman_fast_path_check.py: the reordered sums, amplified by the 3 %
+    finite-difference sensitivities; the decision margin is 0.0034 per sample, some
+    1e-4 of these likelihoods)."""
+    rec = _record(DamperState({"12": 0.4}), seed=5, length=500.0)
+    det = KalmanDetector().fit()
+    fast = det._scored([rec]).details
+
+    def one_at_a_time(self, keys, y, start):
+        out = []
+        for key in keys:
+            filt = steady_state_filter.__wrapped__(filter_model.__wrapped__(*key))
+            nu = _lfilter_innovations(filt, y)[:, start:]
+            out.append(kalman._Innovations(nu, filt.S, filt.logdet_S * nu.shape[1]))
+        return out
+
+    monkeypatch.setattr(KalmanDetector, "_innovations_batch", one_at_a_time)
+    ref = det._scored([rec]).details
+    np.testing.assert_array_equal(fast.track, ref.track)
+    faults = det.hypothesis_corners_ != ""
+    for name, keep in (("ll", slice(None)), ("ll_grid", faults), ("ll_held", slice(None))):
+        np.testing.assert_allclose(getattr(fast, name)[0][keep], getattr(ref, name)[0][keep],
+                                   rtol=1e-8, err_msg=name)
+    assert np.abs(fast.ll - ref.ll).max() > 0  # the two paths did not share one computation
 
 
 # nuisance profile ----------------------------------------------------------------------

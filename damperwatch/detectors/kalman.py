@@ -79,8 +79,8 @@ from damperwatch.simulators.simulate import kmh_to_ms
 
 __all__ = ["CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "METHODS", "NOISE_RATIOS", "NUISANCE",
            "REDUCED_NUISANCE", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
-           "NuisanceDesign", "SteadyStateFilter", "filter_model", "nuisance_design",
-           "solve_riccati", "speed_segments", "steady_state_filter"]
+           "NuisanceDesign", "SteadyStateFilter", "filter_model", "modal_innovations",
+           "nuisance_design", "solve_riccati", "speed_segments", "steady_state_filter"]
 
 #: Ways of computing the innovations.
 METHODS = ("steady-state", "filterpy")
