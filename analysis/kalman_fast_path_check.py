@@ -4,16 +4,18 @@ The default path (compact steady-state filters cached across records, the
 innovations of every model of a step in one blocked modal pass,
 :func:`~damperwatch.detectors.kalman.modal_innovations`) against the plain
 one: each model built and solved afresh (``filter_model`` and
-``steady_state_filter`` uncached), its innovations by one
+``steady_state_filter`` uncached, the Riccati equation by the doubling as first
+written, two LU solves a step), its innovations by one
 :func:`scipy.signal.lfilter` per mode, the models one at a time.  Records: the
 widened hard conditions (:func:`~damperwatch.datasets.conditions.widened_specs`,
 every format of 100-1000 Hz and 500 m-5 km), per format healthy records and
 faulty ones at the hardest levels (0.6 and 0.8 of c_b), never a tuning seed.
 
 Prints, per record, both verdicts; then whether every label is identical, the
-largest relative difference of the profiled log-likelihoods (every
-hypothesis, the failed damper free, held at its grid level, and the healthy
-bogie with each corner held), of the fault scores and of the severities.
+largest difference of the profiled log-likelihoods, per sample and relative to
+the record's largest (every hypothesis, the failed damper free, held at its
+grid level, and the healthy bogie with each corner held), of the fault scores
+and of the severities.
 Speed is measured in ``benchmarks/bench_detectors.py``, not here (the plain
 path runs second and finds some of the fast path's models cached).
 
@@ -28,12 +30,29 @@ import argparse
 import json
 
 import numpy as np
+import scipy.linalg
 import scipy.signal
 
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.datasets.generate import record_for
 from damperwatch.detectors import kalman
 from damperwatch.detectors.kalman import KalmanDetector, filter_model, steady_state_filter
+
+
+def _first_riccati(F, H, Q, R, tol=1e-13):
+    """The doubling as first written (two LU solves a step, then one Newton step)."""
+    A, G, X, eye = F.T.copy(), H.T @ np.linalg.solve(R, H), Q.copy(), np.eye(F.shape[0])
+    while True:
+        W = eye + G @ X
+        WA, WG = np.linalg.solve(W, A), np.linalg.solve(W, G)
+        X_new = X + A.T @ X @ WA
+        G, A = G + A @ WG @ A.T, A @ WA
+        done = np.abs(X_new - X).max() <= tol * np.abs(X_new).max()
+        X = X_new
+        if done:
+            L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
+            X = scipy.linalg.solve_discrete_lyapunov(F - L @ H, L @ R @ L.T + Q)
+            return 0.5 * (X + X.T)
 
 
 def _plain_innovations(self, keys, y, start):
@@ -83,15 +102,20 @@ def main(argv: list[str] | None = None) -> dict:
         rec = record_for(spec, i)
         KalmanDetector._innovations_batch = fast_cls
         fast, pf = _verdict(det, rec)
+        fast_riccati = kalman.solve_riccati
         KalmanDetector._innovations_batch = _plain_innovations
+        kalman.solve_riccati = _first_riccati
         try:
             plain, pp = _verdict(det, rec)
         finally:
             KalmanDetector._innovations_batch = fast_cls
+            kalman.solve_riccati = fast_riccati
         faults = det.hypothesis_corners_ != ""
-        rel = max(float(np.max(np.abs(a - b) / np.abs(b))) for a, b in (
-            (pf.ll, pp.ll), (pf.ll_grid[:, faults], pp.ll_grid[:, faults]),
-            (pf.ll_held, pp.ll_held)))
+        pairs = ((pf.ll, pp.ll), (pf.ll_grid[:, faults], pp.ll_grid[:, faults]),
+                 (pf.ll_held, pp.ll_held))
+        # Per sample (a likelihood may be near 0) and relative to the largest.
+        per_sample = max(float(np.max(np.abs(a - b))) for a, b in pairs) / int(pp.n[0])
+        rel = max(float(np.max(np.abs(a - b))) for a, b in pairs) / float(np.abs(pp.ll).max())
         label = spec.cell(i)["state"]
         rows.append({"fs": spec.fs, "length": spec.length, "index": i,
                      "truth": f"{label.failed} {label.level:g}",
@@ -99,16 +123,17 @@ def main(argv: list[str] | None = None) -> dict:
                      "fault_score": [fast.fault_score, plain.fault_score],
                      "remaining": [fast.remaining_fraction, plain.remaining_fraction],
                      "same_track": bool(np.array_equal(pf.track, pp.track)),
-                     "ll_rel_diff": rel})
+                     "ll_rel_diff": rel, "ll_diff_per_sample": per_sample})
         r = rows[-1]
         print(f"{spec.fs:6g} Hz {spec.length:6g} m #{i:<3d} {r['truth']:8s} fast {fast.damper:4s} "
               f"({fast.fault_score:.4f})  plain {plain.damper:4s} ({plain.fault_score:.4f})  "
-              f"LL rel diff {rel:.1e}", flush=True)
+              f"LL diff {rel:.1e} of the largest, {per_sample:.1e} per sample", flush=True)
     summary = {
         "records": len(rows),
         "labels_identical": all(r["fast"] == r["plain"] for r in rows),
         "tracks_identical": all(r["same_track"] for r in rows),
         "max_ll_rel_diff": max(r["ll_rel_diff"] for r in rows),
+        "max_ll_diff_per_sample": max(r["ll_diff_per_sample"] for r in rows),
         "max_fault_score_diff": max(abs(r["fault_score"][0] - r["fault_score"][1]) for r in rows),
         "max_remaining_diff": max(abs(r["remaining"][0] - r["remaining"][1]) for r in rows),
     }

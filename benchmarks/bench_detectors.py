@@ -13,7 +13,14 @@ baseline a researcher would write.
    training time is printed too).  Side by side with the Kalman detector's
    default steady-state path: the same detector on its filterpy baseline
    (``method="filterpy"``, filterpy's ``KalmanFilter`` predict/update loop;
-   see ``bench_kalman.py``), in the same run, with the ratio.  Also timed:
+   see ``bench_kalman.py``), and on its previous steady-state path ("kalman,
+   before": the models one at a time, each through the ``filter_model`` and
+   ``steady_state_filter`` caches, one :func:`scipy.signal.lfilter` per mode),
+   in the same run, with the ratios.  The Kalman caches are emptied before
+   each of these rows, so that each one's cold call builds its own models.
+   The previous path shares the shaping-filter caches and the one-LU Riccati
+   step of the current code, so its times are below those of the commit
+   before them (57cd691).  Also timed:
    :func:`~damperwatch.detectors.speed.estimate_speed` (the speed from the
    front-rear delay) on the same records.
 2. Features: :class:`~damperwatch.detectors.features.RecordFeatures` takes one
@@ -38,6 +45,7 @@ import numpy as np
 import scipy.signal
 
 from damperwatch.datasets.generate import record_for
+from damperwatch.detectors import kalman
 from damperwatch.detectors.evaluation import hard_conditions_spec
 from damperwatch.detectors.features import RecordFeatures, cross_spectra
 from damperwatch.detectors.registry import available_detectors, make_detector
@@ -64,6 +72,28 @@ def _timed(fn, repeats: int) -> tuple[float, float, object]:
         fn(k)
         warm.append(time.perf_counter() - start)
     return cold, statistics.median(warm), first
+
+
+class _PreviousKalman(kalman.KalmanDetector):
+    """The Kalman detector on its previous path: models one at a time, lfilter per mode."""
+
+    def _innovations_batch(self, keys, y, start):
+        out = []
+        for key in keys:
+            filt = kalman.steady_state_filter(kalman.filter_model(*key))
+            g = filt.forcing @ y
+            z = np.empty_like(g)
+            for i, mu in enumerate(filt.mu):
+                z[i] = scipy.signal.lfilter([0.0, 1.0], [1.0, -mu], g[i])
+            nu = (y - (filt.output.real @ z.real - filt.output.imag @ z.imag))[:, start:]
+            out.append(kalman._Innovations(nu, filt.S, filt.logdet_S * nu.shape[1]))
+        return out
+
+
+def _clear_kalman_caches() -> None:
+    for cached in (kalman.filter_model, kalman.steady_state_filter, kalman._modal_filter,
+                   kalman._noise_free_model):
+        cached.cache_clear()
 
 
 def _csd_baseline(record, points, segment_s=4.0, band=(0.5, 20.0)):
@@ -93,6 +123,9 @@ def main(argv=None) -> dict:
                         help="warm calls of the filterpy baseline (about 100 s each under "
                              "load; default 1)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
+    parser.add_argument("--only", help="time only these rows, comma-separated "
+                                       "of kalman, before (its previous path), filterpy "
+                                       "(its baseline) and the other detectors' names")
     args = parser.parse_args(argv)
     out: dict = {"detectors": {}}
 
@@ -105,7 +138,12 @@ def main(argv=None) -> dict:
     print(f"\n{'detector':28s} {'cold [s]':>10s} {'warm [s]':>10s}  verdict on the first record")
     names = list(available_detectors())
     if "kalman" in names:
-        names.insert(names.index("kalman") + 1, "kalman (filterpy baseline)")
+        names[names.index("kalman") + 1:names.index("kalman") + 1] = [
+            "kalman, before", "kalman (filterpy baseline)"]
+    if args.only:
+        keys = {"before": "kalman, before", "filterpy": "kalman (filterpy baseline)"}
+        wanted = {keys.get(w, w) for w in args.only.split(",")}
+        names = [n for n in names if n in wanted]
     for name in names:
         extra = ""
         if name == "classifier":
@@ -117,6 +155,8 @@ def main(argv=None) -> dict:
             fit_s = time.perf_counter() - start
             extra = f"  (trained on {len(train)} records in {fit_s:.1f} s)"
             out["classifier_fit_seconds"] = fit_s
+        elif name == "kalman, before":
+            det = _PreviousKalman().fit(None)
         elif name == "kalman (filterpy baseline)":
             try:
                 det = make_detector("kalman", method="filterpy").fit(None)
@@ -126,6 +166,8 @@ def main(argv=None) -> dict:
         else:
             det = make_detector(name).fit(None)
         repeats = args.baseline_repeats if "baseline" in name else args.repeats
+        if name.startswith("kalman"):
+            _clear_kalman_caches()
         cold, warm, verdicts = _timed(lambda k, d=det: d.detect([records[k]]), repeats)
         verdict = verdicts[0]
         print(f"{name:28s} {cold:10.3f} {warm:10.3f}  {verdict.damper} "
@@ -135,6 +177,13 @@ def main(argv=None) -> dict:
                                   "remaining_fraction": verdict.remaining_fraction}
 
     fast, base = out["detectors"].get("kalman"), out["detectors"].get("kalman (filterpy baseline)")
+    before = out["detectors"].get("kalman, before")
+    if fast and before:
+        out["kalman_speedup"] = {"cold": before["cold_s"] / fast["cold_s"],
+                                 "warm": before["warm_s"] / fast["warm_s"]}
+        print(f"kalman steady-state path vs its previous one, same run: "
+              f"{before['warm_s'] / fast['warm_s']:.1f}x faster warm, "
+              f"{before['cold_s'] / fast['cold_s']:.1f}x cold")
     if fast and base:
         out["kalman_filterpy_ratio"] = {"cold": base["cold_s"] / fast["cold_s"],
                                         "warm": base["warm_s"] / fast["warm_s"]}

@@ -212,6 +212,24 @@ def _lfilter_innovations(filt, y):
     return y - (filt.output.real @ z.real - filt.output.imag @ z.imag)
 
 
+def _reference_riccati(F, H, Q, R, tol=1e-13):
+    """The doubling as first written (two LU solves a step, then one Newton step)."""
+    import scipy.linalg
+
+    A, G, X, eye = F.T.copy(), H.T @ np.linalg.solve(R, H), Q.copy(), np.eye(F.shape[0])
+    while True:
+        W = eye + G @ X
+        WA, WG = np.linalg.solve(W, A), np.linalg.solve(W, G)
+        X_new = X + A.T @ X @ WA
+        G, A = G + A @ WG @ A.T, A @ WA
+        done = np.abs(X_new - X).max() <= tol * np.abs(X_new).max()
+        X = X_new
+        if done:
+            L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
+            X = scipy.linalg.solve_discrete_lyapunov(F - L @ H, L @ R @ L.T + Q)
+            return 0.5 * (X + X.T)
+
+
 def _predictor_loop(filt, y):
     """Innovations of the constant-gain predictor, state by state (no modal form)."""
     F, H, K = filt.model.F, filt.model.H, filt.K
@@ -287,15 +305,18 @@ def test_filter_model_arithmetic_is_the_plain_construction():
 
 def test_bank_likelihoods_equal_the_one_model_at_a_time_path(monkeypatch):
     """The default path (cached compact filters, every model of a step in one blocked
-    pass) against the plain one: each model built and solved afresh, its innovations
-    by one lfilter per mode.  Same track chosen, same profiled log-likelihood of every
-    hypothesis to 1e-8 relative (at most 5e-10 on 40 widened hard-condition records in
-    analysis/kalman_fast_path_check.py: the reordered sums, amplified by the 3 %
-    finite-difference sensitivities; the decision margin is 0.0034 per sample, some
-    1e-4 of these likelihoods)."""
+    pass, the inverse-based doubling) against the plain one: each model built and
+    solved afresh by the doubling as first written, its innovations by one lfilter
+    per mode.  Same track chosen, same profiled log-likelihood of every hypothesis
+    within 2e-6 per sample (at most 1e-6 per sample, 1.2e-7 of the largest, on 40
+    widened hard-condition records in analysis/kalman_fast_path_check.py, labels all
+    identical): a Riccati solution is only defined to about 1e-7 of |P| by its
+    conditioning, and the 3 % finite-difference sensitivities and the nuisance
+    profile amplify that.  The decision margin is 0.0034 per sample."""
     rec = _record(DamperState({"12": 0.4}), seed=5, length=500.0)
     det = KalmanDetector().fit()
     fast = det._scored([rec]).details
+    monkeypatch.setattr(kalman, "solve_riccati", _reference_riccati)
 
     def one_at_a_time(self, keys, y, start):
         out = []
@@ -311,7 +332,7 @@ def test_bank_likelihoods_equal_the_one_model_at_a_time_path(monkeypatch):
     faults = det.hypothesis_corners_ != ""
     for name, keep in (("ll", slice(None)), ("ll_grid", faults), ("ll_held", slice(None))):
         np.testing.assert_allclose(getattr(fast, name)[0][keep], getattr(ref, name)[0][keep],
-                                   rtol=1e-8, err_msg=name)
+                                   rtol=0, atol=2e-6 * ref.n[0], err_msg=name)
     assert np.abs(fast.ll - ref.ll).max() > 0  # the two paths did not share one computation
 
 

@@ -20,7 +20,7 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
         P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q,
 
     by the structured doubling algorithm (Chu, Fan, Lin 2005; quadratic
-    convergence, each step one LU factorisation and five n x n products) and
+    convergence, each step one n x n inverse and seven n x n products) and
     one Newton (Kleinman) step, falling back on
     :func:`scipy.linalg.solve_discrete_are` if the doubling does not converge.
     Several times faster than that Schur method for these models, and it does
@@ -47,10 +47,15 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
     G = H.T @ np.linalg.solve(R, H)
     X = Q.copy()
     eye = np.eye(n)
+    getrf, getri = scipy.linalg.lapack.dgetrf, scipy.linalg.lapack.dgetri
     for _ in range(max_iter):
-        # One factorisation of W = I + G X for both right-hand sides.
-        WAG = np.linalg.solve(eye + G @ X, np.hstack([A, G]))
-        WA, WG = WAG[:, :n], WAG[:, n:]
+        # W^-1 of W = I + G X by LU and dgetri, then products: for n = 47, OpenBLAS's
+        # triangular solves with 2 n right-hand sides take twice as long.
+        lu, piv, info = getrf(eye + G @ X)
+        Wi, info_i = getri(lu, piv) if info == 0 else (None, 1)
+        if info_i != 0:
+            break
+        WA, WG = Wi @ A, Wi @ G
         X_new = X + A.T @ X @ WA
         G = G + A @ WG @ A.T
         A = A @ WA
