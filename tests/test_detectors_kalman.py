@@ -264,7 +264,7 @@ def test_blocked_modal_pass_equals_the_sequential_recursion(n):
         np.testing.assert_allclose(nu, _lfilter_innovations(filt, y), rtol=0, atol=1e-13 * scale)
     # And against the predictor run state by state, with no eigen-decomposition: the
     # modal form's own rounding is what is left (eigenvector condition numbers about
-    # 1e6 here; observed 1.3e-12 of |y|).
+    # 1e6 here; observed a few 1e-12 of |y|).
     for filt, nu in zip(filters, fast[:2]):
         np.testing.assert_allclose(nu[:, :300], _predictor_loop(filt, y[:, :300]), rtol=0,
                                    atol=1e-9 * scale)

@@ -369,17 +369,18 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
         for j in range(L):
             np.multiply(carry, power[j], out=buf)
             z[j] += buf
-        # Re(output @ z) as one real product on the interleaved (re, im) view of z.
-        zr = z.reshape(L * nb, modes).view(float)
+        # Re(output @ z) of every filter as one real product on the interleaved
+        # (re, im) view of z, with the outputs block-diagonal (one block per filter).
+        W = np.zeros((2 * modes, m * len(group)))
         col = 0
-        for f in group:
+        for i, f in enumerate(group):
             k = f.mu.size
-            W = np.empty((2 * k, m))
-            W[0::2] = f.output.real.T
-            W[1::2] = -f.output.imag.T
-            hx = (zr[:, 2 * col:2 * (col + k)] @ W).reshape(L, nb, m)
-            out.append(y - hx.transpose(2, 1, 0).reshape(m, nb * L)[:, :n])
+            W[2 * col:2 * (col + k):2, m * i:m * (i + 1)] = f.output.real.T
+            W[2 * col + 1:2 * (col + k):2, m * i:m * (i + 1)] = -f.output.imag.T
             col += k
+        hx = (z.reshape(L * nb, modes).view(float) @ W).reshape(L, nb, len(group), m)
+        hx = hx.transpose(2, 3, 1, 0).reshape(len(group), m, nb * L)[:, :, :n]
+        out += list(y - hx)
         start = stop
     return out
 
