@@ -38,7 +38,10 @@ def box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
         The minimiser (within the bounds).
     """
     n = u.size
-    x = np.clip(np.zeros(n), lower, upper)
+    # np.minimum(np.maximum(.)) is np.clip's arithmetic at a fraction of its call cost;
+    # these problems are small, so the calls are the cost (the bank makes ~50 a record).
+    maximum, minimum = np.maximum, np.minimum
+    x = minimum(maximum(np.zeros(n), lower), upper)
 
     def objective(z):
         return 0.5 * z @ A @ z + u @ z
@@ -46,7 +49,7 @@ def box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
     def search(x, f, g, d):
         s = 1.0
         while s > 1e-12:
-            z = np.clip(x + s * d, lower, upper)
+            z = minimum(maximum(x + s * d, lower), upper)
             fz = objective(z)
             if fz <= f + 1e-4 * g @ (z - x):
                 return z, fz
@@ -55,18 +58,21 @@ def box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
 
     f = objective(x)
     ridge = 1e-10 * max(np.trace(A) / max(n, 1), 1e-300)
+    width = float((upper - lower).min()) if n else 0.0
+    span = float(np.abs(upper - lower).max()) if n else 0.0
     for _ in range(max_iter):
         g = A @ x + u
-        step = x - np.clip(x - g, lower, upper)
-        if np.abs(step).max() <= 1e-13 * (np.abs(x).max() + np.abs(upper - lower).max()):
+        step = x - minimum(maximum(x - g, lower), upper)
+        if np.abs(step).max() <= 1e-13 * (np.abs(x).max() + span):
             break
-        eps = min(float(np.linalg.norm(step)), 1e-3 * float(np.min(upper - lower)))
+        eps = min(float(np.linalg.norm(step)), 1e-3 * width)
         move = ~(((x <= lower + eps) & (g > 0)) | ((x >= upper - eps) & (g < 0)))
         x_new, f_new = x, f
         if move.any():
             d = np.zeros(n)
-            Af = A[np.ix_(move, move)]
-            d[move] = -np.linalg.solve(Af + ridge * np.eye(int(move.sum())), g[move])
+            k = int(move.sum())
+            Af = A[move][:, move] if k < n else A
+            d[move] = -np.linalg.solve(Af + ridge * np.eye(k), g[move])
             x_new, f_new = search(x, f, g, d)
         if f_new >= f:
             curvature = float(g @ A @ g)
