@@ -41,8 +41,12 @@ Two paths compute the innovations:
 ``"steady-state"`` (default)
     The discrete algebraic Riccati equation is solved once per model
     (:func:`solve_riccati`), giving a constant gain ``K``.  The predictor
-    ``x[k+1] = F (I - K H) x[k] + F K y[k]`` is diagonalised and runs as one
-    first-order :func:`scipy.signal.lfilter` per mode.
+    ``x[k+1] = F (I - K H) x[k] + F K y[k]`` is diagonalised into first-order
+    modes, and the modes of all the models of a step (the bank, or one set of
+    track-profile candidates) run together in one blocked pass
+    (:func:`modal_innovations`).  Each model's filter is kept, compact, in a
+    cache of 8192 (about 40 MB) across records: records whose track profile
+    lands on the same delay, cross-level and noise reuse the bank.
 ``"filterpy"``
     filterpy's ``KalmanFilter`` predict/update loop (the reference, slow),
     through :mod:`damperwatch.detectors.filterpy_adapter`, started at the
@@ -291,14 +295,14 @@ class _ModalFilter:
     logdet_S: float
 
 
-@lru_cache(maxsize=4096)
+@lru_cache(maxsize=8192)
 def _modal_filter(*model_args) -> _ModalFilter:
     """The steady-state filter of ``filter_model(*model_args)``, kept compact.
 
     The bank's models differ from record to record (the track profile picks
     the delay, cross-level and noise), so the large caches of ``filter_model``
-    and ``steady_state_filter`` turn over; this one keeps, for thousands of
-    models in some 16 MB, only what :func:`modal_innovations` needs.
+    and ``steady_state_filter`` turn over; this one keeps, for 8192 models in
+    about 40 MB (some 260 banks), only what :func:`modal_innovations` needs.
     """
     f = steady_state_filter.__wrapped__(filter_model(*model_args))
     return _ModalFilter(mu=f.mu, forcing=f.forcing, output=f.output, S=f.S,
