@@ -13,14 +13,13 @@ baseline a researcher would write.
    training time is printed too).  Side by side with the Kalman detector's
    default steady-state path: the same detector on its filterpy baseline
    (``method="filterpy"``, filterpy's ``KalmanFilter`` predict/update loop;
-   see ``bench_kalman.py``), and on its previous steady-state path ("kalman,
-   before": the models one at a time, each through the ``filter_model`` and
-   ``steady_state_filter`` caches, one :func:`scipy.signal.lfilter` per mode),
-   in the same run, with the ratios.  The Kalman caches are emptied before
-   each of these rows, so that each one's cold call builds its own models.
-   The previous path shares the shaping-filter caches and the one-LU Riccati
-   step of the current code, so its times are below those of the commit
-   before them (57cd691).  Also timed:
+   see ``bench_kalman.py``), in the same run, with the ratio.  And the
+   Kalman detector before its speed work ("kalman, before": the detector of
+   commit ``BEFORE_REVISION``, taken from git into a temporary directory) and
+   now, each in a fresh process on the same records, alternately twice
+   (before, now, before, now; warm: the median over both rounds), with the
+   speed-up; the in-process "kalman" row empties the Kalman caches first, so
+   that its cold call builds its own models.  Also timed:
    :func:`~damperwatch.detectors.speed.estimate_speed` (the speed from the
    front-rear delay) on the same records.
 2. Features: :class:`~damperwatch.detectors.features.RecordFeatures` takes one
@@ -37,9 +36,16 @@ and compare ratios measured in one run rather than absolute times.
 from __future__ import annotations
 
 import argparse
+import io
 import json
+import os
 import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.signal
@@ -74,20 +80,50 @@ def _timed(fn, repeats: int) -> tuple[float, float, object]:
     return cold, statistics.median(warm), first
 
 
-class _PreviousKalman(kalman.KalmanDetector):
-    """The Kalman detector on its previous path: models one at a time, lfilter per mode."""
+#: The commit before the Kalman speed work of issue 8 ("kalman, before").
+BEFORE_REVISION = "57cd691"
 
-    def _innovations_batch(self, keys, y, start):
-        out = []
-        for key in keys:
-            filt = kalman.steady_state_filter(kalman.filter_model(*key))
-            g = filt.forcing @ y
-            z = np.empty_like(g)
-            for i, mu in enumerate(filt.mu):
-                z[i] = scipy.signal.lfilter([0.0, 1.0], [1.0, -mu], g[i])
-            nu = (y - (filt.output.real @ z.real - filt.output.imag @ z.imag))[:, start:]
-            out.append(kalman._Innovations(nu, filt.S, filt.logdet_S * nu.shape[1]))
-        return out
+#: Times the Kalman detector of whatever damperwatch is importable, on the records of
+#: ``_records(speed, n, seed)``; prints one JSON line.
+_KALMAN_TIMER = r"""
+import json, statistics, sys, time
+from damperwatch.datasets.generate import record_for
+from damperwatch.detectors.evaluation import hard_conditions_spec
+from damperwatch.detectors.registry import make_detector
+speed, n, seed = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+spec = hard_conditions_spec(speeds=(speed,), speed_error=0.0, realisations=n, seed=seed)
+first = next(i for i in range(spec.n_records)
+             if spec.cell(i)["state"].failed == "21" and spec.cell(i)["state"].level == 0.4)
+records = [record_for(spec, first + k) for k in range(n)]
+det = make_detector("kalman").fit(None)
+times, verdicts = [], []
+for r in records:
+    start = time.perf_counter()
+    verdicts.append(det.detect([r])[0])
+    times.append(time.perf_counter() - start)
+print(json.dumps({"cold_s": times[0], "warm": times[1:], "damper": verdicts[0].damper,
+                  "remaining_fraction": verdicts[0].remaining_fraction}))
+"""
+
+
+def _kalman_in_fresh_process(revision: str | None, speed: float, n: int, seed: int) -> dict:
+    """Run ``_KALMAN_TIMER`` on the package of ``revision`` (None: this checkout)."""
+    here = Path(__file__).resolve().parent
+    with tempfile.TemporaryDirectory() as tmp:
+        root = str(here.parent)
+        if revision is not None:
+            archive = subprocess.run(["git", "-C", root, "archive", revision, "damperwatch"],
+                                     capture_output=True, check=True).stdout
+            with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+                try:
+                    tar.extractall(tmp, filter="data")
+                except TypeError:  # Python without tarfile filters
+                    tar.extractall(tmp)
+            root = tmp
+        env = {**os.environ, "PYTHONPATH": root}
+        proc = subprocess.run([sys.executable, "-c", _KALMAN_TIMER, str(speed), str(n), str(seed)],
+                              env=env, cwd=tmp, capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def _clear_kalman_caches() -> None:
@@ -123,9 +159,12 @@ def main(argv=None) -> dict:
                         help="warm calls of the filterpy baseline (about 100 s each under "
                              "load; default 1)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
-    parser.add_argument("--only", help="time only these rows, comma-separated "
-                                       "of kalman, before (its previous path), filterpy "
-                                       "(its baseline) and the other detectors' names")
+    parser.add_argument("--only", help="time only these rows, comma-separated detector "
+                                       "names, 'filterpy' (the Kalman baseline) and "
+                                       "'before' (the Kalman detector before and now)")
+    parser.add_argument("--before", default=BEFORE_REVISION,
+                        help=f"git revision of the 'before' Kalman detector "
+                             f"(default {BEFORE_REVISION})")
     args = parser.parse_args(argv)
     out: dict = {"detectors": {}}
 
@@ -138,10 +177,9 @@ def main(argv=None) -> dict:
     print(f"\n{'detector':28s} {'cold [s]':>10s} {'warm [s]':>10s}  verdict on the first record")
     names = list(available_detectors())
     if "kalman" in names:
-        names[names.index("kalman") + 1:names.index("kalman") + 1] = [
-            "kalman, before", "kalman (filterpy baseline)"]
+        names.insert(names.index("kalman") + 1, "kalman (filterpy baseline)")
     if args.only:
-        keys = {"before": "kalman, before", "filterpy": "kalman (filterpy baseline)"}
+        keys = {"filterpy": "kalman (filterpy baseline)"}
         wanted = {keys.get(w, w) for w in args.only.split(",")}
         names = [n for n in names if n in wanted]
     for name in names:
@@ -155,8 +193,6 @@ def main(argv=None) -> dict:
             fit_s = time.perf_counter() - start
             extra = f"  (trained on {len(train)} records in {fit_s:.1f} s)"
             out["classifier_fit_seconds"] = fit_s
-        elif name == "kalman, before":
-            det = _PreviousKalman().fit(None)
         elif name == "kalman (filterpy baseline)":
             try:
                 det = make_detector("kalman", method="filterpy").fit(None)
@@ -177,13 +213,30 @@ def main(argv=None) -> dict:
                                   "remaining_fraction": verdict.remaining_fraction}
 
     fast, base = out["detectors"].get("kalman"), out["detectors"].get("kalman (filterpy baseline)")
-    before = out["detectors"].get("kalman, before")
-    if fast and before:
-        out["kalman_speedup"] = {"cold": before["cold_s"] / fast["cold_s"],
-                                 "warm": before["warm_s"] / fast["warm_s"]}
-        print(f"kalman steady-state path vs its previous one, same run: "
-              f"{before['warm_s'] / fast['warm_s']:.1f}x faster warm, "
-              f"{before['cold_s'] / fast['cold_s']:.1f}x cold")
+    if not args.only or "before" in args.only.split(","):
+        runs: dict = {"before": [], "now": []}
+        try:
+            for _ in range(2):
+                for key, rev in (("before", args.before), ("now", None)):
+                    runs[key].append(_kalman_in_fresh_process(rev, 140.0, args.repeats + 1, 7))
+        except (OSError, subprocess.CalledProcessError) as exc:
+            print(f"kalman before ({args.before}) and now: not available ({exc})")
+        else:
+            print("\nkalman detector, each in a fresh process, same records, alternately twice:")
+            figures = {}
+            for key, label in (("before", f"before ({args.before})"), ("now", "now")):
+                cold = statistics.median(r["cold_s"] for r in runs[key])
+                warm = statistics.median(t for r in runs[key] for t in r["warm"])
+                figures[key] = {"cold_s": cold, "warm_s": warm, "damper": runs[key][0]["damper"],
+                                "remaining_fraction": runs[key][0]["remaining_fraction"]}
+                print(f"  {label:24s} {cold:10.3f} {warm:10.3f}  {runs[key][0]['damper']} "
+                      f"({runs[key][0]['remaining_fraction']:.2f} of c_b)")
+            b, n = figures["before"], figures["now"]
+            out["kalman_before_now"] = {**figures, "speedup_warm": b["warm_s"] / n["warm_s"],
+                                        "speedup_cold": b["cold_s"] / n["cold_s"],
+                                        "before_revision": args.before}
+            print(f"  speed-up: {b['warm_s'] / n['warm_s']:.2f}x warm, "
+                  f"{b['cold_s'] / n['cold_s']:.2f}x cold")
     if fast and base:
         out["kalman_filterpy_ratio"] = {"cold": base["cold_s"] / fast["cold_s"],
                                         "warm": base["warm_s"] / fast["warm_s"]}
