@@ -231,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", action="store_true", help="also kalman on all ten point pairs")
     ap.add_argument("--pairs-n-healthy", type=int, default=30)
     ap.add_argument("--pairs-n-per-cell", type=int, default=1)
+    ap.add_argument("--pairs-row", default="mismatch 5 %",
+                    help="the row whose conditions the pairs are scored on")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--figures", help="write the evaluation figures of the 'widened' row here")
@@ -309,10 +311,11 @@ def main(argv: list[str] | None = None) -> int:
         print(markdown([{"rows": {row: out["rows"][row]}}]), flush=True)
         _write(out, args.output)
     if args.pairs:
-        specs = row_specs("mismatch 5 %", args.pairs_n_healthy, args.pairs_n_per_cell,
+        specs = row_specs(args.pairs_row, args.pairs_n_healthy, args.pairs_n_per_cell,
                           args.seed)
         records = load_records(specs, cache, args.jobs)
         out.setdefault("pairs", {})
+        out["pairs_row"] = args.pairs_row
         # The rear and the front pair first (issue 8's two-point targets), then the rest.
         first = [("B21", "B22"), ("B11", "B12")]
         order = first + [p for p in itertools.combinations(POINTS, 2) if p not in first]

@@ -301,7 +301,9 @@ def test_fit_on_healthy_records_learns_the_margin():
     assert det.margin_ == pytest.approx(gaps.max())  # 3 records: the 99 % point is the largest
     assert KalmanDetector(margin=0.01).fit().margin_ == 0.01
     assert KalmanDetector().fit().margin_ == DEFAULT_MARGINS[4]  # no records: the default
-    assert KalmanDetector(points=("B21", "B22")).fit().margin_ == DEFAULT_MARGINS[2]
+    # Two points: the pair's own margin (test_detectors_point_margins.py).
+    assert KalmanDetector(points=("B21", "B22"), levels=(0.0, 0.5)).fit().margin_ == (
+        DEFAULT_MARGINS[2])
     # The decision at 0.5 is "the best fault beats healthy by more than margin_".
     scores = det.class_scores(recs)
     np.testing.assert_array_equal(1 - scores[:, 0] >= 0.5, gaps >= det.margin_ - 1e-12)

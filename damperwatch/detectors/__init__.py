@@ -19,7 +19,7 @@ _EXPORTS = {
     "load_detector": "persistence", "save_detector": "persistence",
     "DEFAULT_DETECTOR": "registry", "DETECTORS": "registry",
     "available_detectors": "registry", "detector_class": "registry",
-    "make_detector": "registry",
+    "make_detector": "registry", "simulated_margin": "point_margins",
 }
 
 
@@ -51,4 +51,5 @@ __all__ = [
     "load_detector",
     "make_detector",
     "save_detector",
+    "simulated_margin",
 ]

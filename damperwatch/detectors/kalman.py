@@ -70,6 +70,7 @@ from damperwatch.detectors.model_based import (
     check_fraction,
     check_positive,
 )
+from damperwatch.detectors.point_margins import table_margin
 from damperwatch.detectors.riccati import solve_riccati
 from damperwatch.detectors.shaping import track_input_model
 from damperwatch.exceptions import InputDataError, ParameterError
@@ -534,12 +535,15 @@ class KalmanDetector(ModelBasedDetector):
     margin : float or None
         Log-likelihood per sample by which the best failed damper must beat the
         healthy bogie (on top of ``gap_sigmas`` standard errors) for a fault
-        score of 0.5, without training records.  None (default): by the number
-        of points, ``DEFAULT_MARGINS`` (0.0034 with four or more points, 0.02
-        with fewer: two points on one wheelset leave the healthy family a
-        systematic misfit of that size), chosen on the tuning records of
-        ``analysis/robust_kalman.py`` (seeds 100 and 200, never the evaluation
-        seeds).
+        score of 0.5, without training records.  None (default): the margin of
+        the points given, ``POINT_SET_MARGINS`` of
+        :mod:`~damperwatch.detectors.point_margins` (set on simulated healthy
+        bogies for a 1 % false-alarm rate; the four corner points keep 0.0034,
+        tuned on seeds 100 and 200 of ``analysis/robust_kalman.py``), when the
+        bogie is Table 1 and the settings that move the decision are the
+        defaults; otherwise ``DEFAULT_MARGINS`` by the number of points, and
+        :func:`~damperwatch.detectors.point_margins.simulated_margin` (or
+        ``fit`` on healthy records) sets one for that bogie and those settings.
     false_alarm_rate : float
         Target false-alarm rate of ``fit(healthy_records)``: the learned margin
         is that quantile of the healthy records' gaps.
@@ -680,18 +684,58 @@ class KalmanDetector(ModelBasedDetector):
         records = self._healthy_records(records, y)
         if not records:
             return self
-        prof = self._scan(records)
-        cls = self._class_ll(prof.ll)
-        self.margin_ = 0.0
-        self.margin_ = self._margin_quantile((cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
-                                             - self._threshold_gap(prof))
+        self.margin_ = self._margin_quantile(self._statistic(self._scan(records)))
         self.n_training_records_ = len(records)
         return self
 
+    def decision_statistic(self, records: Sequence[Record]) -> np.ndarray:
+        """How far each record's best failed damper beats the healthy bogie, per sample.
+
+        The best fault's profiled log-likelihood lead over the healthy bogie per
+        sample, less ``gap_sigmas`` standard errors of that lead: a damper is
+        declared failed when this exceeds ``margin_``.  On healthy records its
+        upper quantile is the margin a false-alarm target needs (:meth:`fit`,
+        :func:`simulated_margin`).
+
+        Parameters
+        ----------
+        records : sequence of Record
+            Records with ``speed_kmh`` set and the points the detector uses.
+
+        Returns
+        -------
+        ndarray, shape (n_records,)
+            Log-likelihood per sample (dimensionless).
+        """
+        check_is_fitted(self)
+        return self._statistic(self._scan(check_records(records, self.points_)))
+
+    def _statistic(self, prof: _Profile) -> np.ndarray:
+        cls = self._class_ll(prof.ll)
+        return ((cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
+                - self.gap_sigmas * prof.gap_se / prof.n)
+
     def _default_margin(self) -> float:
+        """``margin``; if None, the point set's ``POINT_SET_MARGINS`` entry when the
+        detector is the one that table was made for, else ``DEFAULT_MARGINS``."""
         if self.margin is not None:
             return float(self.margin)
+        if self._is_table_detector():
+            tabled = table_margin(self.points_)
+            if tabled is not None:
+                return tabled
         return DEFAULT_MARGINS[min(len(self.points_), 4)]
+
+    def _is_table_detector(self) -> bool:
+        """Whether every setting that moves the decision statistic is the default one
+        (Table 1, default grid, tolerances, track model, profile), as in
+        ``POINT_SET_MARGINS``."""
+        defaults = type(self)().get_params()
+        free = {"points", "margin", "false_alarm_rate", "threshold", "temperature", "method"}
+        mine = self.get_params()
+        return self.params is None and all(
+            np.array_equal(np.asarray(mine[k], dtype=object), np.asarray(v, dtype=object))
+            for k, v in defaults.items() if k not in free)
 
     # scoring ---------------------------------------------------------------------------
 

@@ -1,0 +1,121 @@
+"""The Kalman bank's decision statistic on healthy records, for every point set.
+
+A healthy bogie's chance lead of "some damper failed" over "healthy" depends on
+which points are measured: two points on one wheelset leave the healthy family a
+systematic misfit that four points do not.  This script scores healthy records
+of the hard conditions (:data:`damperwatch.datasets.conditions.HARD_CONDITIONS`
+over every (fs, length) of ``WIDENED_FORMATS``) with the default Kalman bank on
+each point set and stores every record's
+:meth:`~damperwatch.detectors.kalman.KalmanDetector.decision_statistic`, so the
+per-point-set margins (``POINT_SET_MARGINS``) can be chosen and replayed offline.
+
+Seeds: 800 (calibration; never an evaluation seed: those are 400-700 of
+``robust_kalman.py`` and >= 1000 of ``stress_table.py``).
+
+Usage::
+
+    nice -n 10 python analysis/point_margins.py --n-healthy 160 --seed 800 \
+        [--sets pairs,default] [-o analysis/output/point_margins.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from stress_table import load_records
+
+from damperwatch.datasets.conditions import widened_specs
+from damperwatch.detectors.kalman import KalmanDetector
+from damperwatch.detectors.point_margins import margin_rule, point_set_key
+from damperwatch.simulators.dofs import POINTS
+
+CORNER_POINTS = ("B11", "B12", "B21", "B22")
+
+
+def point_sets(which: str) -> list[tuple[str, ...]]:
+    """Point sets named by ``which``: comma-separated ``singles``, ``pairs``, ``triples``,
+    ``quads``, ``all5``, ``default`` (the four corner points), or sets like ``B11+B21``."""
+    out: list[tuple[str, ...]] = []
+    for part in which.split(","):
+        if part == "singles":
+            out += [(p,) for p in POINTS]
+        elif part == "pairs":
+            out += list(itertools.combinations(POINTS, 2))
+        elif part == "triples":
+            out += list(itertools.combinations(POINTS, 3))
+        elif part == "quads":
+            out += list(itertools.combinations(POINTS, 4))
+        elif part == "all5":
+            out.append(tuple(POINTS))
+        elif part == "default":
+            out.append(("B11", "B12", "B21", "B22"))
+        else:
+            out.append(tuple(part.split("+")))
+    return list(dict.fromkeys(out))
+
+
+def table(out: dict, false_alarm_rate: float = 0.01) -> str:
+    """``POINT_SET_MARGINS`` as Python source: :func:`margin_rule` of every set stored,
+    but the four corner points (they keep their tuned ``DEFAULT_MARGINS`` value)."""
+    lines = [f"# analysis/point_margins.py: {out['n_records']} healthy records, seed "
+             f"{out['seed']}, margin_rule at {false_alarm_rate:g}", "POINT_SET_MARGINS = {"]
+    for key in sorted(out["sets"], key=lambda k: (len(k.split(",")), k)):
+        points = point_set_key(key.split(","))
+        if points == CORNER_POINTS:
+            continue
+        m = margin_rule(np.array(out["sets"][key]["statistic"]), false_alarm_rate)
+        lines.append(f"    {points!r}: {m:.4f},")
+    return "\n".join([*lines, "}"])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-healthy", type=int, default=160)
+    ap.add_argument("--seed", type=int, default=800)
+    ap.add_argument("--sets", default="default,pairs")
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("-o", "--output", default="analysis/output/point_margins.json")
+    ap.add_argument("--table", action="store_true",
+                    help="print POINT_SET_MARGINS from --output (margin_rule) and exit")
+    args = ap.parse_args(argv)
+    if args.table:
+        print(table(json.loads(Path(args.output).read_text())))
+        return 0
+    records = load_records(widened_specs(args.n_healthy, 0, args.seed), Path(args.cache),
+                           args.jobs)
+    out_path = Path(args.output)
+    out = json.loads(out_path.read_text()) if out_path.exists() else {}
+    out.setdefault("sets", {})
+    out.update({"seed": args.seed, "n_records": len(records),
+                "formats": sorted({f"{r.fs:g} Hz, {r.n_samples} samples" for r in records})})
+    for points in point_sets(args.sets):
+        key = ",".join(points)
+        start = time.perf_counter()
+        det = KalmanDetector(points=points, margin=0.0).fit(None)
+        prof = det._scan(records)  # lead and its standard error kept apart, to replay rules
+        cls = det._class_ll(prof.ll)
+        lead, se = (cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n, prof.gap_se / prof.n
+        stat = lead - det.gap_sigmas * se
+        out["sets"][key] = {"statistic": stat.tolist(), "lead": lead.tolist(),
+                            "se": se.tolist(), "n": prof.n.tolist(),
+                            "seconds_per_record": (time.perf_counter() - start) / len(records)}
+        q = np.quantile(stat, [0.5, 0.95, 0.99, 1.0])
+        print(f"{key:24s} n={stat.size} median {q[0]:+.4f} 95% {q[1]:+.4f} 99% {q[2]:+.4f} "
+              f"max {q[3]:+.4f}", flush=True)
+        tmp = out_path.with_suffix(".part")
+        tmp.write_text(json.dumps(out, indent=1))
+        tmp.replace(out_path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
