@@ -54,6 +54,18 @@ def test_round_trip_and_time_order(tmp_path):
     assert runs[1].scores["none"] == 0.9 and runs[1].model_sha256 is None
 
 
+def test_reading_leaves_no_write_ahead_log_and_cannot_write(tmp_path):
+    db = tmp_path / "h.sqlite"
+    with open_history(db) as con:
+        assert append_run(con, make_row(1))
+    assert read_runs(db)["V1"][0].file_name == "run1.csv"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["h.sqlite"]
+    with open_history(db, create=False) as con, pytest.raises(sqlite3.OperationalError,
+                                                               match="readonly"):
+        con.execute("DELETE FROM runs")
+    assert count(db) == 1
+
+
 def test_duplicate_file_not_added_twice(tmp_path):
     db = tmp_path / "h.sqlite"
     with open_history(db) as con:

@@ -282,8 +282,7 @@ def open_history(path: str | os.PathLike, create: bool = True,
         if create:
             con = sqlite3.connect(path, timeout=busy_timeout, isolation_level=None)
         else:
-            con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True,
-                                  timeout=busy_timeout, isolation_level=None)
+            con = _reader(path, busy_timeout)
     except sqlite3.Error as exc:
         raise _fail(path, exc, busy_timeout) from None
     try:
@@ -318,6 +317,22 @@ def open_history(path: str | os.PathLike, create: bool = True,
         raise _fail(path, exc, busy_timeout) from None
     finally:
         con.close()
+
+
+def _reader(path: Path, busy_timeout: float) -> sqlite3.Connection:
+    """A connection that cannot write the history.
+
+    Read-write with ``query_only`` where the file may be written: the last
+    connection to close then folds the write-ahead log back and removes the
+    ``-wal`` and ``-shm`` files, which a ``mode=ro`` connection cannot.  On a
+    read-only file or folder, ``mode=ro``.
+    """
+    if os.access(path, os.W_OK) and os.access(path.parent, os.W_OK):
+        con = sqlite3.connect(path, timeout=busy_timeout, isolation_level=None)
+        con.execute("PRAGMA query_only = ON")
+        return con
+    return sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True,
+                           timeout=busy_timeout, isolation_level=None)
 
 
 def _now() -> str:
