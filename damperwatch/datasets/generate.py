@@ -31,7 +31,12 @@ import numpy as np
 
 from damperwatch.atomic import check_writable
 from damperwatch.datasets.labels import LABEL_COLUMNS, noise_rng, record_draws
-from damperwatch.datasets.schema import COMPRESSIONS, DEFAULT_COMPRESSION, encode_chunk
+from damperwatch.datasets.schema import (
+    COMPRESSIONS,
+    DEFAULT_COMPRESSION,
+    encode_chunk,
+    prepare_encoder,
+)
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.datasets.writer import DatasetWriter
 from damperwatch.exceptions import DamperwatchError, ParameterError, SamplingRateError
@@ -275,6 +280,22 @@ def _into_slots(task: Callable, spec: DatasetSpec, indices: list[int], compressi
     return out, timings
 
 
+def _prepare_fork(spec: DatasetSpec, compression: str) -> None:
+    """Load, before forking, what every worker would otherwise load for itself.
+
+    numpy's lazily imported ``fft`` and ``ctypeslib``, the BLAS thread
+    controller of the simulator and the chunk encoder (``hdf5plugin`` and its
+    Blosc2 filter): about 0.15 s of CPU per worker.
+    """
+    import numpy.ctypeslib
+    import numpy.fft  # noqa: F401
+
+    from damperwatch.simulators.simulate import _blas_controller
+
+    _blas_controller()
+    prepare_encoder(compression, (len(spec.channels), spec.max_samples))
+
+
 class _ForkedPool:
     """Worker processes forked from this one, all started at construction.
 
@@ -459,6 +480,7 @@ def generate(
     pool = None
     if backend is None and _workers(n_jobs) > 1 and _fork_available():
         # Before the file is open: no worker inherits it.
+        _prepare_fork(spec, compression or DEFAULT_COMPRESSION)
         pool = _ForkedPool(_workers(n_jobs), spec, batch_size or MAX_BATCH)
     try:
         if path.exists():
@@ -499,6 +521,7 @@ def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
     pool = None
     if backend is None and _workers(n_jobs) > 1 and _fork_available():
         # Forked with the file open; the workers never touch it.
+        _prepare_fork(writer.spec, writer.compression)
         pool = _ForkedPool(_workers(n_jobs), writer.spec, batch_size or MAX_BATCH)
     try:
         return _fill(writer, n_jobs, backend, progress, batch_size, task, pool)

@@ -33,7 +33,7 @@ from damperwatch.exceptions import DamperwatchError, InputDataError
 
 __all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "FORMAT", "FORMAT_VERSION",
            "GZIP_LEVEL", "check_filters", "check_format", "chunk_filters", "early_dcpl",
-           "encode_chunk", "open_h5"]
+           "encode_chunk", "open_h5", "prepare_encoder"]
 
 FORMAT = "damperwatch-dataset"
 FORMAT_VERSION = 1
@@ -109,6 +109,137 @@ def _scratch(compression: str, shape: tuple[int, int]) -> tuple[h5py.Dataset, np
     return entry[2], entry[3]
 
 
+def _filter_pipeline_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
+    """The chunk through HDF5's filter pipeline on an in-memory dataset (the reference)."""
+    n_channels, n = acc.shape
+    dset, buffer = _scratch(compression, (n_channels, max_samples))
+    buffer[0, :, :n] = acc
+    buffer[0, :, n:] = np.nan
+    dset.write_direct(buffer)
+    mask, chunk = dset.id.read_direct_chunk((0, 0, 0))
+    if mask != 0:
+        raise DamperwatchError(f"the {compression} filter skipped a chunk (mask {mask})")
+    return bytes(chunk)
+
+
+class _DirectFilter:
+    """hdf5plugin's Blosc2 filter function, called on a chunk without HDF5 around it.
+
+    Through HDF5 (write to an in-memory dataset, read the stored chunk back) a
+    chunk costs about twice what the filter itself takes: the core driver
+    allocates file space for every rewritten chunk and the bytes are copied
+    three times.  The filter is a plain C function,
+    ``blosc2_filter_function(flags, cd_nelmts, cd_values, nbytes, &buf_size, &buf)``,
+    exported by the plugin library; called with the ``cd_values`` HDF5 stored
+    for the dataset (after the filter's own ``set_local``), it returns the very
+    bytes HDF5 would store.  :meth:`load` checks that on a test chunk and
+    returns None (use the pipeline) if anything differs or is missing.
+    """
+
+    def __init__(self, function, libc, flags: int, cd_values: tuple[int, ...],
+                 shape: tuple[int, int]) -> None:
+        import ctypes
+
+        self._ctypes = ctypes
+        self.function, self.libc, self.flags, self.shape = function, libc, flags, shape
+        self.cd_values = (ctypes.c_uint * len(cd_values))(*cd_values)
+        self.n_values = len(cd_values)
+        self.nbytes = 4 * shape[0] * shape[1]
+
+    @classmethod
+    def load(cls, compression: str, shape: tuple[int, int]) -> _DirectFilter | None:
+        """The direct filter for a compression and chunk shape, or None if unavailable."""
+        import ctypes
+        import sys
+
+        try:
+            import hdf5plugin
+
+            name = {"win32": "h5blosc2.dll", "darwin": "libh5blosc2.dylib"}.get(
+                sys.platform, "libh5blosc2.so")
+            lib = ctypes.CDLL(os.path.join(hdf5plugin.PLUGIN_PATH, name))
+            function = lib.blosc2_filter_function
+            libc = ctypes.CDLL(None) if sys.platform != "win32" else None
+            if libc is None:
+                return None  # the filter frees with the C runtime's free: not ours to pick
+            libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+            libc.free.restype, libc.free.argtypes = None, [ctypes.c_void_p]
+        except (ImportError, OSError, AttributeError):
+            return None
+        function.restype = ctypes.c_size_t
+        function.argtypes = [ctypes.c_uint, ctypes.c_size_t, ctypes.POINTER(ctypes.c_uint),
+                             ctypes.c_size_t, ctypes.POINTER(ctypes.c_size_t),
+                             ctypes.POINTER(ctypes.c_void_p)]
+        dset, _ = _scratch(compression, shape)
+        code, flags, values, _ = dset.id.get_create_plist().get_filter(0)
+        if code != BLOSC2_FILTER_ID:
+            return None
+        direct = cls(function, libc, flags, tuple(values), shape)
+        # The same bytes as HDF5's pipeline on a chunk like a record (values, padding).
+        rng = np.random.default_rng(0)
+        test = rng.standard_normal((shape[0], max(1, shape[1] * 2 // 3)))
+        try:
+            same = direct(test) == _filter_pipeline_chunk(test, shape[1], compression)
+        except DamperwatchError:
+            return None
+        finally:  # the in-memory file is not needed any more (nor inherited by a fork)
+            _SCRATCH.pop((compression, shape))[1].close()
+        return direct if same else None
+
+    def __call__(self, acc: np.ndarray) -> bytes:
+        """Encode accelerations ``(n_channels, n)``, ``n <= shape[1]``, NaN-padded."""
+        ctypes = self._ctypes
+        address = self.libc.malloc(self.nbytes)  # the filter frees it and returns its own
+        if not address:
+            raise MemoryError("no memory for a chunk buffer")
+        n = acc.shape[1]
+        view = np.ctypeslib.as_array((ctypes.c_float * (self.nbytes // 4)).from_address(address))
+        view = view.reshape(self.shape)
+        view[:, :n] = acc  # float32, rounded to nearest like h5py's conversion
+        view[:, n:] = np.nan
+        buffer = ctypes.c_void_p(address)
+        size = ctypes.c_size_t(self.nbytes)
+        out = self.function(self.flags, self.n_values, self.cd_values, self.nbytes,
+                            ctypes.byref(size), ctypes.byref(buffer))
+        try:
+            if out == 0:
+                raise DamperwatchError("the Blosc2 filter failed on a chunk")
+            return ctypes.string_at(buffer.value, out)
+        finally:
+            self.libc.free(buffer.value)  # ours on failure, the filter's output otherwise
+
+
+#: The direct filter of each (compression, chunk shape), None if unusable.  Only
+#: function pointers and filter values: a forked worker uses its parent's.
+_DIRECT: dict[tuple, _DirectFilter | None] = {}
+
+
+def _direct_filter(compression: str, shape: tuple[int, int]) -> _DirectFilter | None:
+    key = (compression, shape)
+    if key not in _DIRECT:
+        _DIRECT[key] = _DirectFilter.load(compression, shape)
+    return _DIRECT[key]
+
+
+def prepare_encoder(compression: str, shape: tuple[int, int]) -> None:
+    """Load what :func:`encode_chunk` needs for a compression, once, in this process.
+
+    Called before local workers are forked, so that they inherit the loaded
+    filter instead of each importing ``hdf5plugin`` and checking the filter
+    (about 0.1 s of CPU per worker).
+
+    Parameters
+    ----------
+    compression : str
+        One of :data:`COMPRESSIONS`.
+    shape : (int, int)
+        Chunk shape ``(n_channels, max_samples)``.
+    """
+    _check_compression(compression)
+    if CODECS[compression][0] is not None:
+        _direct_filter(compression, shape)
+
+
 def encode_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
     """One record's chunk as the bytes HDF5 stores (compressed in the worker).
 
@@ -126,20 +257,18 @@ def encode_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
     bytes
         The chunk after HDF5's filter pipeline, so the parent can write it with
         ``write_direct_chunk`` without recompressing.  Blosc2 chunks come from
-        the filter itself, run on an in-memory HDF5 dataset of the same layout;
-        deflate is done here with zlib (run-length matching, see below).
+        the filter itself: its C function called directly (:class:`_DirectFilter`,
+        checked against the pipeline once per process), or else HDF5's pipeline
+        on an in-memory dataset of the same layout; deflate is done here with
+        zlib (run-length matching, see below).
     """
     _check_compression(compression)
     n_channels, n = acc.shape
     if CODECS[compression][0] is not None:
-        dset, buffer = _scratch(compression, (n_channels, max_samples))
-        buffer[0, :, :n] = acc
-        buffer[0, :, n:] = np.nan
-        dset.write_direct(buffer)
-        mask, chunk = dset.id.read_direct_chunk((0, 0, 0))
-        if mask != 0:
-            raise DamperwatchError(f"the {compression} filter skipped a chunk (mask {mask})")
-        return bytes(chunk)
+        direct = _direct_filter(compression, (n_channels, max_samples))
+        if direct is not None:
+            return direct(acc)
+        return _filter_pipeline_chunk(acc, max_samples, compression)
     chunk = np.full((n_channels, max_samples), np.nan, dtype="<f4")
     chunk[:, :n] = acc
     if compression == "none":
