@@ -135,7 +135,9 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
     n_blocks = segments_fft.shape[0]
     # The grid start goes into the coefficients: one cached plan serves every start
     # on the grid (both wheelsets, any junction time).
-    a = coeffs * (np.exp(1j * k * s0) * pre)
+    # C order: a transposed ``coeffs`` (the closed form passes ``Y.T``) would otherwise
+    # make the FFTs below run along a strided axis, about 1.4 times slower.
+    a = np.multiply(coeffs, np.exp(1j * k * s0) * pre, order="C")
     spectrum = np.fft.fft(a, n=length, axis=-1)  # (rows, L): once per row
     products = spectrum[:, None, :] * segments_fft  # (rows, n_blocks, L)
     conv = _ifft_in_place(products)[..., k.size - 1:]  # overlap-save: the valid part
