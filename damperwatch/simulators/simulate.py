@@ -385,12 +385,19 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     Y = modal @ c.T + partner @ c.conj().T + W @ rec.frame_D.T  # (P, 3) frame accelerations
     count = out.shape[1]
     frame = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
-    # The transient decays: evaluate it only until it is far below round-off.
-    decay = float(np.min(-lam.real))
-    m = min(count, math.ceil(40.0 / decay * fs) if decay > 0 else count)
+    # The transient decays: evaluate each mode only until it is e^-40 of its start,
+    # far below round-off.  The slow (suspension) modes need seconds, the stiff
+    # ones a few hundred samples: two groups, each as long as its slowest mode.
+    decay = -lam.real
+    lengths = np.where(decay > 0, np.ceil(40.0 / np.where(decay > 0, decay, 1.0) * fs), count)
+    lengths = np.minimum(lengths, count).astype(int)
     weight = np.where(rec.paired, 2.0, 1.0)
     amplitude = c * (weight * (z0 - z_ss))  # (3, n_modes)
-    frame[:, :m] += (amplitude @ _modal_powers(lam / fs, m)).real
+    slow = lengths > lengths.max() // 4
+    for group in (slow, ~slow):
+        if group.any():
+            m = int(lengths[group].max())
+            frame[:, :m] += (amplitude[:, group] @ _modal_powers(lam[group] / fs, m)).real
     out[...] = rec.kinematics @ frame
     return out
 
