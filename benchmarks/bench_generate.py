@@ -9,12 +9,14 @@ The run (issue 11), exactly::
 compression, writing included.  Parts (``--part``, default all):
 
 ``run``     The command above for ``--jobs 1`` and ``--jobs 2``, with the code of
-            this tree ("new") and of a baseline revision ("old", ``git archive``
-            of ``--baseline``, default the commit before the performance work),
-            one after the other in this run.  For each: wall time of the whole
-            command, the generation time it prints, CPU seconds of the process
-            tree (``wait4`` rusage: user + system, workers included), the load
-            average before and after, and the file size per record.
+            this tree ("new"), of a baseline revision ("old", ``git archive``
+            of ``--baseline``, default the commit before the performance work)
+            and of an intermediate one ("prev", ``--previous``, default the
+            state before the last round of work), one after the other in this
+            run.  For each: wall time of the whole command, the generation time
+            it prints, CPU seconds of the process tree (``wait4`` rusage: user +
+            system, workers included), the load average before and after, and
+            the file size per record.
 ``codecs``  Each compression on the same 30 records of the run: CPU ms per record
             to encode (median) and kB per record stored.
 ``shares``  An in-process (``n_jobs=1``) generation of the 450 records with each
@@ -48,6 +50,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: The commit before the performance work of issue 11 (gzip chunks, loky workers).
 BASELINE = "eb6e720"
+#: The state after the first round of that work (chirp-z closed form, Blosc2 through an
+#: in-memory HDF5 dataset, forked workers with shared memory).
+PREVIOUS = "57cd691"
 SPEEDS = ("60", "80", "100", "120", "140", "160")
 ARGS = ["generate", "-o", "d.h5", "--speeds", *SPEEDS, "--realisations", "3", "--length",
         "2000", "--fs", "500", "--no-progress"]
@@ -97,7 +102,7 @@ def baseline_tree(rev: str, tmp: Path) -> Path:
     out.mkdir()
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "damperwatch"],
                              check=True, capture_output=True).stdout
-    archive_path = tmp / "baseline.tar"
+    archive_path = tmp / f"baseline-{rev}.tar"
     archive_path.write_bytes(archive)
     with tarfile.open(archive_path) as tar:
         if hasattr(tarfile, "data_filter"):
@@ -108,7 +113,8 @@ def baseline_tree(rev: str, tmp: Path) -> Path:
 
 
 def _env(code: Path) -> dict:
-    return dict(os.environ, PYTHONPATH=str(code), OMP_NUM_THREADS="1")
+    # As a user runs it: no thread settings of our own.
+    return dict(os.environ, PYTHONPATH=str(code))
 
 
 def exact_run(code: Path, jobs: int, tmp: Path) -> dict:
@@ -136,6 +142,7 @@ def exact_run(code: Path, jobs: int, tmp: Path) -> dict:
 
 
 def part_run(codes: dict[str, Path], tmp: Path, repeat: int = 1) -> list[dict]:
+    """The issue's command for each code and ``--jobs 1, 2``, interleaved, ``repeat`` times."""
     print(f"\nthe issue-11 run: {' '.join(ARGS)} --jobs J ({N_RECORDS} records)")
     print(f"{'code':<5}{'jobs':>5}{'wall s':>8}{'rec/s':>7}{'gen s':>7}{'rec/s':>7}"
           f"{'CPU s':>7}{'ms/rec':>8}{'est. rec/s':>11}{'kB/rec':>8}  load")
@@ -147,20 +154,26 @@ def part_run(codes: dict[str, Path], tmp: Path, repeat: int = 1) -> list[dict]:
     print("wall: whole command (start-up included); gen: the time generate prints; CPU: "
           "process tree, user + system; est.: quiet-machine rate estimated from CPU time "
           "(jobs x records / CPU s), an estimate, not a measurement")
-    best = {(r["code"], r["jobs"]): r for r in sorted(rows, key=lambda r: -r["cpu"])}
+    best = {(r["code"], r["jobs"]): r for r in sorted(rows, key=lambda r: -r["wall"])}
     if repeat > 1:
-        print(f"ratios below use the run of least CPU time of each of the {repeat} repeats")
+        print(f"ratios below use the fastest (whole command) of the {repeat} repeats of each")
     for name in codes:
         one, two = best[(name, 1)], best[(name, 2)]
         print(f"{name}: --jobs 2 / --jobs 1 = {two['rate_generation'] / one['rate_generation']:.2f}"
               f" (generation time), {two['rate_wall'] / one['rate_wall']:.2f} (whole command),"
               f" {two['rate_estimate'] / one['rate_estimate']:.2f} (CPU-time estimate)")
-    if len(codes) == 2:
+    for other in [c for c in codes if c != "new"]:
         for j in (1, 2):
-            new, old = best[("new", j)], best[("old", j)]
-            print(f"new / old, --jobs {j}: CPU per record {old['cpu'] / new['cpu']:.2f}x "
-                  f"less, generation time {old['generation'] / new['generation']:.2f}x "
-                  "shorter")
+            new, old = best[("new", j)], best[(other, j)]
+            print(f"new / {other}, --jobs {j}: CPU per record {old['cpu'] / new['cpu']:.2f}x "
+                  f"less, whole command {old['wall'] / new['wall']:.2f}x shorter, generation "
+                  f"time {old['generation'] / new['generation']:.2f}x shorter")
+    new2 = best[("new", 2)]
+    print(f"target (issue 11): >= 200 records/s on 2 cores, whole command: "
+          f"{new2['rate_wall']:.0f} (generation time alone: {new2['rate_generation']:.0f}); "
+          f"--jobs 2 >= 1.8x --jobs 1: {new2['rate_wall'] / best[('new', 1)]['rate_wall']:.2f} "
+          f"(whole command), {new2['rate_generation'] / best[('new', 1)]['rate_generation']:.2f}"
+          " (generation time)")
     return rows
 
 
@@ -283,10 +296,13 @@ def main(argv: list[str] | None = None) -> int:
                         choices=["run", "codecs", "shares", "memory"])
     parser.add_argument("--baseline", default=BASELINE,
                         help=f"git revision of the old path (default {BASELINE}); 'none' to skip")
+    parser.add_argument("--previous", default=PREVIOUS,
+                        help=f"git revision of an intermediate state (default {PREVIOUS}); "
+                             "'none' to skip")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     parser.add_argument("--repeat", type=int, default=1,
-                        help="run the issue-11 commands this many times (ratios from the run "
-                             "of least CPU time of each)")
+                        help="run the issue-11 commands this many times, interleaved (ratios "
+                             "from the fastest run of each)")
     args = parser.parse_args(argv)
     print(f"damperwatch dataset generation (issue 11); {os.cpu_count()} CPU(s), load average "
           f"{_load():.1f} at the start")
@@ -294,8 +310,9 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         codes = {"new": ROOT}
-        if args.baseline != "none" and {"run", "shares"} & set(args.part):
-            codes["old"] = baseline_tree(args.baseline, tmp)
+        for name, rev in (("prev", args.previous), ("old", args.baseline)):
+            if rev != "none" and {"run", "shares"} & set(args.part):
+                codes[name] = baseline_tree(rev, tmp)
         if "run" in args.part:
             results["run"] = part_run(codes, tmp, args.repeat)
         if "codecs" in args.part:
