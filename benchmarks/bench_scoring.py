@@ -7,10 +7,8 @@ generated once; then, with the installed command in a child process:
               wall time and CPU seconds of the process tree (user + system,
               workers included).  The per-record cost is the slope between the
               two sizes, so start-up (imports, model builds, figures) drops out.
-``score``     ``--speed 140 --detector D`` on 5 and 30 CSV files exported from the
-              dataset (``dataset export``); same slope.  ``score`` runs the files
-              one after the other (parallel scoring over files is ``score --jobs``,
-              not in this tree yet).
+``score``     ``--speed 140 --detector D --jobs J`` on 5 and 30 CSV files exported
+              from the dataset (``dataset export``), J = 1, 2; same slope.
 
 The machine is shared: every figure carries the load average; the
 quiet-machine rate is *estimated* from the CPU-time slope (records per CPU
@@ -93,9 +91,10 @@ def main(argv: list[str] | None = None) -> int:
                 cli(["dataset", "export", "ds.h5", "--index", str(i), "-o", name], tmp)
                 files.append(name)
             for det in args.detector:
-                runs = [cli(["score", "--speed", "140", "--detector", det, "--json",
-                             *files[:n]], tmp) for n in (5, 30)]
-                _row(f"score {det}", 5, 30, *runs, 1, _load())
+                for jobs in (1, 2):
+                    runs = [cli(["score", "--speed", "140", "--detector", det, "--json",
+                                 "--jobs", str(jobs), *files[:n]], tmp) for n in (5, 30)]
+                    _row(f"score {det}", 5, 30, *runs, jobs, _load())
     return 0
 
 

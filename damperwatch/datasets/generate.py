@@ -412,7 +412,25 @@ def _workers(n_jobs: int) -> int:
     return n_jobs if n_jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + n_jobs)
 
 
+class _NoBar:
+    """What ``_fill`` needs of a tqdm bar, doing nothing."""
+
+    def __enter__(self) -> _NoBar:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+
 def _progress_bar(total: int, progress: bool | None, desc: str):
+    # No bar (off, or None off a terminal, as tqdm decides it): tqdm is not even imported
+    # (about 30 ms of the start-up of a short run).
+    isatty = getattr(sys.stderr, "isatty", None)
+    if progress is False or (progress is None and not (isatty and isatty())):
+        return _NoBar()
     from tqdm.auto import tqdm
 
     disable = None if progress is None else not progress
