@@ -63,6 +63,7 @@ import scipy.signal
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
 from damperwatch.simulators.parameters import BogieParameters
+from damperwatch.simulators.sinusoids import cosine_sum
 
 __all__ = ["FRONT_POINTS", "REAR_POINTS", "SEARCH_KMH", "SpeedEstimate", "estimate_speed"]
 
@@ -285,15 +286,21 @@ def _search(record: Record, params: BogieParameters, tau_lo: float, tau_hi: floa
     whether the peak lies on the edge of the lags searched."""
     f, c12, coh, duration = _inputs(record, params, nperseg)
     keep = (f > 0) & (coh > 0)  # only bins with weight enter the lag scan (speed)
-    f, c12, coh = f[keep], c12[keep], coh[keep]
-    if not f.size:
+    if not keep.any():
         raise InputDataError("the front and rear points share no coherent band below "
                              f"{MAX_FREQUENCY:g} Hz: no speed in the data; give the speed "
                              "(--speed)")
-    weight = coh / (1.0 - coh) / np.maximum(np.abs(c12), np.finfo(float).tiny)
+    weighted = np.zeros_like(c12)
+    weighted[keep] = coh[keep] / (1.0 - coh[keep]) * c12[keep] / np.maximum(
+        np.abs(c12[keep]), np.finfo(float).tiny)
+    top = int(np.flatnonzero(keep)[-1]) + 1  # >= 2: the bin f = 0 never has weight
+    grid, f, c12, coh = f[:top], f[keep], c12[keep], coh[keep]
     taus = np.linspace(tau_lo, tau_hi, N_LAGS)
     # R(tau) = sum_f W C(f) exp(+i 2 pi f tau), C = E[conj(U1) U2] = |U1|^2 exp(-i 2 pi f t_true).
-    corr = (np.exp(2j * np.pi * np.outer(taus, f)) @ (weight * c12)).real
+    # The Welch bins and the lags are both evenly spaced: one chirp-z sum over the bins up
+    # to the last one with weight (the others weigh 0) instead of N_LAGS x bins exponentials.
+    corr = cosine_sum(weighted[None, :top], 2.0 * np.pi * grid, tau_lo, taus[1] - taus[0],
+                      N_LAGS)[0]
     best = int(np.argmax(corr))
     interior = (corr[1:-1] > corr[:-2]) & (corr[1:-1] >= corr[2:])
     peaks = np.flatnonzero(interior) + 1
