@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from damperwatch.exceptions import ParameterError
 from damperwatch.simulators import (
     BogieParameters,
     DamperState,
@@ -110,32 +109,3 @@ def test_a_whole_2_km_record_agrees_with_the_recurrence():
     slow = simulate(160.0, damper, track=profile, method="recurrence")
     scale = np.sqrt(np.mean(slow.analysed() ** 2, axis=1, keepdims=True))
     assert np.max(np.abs(fast.accelerations - slow.accelerations) / scale) < 1e-4
-
-
-@pytest.mark.parametrize("n", [7, BLOCK_FFT_LENGTH - 299, 9001])
-def test_single_precision_sums_stay_within_float32_resolution(n):
-    """``single=True`` (what datasets use) against direct summation in double: within a
-    few float32 rounding steps of the RMS, and far from exact (it really is single)."""
-    rng = np.random.default_rng(n)
-    coeffs = rng.standard_normal((3, K.size)) + 1j * rng.standard_normal((3, K.size))
-    speed = 60 / 3.6
-    got = cosine_sum(coeffs, speed * K, 2.7, 1 / 500, n, single=True)
-    ref = cosine_sum_direct(coeffs, speed * K, 2.7, 1 / 500, n)
-    scale = np.sqrt(np.mean(ref**2))
-    error = np.max(np.abs(got - ref)) / scale
-    assert error < 3e-6  # float32 eps is 1.2e-7; the FFT adds about log2(4096) of it
-    assert n < 100 or error > 1e-9
-
-
-def test_a_single_precision_record_matches_the_double_one():
-    profile = synthesise(TrackSettings(length=2000.0), seed=5)
-    damper = DamperState({"12": 0.4})
-    double = simulate(100.0, damper, track=profile)
-    single = simulate(100.0, damper, track=profile, precision="single")
-    scale = np.sqrt(np.mean(double.analysed() ** 2, axis=1, keepdims=True))
-    assert np.max(np.abs(single.accelerations - double.accelerations) / scale) < 3e-6
-    start = int(single.analysis_start * single.fs)
-    assert np.array_equal(single.accelerations[:, :start // 10],
-                          double.accelerations[:, :start // 10])  # the lead-in is the same
-    with pytest.raises(ParameterError, match="precision"):
-        simulate(100.0, damper, track=profile, precision="half")

@@ -72,9 +72,7 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
     -------
     Record
         Accelerations [m/s^2] at ``spec.channels``, shape (n_channels, n_samples),
-        float64 (the file stores them as float32; the closed form after the
-        lead-in is summed in single precision, ``simulate(precision="single")``,
-        about 1.5e-7 of the RMS from double precision), sensor noise included;
+        float64 (the file stores them as float32), sensor noise included;
         ``metadata["labels"]`` is the record's label row.
     """
     draws = record_draws(spec, index)
@@ -89,9 +87,7 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
         record = simulate_varying_speed(ramp, draws["damper"], draws["params"], profile,
                                         fs=spec.fs)
     else:
-        # Single-precision closed form: the file stores float32 (see simulate).
-        record = simulate(v_true, draws["damper"], draws["params"], profile, fs=spec.fs,
-                          precision="single")
+        record = simulate(v_true, draws["damper"], draws["params"], profile, fs=spec.fs)
     acc = record.accelerations
     if spec.noise_abs > 0 or spec.noise_rel > 0:
         rms = np.sqrt(np.mean(record.analysed() ** 2, axis=1))

@@ -261,7 +261,6 @@ def simulate(
     seed: int | None = 0,
     fs: float = DEFAULT_FS,
     method: str = "superposition",
-    precision: str = "double",
 ) -> Record:
     """Simulate a run of the bogie over a synthesised track.
 
@@ -288,11 +287,6 @@ def simulate(
         input is a pure sum of sinusoids, and the response is the closed-form
         steady state plus the modal transient from the state reached.  Both are
         exact solutions of the model; they agree to the cubic hold's accuracy.
-    precision : {"double", "single"}
-        ``"single"`` sums the closed form (``method="superposition"``) with
-        single-precision FFTs: about 15 % faster, and about 1.5e-7 of the RMS
-        (7e-7 at most) from ``"double"``, the resolution of float32 storage.
-        Datasets use it (they store float32); the default keeps double precision.
 
     Returns
     -------
@@ -311,8 +305,6 @@ def simulate(
         raise ParameterError(
             f"unknown simulation method {method!r}; choose 'superposition' or 'recurrence'"
         )
-    if precision not in ("double", "single"):
-        raise ParameterError(f"unknown precision {precision!r}; choose 'double' or 'single'")
     damper, params, track = coerce_simulation_inputs(damper, params, track)
     p, d = params or BogieParameters(), damper or DamperState()
     profile = track if isinstance(track, TrackProfile) else synthesise(track, seed)
@@ -350,7 +342,7 @@ def simulate(
         acc[:, :junction + 1] = lead[:, ::substeps]
         if junction < n - 1:
             _superpose(rec, profile, v, 2 * p.a_b, junction / fs, fs, z_junction,
-                       acc[:, junction:], single=precision == "single")
+                       acc[:, junction:])
     return Record(acc, float(fs), POINTS, float(speed_kmh), float(start),
                   _metadata(speed_kmh, p, d, profile, fs))
 
@@ -366,10 +358,9 @@ def _wheel_phasors(profile: TrackProfile, wheelbase: float) -> np.ndarray:
 
 
 def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheelbase: float,
-               t0: float, fs: float, z0: np.ndarray, out: np.ndarray, single: bool = False
-               ) -> np.ndarray:
+               t0: float, fs: float, z0: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Exact response from ``t0`` on, written into ``out`` (5, count): steady state
-    plus the modal transient (``single``: the steady-state sums in single precision).
+    plus the modal transient.
 
     For a sum of sinusoids the solution is ``x = x_ss + exp(A (t - t0)) (x(t0) - x_ss(t0))``.
     In modal coordinates, with ``u = Re sum_p W_p exp(i omega_p t)`` and a complex
@@ -393,7 +384,7 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     partner = np.where(rec.paired, 1.0, 0.0) * bw_conj.conj() / (iw - lam.conj())
     Y = modal @ c.T + partner @ c.conj().T + W @ rec.frame_D.T  # (P, 3) frame accelerations
     count = out.shape[1]
-    frame = cosine_sum(Y.T, omega, t0, 1.0 / fs, count, single=single)
+    frame = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
     # The transient decays: evaluate each mode only until it is e^-40 of its start,
     # far below round-off.  The slow (suspension) modes need seconds, the stiff
     # ones a few hundred samples: two groups, each as long as its slowest mode.

@@ -19,10 +19,6 @@ extended precision (``numpy.longdouble``) before the exponential, so they stay
 exact to about 1e-13 rad up to the longest records; the FFT round-off adds
 about ``eps log2 L`` of the rows' RMS.  :func:`cosine_sum_direct` is the plain
 summation the tests compare with (agreement ~1e-12 of the RMS).
-
-``single=True`` runs the FFTs and products in single precision (complex64):
-half the time, and about 1.5e-7 of the rows' RMS from the double-precision sum
-(7e-7 at most), the resolution of the float32 the datasets store.
 """
 
 from __future__ import annotations
@@ -97,17 +93,6 @@ def _plan(n_terms: int, n: int, step: float, carrier_step: float
     return length, block, pre, segments_fft, post
 
 
-@lru_cache(maxsize=16)
-def _plan_single(n_terms: int, n: int, step: float, carrier_step: float
-                 ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_plan` with the segment FFTs and the post-chirp in complex64."""
-    length, block, pre, segments_fft, post = _plan(n_terms, n, step, carrier_step)
-    segments_fft, post = segments_fft.astype(np.complex64), post.astype(np.complex64)
-    for array in (segments_fft, post):
-        array.flags.writeable = False
-    return length, block, pre, segments_fft, post
-
-
 def _ifft_in_place(x: np.ndarray) -> np.ndarray:
     """Inverse FFT along the last axis, into ``x`` where numpy can (>= 2.0)."""
     try:
@@ -117,7 +102,7 @@ def _ifft_in_place(x: np.ndarray) -> np.ndarray:
 
 
 def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
-               out: np.ndarray | None = None, single: bool = False) -> np.ndarray:
+               out: np.ndarray | None = None) -> np.ndarray:
     """``Re sum_p coeffs[r, p] exp(i k_p (s0 + m ds))`` for m = 0 .. n-1.
 
     Parameters
@@ -132,10 +117,6 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
         Number of grid points.
     out : ndarray, shape (rows, n), float, optional
         Where to write the sums (e.g. a slice of a record), instead of a new array.
-    single : bool
-        Transform in single precision (complex64): twice as fast, about 1.5e-7
-        of the rows' RMS from the double-precision result.  The coefficients'
-        start phase is still applied in double precision.
 
     Returns
     -------
@@ -150,16 +131,13 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
         return out
     k = np.asarray(k, dtype=float)
     step = float((k[1] - k[0]) * ds) if k.size > 1 else 0.0
-    plan = _plan_single if single else _plan
-    length, block, pre, segments_fft, post = plan(k.size, int(n), step, float(k[0] * ds))
+    length, block, pre, segments_fft, post = _plan(k.size, int(n), step, float(k[0] * ds))
     n_blocks = segments_fft.shape[0]
     # The grid start goes into the coefficients: one cached plan serves every start
     # on the grid (both wheelsets, any junction time).
-    # C order: a transposed ``coeffs`` would otherwise make every FFT below run along
-    # a strided axis (about 1.4 times slower in double precision, 2.5 in single).
+    # C order: a transposed ``coeffs`` (the closed form passes ``Y.T``) would otherwise
+    # make the FFTs below run along a strided axis, about 1.4 times slower.
     a = np.multiply(coeffs, np.exp(1j * k * s0) * pre, order="C")
-    if single:
-        a = a.astype(np.complex64)
     spectrum = np.fft.fft(a, n=length, axis=-1)  # (rows, L): once per row
     products = spectrum[:, None, :] * segments_fft  # (rows, n_blocks, L)
     conv = _ifft_in_place(products)[..., k.size - 1:]  # overlap-save: the valid part
