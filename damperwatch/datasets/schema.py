@@ -52,7 +52,7 @@ CODECS: dict[str, tuple[tuple[str, int] | None, str]] = {
     "blosc2-lz4": (("lz4", 5), "byte shuffle + Blosc2/LZ4: fastest (needs hdf5plugin)"),
     "blosc2-zstd": (("zstd", 1), "byte shuffle + Blosc2/Zstd level 1: ~4 % smaller, a "
                                  "little slower (needs hdf5plugin)"),
-    "gzip": (None, "byte shuffle + deflate: readable everywhere (MATLAB), ~4x slower"),
+    "gzip": (None, "byte shuffle + deflate: readable everywhere (MATLAB), ~5x slower"),
     "none": (None, "no compression: twice the size"),
 }
 COMPRESSIONS = tuple(CODECS)
