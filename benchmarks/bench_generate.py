@@ -22,7 +22,7 @@ compression, writing included.  Parts (``--part``, default all):
 ``shares``  An in-process (``n_jobs=1``) generation of the 450 records with each
             code: the share of time spent simulating, compressing and writing
             (everything else in the parent: writing, commits, labels).
-``memory``  Peak RSS of the process tree for 150 and 600 records of the same
+``memory``  Peak RSS of the process tree for 150, 600 and 1200 records of the same
             grid (``--jobs 2``): flat memory means the same peak.
 
 The machine is shared: wall-clock rates depend on the load, so every figure
@@ -274,7 +274,7 @@ def _tree_rss(root: int) -> int:
 def part_memory(tmp: Path) -> list[dict]:
     print("\npeak memory, --jobs 2, default compression (process tree RSS, sampled every 20 ms):")
     rows = []
-    for realisations in (1, 4):
+    for realisations in (1, 4, 8):
         script = _MEMORY_CHILD.replace("SPEC", _SPEC.format(r=realisations))
         proc = subprocess.Popen([sys.executable, "-c", script, str(tmp / "mem.h5")],
                                 env=_env(ROOT), cwd=tmp)
