@@ -216,3 +216,28 @@ def test_detect_scores_each_record_once(detector, monkeypatch):
     verdicts = detector.detect([_record(), _record(DamperState({"11": 0.0}), seed=4)])
     assert calls == [2]
     assert [v.damper for v in verdicts] == ["none", "11"]
+
+
+def test_stacked_nnls_equals_scipy_nnls():
+    """The 3-column non-negative least squares of the fit, all problems at once, against
+    scipy's active-set NNLS one problem at a time (independent algorithm): random
+    problems, ones with an all-zero optimum, and the dependent columns of a zero
+    cross-level bound (two equal columns), where only the fitted model is unique."""
+    from scipy.optimize import nnls
+
+    from damperwatch.detectors.rms import _nnls3
+
+    rng = np.random.default_rng(11)
+    A = rng.standard_normal((200, 12, 3))
+    b = rng.standard_normal((200, 12))
+    b[:20] = -np.einsum("nmk,k->nm", np.abs(A[:20]), np.ones(3))  # optimum 0 for many
+    A[20:40, :, 1] = A[20:40, :, 0]  # dependent columns
+    got = _nnls3(A, b)
+    assert np.all(got >= 0)
+    for a, y, x in zip(A, b, got):
+        ref, _ = nnls(a, y)
+        np.testing.assert_allclose(a @ x, a @ ref, atol=1e-9 * (1 + np.abs(y).max()))
+        assert np.linalg.norm(a @ x - y) <= np.linalg.norm(a @ ref - y) + 1e-9
+    independent = np.r_[0:20, 40:200]
+    np.testing.assert_allclose(got[independent],
+                               [nnls(A[i], b[i])[0] for i in independent], atol=1e-9)

@@ -63,7 +63,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.optimize
 
 from damperwatch.detectors.base import check_records
 from damperwatch.detectors.hypotheses import (
@@ -514,38 +513,52 @@ class RMSDetector(ModelBasedDetector):
         chi2 = np.empty(n_hyp)
         logdet = np.empty(n_hyp)
         floor = sig_tol + self.model_error**2 * np.eye(n_feat)
-        for h in range(n_hyp):
-            V = ref.vertical[h] * corr
-            X = ref.cross[h] * corr
-            # Columns: level, cross-level (bounded by r2 x level), sensor noise.
-            design = np.column_stack([V, X + V / r2 if r2 > 0 else V, width])
-            fvv, fcc, fvc = ref.finite[h]
-            log_ms = np.log(ms)
-            scale0 = np.exp(np.mean(log_ms - np.log(V)))
-            theta = np.array([scale0, 0.0, 0.0])
-            for _ in range(4):
-                # Gauss-Newton on log residuals, each step a non-negative least squares
-                # around the current model mu: log(D theta) ~ log(mu) + D (theta - theta_k) / mu.
-                a_v = max(theta[0] + (theta[1] / r2 if r2 > 0 else theta[1]), 1e-3 * scale0)
-                # The cross-level's share of the mean squares is small and poorly fitted,
-                # but its chance correlation with the level sets how far B11 and B12 of a
-                # healthy bogie differ: at least the nominal ratio enters the scatter.
-                a_c = max(theta[1] if r2 > 0 else 0.0, self.cross_level_ratio**2 * a_v)
-                mu = design @ theta
-                fin = (a_v**2 * fvv + a_c**2 * fcc + a_v * a_c * fvc) * corr[:, None] * corr
-                signal = a_v * V + a_c * X
-                rel_fin = self.record_scatter * fin / (duration * np.outer(signal, signal))
-                L = np.linalg.cholesky((rel_fin + floor) * self.scatter_scale_)
-                A = np.linalg.solve(L, design / mu[:, None])
-                b = np.linalg.solve(L, log_ms - np.log(mu) + 1.0)
-                theta, _ = scipy.optimize.nnls(A, b)
-                if not np.any(theta > 0):
-                    theta = np.array([scale0, 0.0, 0.0])
-                    break
-            resid[h] = log_ms - np.log(np.maximum(design @ theta, 1e-300))  # log(data / model)
-            w = np.linalg.solve(L, resid[h])
-            chi2[h] = w @ w
-            logdet[h] = 2 * np.sum(np.log(np.diag(L)))
+        # All hypotheses at once (stacked linear algebra): the same Gauss-Newton steps
+        # as one hypothesis at a time, without a Python loop over them.
+        V = ref.vertical[:n_hyp] * corr  # (H, F)
+        X = ref.cross[:n_hyp] * corr
+        # Columns: level, cross-level (bounded by r2 x level), sensor noise.
+        design = np.stack([V, X + V / r2 if r2 > 0 else V, np.broadcast_to(width, V.shape)],
+                          axis=-1)  # (H, F, 3)
+        fvv, fcc, fvc = (ref.finite[:n_hyp, k] for k in range(3))  # (H, F, F) each
+        log_ms = np.log(ms)
+        scale0 = np.exp(np.mean(log_ms - np.log(V), axis=1))  # (H,)
+        start = np.zeros((n_hyp, 3))
+        start[:, 0] = scale0
+        theta = start.copy()
+        active = np.ones(n_hyp, dtype=bool)  # hypotheses still iterating
+        L = np.empty((n_hyp, n_feat, n_feat))
+        for _ in range(4):
+            # Gauss-Newton on log residuals, each step a non-negative least squares
+            # around the current model mu: log(D theta) ~ log(mu) + D (theta - theta_k) / mu.
+            h = np.flatnonzero(active)
+            if not h.size:
+                break
+            th = theta[h]
+            a_v = np.maximum(th[:, 0] + (th[:, 1] / r2 if r2 > 0 else th[:, 1]),
+                             1e-3 * scale0[h])
+            # The cross-level's share of the mean squares is small and poorly fitted,
+            # but its chance correlation with the level sets how far B11 and B12 of a
+            # healthy bogie differ: at least the nominal ratio enters the scatter.
+            a_c = np.maximum(th[:, 1] if r2 > 0 else 0.0, self.cross_level_ratio**2 * a_v)
+            mu = np.einsum("hfk,hk->hf", design[h], th)
+            fin = ((a_v**2)[:, None, None] * fvv[h] + (a_c**2)[:, None, None] * fcc[h]
+                   + (a_v * a_c)[:, None, None] * fvc[h]) * corr[:, None] * corr
+            signal = a_v[:, None] * V[h] + a_c[:, None] * X[h]
+            rel_fin = self.record_scatter * fin / (duration * signal[:, :, None]
+                                                   * signal[:, None, :])
+            L[h] = np.linalg.cholesky((rel_fin + floor) * self.scatter_scale_)
+            A = np.linalg.solve(L[h], design[h] / mu[:, :, None])
+            b = np.linalg.solve(L[h], (log_ms - np.log(mu) + 1.0)[:, :, None])[:, :, 0]
+            new = _nnls3(A, b)
+            dead = ~np.any(new > 0, axis=1)
+            new[dead] = start[h[dead]]
+            theta[h] = new
+            active[h[dead]] = False
+        resid = log_ms - np.log(np.maximum(np.einsum("hfk,hk->hf", design, theta), 1e-300))
+        w = np.linalg.solve(L, resid[:, :, None])[:, :, 0]
+        chi2 = np.einsum("hf,hf->h", w, w)
+        logdet = 2 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1)
         self._logdet = logdet
         return resid, chi2
 
@@ -592,3 +605,52 @@ class RMSDetector(ModelBasedDetector):
         ll = self.log_likelihood(records)
         post, classes = class_posterior(ll, self._hypotheses(), self._prior_none())
         return Evidence(classes, lambda labels: severity(post, self._hypotheses(), labels), ll)
+
+
+#: The non-empty column subsets of a 3-column least-squares problem.
+_SUBSETS = [np.array(c) for c in ((0,), (1,), (2,), (0, 1), (0, 2), (1, 2), (0, 1, 2))]
+
+
+def _nnls3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Non-negative least squares ``min |A x - b|, x >= 0`` for a stack of 3-column problems.
+
+    The optimum is the unconstrained least-squares solution on some subset of the
+    columns, with positive coefficients; every such candidate is feasible, so the
+    one of least residual (or 0) is the optimum.  Seven small solves per problem
+    instead of an active-set loop each (``scipy.optimize.nnls``, which the tests
+    compare with).  Subsets whose columns are (numerically) dependent are skipped:
+    their optimum is also reached without one of the dependent columns.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, m, 3)
+    b : ndarray, shape (n, m)
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+    """
+    n = A.shape[0]
+    best = np.zeros((n, 3))
+    best_cost = np.einsum("nm,nm->n", b, b)
+    for cols in _SUBSETS:
+        sub = A[:, :, cols]  # (n, m, k)
+        gram = np.einsum("nmi,nmj->nij", sub, sub)
+        rhs = np.einsum("nmi,nm->ni", sub, b)
+        diag = np.einsum("nii->ni", gram)
+        # det / product of the diagonal (1 for orthogonal columns, 0 for dependent ones)
+        ok = np.all(diag > 0, axis=1)
+        if cols.size > 1:
+            ok &= np.linalg.det(gram) > 1e-12 * np.prod(diag, axis=1)
+        if not ok.any():
+            continue
+        x = np.zeros((n, cols.size))
+        x[ok] = np.linalg.solve(gram[ok], rhs[ok][:, :, None])[:, :, 0]
+        r = np.einsum("nmi,ni->nm", sub, x) - b
+        cost = np.einsum("nm,nm->n", r, r)
+        better = ok & np.all(x > 0, axis=1) & (cost < best_cost)
+        if better.any():
+            best[np.ix_(better, cols)] = x[better]
+            best[np.ix_(better, np.setdiff1d(np.arange(3), cols))] = 0.0
+            best_cost[better] = cost[better]
+    return best
