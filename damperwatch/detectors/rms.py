@@ -631,12 +631,13 @@ def _nnls3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     ndarray, shape (n, 3)
     """
     n = A.shape[0]
+    gram_all = np.einsum("nmi,nmj->nij", A, A)  # (n, 3, 3): every subset's normal equations
+    rhs_all = np.einsum("nmi,nm->ni", A, b)
     best = np.zeros((n, 3))
-    best_cost = np.einsum("nm,nm->n", b, b)
+    best_cost = np.zeros(n)  # |A x - b|^2 - |b|^2, 0 for x = 0
     for cols in _SUBSETS:
-        sub = A[:, :, cols]  # (n, m, k)
-        gram = np.einsum("nmi,nmj->nij", sub, sub)
-        rhs = np.einsum("nmi,nm->ni", sub, b)
+        gram = gram_all[:, cols[:, None], cols]
+        rhs = rhs_all[:, cols]
         diag = np.einsum("nii->ni", gram)
         # det / product of the diagonal (1 for orthogonal columns, 0 for dependent ones)
         ok = np.all(diag > 0, axis=1)
@@ -646,11 +647,11 @@ def _nnls3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
             continue
         x = np.zeros((n, cols.size))
         x[ok] = np.linalg.solve(gram[ok], rhs[ok][:, :, None])[:, :, 0]
-        r = np.einsum("nmi,ni->nm", sub, x) - b
-        cost = np.einsum("nm,nm->n", r, r)
+        cost = -np.einsum("ni,ni->n", x, rhs)  # at the subset's optimum x'Gx = x'c
         better = ok & np.all(x > 0, axis=1) & (cost < best_cost)
         if better.any():
-            best[np.ix_(better, cols)] = x[better]
-            best[np.ix_(better, np.setdiff1d(np.arange(3), cols))] = 0.0
+            full = np.zeros((int(better.sum()), 3))
+            full[:, cols] = x[better]
+            best[better] = full
             best_cost[better] = cost[better]
     return best
