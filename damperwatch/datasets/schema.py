@@ -23,6 +23,7 @@ file attributes     ``format``, ``format_version``, ``damperwatch_version``, ``f
 from __future__ import annotations
 
 import os
+import threading
 import zlib
 from pathlib import Path
 
@@ -122,6 +123,10 @@ def _filter_pipeline_chunk(acc: np.ndarray, max_samples: int, compression: str) 
     return bytes(chunk)
 
 
+#: Serialises the direct filter calls of this process (see :meth:`_DirectFilter.__call__`).
+_FILTER_LOCK = threading.Lock()
+
+
 class _DirectFilter:
     """hdf5plugin's Blosc2 filter function, called on a chunk without HDF5 around it.
 
@@ -199,8 +204,11 @@ class _DirectFilter:
         view[:, n:] = np.nan
         buffer = ctypes.c_void_p(address)
         size = ctypes.c_size_t(self.nbytes)
-        out = self.function(self.flags, self.n_values, self.cd_values, self.nbytes,
-                            ctypes.byref(size), ctypes.byref(buffer))
+        # One call at a time, as HDF5 itself would run the filter (its global lock, and
+        # h5py's): Dask workers run tasks in threads, and Blosc2's library state is global.
+        with _FILTER_LOCK:
+            out = self.function(self.flags, self.n_values, self.cd_values, self.nbytes,
+                                ctypes.byref(size), ctypes.byref(buffer))
         try:
             if out == 0:
                 raise DamperwatchError("the Blosc2 filter failed on a chunk")
@@ -214,10 +222,15 @@ class _DirectFilter:
 _DIRECT: dict[tuple, _DirectFilter | None] = {}
 
 
+_LOAD_LOCK = threading.Lock()
+
+
 def _direct_filter(compression: str, shape: tuple[int, int]) -> _DirectFilter | None:
     key = (compression, shape)
     if key not in _DIRECT:
-        _DIRECT[key] = _DirectFilter.load(compression, shape)
+        with _LOAD_LOCK:  # threads of one process load it once
+            if key not in _DIRECT:
+                _DIRECT[key] = _DirectFilter.load(compression, shape)
     return _DIRECT[key]
 
 
