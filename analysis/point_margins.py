@@ -37,8 +37,6 @@ from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.point_margins import margin_rule, point_set_key
 from damperwatch.simulators.dofs import POINTS
 
-CORNER_POINTS = ("B11", "B12", "B21", "B22")
-
 
 def point_sets(which: str) -> list[tuple[str, ...]]:
     """Point sets named by ``which``: comma-separated ``singles``, ``pairs``, ``triples``,
@@ -64,15 +62,17 @@ def point_sets(which: str) -> list[tuple[str, ...]]:
 
 def table(out: dict, false_alarm_rate: float = 0.01) -> str:
     """``POINT_SET_MARGINS`` as Python source: :func:`margin_rule` of every set stored,
-    but the four corner points (they keep their tuned ``DEFAULT_MARGINS`` value)."""
-    lines = [f"# analysis/point_margins.py: {out['n_records']} healthy records, seed "
-             f"{out['seed']}, margin_rule at {false_alarm_rate:g}", "POINT_SET_MARGINS = {"]
+    on the 480 records of ``point_margins_heldout.py`` (seeds 800 and 801) where that
+    has run for the set, else on the 160 of seed 800."""
+    lines = [f"# analysis/point_margins.py --table: margin_rule at {false_alarm_rate:g}",
+             "POINT_SET_MARGINS = {"]
+    heldout = Path("analysis/output/point_margins_heldout")
     for key in sorted(out["sets"], key=lambda k: (len(k.split(",")), k)):
-        points = point_set_key(key.split(","))
-        if points == CORNER_POINTS:
-            continue
-        m = margin_rule(np.array(out["sets"][key]["statistic"]), false_alarm_rate)
-        lines.append(f"    {points!r}: {m:.4f},")
+        more = heldout / f"{key}.json"
+        stat = (json.loads(more.read_text())["calibration"] if more.exists()
+                else out["sets"][key]["statistic"])
+        m = margin_rule(np.array(stat), false_alarm_rate)
+        lines.append(f"    {point_set_key(key.split(','))!r}: {m:.4f},  # {len(stat)} records")
     return "\n".join([*lines, "}"])
 
 
@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("-o", "--output", default="analysis/output/point_margins.json")
+    ap.add_argument("--part", default="0/1", help="K/N: every N-th set from the K-th")
     ap.add_argument("--table", action="store_true",
                     help="print POINT_SET_MARGINS from --output (margin_rule) and exit")
     args = ap.parse_args(argv)
@@ -97,7 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     out.setdefault("sets", {})
     out.update({"seed": args.seed, "n_records": len(records),
                 "formats": sorted({f"{r.fs:g} Hz, {r.n_samples} samples" for r in records})})
-    for points in point_sets(args.sets):
+    k, n = (int(x) for x in args.part.split("/"))
+    for i, points in enumerate(point_sets(args.sets)):
+        if i % n != k:
+            continue
         key = ",".join(points)
         start = time.perf_counter()
         det = KalmanDetector(points=points, margin=0.0).fit(None)

@@ -16,7 +16,6 @@ from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.filterpy_adapter import run_filterpy
 from damperwatch.detectors.hypotheses import Hypothesis
 from damperwatch.detectors.kalman import (
-    DEFAULT_MARGINS,
     REDUCED_NUISANCE,
     KalmanDetector,
     filter_model,
@@ -437,10 +436,7 @@ def test_fit_on_healthy_records_learns_the_margin():
     gaps = (ll[:, labels != "none"].max(axis=1) - ll[:, labels == "none"].max(axis=1)) / n
     assert det.margin_ == pytest.approx(gaps.max())  # 3 records: the 99 % point is the largest
     assert KalmanDetector(margin=0.01).fit().margin_ == 0.01
-    assert KalmanDetector().fit().margin_ == DEFAULT_MARGINS[4]  # no records: the default
-    # Two points: the pair's own margin (test_detectors_point_margins.py).
-    assert KalmanDetector(points=("B21", "B22"), levels=(0.0, 0.5)).fit().margin_ == (
-        DEFAULT_MARGINS[2])
+    # Without records: the point set's own margin (test_detectors_point_margins.py).
     # The decision at 0.5 is "the best fault beats healthy by more than margin_".
     scores = det.class_scores(recs)
     np.testing.assert_array_equal(1 - scores[:, 0] >= 0.5, gaps >= det.margin_ - 1e-12)

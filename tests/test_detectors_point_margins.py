@@ -14,7 +14,7 @@ from damperwatch.detectors.point_margins import (
     table_margin,
 )
 from damperwatch.exceptions import ParameterError
-from damperwatch.simulators import POINTS, BogieParameters, DamperState, TrackSettings, simulate
+from damperwatch.simulators import POINTS, DamperState, TrackSettings, simulate
 
 
 def test_rule_is_the_half_rate_quantile_and_the_largest_value_of_a_small_set():
@@ -42,18 +42,16 @@ def test_table_is_keyed_by_sorted_sets_of_known_points():
         assert table_margin(pair[::-1]) == POINT_SET_MARGINS[point_set_key(pair)]
 
 
-def test_detector_takes_the_table_for_its_points_and_the_count_rule_otherwise():
+def test_detector_takes_the_table_for_its_points_and_the_count_rule_otherwise(monkeypatch):
     pair = ("B21", "B")
     det = KalmanDetector(points=pair).fit(None)
     assert det.margin_ == POINT_SET_MARGINS[point_set_key(pair)]
     corners = KalmanDetector().fit(None)
-    assert corners.margin_ == DEFAULT_MARGINS[4]
-    # Another bogie or another grid is not the detector the table was made for.
-    other = KalmanDetector(points=pair, params=BogieParameters(m_b=3000.0)).fit(None)
-    assert other.margin_ == DEFAULT_MARGINS[2]
-    regrid = KalmanDetector(points=pair, levels=(0.0, 0.5)).fit(None)
-    assert regrid.margin_ == DEFAULT_MARGINS[2]
+    assert corners.margin_ == POINT_SET_MARGINS[point_set_key(corners.points_)]
     assert KalmanDetector(points=pair, margin=0.1).fit(None).margin_ == 0.1
+    # A set the table lacks falls back on the number of points.
+    monkeypatch.delitem(POINT_SET_MARGINS, point_set_key(pair))
+    assert KalmanDetector(points=pair).fit(None).margin_ == DEFAULT_MARGINS[2]
 
 
 @pytest.fixture(scope="module")

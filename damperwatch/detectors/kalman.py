@@ -404,9 +404,9 @@ CROSS_LEVEL_RATIOS: tuple[float, ...] = (0.05, 0.2, 0.5, 1.0)
 #: Sensor noise levels the track profile tries, as multiples of ``measurement_noise``
 #: (the noise-to-track ratio of a record is unknown too).
 NOISE_RATIOS: tuple[float, ...] = (0.35, 0.7, 1.4, 2.8)
-#: Default per-sample margin by number of points (``margin=None``): measured on the
-#: field-like tuning records of ``analysis/robust_kalman.py`` (four points, and the
-#: rear pair B21,B22 for fewer), at the default ``gap_sigmas``.
+#: Per-sample margin by number of points for a point set missing from
+#: ``point_margins.POINT_SET_MARGINS`` (``margin=None``): the first calibration, on the
+#: tuning records of ``analysis/robust_kalman.py`` (four points, and B21,B22 for fewer).
 DEFAULT_MARGINS: dict[int, float] = {1: 0.02, 2: 0.02, 3: 0.02, 4: 0.0034}
 #: Relative step of the finite-difference sensitivities.
 _SENSITIVITY_STEP = 0.03
@@ -666,13 +666,12 @@ class KalmanDetector(ModelBasedDetector):
         healthy bogie (on top of ``gap_sigmas`` standard errors) for a fault
         score of 0.5, without training records.  None (default): the margin of
         the points given, ``POINT_SET_MARGINS`` of
-        :mod:`~damperwatch.detectors.point_margins` (set on simulated healthy
-        bogies for a 1 % false-alarm rate; the four corner points keep 0.0034,
-        tuned on seeds 100 and 200 of ``analysis/robust_kalman.py``), when the
-        bogie is Table 1 and the settings that move the decision are the
-        defaults; otherwise ``DEFAULT_MARGINS`` by the number of points, and
-        :func:`~damperwatch.detectors.point_margins.simulated_margin` (or
-        ``fit`` on healthy records) sets one for that bogie and those settings.
+        :mod:`~damperwatch.detectors.point_margins`, set for a 1 % false-alarm
+        rate on simulated healthy bogies around Table 1 under the hard
+        conditions, at the default settings; a set not in the table takes
+        ``DEFAULT_MARGINS`` by the number of points.  For another bogie or other
+        settings, :func:`~damperwatch.detectors.point_margins.simulated_margin`
+        (or ``fit`` on healthy records) sets the margin for them.
     false_alarm_rate : float
         Target false-alarm rate of ``fit(healthy_records)``: the learned margin
         is that quantile of the healthy records' gaps.
@@ -845,26 +844,12 @@ class KalmanDetector(ModelBasedDetector):
                 - self.gap_sigmas * prof.gap_se / prof.n)
 
     def _default_margin(self) -> float:
-        """``margin``; if None, the point set's ``POINT_SET_MARGINS`` entry when the
-        detector is the one that table was made for, else ``DEFAULT_MARGINS``."""
+        """``margin``; if None, the point set's ``POINT_SET_MARGINS`` entry, else (a set
+        not in the table) ``DEFAULT_MARGINS`` by the number of points."""
         if self.margin is not None:
             return float(self.margin)
-        if self._is_table_detector():
-            tabled = table_margin(self.points_)
-            if tabled is not None:
-                return tabled
-        return DEFAULT_MARGINS[min(len(self.points_), 4)]
-
-    def _is_table_detector(self) -> bool:
-        """Whether every setting that moves the decision statistic is the default one
-        (Table 1, default grid, tolerances, track model, profile), as in
-        ``POINT_SET_MARGINS``."""
-        defaults = type(self)().get_params()
-        free = {"points", "margin", "false_alarm_rate", "threshold", "temperature", "method"}
-        mine = self.get_params()
-        return self.params is None and all(
-            np.array_equal(np.asarray(mine[k], dtype=object), np.asarray(v, dtype=object))
-            for k, v in defaults.items() if k not in free)
+        tabled = table_margin(self.points_)
+        return DEFAULT_MARGINS[min(len(self.points_), 4)] if tabled is None else tabled
 
     # scoring ---------------------------------------------------------------------------
 

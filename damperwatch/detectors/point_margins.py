@@ -20,12 +20,10 @@ records and a 1 % target, their largest value), half the target rate so that
 conditions wider than the simulated ones keep it.
 
 ``POINT_SET_MARGINS`` holds the result for Table 1 and the default detector
-settings (``analysis/point_margins.py``, 160 healthy records, seed 800, never
-an evaluation seed); :func:`simulated_margin` computes it for any other bogie
-or setting.  The four corner points keep their tuned margin
-(``DEFAULT_MARGINS``, seeds 100 and 200 of ``analysis/robust_kalman.py``):
-the rule above would put it at one outlying record's value (a bogie with k_b
-9 % low and m_b 9 % high, beyond the profiled 5 %), far above the rest.
+settings (``analysis/point_margins.py --table``: 160 healthy records of seed
+800 for every point set, 320 more of seed 801 for the ten pairs and the four
+corner points; never an evaluation seed); :func:`simulated_margin` computes it
+for any other bogie or setting.
 """
 
 from __future__ import annotations
@@ -41,19 +39,23 @@ __all__ = ["POINT_SET_MARGINS", "SimulatedMargin", "margin_rule", "point_set_key
            "simulated_margin", "table_margin"]
 
 #: Per-sample margin of the default Kalman bank (Table 1, default settings) by point set
-#: (sorted point names): ``analysis/point_margins.py --table``, :func:`margin_rule` at 1 %
-#: of 160 healthy records (seed 800); the four corner points are left to ``DEFAULT_MARGINS``.
+#: (sorted point names): ``analysis/point_margins.py --table``, :func:`margin_rule` at 1 %.
 POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
-    ('B', 'B11'): 0.0860,
-    ('B', 'B12'): 0.0802,
-    ('B', 'B21'): 0.0733,
-    ('B', 'B22'): 0.0796,
-    ('B11', 'B12'): 0.0143,
-    ('B11', 'B21'): 0.0510,
-    ('B11', 'B22'): 0.0916,
-    ('B12', 'B21'): 0.0766,
-    ('B12', 'B22'): 0.0481,
-    ('B21', 'B22'): 0.0334,
+    ('B', 'B11'): 0.0795,  # 480 records
+    ('B', 'B12'): 0.0694,  # 480 records
+    ('B', 'B21'): 0.0731,  # 480 records
+    ('B', 'B22'): 0.0648,  # 480 records
+    ('B11', 'B12'): 0.0143,  # 480 records
+    ('B11', 'B21'): 0.0389,  # 480 records
+    ('B11', 'B22'): 0.0842,  # 480 records
+    ('B12', 'B21'): 0.0766,  # 480 records
+    ('B12', 'B22'): 0.0395,  # 480 records
+    ('B21', 'B22'): 0.0318,  # 480 records
+    ('B', 'B11', 'B21'): 0.1084,  # 160 records
+    ('B', 'B12', 'B21'): 0.0744,  # 160 records
+    ('B', 'B21', 'B22'): 0.0444,  # 160 records
+    ('B', 'B11', 'B12', 'B21'): 0.1514,  # 160 records
+    ('B11', 'B12', 'B21', 'B22'): 0.0336,  # 480 records
 }
 
 

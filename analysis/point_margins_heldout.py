@@ -1,0 +1,114 @@
+"""Per point set: the decision statistic on calibration and on held-out records, to apply
+:func:`~damperwatch.detectors.point_margins.margin_rule` and measure what it holds.
+
+Calibration: healthy records of the widened hard conditions, seeds 800 (160 records,
+``point_margins.py``) and 801 (``--n-extra``, 320).  Held out: the "widened" row of
+``stress_table.py`` at ``--seed`` 1000 (its seed 1001: 100 healthy records, 16 per
+damper level), never used to set anything.  For every record the statistic at zero
+margin and the best fault are stored, so the right-damper rate and the false alarms at
+any margin follow offline (``--report``).
+
+Usage::
+
+    nice python analysis/point_margins_heldout.py --sets pairs,default [--part 0/2]
+    python analysis/point_margins_heldout.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from point_margins import point_sets
+from stress_table import load_records, row_specs
+
+from damperwatch.datasets.conditions import widened_specs
+from damperwatch.detectors.kalman import KalmanDetector
+from damperwatch.detectors.point_margins import margin_rule
+
+OUT = Path("analysis/output/point_margins_heldout")
+FAULTS = np.array(["11", "12", "21", "22"])
+
+
+def _stats(det, records):
+    prof = det._scan(records)
+    cls = det._class_ll(prof.ll)
+    return det._statistic(prof), FAULTS[np.argmax(cls[:, 1:], axis=1)]
+
+
+def run(args) -> None:
+    cache = Path(args.cache)
+    extra = load_records(widened_specs(args.n_extra, 0, 801), cache, 1)
+    held = load_records(row_specs("widened", 100, 4, args.seed), cache, 1)
+    held_h = [r for r in held if r.metadata["labels"]["failed"] == "none"]
+    held_f = [r for r in held if r.metadata["labels"]["failed"] != "none"]
+    first = json.loads(Path("analysis/output/point_margins.json").read_text())["sets"]
+    k, n = (int(x) for x in args.part.split("/"))
+    OUT.mkdir(parents=True, exist_ok=True)
+    for i, points in enumerate(point_sets(args.sets)):
+        if i % n != k:
+            continue
+        key = ",".join(points)
+        path = OUT / f"{key}.json"
+        if path.exists():
+            continue
+        t0 = time.perf_counter()
+        det = KalmanDetector(points=points, margin=0.0).fit(None)
+        cal = list(first[key]["statistic"]) if key in first else []
+        cal += _stats(det, extra)[0].tolist()
+        sh, _ = _stats(det, held_h)
+        sf, best = _stats(det, held_f)
+        out = {"points": key, "calibration": cal, "heldout_healthy": sh.tolist(),
+               "heldout_faulty": [{"stat": float(s), "best": str(b),
+                                   "failed": r.metadata["labels"]["failed"],
+                                   "level": r.metadata["labels"]["level"]}
+                                  for s, b, r in zip(sf, best, held_f)],
+               "seconds": time.perf_counter() - t0}
+        tmp = path.with_suffix(".part")
+        tmp.write_text(json.dumps(out))
+        tmp.replace(path)
+        print(f"{key}: {time.perf_counter() - t0:.0f} s", flush=True)
+
+
+def report(rate: float = 0.01) -> str:
+    rows = ["| points | calibration records | margin | held-out false alarms | right damper % "
+            "0 / 0.2 / 0.4 / 0.6 / 0.8 (records per level) |", "| --- | --- | --- | --- | --- |"]
+    for path in sorted(OUT.glob("*.json"), key=lambda p: (p.stem.count(","), p.stem)):
+        d = json.loads(path.read_text())
+        margin = margin_rule(np.array(d["calibration"]), rate)
+        h = np.array(d["heldout_healthy"])
+        cells = []
+        for level in (0.0, 0.2, 0.4, 0.6, 0.8):
+            rs = [r for r in d["heldout_faulty"] if r["level"] == level]
+            ok = sum(r["stat"] > margin and r["best"] == r["failed"] for r in rs)
+            cells.append((round(100 * ok / len(rs)), len(rs)))
+        rows.append(f"| {d['points']} | {len(d['calibration'])} | {margin:.4f} | "
+                    f"{(h > margin).sum()}/{h.size} | "
+                    f"{' / '.join(str(c[0]) for c in cells)} ({cells[0][1]}) |")
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", default="default,pairs")
+    ap.add_argument("--n-extra", type=int, default=320)
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--part", default="0/1", help="K/N: every N-th set from the K-th")
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args(argv)
+    if args.report:
+        print(report())
+        return 0
+    run(args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
