@@ -41,6 +41,11 @@ __all__ = ["POINT_SET_MARGINS", "SimulatedMargin", "margin_rule", "point_set_key
 #: Per-sample margin of the default Kalman bank (Table 1, default settings) by point set
 #: (sorted point names): ``analysis/point_margins.py --table``, :func:`margin_rule` at 1 %.
 POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
+    ('B',): 0.0810,  # 160 records
+    ('B11',): 0.1062,  # 160 records
+    ('B12',): 0.1045,  # 160 records
+    ('B21',): 0.0443,  # 160 records
+    ('B22',): 0.0439,  # 160 records
     ('B', 'B11'): 0.0795,  # 480 records
     ('B', 'B12'): 0.0694,  # 480 records
     ('B', 'B21'): 0.0731,  # 480 records
@@ -51,11 +56,22 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B12', 'B21'): 0.0766,  # 480 records
     ('B12', 'B22'): 0.0395,  # 480 records
     ('B21', 'B22'): 0.0318,  # 480 records
+    ('B', 'B11', 'B12'): 0.0188,  # 160 records
     ('B', 'B11', 'B21'): 0.1084,  # 160 records
+    ('B', 'B11', 'B22'): 0.0840,  # 160 records
     ('B', 'B12', 'B21'): 0.0744,  # 160 records
+    ('B', 'B12', 'B22'): 0.1549,  # 160 records
     ('B', 'B21', 'B22'): 0.0444,  # 160 records
+    ('B11', 'B12', 'B21'): 0.0700,  # 160 records
+    ('B11', 'B12', 'B22'): 0.1165,  # 160 records
+    ('B11', 'B21', 'B22'): 0.0814,  # 160 records
+    ('B12', 'B21', 'B22'): 0.0805,  # 160 records
     ('B', 'B11', 'B12', 'B21'): 0.1514,  # 160 records
+    ('B', 'B11', 'B12', 'B22'): 0.2114,  # 160 records
+    ('B', 'B11', 'B21', 'B22'): 0.1438,  # 160 records
+    ('B', 'B12', 'B21', 'B22'): 0.1475,  # 160 records
     ('B11', 'B12', 'B21', 'B22'): 0.0336,  # 480 records
+    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0842,  # 160 records
 }
 
 
