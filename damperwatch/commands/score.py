@@ -236,7 +236,8 @@ def register(subparsers) -> None:
     p.add_argument("--model", metavar="MODEL", help="trained model file from damperwatch train")
     p.add_argument("--points", action=ListAction, vocabulary=POINTS, metavar="POINT",
                    help="measured points the detector uses, e.g. B21 B22 or B21,B22 "
-                        "(default: the detector's own)")
+                        "(default: the detector's own); the kalman detector takes the "
+                        "decision margin set for those points")
     add_recording_arguments(p)
     p.add_argument("--json", action="store_true",
                    help="one JSON object per file and line: file, damper, remaining_fraction, "
