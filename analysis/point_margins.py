@@ -89,7 +89,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="print POINT_SET_MARGINS from --output (margin_rule) and exit")
     args = ap.parse_args(argv)
     if args.table:
-        print(table(json.loads(Path(args.output).read_text())))
+        out = json.loads(Path(args.output).read_text())
+        for part in sorted(Path(args.output).parent.glob("point_margins_part*.json")):
+            out["sets"].update(json.loads(part.read_text())["sets"])  # --part runs, -o each
+        print(table(out))
         return 0
     records = load_records(widened_specs(args.n_healthy, 0, args.seed), Path(args.cache),
                            args.jobs)
@@ -106,8 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         det = KalmanDetector(points=points, margin=0.0).fit(None)
         prof = det._scan(records)  # lead and its standard error kept apart, to replay rules
-        cls = det._class_ll(prof.ll)
-        lead, se = (cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n, prof.gap_se / prof.n
+        lead, se = det._lead_and_se(prof)
         stat = lead - det.gap_sigmas * se
         out["sets"][key] = {"statistic": stat.tolist(), "lead": lead.tolist(),
                             "se": se.tolist(), "n": prof.n.tolist(),

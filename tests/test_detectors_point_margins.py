@@ -70,7 +70,7 @@ def test_statistic_above_the_margin_is_exactly_a_detected_fault(short_records):
     assert found == [False, True]
 
 
-def test_a_simulated_margin_calls_its_own_healthy_records_healthy():
+def test_a_simulated_margin_of_a_small_set_is_its_largest_healthy_statistic():
     det = KalmanDetector(points=("B11", "B22"))
     result = simulated_margin(det, n_records=4, seed=5)
     assert result.n_records == 4 and result.margin == result.statistic.max()

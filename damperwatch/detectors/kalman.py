@@ -839,9 +839,14 @@ class KalmanDetector(ModelBasedDetector):
         return self._statistic(self._scan(check_records(records, self.points_)))
 
     def _statistic(self, prof: _Profile) -> np.ndarray:
+        lead, se = self._lead_and_se(prof)
+        return lead - self.gap_sigmas * se
+
+    def _lead_and_se(self, prof: _Profile) -> tuple[np.ndarray, np.ndarray]:
+        """Best fault's log-likelihood lead over healthy per sample, and its standard
+        error per sample, each shape (n_records,)."""
         cls = self._class_ll(prof.ll)
-        return ((cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n
-                - self.gap_sigmas * prof.gap_se / prof.n)
+        return (cls[:, 1:].max(axis=1) - cls[:, 0]) / prof.n, prof.gap_se / prof.n
 
     def _default_margin(self) -> float:
         """``margin``; if None, the point set's ``POINT_SET_MARGINS`` entry, else (a set
