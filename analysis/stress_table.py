@@ -23,6 +23,16 @@ sigma 1-2 mm, cross-level 0.2-1 mm, per-corner tolerances of 5 %, noise,
                        (fs, length) of ``WIDENED_FORMATS`` (100-1000 Hz, 500 m-5 km)
 =====================  ==================================================================
 
+Beyond the calibration (``--rows beyond``, :data:`BEYOND_ROWS`): the item-1 hard
+conditions the per-point-set margins were set on (2 km at 500 Hz), with one
+factor pushed past anything tuned on: every parameter within 15 % (J_w 45 %,
+geometry 2 %), a speed given 5 % low or high or off by up to 6 %, speeds of
+40-200 km/h, cross-level up to 2 mm, sigma 0.5-3.5 mm, per-corner tolerances of
+10 %, sensor noise of 0.05 m/s^2 + 5 %, the paper's fixed-amplitude track
+synthesis, 10 km at 100 Hz, 300 m at 1000 Hz, 500 m at 2000 Hz, and the rear points
+B21,B22 alone (every detector, Kalman included).  ``beyond: hard`` is the base on
+the same seed.
+
 Rows 1-11 use the same seed, so their records share tracks, speeds and
 tolerance draws and differ only by the row's factor (a paired comparison);
 ``widened`` has a seed of its own.  Seeds are >= 1000 (never those the
@@ -65,7 +75,7 @@ from damperwatch.datasets.conditions import (
     hard_conditions_spec,
     widened_specs,
 )
-from damperwatch.datasets.spec import PERTURBABLE
+from damperwatch.datasets.spec import PERTURBABLE, Range
 from damperwatch.simulators.dofs import POINTS
 
 LEVELS = (0.0, 0.2, 0.4, 0.6, 0.8)
@@ -89,6 +99,35 @@ ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "5 km": (REFERENCE, {"length": 5000.0}, None),
     "widened": (None, {}, None),
 }
+#: Beyond the calibration: the item-1 hard conditions (what the margins were set on,
+#: 2 km at 500 Hz here) with one factor pushed past anything the defaults were tuned
+#: on.  ``beyond: hard`` is the base itself, on the same seed (a paired comparison).
+_WIDTHS = HARD_CONDITIONS["perturbation_widths"]
+BEYOND_ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
+    "beyond: hard": (HARD_CONDITIONS, {}, None),
+    "beyond: mismatch 15 %": (HARD_CONDITIONS, {
+        "parameter_perturbation": 0.15,
+        "perturbation_widths": {**_WIDTHS, "J_w": 0.45, "a_b": 0.02, "b": 0.02, "e": 0.02}},
+        None),
+    "beyond: speed 5 % low": (HARD_CONDITIONS, {"speed_error": 0.0, "speed_bias": -0.05},
+                              None),
+    "beyond: speed 5 % high": (HARD_CONDITIONS, {"speed_error": 0.0, "speed_bias": 0.05},
+                               None),
+    "beyond: speed error 6 %": (HARD_CONDITIONS, {"speed_error": 0.06}, None),
+    "beyond: speeds 40-200 km/h": (HARD_CONDITIONS, {"speeds": Range(40.0, 200.0)}, None),
+    "beyond: cross-level 0-2 mm": (HARD_CONDITIONS, {"cross_level": Range(0.0, 2.0e-3)},
+                                   None),
+    "beyond: sigma 0.5-3.5 mm": (HARD_CONDITIONS, {"sigma": Range(0.5e-3, 3.5e-3)}, None),
+    "beyond: tolerances 10 %": (HARD_CONDITIONS, {"damper_tolerance": 0.10,
+                                                  "spring_tolerance": 0.10}, None),
+    "beyond: noise 5 %": (HARD_CONDITIONS, {"noise_abs": 0.05, "noise_rel": 0.05}, None),
+    "beyond: paper track synthesis": (HARD_CONDITIONS, {"synthesis": ("paper",)}, None),
+    "beyond: 10 km at 100 Hz": (HARD_CONDITIONS, {"length": 10000.0, "fs": 100.0}, None),
+    "beyond: 300 m at 1000 Hz": (HARD_CONDITIONS, {"length": 300.0, "fs": 1000.0}, None),
+    "beyond: 500 m at 2000 Hz": (HARD_CONDITIONS, {"length": 500.0, "fs": 2000.0}, None),
+    "beyond: points B21,B22": (HARD_CONDITIONS, {}, ("B21", "B22")),
+}
+ROWS.update(BEYOND_ROWS)
 assert set(PERTURBABLE) <= set(MISMATCH_10["perturbed"])
 
 
@@ -223,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="records per damper and level per row (x4 dampers per level)")
     ap.add_argument("--seed", type=int, default=1000, help="held-out seed (>= 1000)")
     ap.add_argument("--rows", default="all",
-                    help="row names separated by ';', all, or none (e.g. pairs only)")
+                    help="row names separated by ';', all, reference (the one-factor rows "
+                         "and widened), beyond, or none (e.g. pairs only)")
     ap.add_argument("--detectors", default="rms,kalman,classifier")
     ap.add_argument("--train-realisations", type=int, default=16,
                     help="classifier training set: 25 records per realisation")
@@ -249,8 +289,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed < 1000:
         print("stress_table: --seed must be >= 1000 (held out from tuning)", file=sys.stderr)
         return 2
-    rows = list(ROWS) if args.rows == "all" else [] if args.rows == "none" else [
-        r.strip() for r in args.rows.split(";")]
+    rows = (list(ROWS) if args.rows == "all" else [] if args.rows == "none"
+            else list(BEYOND_ROWS) if args.rows == "beyond"
+            else [r for r in ROWS if r not in BEYOND_ROWS] if args.rows == "reference"
+            else [r.strip() for r in args.rows.split(";")])
     bad = [r for r in rows if r not in ROWS]
     if bad:
         print(f"stress_table: unknown rows {bad}; choose among {list(ROWS)}", file=sys.stderr)
@@ -281,9 +323,10 @@ def main(argv: list[str] | None = None) -> int:
         records = load_records(specs, cache, args.jobs)
         t_gen = time.perf_counter() - t0
         points = ROWS[row][2]
-        # Two points: the Kalman detector's results are the ten pairs (--pairs).
-        dets = _detectors([n for n in names if points is None or n != "kalman"], points,
-                          classifiers)
+        # Two points on the reference: the Kalman detector's results are the ten pairs
+        # (--pairs); beyond the calibration it is scored on its own row.
+        dets = _detectors([n for n in names if points is None or n != "kalman"
+                           or row in BEYOND_ROWS], points, classifiers)
         batch = max(4, math.ceil(len(records) / (4 * args.jobs)))
         res, errors, excluded = None, {}, {}
         for name, det in dets.items():
