@@ -43,6 +43,8 @@ CASES = {
                                         "classifier"], "needs training: pass --model"),
     "evaluate_classifier_without_model": (["evaluate", "{data}", "--detector", "classifier",
                                            "-o", "{out}"], "needs training: pass --model"),
+    "train_false_alarm_rate": (["train", "{data}", "--false-alarm-rate", "2", "-o", "{out}"],
+                               "rate in (0, 1) or 'none'"),
     "train_unknown_point": (["train", "{data}", "--points", "B21,B33", "-o", "{out}"],
                             "'B33' is not one of"),
     "generate_unknown_channel": (["generate", "-o", "{out}", "--channels", "B11", "X"],

@@ -196,6 +196,36 @@ def test_healthy_held_out_records_are_not_flagged(detector, test_records):
     assert list(detector.predict(healthy)) == ["none"] * len(healthy)
 
 
+def test_threshold_is_calibrated_on_out_of_fold_healthy_scores(train, detector):
+    """The decision threshold sits above the healthy training records' fault scores from
+    models that never saw their track; the decision uses it; a stricter target never
+    lowers it; without a target the fixed threshold is kept."""
+    n_healthy = sum(r.metadata["labels"]["failed"] == "none" for r in train)
+    assert detector.healthy_oof_scores_.shape == (n_healthy,)
+    assert detector.threshold_ >= detector.threshold
+    assert np.all(detector.healthy_oof_scores_ < detector.threshold_)  # 18 records: the max
+    scores = detector.class_scores(train)
+    expected = np.where(1.0 - scores[:, 0] >= detector.threshold_,
+                        np.array(["11", "12", "21", "22"])[np.argmax(scores[:, 1:], axis=1)],
+                        "none")
+    np.testing.assert_array_equal(detector.predict(train), expected)
+    loose = ClassifierDetector(false_alarm_rate=0.9).fit(train)
+    assert loose.threshold_ <= detector.threshold_
+    fixed = ClassifierDetector(false_alarm_rate=None).fit(train)
+    assert fixed.threshold_ == fixed.threshold == 0.8 and fixed.healthy_oof_scores_.size == 0
+    np.testing.assert_allclose(fixed.class_scores(train[:4]), scores[:4])
+
+
+def test_threshold_calibration_refuses_what_it_cannot_do(train):
+    with pytest.raises(ParameterError, match="false_alarm_rate"):
+        ClassifierDetector(false_alarm_rate=1.5).fit(train)
+    healthy = next(r for r in train if r.metadata["labels"]["failed"] == "none")
+    failed = next(r for r in train if r.metadata["labels"]["failed"] != "none")
+    with pytest.raises(InputDataError, match="at least 3 tracks"):
+        ClassifierDetector().fit([healthy, failed])
+    assert ClassifierDetector(false_alarm_rate=None).fit([healthy, failed]).threshold_ == 0.8
+
+
 def test_fit_from_a_lazy_dataset_equals_fit_from_a_list(tmp_path, train):
     path = generate(TRAIN, tmp_path / "train.h5", n_jobs=1, progress=False)
     with open_dataset(path) as ds:

@@ -73,7 +73,7 @@ def _file_windows(detector, path: str, window_m: float, options: dict, as_json: 
             print(format_detection(f"{path} [{win.start_m:.0f}-{win.end_m:.0f} m, "
                                    f"{win.start_s:.1f}-{win.end_s:.1f} s]", det), file=out)
     label, pooled = pool_windows(np.array(scores), np.array(weights),
-                                 float(getattr(detector, "threshold", 0.5)))
+                                 detector.decision_threshold())
     w = np.array(weights, dtype=float)
     if label == "none":
         remaining = 1.0

@@ -57,12 +57,30 @@ def register(subparsers) -> None:
     p.add_argument("--cv", type=nonnegative_int, default=0, metavar="FOLDS",
                    help="classifier: first print a cross-validation of the classifier "
                         "families that holds out track realisations and speeds")
+    p.add_argument("--false-alarm-rate", type=_rate_or_none, default=0.01, metavar="RATE",
+                   help="classifier: raise the decision threshold until at most this share "
+                        "of the healthy training records, scored by models that never saw "
+                        "their track, is called failed (default 0.01); 'none' keeps the fixed "
+                        "threshold 0.8")
     p.add_argument("--seed", type=seed_type, default=0, metavar="N",
                    help="seed of the classifier's models (default 0)")
     from damperwatch.commands.vehicle import add_vehicle_argument
 
     add_vehicle_argument(p)
     p.set_defaults(run=run)
+
+
+def _rate_or_none(text: str) -> float | None:
+    """``--false-alarm-rate``: a number in (0, 1), or ``none``."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        rate = float(text)
+    except ValueError:
+        rate = float("nan")
+    if not 0.0 < rate < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a rate in (0, 1) or 'none', got {text!r}")
+    return rate
 
 
 def _check_output(args) -> None:
@@ -128,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
     trained = needs_training(args.detector)
     if trained:
         params["random_state"] = args.seed
+        params["false_alarm_rate"] = args.false_alarm_rate
         if args.model:
             params["model"] = args.model
     elif args.model:
@@ -159,6 +178,10 @@ def run(args: argparse.Namespace) -> int:
                           f"({r['n_test']} held-out records, fits {r['fit_seconds']:.1f} s)")
             with progress_bar(len(use), "train") as bar:
                 detector.fit(_counted(ds.records(use), bar))
+            if args.false_alarm_rate is not None:
+                note(f"decision threshold {detector.threshold_:.6f} (fault score 1 - P(none)),"
+                     f" set on {detector.healthy_oof_scores_.size} healthy records scored out "
+                     f"of fold for a false-alarm rate of {args.false_alarm_rate:g}")
         else:
             healthy = ds.select(failed="none")
             if len(healthy) > args.max_healthy:

@@ -214,8 +214,16 @@ class DamperDetector(BaseEstimator):
         """
         return 1.0 - self.class_scores(records)[:, 0]
 
+    def decision_threshold(self) -> float:
+        """Fault score ``1 - P(none)`` at and above which a damper is declared failed.
+
+        The fitted ``threshold_`` where the detector calibrates one, else its
+        ``threshold`` parameter.
+        """
+        return float(getattr(self, "threshold_", getattr(self, "threshold", 0.5)))
+
     def _decide(self, scores: np.ndarray) -> np.ndarray:
-        threshold = getattr(self, "threshold", 0.5)
+        threshold = self.decision_threshold()
         if not 0.0 < threshold < 1.0:
             raise ParameterError(f"threshold must be in (0, 1), got {threshold!r}")
         best_fault = np.asarray(FAULT_LABELS)[np.argmax(scores[:, 1:], axis=1)]

@@ -37,6 +37,7 @@ except ImportError:  # scikit-learn < 1.6
 
 from damperwatch.detectors.base import FAULT_LABELS, LABELS, DamperDetector
 from damperwatch.detectors.features import CORNER_POINTS, RecordFeatures
+from damperwatch.detectors.point_margins import margin_rule
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
 
@@ -466,11 +467,28 @@ class ClassifierDetector(DamperDetector):
         a threshold of 0.8 declares a failure when the record's likelihood
         ratio favours it, i.e. the decision at even prior odds of a healthy
         and a failed bogie.
+    false_alarm_rate : float or None
+        Target share of healthy records called failed.  When set (default
+        0.01), :meth:`fit` scores every healthy training record with models
+        that never saw its track (grouped cross-validation over the track
+        realisations, ``n_splits=3``) and raises the decision threshold to the
+        ``1 - false_alarm_rate / 2`` point of those out-of-fold fault scores
+        (:func:`~damperwatch.detectors.point_margins.margin_rule`), never below
+        ``threshold``.  A classifier trained on wide conditions is sure of
+        itself on its own tracks and overconfident on new ones; the
+        out-of-fold scores measure the latter.  None keeps ``threshold``.
     random_state : int or None
         Seed of the models.
 
     Attributes
     ----------
+    threshold_ : float
+        The fault score ``1 - P(none)`` above which a damper is declared
+        failed: ``threshold``, or the calibrated value when
+        ``false_alarm_rate`` is set.
+    healthy_oof_scores_ : ndarray, shape (n_healthy,)
+        Out-of-fold fault scores of the healthy training records the threshold
+        was calibrated on (empty when ``false_alarm_rate`` is None).
     features_ : RecordFeatures
         The fitted feature step.
     points_ : tuple of str
@@ -510,11 +528,13 @@ class ClassifierDetector(DamperDetector):
 
     def __init__(self, points: Sequence[str] | str = CORNER_POINTS,
                  groups: str | Sequence[str] = "auto", model: str = "logistic",
-                 threshold: float = 0.8, random_state: int | None = 0) -> None:
+                 threshold: float = 0.8, false_alarm_rate: float | None = 0.01,
+                 random_state: int | None = 0) -> None:
         self.points = points
         self.groups = groups
         self.model = model
         self.threshold = threshold
+        self.false_alarm_rate = false_alarm_rate
         self.random_state = random_state
 
     def fit(self, records: Iterable[Record], y=None) -> ClassifierDetector:
@@ -546,6 +566,9 @@ class ClassifierDetector(DamperDetector):
 
         if not (isinstance(self.threshold, (int, float)) and 0.0 < self.threshold < 1.0):
             raise ParameterError(f"threshold must be in (0, 1), got {self.threshold!r}")
+        rate = self.false_alarm_rate
+        if rate is not None and not (isinstance(rate, (int, float)) and 0.0 < rate < 1.0):
+            raise ParameterError(f"false_alarm_rate must be in (0, 1) or None, got {rate!r}")
         make_classifier(self.model)  # validates the name before any work
         features = RecordFeatures(points=self.points, groups=self.groups).fit()
         rows, found = [], []
@@ -576,11 +599,42 @@ class ClassifierDetector(DamperDetector):
         self.regressor_ = SeverityRegressor(
             speed_column=_shifted(features.speed_column_)).fit(X_fault, remaining[faulty])
         self.classes_ = np.asarray(LABELS, dtype=object)
+        self.healthy_oof_scores_ = np.zeros(0)
+        self.threshold_ = float(self.threshold)
+        if rate is not None:
+            self.healthy_oof_scores_ = self._healthy_oof_scores(X, failed, truth)
+            self.threshold_ = max(self.threshold_, _threshold_above(
+                margin_rule(self.healthy_oof_scores_, rate)))
         self.n_training_records_ = len(X)
         speeds = np.array([r.get("speed_kmh", np.nan) for r in found], dtype=float)
         self.speed_range_ = ((float(np.nanmin(speeds)), float(np.nanmax(speeds)))
                              if np.any(np.isfinite(speeds)) else (0.0, float("inf")))
         return self
+
+    def _healthy_oof_scores(self, X: np.ndarray, failed: np.ndarray,
+                            truth: dict[str, np.ndarray], n_splits: int = 3) -> np.ndarray:
+        """Fault scores of the healthy rows of ``X`` from classifiers fitted without
+        their track (grouped folds over the realisation, else the track seed)."""
+        tracks = cv_groups(truth, n_splits)[:, 0]
+        if len(np.unique(tracks)) < n_splits:
+            raise InputDataError(
+                f"calibrating the threshold to false_alarm_rate needs records of at least "
+                f"{n_splits} tracks (realisations or seeds); these have "
+                f"{len(np.unique(tracks))}: generate more realisations, or pass "
+                "false_alarm_rate=None to keep the fixed threshold")
+        codes = _codes(failed)
+        healthy = failed == "none"
+        out = np.full(len(X), np.nan)
+        for train, test in GroupKFold(n_splits=n_splits).split(X, codes, tracks):
+            test = test[healthy[test]]
+            if not len(test) or len(np.unique(codes[train])) < 2:
+                continue
+            clf = DamperClassifier(self.model, self.features_.speed_column_,
+                                   self.random_state).fit(X[train], codes[train])
+            proba = clf.predict_proba(X[test])
+            none = np.flatnonzero(clf.classes_ == 0)
+            out[test] = 1.0 - (proba[:, none[0]] if len(none) else 0.0)
+        return out[healthy & np.isfinite(out)]
 
     def _features(self, records: Iterable[Record]) -> np.ndarray:
         check_is_fitted(self)
@@ -640,6 +694,12 @@ class ClassifierDetector(DamperDetector):
             est = self.regressor_.predict(np.hstack([_one_hot(labels[fault]), X[fault]]))
             out[fault] = np.clip(est, 0.0, 1.0)
         return out
+
+
+def _threshold_above(score: float) -> float:
+    """The smallest threshold in (0, 1) that a fault score of ``score`` stays below
+    (the decision is ``score >= threshold``)."""
+    return float(min(np.nextafter(score, 2.0), np.nextafter(1.0, 0.0)))
 
 
 def cv_groups(truth: dict[str, np.ndarray], n_splits: int,
