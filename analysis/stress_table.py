@@ -282,9 +282,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--output", default="analysis/output/stress.json")
     ap.add_argument("--markdown", nargs="+", metavar="JSON",
                     help="print the markdown table of one run (or before/after of two) and exit")
+    ap.add_argument("--plot", nargs=2, metavar=("PNG", "LABEL=JSON[,LABEL=JSON]"),
+                    help="draw the false alarms of the runs' rows with 95 %% intervals and "
+                         "exit")
     args = ap.parse_args(argv)
     if args.markdown:
         print(markdown([json.loads(Path(p).read_text()) for p in args.markdown]))
+        return 0
+    if args.plot:
+        png, spec = args.plot
+        runs = {lab: json.loads(Path(f).read_text())
+                for lab, f in (item.split("=", 1) for item in spec.split(","))}
+        plot_false_alarms(runs, png)
         return 0
     if args.seed < 1000:
         print("stress_table: --seed must be >= 1000 (held out from tuning)", file=sys.stderr)
@@ -433,6 +442,56 @@ def markdown(runs: list[dict]) -> str:
                 lines.append(f"| {row} | {name} | {cells[0][0]} | {cells[1][0]} | "
                              f"{cells[0][1]} | {cells[1][1]} | {cells[0][2]} | {cells[1][2]} |")
     return "\n".join(lines)
+
+
+def plot_false_alarms(runs: dict[str, dict], path: str, rows: list[str] | None = None,
+                      target: float = 0.01) -> None:
+    """False alarms per row and detector with exact (Clopper-Pearson) 95 % intervals.
+
+    Parameters
+    ----------
+    runs : dict of str to dict
+        Legend label -> one run of this script (JSON); every detector of each run is drawn.
+    path : str
+        PNG file to write.
+    rows : list of str, optional
+        Rows to draw, in order (default every row of the first run).
+    target : float
+        The issue's false-alarm target, drawn as a line.
+    """
+    import numpy as np
+    from scipy.stats import binomtest
+
+    from damperwatch.figures import pyplot, save_png
+
+    rows = rows or list(next(iter(runs.values()))["rows"])
+    series = [(f"{label}: {name}", run, name) for label, run in runs.items()
+              for name in ("rms", "kalman", "classifier")
+              if any(name in run["rows"].get(r, {}).get("detectors", {}) for r in rows)]
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8.0, 0.2 * len(rows) * len(series) + 1.5))
+    height = 0.8 / len(series)
+    y0 = np.arange(len(rows))
+    for k, (label, run, name) in enumerate(series):
+        rate, lo, hi = [], [], []
+        for row in rows:
+            fa = run["rows"].get(row, {}).get("detectors", {}).get(name, {}).get(
+                "false_alarms", {"k": None})
+            if fa["k"] is None or not fa["n"]:
+                rate.append(np.nan), lo.append(0.0), hi.append(0.0)
+                continue
+            ci = binomtest(fa["k"], fa["n"]).proportion_ci(0.95)
+            rate.append(100 * fa["k"] / fa["n"])
+            lo.append(rate[-1] - 100 * ci.low), hi.append(100 * ci.high - rate[-1])
+        ax.barh(y0 + (k - (len(series) - 1) / 2) * height, rate, height, xerr=[lo, hi],
+                label=label, capsize=2)
+    ax.axvline(100 * target, color="k", lw=1, ls="--", label=f"target {100 * target:g} %")
+    ax.set_yticks(y0, [r.replace("beyond: ", "") for r in rows])
+    ax.invert_yaxis()
+    ax.set_xlabel("healthy records called failed [%] (bars: 95 % exact binomial interval)")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    save_png(fig, path)
 
 
 def pairs_markdown(runs: list[dict]) -> str:
