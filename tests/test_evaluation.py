@@ -233,3 +233,29 @@ def test_evaluate_classifier_without_model_is_one_line(dataset, tmp_path, capsys
                  str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "--model" in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_evaluate_scores_each_record_once(dataset, monkeypatch):
+    # The verdict and the severity of the true damper come from one pass: the RMS
+    # detector's per-record intensity fit runs once per record, not twice.
+    from damperwatch.detectors.rms import RMSDetector
+
+    calls = []
+    fit_hypotheses = RMSDetector._fit_hypotheses
+
+    def counted(self, *args, **kwargs):
+        calls.append(kwargs.get("only_nominal", False))
+        return fit_hypotheses(self, *args, **kwargs)
+
+    monkeypatch.setattr(RMSDetector, "_fit_hypotheses", counted)
+    det = RMSDetector().fit(None)
+    assert calls == []
+    with open_dataset(dataset) as ds:
+        failed = ds.labels["failed"]
+        indices = np.concatenate([np.flatnonzero(failed == "none")[:3],
+                                  np.flatnonzero(np.isin(failed, LABELS[1:]))[:4]])
+        result = evaluate({"rms": det}, ds, indices=indices, batch_size=3)
+    assert result["n_records"] == 7
+    assert len(calls) == 7
+    # The severity given the true damper is still reported, from that same pass.
+    assert result["detectors"]["rms"]["severity_mae"] is not None

@@ -27,9 +27,10 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from sklearn.utils.validation import check_is_fitted
 
 from damperwatch.datasets.conditions import TARGET_SPEEDS, hard_conditions_spec
-from damperwatch.detectors.base import FAULT_LABELS, LABELS, DamperDetector
+from damperwatch.detectors.base import FAULT_LABELS, LABELS, DamperDetector, check_records
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
 from damperwatch.simulators.dofs import CORNERS
@@ -190,11 +191,17 @@ def _batches(data, indices, batch_size: int) -> Iterator[list[Record]]:
 
 
 def _run_batch(detector: DamperDetector, records: list[Record], failed: np.ndarray) -> dict:
-    start = time.perf_counter()
-    detections = detector.detect(records)
-    elapsed = time.perf_counter() - start
+    # One scoring pass per record: the verdicts and the severity of the true damper come
+    # from the same evidence (``detect`` followed by ``remaining_fraction`` scored every
+    # record twice; for the model-based detectors that is the whole cost).
+    check_is_fitted(detector)
+    records = check_records(records)
     true_labels = np.where(np.isin(failed, FAULT_LABELS), failed, "none")
-    given_truth = detector.remaining_fraction(records, true_labels)
+    start = time.perf_counter()
+    scores, remaining_of = detector._scores_and_remaining(records)
+    detections = detector.verdicts(scores, remaining_of)
+    elapsed = time.perf_counter() - start
+    given_truth = remaining_of(list(true_labels))
     return {
         "label": np.asarray([d.damper for d in detections], dtype=object),
         "remaining": np.asarray([d.remaining_fraction for d in detections]),
