@@ -112,9 +112,36 @@ def baseline_tree(rev: str, tmp: Path) -> Path:
     return out
 
 
+#: Folder of the compiled bytecode of every code's modules (None: compile on every start).
+_PYCACHE: Path | None = None
+
+
 def _env(code: Path) -> dict:
-    # As a user runs it: no thread settings of our own.
-    return dict(os.environ, PYTHONPATH=str(code))
+    """The child's environment: the package at ``code``, as a user runs it.
+
+    An installed package runs from its compiled bytecode (pip compiles it at
+    install time).  Here the trees are plain source, and this machine sets
+    ``PYTHONDONTWRITEBYTECODE=1``, so by default the bytecode goes to a
+    ``PYTHONPYCACHEPREFIX`` folder, written by an untimed warm-up
+    (:func:`compile_tree`); ``--no-bytecode`` compiles every module at every
+    start (about 65 ms of CPU per command for damperwatch's own modules).
+    No thread settings of our own.
+    """
+    env = dict(os.environ, PYTHONPATH=str(code))
+    if _PYCACHE is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(_PYCACHE)
+    return env
+
+
+def compile_tree(code: Path) -> None:
+    """Write the bytecode of the package at ``code`` (and of the imports a start needs)."""
+    if _PYCACHE is None:
+        return
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(code / "damperwatch")],
+                   env=_env(code), check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([sys.executable, "-c", "import damperwatch.cli as c; c.build_parser()"],
+                   env=_env(code), check=True, cwd=code)
 
 
 def exact_run(code: Path, jobs: int, tmp: Path) -> dict:
@@ -303,16 +330,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=1,
                         help="run the issue-11 commands this many times, interleaved (ratios "
                              "from the fastest run of each)")
+    parser.add_argument("--no-bytecode", action="store_true",
+                        help="compile the modules at every start (as with "
+                             "PYTHONDONTWRITEBYTECODE=1 and a source tree) instead of running "
+                             "from bytecode as an installed package does")
     args = parser.parse_args(argv)
+    global _PYCACHE
     print(f"damperwatch dataset generation (issue 11); {os.cpu_count()} CPU(s), load average "
-          f"{_load():.1f} at the start")
+          f"{_load():.1f} at the start; modules "
+          f"{'compiled at every start' if args.no_bytecode else 'from bytecode (as installed)'}")
     results: dict = {}
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
+        _PYCACHE = None if args.no_bytecode else tmp / "pycache"
         codes = {"new": ROOT}
         for name, rev in (("prev", args.previous), ("old", args.baseline)):
             if rev != "none" and {"run", "shares"} & set(args.part):
                 codes[name] = baseline_tree(rev, tmp)
+        for code in codes.values():
+            compile_tree(code)
         if "run" in args.part:
             results["run"] = part_run(codes, tmp, args.repeat)
         if "codecs" in args.part:

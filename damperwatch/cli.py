@@ -82,13 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         Arguments without the program name; ``sys.argv[1:]`` by default.
     """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    _single_blas_thread(argv)  # before the imports below load numpy
     from damperwatch import _lifeline
     from damperwatch.commands._common import move_positionals, setup_logging
     from damperwatch.exceptions import DamperwatchError
 
     _lifeline.release()  # a command line runs on its own, whoever started it
     parser = build_parser()
-    argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(move_positionals(parser, argv))
     except SystemExit as exc:  # argparse exits on --help and on errors
@@ -119,6 +120,27 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"damperwatch {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+#: Commands whose every BLAS call is small: their process starts OpenBLAS with one thread.
+SINGLE_BLAS_THREAD_COMMANDS = ("generate",)
+
+
+def _single_blas_thread(argv: list[str]) -> None:
+    """For ``generate``: one OpenBLAS thread, set before numpy is first imported.
+
+    Its BLAS calls are thin products and 44 x 44 eigenproblems, which the
+    simulator runs single-threaded anyway (``threadpoolctl``); starting the
+    OpenBLAS thread pool with numpy costs about 60 ms of the command's start-up
+    (a quarter of its imports) for nothing.  A value the user set is kept, and a
+    caller that has already imported numpy (``main`` called in-process) is left
+    alone: its environment is not ours to change.
+    """
+    if "numpy" in sys.modules:
+        return
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command in SINGLE_BLAS_THREAD_COMMANDS:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _silence_stdout() -> None:

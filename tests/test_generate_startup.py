@@ -1,0 +1,46 @@
+"""Start-up of ``damperwatch generate``: what the command sets up before numpy loads."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+_PROBE = """
+import os, sys
+from damperwatch import cli
+cli._single_blas_thread(sys.argv[1:])
+print(os.environ.get("OPENBLAS_NUM_THREADS", "unset"))
+"""
+
+
+def _probe(args: list[str], **env: str) -> str:
+    clean = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", _PROBE, *args], env={**clean, **env},
+                         capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (["generate", "-o", "d.h5"], "1"),
+    (["-q", "generate", "-o", "d.h5"], "1"),
+    (["train", "d.h5"], "unset"),   # scikit-learn may use BLAS threads
+    (["modes"], "unset"),
+])
+def test_generate_starts_openblas_with_one_thread(args, expected):
+    assert _probe(args) == expected
+
+
+def test_a_users_setting_is_kept():
+    assert _probe(["generate", "-o", "d.h5"], OPENBLAS_NUM_THREADS="2") == "2"
+
+
+def test_an_in_process_caller_with_numpy_loaded_keeps_its_environment(monkeypatch):
+    from damperwatch import cli
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    assert "numpy" in sys.modules  # pytest's conftest imports it
+    cli._single_blas_thread(["generate", "-o", "d.h5"])
+    assert "OPENBLAS_NUM_THREADS" not in os.environ
