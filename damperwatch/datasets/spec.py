@@ -18,6 +18,7 @@ import math
 import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators.dofs import CORNERS, POINTS
@@ -397,7 +398,7 @@ class DatasetSpec:
                                  f"{min(ends):g}-{max(ends):g} km/h; they must stay in (0, 500]")
 
     # ------------------------------------------------------------------ grid
-    @property
+    @cached_property  # a frozen spec: computed once (cell() needs it for every record)
     def states(self) -> tuple[State, ...]:
         """Damper states, in grid order: healthy copies, single dampers, combinations."""
         out = [State("none", 1.0, k) for k in range(self.healthy_repeats)] if self.healthy else []
@@ -405,7 +406,7 @@ class DatasetSpec:
         out += [State(c, lvl) for c in self.combinations for lvl in self.levels]
         return tuple(out)
 
-    @property
+    @cached_property
     def shape(self) -> tuple[int, int, int, int, int, int]:
         """Grid shape ``(states, speeds, sigmas, syntheses, cross_levels, realisations)``."""
         return (len(self.states), _axis_size(self.speeds), _axis_size(self.sigma),

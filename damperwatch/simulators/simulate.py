@@ -112,6 +112,7 @@ class _ModalRecurrence:
     dt: float
     mu: np.ndarray  # (n_modes,) discrete eigenvalues exp(lambda dt)
     forcing: np.ndarray  # (16, 2 n_modes): inputs -> interleaved V^-1 [G0 G1 H0 H1]
+    forcing_complex: np.ndarray  # (n_modes, 16): the same gains, complex
     output: np.ndarray  # (2 n_modes, 5): interleaved modal state -> accelerations, Re(w C V z)
     feedthrough: np.ndarray  # (5, 4)
     lam: np.ndarray  # (n_modes,) continuous eigenvalues [rad/s]
@@ -196,6 +197,7 @@ def _recurrence(params: BogieParameters, damper: DamperState, dt: float) -> _Mod
         dt=dt,
         mu=np.exp(lam * dt),
         forcing=forcing_int,
+        forcing_complex=np.ascontiguousarray(forcing),
         output=output_int,
         feedthrough=model.D,
         lam=lam,
@@ -377,11 +379,15 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
     lam, b, c = rec.lam, rec.modal_B, rec.frame_C
     bw, bw_conj = W @ b.T, W.conj() @ b.T  # (P, n_modes)
     iw = 1j * omega[:, None]
-    phase = np.exp(iw * t0)
-    z_ss = 0.5 * np.sum(bw * phase / (iw - lam) + bw_conj / phase / (-iw - lam), axis=0)
-    # Output phasors: each kept mode plus its conjugate partner, plus the feedthrough.
+    phase = np.exp(1j * omega * t0)  # (P,)
+    # The two mode responses per sinusoid: b.W_p / (i omega - lambda) and
+    # b.conj(W_p) / (-i omega - lambda); the conjugate partner's response is the
+    # conjugate of the second, since conj(-i omega - lambda) = i omega - conj(lambda).
     modal = bw / (iw - lam)
-    partner = np.where(rec.paired, 1.0, 0.0) * bw_conj.conj() / (iw - lam.conj())
+    mirror = bw_conj / (-iw - lam)
+    z_ss = 0.5 * (phase @ modal + (1.0 / phase) @ mirror)
+    # Output phasors: each kept mode plus its conjugate partner, plus the feedthrough.
+    partner = np.where(rec.paired, 1.0, 0.0) * mirror.conj()
     Y = modal @ c.T + partner @ c.conj().T + W @ rec.frame_D.T  # (P, 3) frame accelerations
     count = out.shape[1]
     frame = cosine_sum(Y.T, omega, t0, 1.0 / fs, count)
@@ -398,7 +404,8 @@ def _superpose(rec: _ModalRecurrence, profile: TrackProfile, speed: float, wheel
         if group.any():
             m = int(lengths[group].max())
             frame[:, :m] += (amplitude[:, group] @ _modal_powers(lam[group] / fs, m)).real
-    out[...] = rec.kinematics @ frame
+    # Straight into the record (a row-strided block BLAS writes in place), no temporary.
+    np.matmul(rec.kinematics, frame, out=out)
     return out
 
 
@@ -422,12 +429,19 @@ def _run(rec: _ModalRecurrence, u: np.ndarray, udot: np.ndarray
     Returns the outputs (5, n) and the complex modal state (n_modes,) at the last step.
     Each complex mode runs ``z[n+1] = mu z[n] + f[n]`` (:func:`_modal_scan`).
     """
+    n = u.shape[1]
     hud = rec.dt * udot
     stacked = np.vstack([u[:, :-1], u[:, 1:], hud[:, :-1], hud[:, 1:]])  # (16, n-1)
-    f = rec.forcing.T @ stacked  # (2 n_modes, n-1): Re f_0, Im f_0, Re f_1, ...
-    z = _modal_scan(np.log(rec.mu), f[0::2] + 1j * f[1::2])  # (n_modes, n); from rest
+    # The complex forcing goes straight into the scan's zero-padded blocks: one
+    # product, no interleaved real intermediate, no padded copy.
+    F = _scan_buffer(rec.mu.size, n - 1)
+    np.matmul(rec.forcing_complex, stacked, out=F[:, :n - 1])
+    local = _modal_scan_blocks(np.log(rec.mu), F)  # (n_modes, nb, block); z[1:] from rest
+    z = local.reshape(rec.mu.size, -1)
     weighted = rec.output[0::2].T + 1j * -rec.output[1::2].T  # (5, n_modes): w C V
-    return (weighted @ z).real + rec.feedthrough @ u, z[:, -1]
+    out = rec.feedthrough @ u
+    out[:, 1:] += (weighted @ z[:, :n - 1]).real  # z[0] = 0: the first sample is D u alone
+    return out, z[:, n - 2].copy() if n > 1 else np.zeros(rec.mu.size, dtype=complex)
 
 
 #: Samples per block of :func:`_modal_scan`.
@@ -451,10 +465,32 @@ def _modal_scan(lam_dt: np.ndarray, f: np.ndarray) -> np.ndarray:
         Forcing of each step.
     """
     K, N = f.shape
-    block = SCAN_BLOCK
-    nb = -(-N // block)
-    F = np.zeros((K, nb * block), dtype=complex)
+    F = _scan_buffer(K, N)
     F[:, :N] = f
+    local = _modal_scan_blocks(lam_dt, F)
+    z = np.empty((K, N + 1), dtype=complex)
+    z[:, 0] = 0.0
+    z[:, 1:] = local.reshape(K, -1)[:, :N]
+    return z
+
+
+def _scan_buffer(K: int, N: int) -> np.ndarray:
+    """Forcing buffer (K, whole blocks) for :func:`_modal_scan_blocks`: columns from N zeroed."""
+    nb = -(-N // SCAN_BLOCK)
+    F = np.empty((K, nb * SCAN_BLOCK), dtype=complex)
+    F[:, N:] = 0.0
+    return F
+
+
+def _modal_scan_blocks(lam_dt: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """:func:`_modal_scan` on a zero-padded forcing ``F`` (K, nb SCAN_BLOCK).
+
+    Returns ``z[:, 1:]`` as blocks, shape (K, nb, SCAN_BLOCK) (the padding's
+    entries past the forcing are the free decay, not part of the answer).
+    """
+    K = F.shape[0]
+    block = SCAN_BLOCK
+    nb = F.shape[1] // block
     F = F.reshape(K, nb, block)
     j = np.arange(block)
     lag = j[None, :] - j[:, None]  # [i, j] -> j - i
@@ -463,10 +499,7 @@ def _modal_scan(lam_dt: np.ndarray, f: np.ndarray) -> np.ndarray:
     if nb > 1:
         starts = _modal_scan(lam_dt * block, local[:, :-1, -1])  # (K, nb)
         local += np.exp(lam_dt[:, None] * (j + 1))[:, None, :] * starts[:, :, None]
-    z = np.empty((K, N + 1), dtype=complex)
-    z[:, 0] = 0.0
-    z[:, 1:] = local.reshape(K, -1)[:, :N]
-    return z
+    return local
 
 
 def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,

@@ -111,8 +111,11 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
         Complex amplitudes, one row per signal.
     k : ndarray, shape (P,)
         Equally spaced angular frequencies (rad/m or rad/s, matching ``s``).
-    s0, ds : float
-        Grid start and spacing (m or s).
+    s0 : float or ndarray, shape (rows,)
+        Grid start (m or s), one for all rows or one per row (e.g. the positions
+        of both wheelsets on one grid spacing: one transform for both).
+    ds : float
+        Grid spacing (m or s).
     n : int
         Number of grid points.
     out : ndarray, shape (rows, n), float, optional
@@ -137,6 +140,7 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
     # on the grid (both wheelsets, any junction time).
     # C order: a transposed ``coeffs`` (the closed form passes ``Y.T``) would otherwise
     # make the FFTs below run along a strided axis, about 1.4 times slower.
+    s0 = s0 if np.ndim(s0) == 0 else np.asarray(s0, dtype=float)[:, None]
     a = np.multiply(coeffs, np.exp(1j * k * s0) * pre, order="C")
     spectrum = np.fft.fft(a, n=length, axis=-1)  # (rows, L): once per row
     products = spectrum[:, None, :] * segments_fft  # (rows, n_blocks, L)

@@ -375,11 +375,13 @@ class TrackProfile:
         coeffs = self.rails if np.any(self.cross_level) else self.vertical[None]
         rows = np.vstack([coeffs, coeffs * (1j * self.wavenumbers)])
         k = coeffs.shape[0]
-        for j in range(2):
-            x0 = speed * time[0] - j * wheelbase
+        starts = [speed * time[0] - j * wheelbase for j in range(2)]
+        # Both wheelsets in one transform: the same grid, each row with its own start.
+        sums = cosine_sum(np.vstack([rows, rows]), self.wavenumbers,
+                          np.repeat(starts, rows.shape[0]), dx, n)
+        for j, x0 in enumerate(starts):
             f, df = smoothing(x0 + dx * np.arange(n), self.settings.smoothing_length)
-            sums = cosine_sum(rows, self.wavenumbers, x0, dx, n)
-            s, ds = sums[:k], sums[k:]
+            s, ds = sums[2 * j * k:(2 * j + 1) * k], sums[(2 * j + 1) * k:(2 * j + 2) * k]
             u[2 * j:2 * j + 2] = f * s
             udot[2 * j:2 * j + 2] = speed * (df * s + f * ds)
         return u, udot
