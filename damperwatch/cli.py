@@ -34,8 +34,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser, with every available command registered."""
+def build_parser(commands: tuple[str, ...] = COMMANDS) -> argparse.ArgumentParser:
+    """The parser, with every available command of ``commands`` registered.
+
+    Parameters
+    ----------
+    commands : tuple of str
+        Commands to register (default all: what ``damperwatch --help`` lists).
+        ``main`` registers only the command a command line names (about 10 ms
+        less start-up than all twelve), and all of them otherwise.
+    """
     parser = _Parser(
         prog="damperwatch",
         description="Find failed primary-suspension dampers of a two-axle railway bogie: "
@@ -46,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_verbosity(parser, argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for name in COMMANDS:
+    for name in commands:
         module_name = f"damperwatch.commands.{name}"
         if importlib.util.find_spec(module_name) is None:
             continue
@@ -83,13 +91,15 @@ def main(argv: list[str] | None = None) -> int:
         Arguments without the program name; ``sys.argv[1:]`` by default.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    _single_blas_thread(argv)  # before the imports below load numpy
+    command = next((a for a in argv if not a.startswith("-")), None)
+    _single_blas_thread(command)  # before the imports below load numpy
     from damperwatch import _lifeline
     from damperwatch.commands._common import move_positionals, setup_logging
     from damperwatch.exceptions import DamperwatchError
 
     _lifeline.release()  # a command line runs on its own, whoever started it
-    parser = build_parser()
+    # The named command's parser alone; everything for help, errors and a missing command.
+    parser = build_parser((command,) if command in COMMANDS else COMMANDS)
     try:
         args = parser.parse_args(move_positionals(parser, argv))
     except SystemExit as exc:  # argparse exits on --help and on errors
@@ -126,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
 SINGLE_BLAS_THREAD_COMMANDS = ("generate",)
 
 
-def _single_blas_thread(argv: list[str]) -> None:
+def _single_blas_thread(command: str | None) -> None:
     """For ``generate``: one OpenBLAS thread, set before numpy is first imported.
 
     Its BLAS calls are thin products and 44 x 44 eigenproblems, which the
@@ -138,7 +148,6 @@ def _single_blas_thread(argv: list[str]) -> None:
     """
     if "numpy" in sys.modules:
         return
-    command = next((a for a in argv if not a.startswith("-")), None)
     if command in SINGLE_BLAS_THREAD_COMMANDS:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 

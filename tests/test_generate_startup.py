@@ -11,7 +11,7 @@ import pytest
 _PROBE = """
 import os, sys
 from damperwatch import cli
-cli._single_blas_thread(sys.argv[1:])
+cli._single_blas_thread(next((a for a in sys.argv[1:] if not a.startswith("-")), None))
 print(os.environ.get("OPENBLAS_NUM_THREADS", "unset"))
 """
 
@@ -42,5 +42,23 @@ def test_an_in_process_caller_with_numpy_loaded_keeps_its_environment(monkeypatc
 
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     assert "numpy" in sys.modules  # pytest's conftest imports it
-    cli._single_blas_thread(["generate", "-o", "d.h5"])
+    cli._single_blas_thread("generate")
     assert "OPENBLAS_NUM_THREADS" not in os.environ
+
+
+def test_a_command_line_registers_only_its_command(monkeypatch, tmp_path):
+    from damperwatch import cli
+
+    seen = []
+    build = cli.build_parser
+
+    def spy(commands=cli.COMMANDS):
+        seen.append(commands)
+        return build(commands)
+
+    monkeypatch.setattr(cli, "build_parser", spy)
+    assert cli.main(["generate", "--help"]) == 0
+    assert cli.main(["-q", "modes", "--help"]) == 0
+    assert cli.main(["--help"]) == 0
+    assert cli.main(["genrate", "-o", str(tmp_path / "x.h5")]) == 2  # a typo: all choices
+    assert seen == [("generate",), ("modes",), cli.COMMANDS, cli.COMMANDS]

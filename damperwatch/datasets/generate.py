@@ -317,6 +317,7 @@ class _ForkedPool:
         self.workers = workers
         self.in_flight = FORKED_TASKS_PER_WORKER * workers
         self.batch = batch
+        self._stopping = None  # the thread of stop(), once called
         _SLOTS = self.slots = _SlotBuffer(
             self.in_flight * batch, 4 * len(spec.channels) * spec.max_samples + 65536)
         self.executor = ProcessPoolExecutor(
@@ -367,9 +368,25 @@ class _ForkedPool:
             for future in pending:
                 future.cancel()
 
+    def stop(self) -> None:
+        """Let the workers exit in the background (every result is in): no waiting here.
+
+        The parent finishes the file meanwhile (its last commit waits for the
+        disk) instead of first waiting for the workers to exit (about 25 ms).
+        """
+        import threading
+
+        if self._stopping is None:
+            self._stopping = threading.Thread(
+                target=self.executor.shutdown, kwargs={"wait": True, "cancel_futures": True},
+                name="damperwatch-pool-stop", daemon=True)
+            self._stopping.start()
+
     def shutdown(self) -> None:
         """Stop the workers (after their current task) and free the shared slots."""
         global _SLOTS
+        if self._stopping is not None:
+            self._stopping.join()
         self.executor.shutdown(wait=True, cancel_futures=True)
         self.slots.memory.close()
         _SLOTS = None
@@ -507,6 +524,8 @@ def generate(
             writer = DatasetWriter.create(path, spec, compression or DEFAULT_COMPRESSION)
         with writer:
             _fill(writer, n_jobs, backend, progress, batch_size, None, pool)
+            if pool is not None:
+                pool.stop()  # the workers exit while the file is finished
             if not writer.finish():
                 raise DamperwatchError(f"{str(path)!r} is still incomplete after generation")
     finally:
