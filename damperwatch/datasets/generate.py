@@ -35,6 +35,7 @@ from damperwatch.datasets.schema import (
     COMPRESSIONS,
     DEFAULT_COMPRESSION,
     encode_chunk,
+    encode_chunk_into,
     prepare_encoder,
 )
 from damperwatch.datasets.spec import DatasetSpec
@@ -145,24 +146,37 @@ def check_feasible(spec: DatasetSpec) -> None:
                 "more (--length)")
 
 
-def _compute_batch(spec: DatasetSpec, indices: list[int], compression: str
+def _compute_batch(spec: DatasetSpec, indices: list[int], compression: str,
+                   slots: list[int] | None = None
                    ) -> tuple[list[tuple[int, bytes, tuple, int]], dict[str, float]]:
     """Worker task: simulate and encode some records.
 
-    Returns ``([(index, chunk bytes, label tuple, crc32), ...], timings)`` with
-    the seconds spent simulating and compressing.
+    Returns ``([(index, chunk, label tuple, crc32), ...], timings)`` with the
+    seconds spent simulating and compressing.  The chunk is its bytes; with
+    ``slots`` (a forked worker's shared slots, one per record) it is encoded
+    straight into its slot and given as ``(slot, size)`` (bytes if it does not fit).
     """
     out, t_sim, t_enc = [], 0.0, 0.0
-    for index in indices:
+    for k, index in enumerate(indices):
         t0 = time.perf_counter()
         record = record_for(spec, int(index))
         t1 = time.perf_counter()
-        chunk = encode_chunk(record.accelerations, spec.max_samples, compression)
+        if slots is None:
+            chunk = encode_chunk(record.accelerations, spec.max_samples, compression)
+            crc = zlib.crc32(chunk)
+        else:
+            view = _SLOTS.view(slots[k], _SLOTS.slot_bytes)
+            chunk = encode_chunk_into(record.accelerations, spec.max_samples, compression, view)
+            if isinstance(chunk, int):
+                crc = zlib.crc32(view[:chunk])
+                chunk = (slots[k], chunk)
+            else:
+                crc = zlib.crc32(chunk)
+            view.release()
         t_sim += t1 - t0
         t_enc += time.perf_counter() - t1
         labels = record.metadata["labels"]
-        out.append((int(index), chunk, tuple(labels[name] for name in LABEL_COLUMNS),
-                    zlib.crc32(chunk)))
+        out.append((int(index), chunk, tuple(labels[name] for name in LABEL_COLUMNS), crc))
     return out, {"simulate": t_sim, "encode": t_enc, "records": len(indices)}
 
 
@@ -269,6 +283,8 @@ class _SlotBuffer:
 def _into_slots(task: Callable, spec: DatasetSpec, indices: list[int], compression: str,
                 slots: list[int]) -> tuple[list, dict]:
     """Worker side: run the task, move each chunk into its slot (bytes if it does not fit)."""
+    if task is _compute_batch:  # encodes into the slots itself: one copy less
+        return _compute_batch(spec, indices, compression, slots)
     results, timings = task(spec, indices, compression)
     out = []
     for (index, chunk, labels, crc), slot in zip(results, slots):

@@ -34,7 +34,7 @@ from damperwatch.exceptions import DamperwatchError, InputDataError
 
 __all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "FORMAT", "FORMAT_VERSION",
            "GZIP_LEVEL", "check_filters", "check_format", "chunk_filters", "early_dcpl",
-           "encode_chunk", "open_h5", "prepare_encoder"]
+           "encode_chunk", "encode_chunk_into", "open_h5", "prepare_encoder"]
 
 FORMAT = "damperwatch-dataset"
 FORMAT_VERSION = 1
@@ -180,9 +180,10 @@ class _DirectFilter:
         if code != BLOSC2_FILTER_ID:
             return None
         direct = cls(function, libc, flags, tuple(values), shape)
-        # The same bytes as HDF5's pipeline on a chunk like a record (values, padding).
+        # The same bytes as HDF5's pipeline on a chunk like a record (values, padding);
+        # a few thousand values are enough to tell, and cost 10 ms less than a full record.
         rng = np.random.default_rng(0)
-        test = rng.standard_normal((shape[0], max(1, shape[1] * 2 // 3)))
+        test = rng.standard_normal((shape[0], max(1, min(shape[1] * 2 // 3, 4096))))
         try:
             same = direct(test) == _filter_pipeline_chunk(test, shape[1], compression)
         except DamperwatchError:
@@ -191,8 +192,13 @@ class _DirectFilter:
             _SCRATCH.pop((compression, shape))[1].close()
         return direct if same else None
 
-    def __call__(self, acc: np.ndarray) -> bytes:
-        """Encode accelerations ``(n_channels, n)``, ``n <= shape[1]``, NaN-padded."""
+    def __call__(self, acc: np.ndarray, into=None) -> bytes | int:
+        """Encode accelerations ``(n_channels, n)``, ``n <= shape[1]``, NaN-padded.
+
+        Returns the chunk's bytes; or, given a writable buffer ``into`` the chunk
+        fits in, copies it there (one copy instead of two: no bytes object) and
+        returns its size.
+        """
         ctypes = self._ctypes
         address = self.libc.malloc(self.nbytes)  # the filter frees it and returns its own
         if not address:
@@ -212,6 +218,11 @@ class _DirectFilter:
         try:
             if out == 0:
                 raise DamperwatchError("the Blosc2 filter failed on a chunk")
+            if into is not None and out <= len(into):
+                target = (ctypes.c_char * out).from_buffer(into)
+                ctypes.memmove(target, buffer.value, out)
+                del target  # no export of ``into`` left behind
+                return out
             return ctypes.string_at(buffer.value, out)
         finally:
             self.libc.free(buffer.value)  # ours on failure, the filter's output otherwise
@@ -292,6 +303,37 @@ def encode_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
     # Still a standard zlib stream that HDF5's deflate filter decodes.
     encoder = zlib.compressobj(GZIP_LEVEL, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
     return encoder.compress(shuffled) + encoder.flush()
+
+
+def encode_chunk_into(acc: np.ndarray, max_samples: int, compression: str,
+                      into: memoryview) -> int | bytes:
+    """:func:`encode_chunk`, written into a buffer (a worker's shared slot).
+
+    Parameters
+    ----------
+    acc, max_samples, compression
+        As in :func:`encode_chunk`.
+    into : writable buffer (e.g. a memoryview of shared memory)
+        Where the chunk goes if it fits.
+
+    Returns
+    -------
+    int or bytes
+        The chunk's size in bytes, written at the start of ``into``; or the
+        chunk itself if it does not fit there.  The same bytes as
+        :func:`encode_chunk`; a Blosc2 chunk goes from the filter's output
+        straight into ``into``.
+    """
+    _check_compression(compression)
+    if CODECS[compression][0] is not None:
+        direct = _direct_filter(compression, (acc.shape[0], max_samples))
+        if direct is not None:
+            return direct(acc, into)
+    chunk = encode_chunk(acc, max_samples, compression)
+    if len(chunk) > len(into):
+        return chunk
+    into[:len(chunk)] = chunk
+    return len(chunk)
 
 
 def check_filters(dataset: h5py.Dataset, path: Path) -> None:
