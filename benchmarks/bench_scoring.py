@@ -14,7 +14,13 @@ The machine is shared: every figure carries the load average; the
 quiet-machine rate is *estimated* from the CPU-time slope (records per CPU
 second, times the workers for J = 2 on 2 cores).
 
-Usage: ``python benchmarks/bench_scoring.py [--detector rms kalman] [--part evaluate score]``.
+With ``--baseline REV`` every command also runs with the package of git revision
+REV (``git archive``, on ``PYTHONPATH``), interleaved with this tree's, so the
+two are compared in one run (e.g. ``--baseline 0fcc070``: before ``evaluate``
+scored each record once instead of twice).
+
+Usage: ``python benchmarks/bench_scoring.py [--detector rms kalman] [--part evaluate score]
+[--baseline REV]``.
 """
 
 from __future__ import annotations
@@ -34,10 +40,28 @@ def _load() -> float:
     return os.getloadavg()[0]
 
 
-def cli(args: list[str], cwd: Path) -> tuple[float, float]:
-    """(wall s, CPU s of the process tree) of ``damperwatch ARGS``."""
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def baseline_tree(rev: str, tmp: Path) -> Path:
+    """The ``damperwatch`` package of revision ``rev``, extracted under ``tmp``."""
+    import tarfile
+
+    out = tmp / f"baseline-{rev}"
+    out.mkdir()
+    archive = tmp / f"baseline-{rev}.tar"
+    archive.write_bytes(subprocess.run(["git", "-C", str(ROOT), "archive", rev, "damperwatch"],
+                                       check=True, capture_output=True).stdout)
+    with tarfile.open(archive) as tar:
+        tar.extractall(out, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
+    return out
+
+
+def cli(args: list[str], cwd: Path, code: Path | None = None) -> tuple[float, float]:
+    """(wall s, CPU s of the process tree) of ``damperwatch ARGS`` (package at ``code``)."""
+    env = dict(os.environ, PYTHONPATH=str(code)) if code is not None else None
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-c", _MAIN, *args], cwd=cwd,
+    proc = subprocess.Popen([sys.executable, "-c", _MAIN, *args], cwd=cwd, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _, status, usage = os.wait4(proc.pid, 0)
     err = proc.stderr.read()
@@ -53,13 +77,13 @@ def _row(label: str, small: int, large: int, a: tuple, b: tuple, jobs: int, load
     r = {"what": label, "jobs": jobs, "records": large, "wall": b[0], "cpu": b[1],
          "rate_wall": large / b[0], "per_record_wall": wall_slope,
          "per_record_cpu": cpu_slope, "rate_estimate": jobs / cpu_slope, "load": load}
-    print(f"{label:<24}{jobs:>5}{large:>8}{b[0]:>8.1f}{r['rate_wall']:>8.1f}"
+    print(f"{label:<32}{jobs:>5}{large:>8}{b[0]:>8.1f}{r['rate_wall']:>8.1f}"
           f"{1e3 * wall_slope:>10.0f}{1e3 * cpu_slope:>10.0f}{r['rate_estimate']:>10.1f}"
           f"{load:>7.1f}")
     return r
 
 
-HEADER = (f"{'command, detector':<24}{'jobs':>5}{'records':>8}{'wall s':>8}{'rec/s':>8}"
+HEADER = (f"{'command, detector':<32}{'jobs':>5}{'records':>8}{'wall s':>8}{'rec/s':>8}"
           f"{'ms/rec':>10}{'CPU ms':>10}{'est/s':>10}{'load':>7}")
 
 
@@ -68,10 +92,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--detector", nargs="+", default=["rms", "kalman"])
     parser.add_argument("--part", nargs="+", default=["evaluate", "score"],
                         choices=["evaluate", "score"])
+    parser.add_argument("--baseline", metavar="REV",
+                        help="also run every command with the package of this git revision")
     args = parser.parse_args(argv)
     print(f"evaluate / score throughput; {os.cpu_count()} CPU(s), load {_load():.1f}")
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
+        codes = {"new": ROOT}
+        if args.baseline:
+            codes[args.baseline] = baseline_tree(args.baseline, tmp)
         cli(["generate", "-o", "ds.h5", "--speeds", "140", "--realisations", "3",
              "--length", "2000", "--no-progress", "--seed", "3"], tmp)  # 75 records
         print(HEADER)
@@ -80,10 +109,13 @@ def main(argv: list[str] | None = None) -> int:
         if "evaluate" in args.part:
             for det in args.detector:
                 for jobs in (1, 2):
-                    runs = [cli(["evaluate", "ds.h5", "--detector", det, "--max-records",
-                                 str(n), "--jobs", str(jobs), "-o", f"ev-{det}-{jobs}-{n}"],
-                                tmp) for n in (10, 60)]
-                    _row(f"evaluate {det}", 10, 60, *runs, jobs, _load())
+                    for name, code in codes.items():
+                        runs = [cli(["evaluate", "ds.h5", "--detector", det, "--max-records",
+                                     str(n), "--jobs", str(jobs), "-o",
+                                     f"ev-{name}-{det}-{jobs}-{n}"], tmp, code)
+                                for n in (10, 60)]
+                        _row(f"evaluate {det}" + (f" ({name})" if args.baseline else ""),
+                             10, 60, *runs, jobs, _load())
         if "score" in args.part:
             files = []
             for i in range(30):
@@ -92,9 +124,12 @@ def main(argv: list[str] | None = None) -> int:
                 files.append(name)
             for det in args.detector:
                 for jobs in (1, 2):
-                    runs = [cli(["score", "--speed", "140", "--detector", det, "--json",
-                                 "--jobs", str(jobs), *files[:n]], tmp) for n in (5, 30)]
-                    _row(f"score {det}", 5, 30, *runs, jobs, _load())
+                    for name, code in codes.items():
+                        runs = [cli(["score", "--speed", "140", "--detector", det, "--json",
+                                     "--jobs", str(jobs), *files[:n]], tmp, code)
+                                for n in (5, 30)]
+                        _row(f"score {det}" + (f" ({name})" if args.baseline else ""),
+                             5, 30, *runs, jobs, _load())
     return 0
 
 

@@ -492,14 +492,30 @@ def _modal_scan_blocks(lam_dt: np.ndarray, F: np.ndarray) -> np.ndarray:
     block = SCAN_BLOCK
     nb = F.shape[1] // block
     F = F.reshape(K, nb, block)
-    j = np.arange(block)
-    lag = j[None, :] - j[:, None]  # [i, j] -> j - i
-    Tt = np.where(lag >= 0, np.exp(lam_dt[:, None, None] * np.maximum(lag, 0)), 0.0)
+    Tt, carry = _scan_tables(np.ascontiguousarray(lam_dt, dtype=complex).tobytes())
     local = F @ Tt  # (K, nb, block): the block's own forcing, from a zero start
     if nb > 1:
         starts = _modal_scan(lam_dt * block, local[:, :-1, -1])  # (K, nb)
-        local += np.exp(lam_dt[:, None] * (j + 1))[:, None, :] * starts[:, :, None]
+        local += carry[:, None, :] * starts[:, :, None]
     return local
+
+
+@lru_cache(maxsize=1024)
+def _scan_tables(lam_dt: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """The block matrices of :func:`_modal_scan_blocks` for ``lambda dt`` (its bytes).
+
+    ``Tt[k, i, j] = mu_k^(j - i)`` (upper triangle) and ``carry[k, j] = mu_k^(j + 1)``:
+    they depend on the model only, so a record reuses them (about 7000 complex
+    exponentials a record otherwise).
+    """
+    lam = np.frombuffer(lam_dt, dtype=complex)
+    j = np.arange(SCAN_BLOCK)
+    lag = j[None, :] - j[:, None]  # [i, j] -> j - i
+    Tt = np.where(lag >= 0, np.exp(lam[:, None, None] * np.maximum(lag, 0)), 0.0)
+    carry = np.exp(lam[:, None] * (j + 1))
+    for array in (Tt, carry):
+        array.flags.writeable = False
+    return Tt, carry
 
 
 def _phasors(profile: TrackProfile, speed_kmh: float, params: BogieParameters,
