@@ -30,9 +30,24 @@ comes with the load average, and the quiet-machine rate is *estimated* from CPU
 time: ``records / CPU s`` for one worker, ``2 x records / CPU s`` for two on
 two cores (an upper bound: it assumes both cores busy all the time).
 
+Every code runs from compiled bytecode, as an installed package does (written to
+a temporary ``PYTHONPYCACHEPREFIX`` by an untimed warm-up); ``--no-bytecode``
+compiles the modules at every start instead (``PYTHONDONTWRITEBYTECODE=1`` with a
+source tree, about 65 ms of CPU per command).
+
 Usage: ``python benchmarks/bench_generate.py [--part run codecs shares memory]
-[--baseline REV] [--json FILE]``.  Each part takes well under 3 minutes on a
-quiet 2-core machine; under heavy load run the parts one at a time.
+[--baseline REV] [--previous REV] [--repeat N] [--no-bytecode] [--json FILE]``.
+Each part takes well under 3 minutes on a quiet 2-core machine; under heavy load
+run the parts one at a time.
+
+Measured 2026-12-16, 10:50 UTC (``--part run --repeat 3 --previous 0fcc070``, load
+3.5-5.8 from other jobs on both cores; fastest of 3 repeats, 450 records each):
+whole command ``--jobs 1`` / ``--jobs 2``: new 99 / 139 records/s (generation time
+110 / 155; CPU 3.05-3.54 / 3.45-4.05 s, est. 148 / 261), 0fcc070 101 / 143, old
+(eb6e720) 28 / 26; over the three runs of that morning the fastest whole commands
+were new 3.90 / 2.84 s against 0fcc070 4.46 / 3.15 s.  ``--part memory``: 258, 276,
+284 MB for 150, 600, 1200 records.  Targets (200 records/s, 1.8x) not shown at that
+load; see ``docs/datasets.md``.
 """
 
 from __future__ import annotations

@@ -21,6 +21,12 @@ scored each record once instead of twice).
 
 Usage: ``python benchmarks/bench_scoring.py [--detector rms kalman] [--part evaluate score]
 [--baseline REV]``.
+
+Measured 2026-12-16, 10:38 UTC (``--detector rms --part evaluate --baseline 0fcc070``,
+load 5.0-6.1, 60 records): ``evaluate --detector rms --jobs 1`` CPU slope 14 ms per
+record against 19 for 0fcc070 (which scored every record twice), 9.1 against 7.6
+records/s whole command.  The ``--jobs 2`` CPU slopes are not usable: loky's workers
+outlive the command, so ``wait4`` does not count all of their CPU.
 """
 
 from __future__ import annotations
