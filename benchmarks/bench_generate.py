@@ -40,14 +40,15 @@ Usage: ``python benchmarks/bench_generate.py [--part run codecs shares memory]
 Each part takes well under 3 minutes on a quiet 2-core machine; under heavy load
 run the parts one at a time.
 
-Measured 2026-12-16, 10:50 UTC (``--part run --repeat 3 --previous 0fcc070``, load
-3.5-5.8 from other jobs on both cores; fastest of 3 repeats, 450 records each):
-whole command ``--jobs 1`` / ``--jobs 2``: new 99 / 139 records/s (generation time
-110 / 155; CPU 3.05-3.54 / 3.45-4.05 s, est. 148 / 261), 0fcc070 101 / 143, old
-(eb6e720) 28 / 26; over the three runs of that morning the fastest whole commands
-were new 3.90 / 2.84 s against 0fcc070 4.46 / 3.15 s.  ``--part memory``: 258, 276,
-284 MB for 150, 600, 1200 records.  Targets (200 records/s, 1.8x) not shown at that
-load; see ``docs/datasets.md``.
+Measured 2026-12-16, 11:02 UTC (``--part run --repeat 3 --previous 0fcc070``, load
+2.6-5.0 from other jobs; fastest of 3 repeats, 450 records each): whole command
+``--jobs 1`` / ``--jobs 2``: new 91 / 178 records/s (generation time 100 / 205; est.
+from CPU 122 / 274), 0fcc070 92 / 129, old (eb6e720) 34 / 30; ratio 1.97 for new, but
+its ``--jobs 1`` repeat was slowed by the other jobs (more CPU than ``--jobs 2``).
+Three runs at load 3.5-6.2 the same morning: new 86-115 / 115-159 records/s, ratio
+1.34-1.40.  ``--part memory``: 258, 276, 284 MB for 150, 600, 1200 records.  The
+targets (200 records/s, 1.8x) need a quiet machine to be shown; see
+``docs/datasets.md``.
 """
 
 from __future__ import annotations
