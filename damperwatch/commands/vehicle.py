@@ -29,10 +29,12 @@ def vehicle_from_args(args: argparse.Namespace):
     args : argparse.Namespace
         The parsed options.
     """
+    path = getattr(args, "vehicle", None)
+    if path is None:
+        return None  # the TOML reader is not even imported (a few ms of every start)
     from damperwatch.vehicle import load_vehicle
 
-    path = getattr(args, "vehicle", None)
-    return None if path is None else load_vehicle(path)
+    return load_vehicle(path)
 
 
 def register(subparsers) -> None:
