@@ -271,10 +271,11 @@ def test_blocked_modal_pass_equals_the_sequential_recursion(n):
 
 def test_filter_model_arithmetic_is_the_plain_construction():
     """filter_model's cached split (everything but the sensor noise) computes F, H, Q
-    exactly as the plain construction does: the likelihoods follow rounding-level
-    changes of Q (see kalman._noise_free_model), so the split must not move them."""
+    exactly as the plain construction does: the model in its states scaled by the
+    stationary standard deviations, discretised by Van Loan's exponential."""
     import scipy.linalg
 
+    from damperwatch.detectors.discretise import discretise
     from damperwatch.simulators import POINTS, state_space
     from damperwatch.simulators.simulate import kmh_to_ms
 
@@ -286,18 +287,17 @@ def test_filter_model_arithmetic_is_the_plain_construction():
     G = np.vstack([np.zeros((nb, 2)), track.G])
     rows = [POINTS.index(q) for q in pts]
     H = np.hstack([ss.C[rows], ss.D[rows] @ track.E])
-    P = scipy.linalg.solve_continuous_lyapunov(A, -G @ track.Qc @ G.T)
+    W = G @ track.Qc @ G.T
+    P = scipy.linalg.solve_continuous_lyapunov(A, -W)
     P = 0.5 * (P + P.T)
     scale = np.sqrt(np.clip(np.diag(P), 0.0, None))
     scale[scale < 1e-12 * scale.max()] = 1.0
-    F = scipy.linalg.expm(A * (1.0 / 100.0))
-    Q = P - F @ P @ F.T
     Ti = 1.0 / scale
-    F, Q = Ti[:, None] * F * scale[None, :], Ti[:, None] * Q * Ti[None, :]
+    F, Q = discretise(Ti[:, None] * A * scale[None, :], Ti[:, None] * W * Ti[None, :], 0.01)
     for noise in (0.02, 0.056):  # the second shares the first's cached F, H, Q
         model = filter_model(p, d, v, 100.0, pts, 1.4e-3, 0.28e-3, noise, 6, 3.0, 4, 0.975)
         np.testing.assert_array_equal(model.F, F)
-        np.testing.assert_array_equal(model.Q, 0.5 * (Q + Q.T))
+        np.testing.assert_array_equal(model.Q, Q)
         np.testing.assert_array_equal(model.H, H * scale[None, :])
         np.testing.assert_array_equal(model.R, noise**2 * np.eye(3))
 

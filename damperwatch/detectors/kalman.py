@@ -67,6 +67,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from damperwatch.detectors.base import LABELS, check_records
 from damperwatch.detectors.boxqp import box_qp
+from damperwatch.detectors.discretise import discretise
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
 from damperwatch.detectors.model_based import (
     Evidence,
@@ -105,7 +106,8 @@ class FilterModel:
     H : ndarray, shape (m, n)
         Rows: the measured points [m/s^2].
     Q : ndarray, shape (n, n)
-        Process noise covariance per step.
+        Process noise covariance per step, ``int_0^dt e^{A s} W e^{A' s} ds`` in the
+        scaled states (symmetric positive semi-definite to rounding).
     R : ndarray, shape (m, m)
         Measurement noise covariance [(m/s^2)^2].
     dt : float
@@ -134,9 +136,10 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
     speed_kmh : float
         Running speed [km/h].
     fs : float
-        Sampling rate [Hz]; the model is discretised exactly (matrix exponential)
-        at ``dt = 1 / fs``, the process noise from the stationary covariance,
-        ``Q = P - F P F'``.
+        Sampling rate [Hz]; the model is discretised exactly at ``dt = 1 / fs``,
+        the transition matrix and the process noise (the noise integrated over
+        one step) by Van Loan's matrix exponential
+        (:func:`~damperwatch.detectors.discretise.discretise`).
     points : tuple of str
         Measured points, in ``POINTS`` names.
     sigma, cross_level_sigma : float
@@ -174,13 +177,16 @@ def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: f
     """``F``, ``H``, ``Q`` of :func:`filter_model`: all but the sensor noise (cached).
 
     The track profile tries four sensor noises per model, and these are the
-    costly part (matrix exponential, Lyapunov equation).  Read-only arrays.
+    costly part (Lyapunov equation, matrix exponential).  Read-only arrays.
 
-    The arithmetic is kept as it is on purpose: ``Q = P - F P F'`` in the
-    scaled states cancels to rounding (its smallest eigenvalues are about
-    -1e-4 of its largest), so the likelihoods follow rounding-level changes
-    of ``P`` (tens on a 5 km record); any rewrite must be checked against
-    the likelihoods, not only against ``P``.
+    The stationary covariance ``P`` (continuous Lyapunov equation) only sets
+    the scaling of the states, a similarity that the innovations do not see;
+    ``F`` and ``Q`` come from Van Loan's exponential in the scaled states
+    (:func:`~damperwatch.detectors.discretise.discretise`), so ``Q`` is the
+    positive semi-definite integral of the noise over one step and does not
+    follow ``P``'s rounding (``Q = P - F P F'``, used before, cancelled to
+    rounding: indefinite, and likelihoods that moved by tens on a 5 km record
+    when ``P`` moved by rounding).
     """
     ss = state_space(params, damper)
     track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma,
@@ -196,14 +202,11 @@ def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: f
     P = 0.5 * (P + P.T)
     scale = np.sqrt(np.clip(np.diag(P), 0.0, None))
     scale[scale < 1e-12 * scale.max()] = 1.0  # unexcited states (no cross-level)
-    dt = 1.0 / fs
-    F = scipy.linalg.expm(A * dt)
-    Q = P - F @ P @ F.T
-    # Scaled coordinates x = T x~.
+    # Scaled coordinates x = T x~, in which the exponential is taken: Q~ is then
+    # accurate relative to the scaled states' unit variance.
     Ti = 1.0 / scale
-    F = Ti[:, None] * F * scale[None, :]
-    Q = Ti[:, None] * Q * Ti[None, :]
-    Q = 0.5 * (Q + Q.T)
+    F, Q = discretise(Ti[:, None] * A * scale[None, :], Ti[:, None] * W * Ti[None, :],
+                      1.0 / fs)
     H = H * scale[None, :]
     for a in (F, H, Q):
         a.setflags(write=False)
