@@ -36,6 +36,17 @@ OUT = Path("analysis/output/point_margins_heldout")
 FAULTS = np.array(["11", "12", "21", "22"])
 
 
+def first_statistics() -> dict:
+    """Seed 800's statistic per set: ``point_margins.json`` and any ``--part`` files of
+    ``point_margins.py`` beside it (those written later win)."""
+    out_dir = Path("analysis/output")
+    main = out_dir / "point_margins.json"
+    sets = json.loads(main.read_text())["sets"] if main.exists() else {}
+    for part in sorted(out_dir.glob("point_margins_part*.json")):
+        sets.update(json.loads(part.read_text())["sets"])
+    return sets
+
+
 def _stats(det, records):
     prof = det._scan(records)
     cls = det._class_ll(prof.ll)
@@ -48,7 +59,7 @@ def run(args) -> None:
     held = load_records(row_specs("widened", 100, 4, args.seed), cache, 1)
     held_h = [r for r in held if r.metadata["labels"]["failed"] == "none"]
     held_f = [r for r in held if r.metadata["labels"]["failed"] != "none"]
-    first = json.loads(Path("analysis/output/point_margins.json").read_text())["sets"]
+    first = first_statistics()
     k, n = (int(x) for x in args.part.split("/"))
     OUT.mkdir(parents=True, exist_ok=True)
     for i, points in enumerate(point_sets(args.sets)):
@@ -60,7 +71,10 @@ def run(args) -> None:
             continue
         t0 = time.perf_counter()
         det = KalmanDetector(points=points, margin=0.0).fit(None)
-        cal = list(first[key]["statistic"]) if key in first else []
+        if key not in first:
+            raise SystemExit(f"{key}: no seed-800 statistic in analysis/output/point_margins*.json;"
+                             f" run point_margins.py --sets {key.replace(',', '+')} first")
+        cal = list(first[key]["statistic"])
         cal += _stats(det, extra)[0].tolist()
         sh, _ = _stats(det, held_h)
         sf, best = _stats(det, held_f)
