@@ -16,6 +16,12 @@ Usage::
 
     nice -n 10 python analysis/point_margins.py --n-healthy 160 --seed 800 \
         [--sets pairs,default] [-o analysis/output/point_margins.json]
+
+In parallel, ``--part K/N -o analysis/output/point_margins_partK.json`` per process
+(``--table`` and ``point_margins_heldout.py`` read the part files beside ``-o`` too).
+This round's run (Van Loan's process noise): two processes, ``default,pairs`` then
+``point_margins_heldout.py`` for those sets, then the other 20 sets; the part files
+merged into ``point_margins.json`` afterwards.
 """
 
 from __future__ import annotations

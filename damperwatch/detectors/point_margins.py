@@ -22,8 +22,10 @@ conditions wider than the simulated ones keep it.
 ``POINT_SET_MARGINS`` holds the result for Table 1 and the default detector
 settings (``analysis/point_margins.py --table``: 160 healthy records of seed
 800 for every point set, 320 more of seed 801 for the ten pairs and the four
-corner points; never an evaluation seed); :func:`simulated_margin` computes it
-for any other bogie or setting.
+corner points; never an evaluation seed), set on the statistic of the bank with
+Van Loan's process noise (:mod:`damperwatch.detectors.discretise`; the margins
+of the earlier ``Q = P - F P F'`` differed by at most 9e-4 per sample);
+:func:`simulated_margin` computes it for any other bogie or setting.
 """
 
 from __future__ import annotations
@@ -43,35 +45,35 @@ __all__ = ["POINT_SET_MARGINS", "SimulatedMargin", "margin_rule", "point_set_key
 POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B',): 0.0810,  # 160 records
     ('B11',): 0.1062,  # 160 records
-    ('B12',): 0.1045,  # 160 records
+    ('B12',): 0.1044,  # 160 records
     ('B21',): 0.0443,  # 160 records
     ('B22',): 0.0439,  # 160 records
-    ('B', 'B11'): 0.0795,  # 480 records
-    ('B', 'B12'): 0.0694,  # 480 records
-    ('B', 'B21'): 0.0731,  # 480 records
+    ('B', 'B11'): 0.0792,  # 480 records
+    ('B', 'B12'): 0.0695,  # 480 records
+    ('B', 'B21'): 0.0733,  # 480 records
     ('B', 'B22'): 0.0648,  # 480 records
-    ('B11', 'B12'): 0.0143,  # 480 records
-    ('B11', 'B21'): 0.0389,  # 480 records
+    ('B11', 'B12'): 0.0141,  # 480 records
+    ('B11', 'B21'): 0.0386,  # 480 records
     ('B11', 'B22'): 0.0842,  # 480 records
-    ('B12', 'B21'): 0.0766,  # 480 records
+    ('B12', 'B21'): 0.0765,  # 480 records
     ('B12', 'B22'): 0.0395,  # 480 records
     ('B21', 'B22'): 0.0318,  # 480 records
-    ('B', 'B11', 'B12'): 0.0188,  # 160 records
-    ('B', 'B11', 'B21'): 0.1084,  # 160 records
+    ('B', 'B11', 'B12'): 0.0187,  # 160 records
+    ('B', 'B11', 'B21'): 0.1081,  # 160 records
     ('B', 'B11', 'B22'): 0.0840,  # 160 records
-    ('B', 'B12', 'B21'): 0.0744,  # 160 records
-    ('B', 'B12', 'B22'): 0.1549,  # 160 records
-    ('B', 'B21', 'B22'): 0.0444,  # 160 records
-    ('B11', 'B12', 'B21'): 0.0700,  # 160 records
-    ('B11', 'B12', 'B22'): 0.1165,  # 160 records
-    ('B11', 'B21', 'B22'): 0.0814,  # 160 records
-    ('B12', 'B21', 'B22'): 0.0805,  # 160 records
-    ('B', 'B11', 'B12', 'B21'): 0.1514,  # 160 records
-    ('B', 'B11', 'B12', 'B22'): 0.2114,  # 160 records
-    ('B', 'B11', 'B21', 'B22'): 0.1438,  # 160 records
-    ('B', 'B12', 'B21', 'B22'): 0.1475,  # 160 records
-    ('B11', 'B12', 'B21', 'B22'): 0.0336,  # 480 records
-    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0842,  # 160 records
+    ('B', 'B12', 'B21'): 0.0745,  # 160 records
+    ('B', 'B12', 'B22'): 0.1547,  # 160 records
+    ('B', 'B21', 'B22'): 0.0443,  # 160 records
+    ('B11', 'B12', 'B21'): 0.0696,  # 160 records
+    ('B11', 'B12', 'B22'): 0.1164,  # 160 records
+    ('B11', 'B21', 'B22'): 0.0818,  # 160 records
+    ('B12', 'B21', 'B22'): 0.0807,  # 160 records
+    ('B', 'B11', 'B12', 'B21'): 0.1505,  # 160 records
+    ('B', 'B11', 'B12', 'B22'): 0.2112,  # 160 records
+    ('B', 'B11', 'B21', 'B22'): 0.1437,  # 160 records
+    ('B', 'B12', 'B21', 'B22'): 0.1474,  # 160 records
+    ('B11', 'B12', 'B21', 'B22'): 0.0344,  # 480 records
+    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0840,  # 160 records
 }
 
 
