@@ -16,6 +16,10 @@ from damperwatch.detectors.registry import make_detector
 from damperwatch.records import Record
 from damperwatch.simulators import DamperState, TrackSettings, simulate
 
+# Small training sets: fewer healthy records than a 1 % rate needs (the warning is
+# tested in test_detectors_classifiers.py).
+pytestmark = pytest.mark.filterwarnings("ignore:the decision threshold is set on")
+
 KEYS = {"file", "damper", "remaining_fraction", "fault_score", "scores", "detector",
         "speed_kmh", "speed_source"}
 #: Added when the record's front-rear delay gives its speed (front and rear points).

@@ -25,6 +25,10 @@ from damperwatch.exceptions import InputDataError, ParameterError, SamplingRateE
 from damperwatch.records import Record
 from damperwatch.simulators import DamperState, TrackSettings, simulate
 
+# The small training sets here hold fewer healthy records than a 1 % rate needs (tested
+# once, in test_threshold_is_calibrated_on_out_of_fold_healthy_scores).
+pytestmark = pytest.mark.filterwarnings("ignore:the decision threshold is set on")
+
 SPEC = dict(LEARNING, spring_tolerance=0.03, noise_abs=0.01)
 #: Training set: 3 speeds x (2 healthy + 8 failed states) x 3 realisations.
 TRAIN = DatasetSpec(speeds=(100.0, 130.0, 160.0), healthy_repeats=2, realisations=3, seed=21,
@@ -209,6 +213,8 @@ def test_threshold_is_calibrated_on_out_of_fold_healthy_scores(train, detector):
                         np.array(["11", "12", "21", "22"])[np.argmax(scores[:, 1:], axis=1)],
                         "none")
     np.testing.assert_array_equal(detector.predict(train), expected)
+    with pytest.warns(UserWarning, match=f"set on {n_healthy} healthy record.*at least 100"):
+        ClassifierDetector().fit(train)
     loose = ClassifierDetector(false_alarm_rate=0.9).fit(train)
     assert loose.threshold_ <= detector.threshold_
     fixed = ClassifierDetector(false_alarm_rate=None).fit(train)

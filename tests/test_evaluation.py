@@ -24,6 +24,10 @@ from damperwatch.detectors.evaluation import (
 from damperwatch.exceptions import DamperwatchError, InputDataError, ParameterError
 from damperwatch.records import Record
 
+# Small training sets: fewer healthy records than a 1 % rate needs (the warning is
+# tested in test_detectors_classifiers.py).
+pytestmark = pytest.mark.filterwarnings("ignore:the decision threshold is set on")
+
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

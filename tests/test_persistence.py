@@ -23,6 +23,10 @@ from damperwatch.detectors.persistence import (
 from damperwatch.detectors.registry import DETECTORS, make_detector
 from damperwatch.exceptions import DamperwatchError, ModelFileError
 
+# Small training sets: fewer healthy records than a 1 % rate needs (the warning is
+# tested in test_detectors_classifiers.py).
+pytestmark = pytest.mark.filterwarnings("ignore:the decision threshold is set on")
+
 SPEC = learning_spec(speeds=(110.0, 140.0), healthy_repeats=2, realisations=2, seed=41)
 
 NAMES = [pytest.param(n, marks=pytest.mark.skipif(

@@ -15,6 +15,7 @@ speed is found out.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
 
@@ -603,6 +604,13 @@ class ClassifierDetector(DamperDetector):
         self.threshold_ = float(self.threshold)
         if rate is not None:
             self.healthy_oof_scores_ = self._healthy_oof_scores(X, failed, truth)
+            n, need = self.healthy_oof_scores_.size, math.ceil(1.0 / rate - 1e-9)
+            if n < need:
+                warnings.warn(
+                    f"the decision threshold is set on {n} healthy record(s) scored out of "
+                    f"fold, but a false-alarm rate of {rate:g} needs at least {need}: the "
+                    "threshold is then about the largest of them; train on more healthy "
+                    "records (more realisations)", UserWarning, stacklevel=2)
             self.threshold_ = max(self.threshold_, _threshold_above(
                 margin_rule(self.healthy_oof_scores_, rate)))
         self.n_training_records_ = len(X)
