@@ -75,7 +75,8 @@ def run(args) -> None:
             raise SystemExit(f"{key}: no seed-800 statistic in analysis/output/point_margins*.json;"
                              f" run point_margins.py --sets {key.replace(',', '+')} first")
         cal = list(first[key]["statistic"])
-        cal += _stats(det, extra)[0].tolist()
+        if extra:  # --n-extra 0: the sets whose table margin is set on seed 800 alone
+            cal += _stats(det, extra)[0].tolist()
         sh, _ = _stats(det, held_h)
         sf, best = _stats(det, held_f)
         out = {"points": key, "calibration": cal, "heldout_healthy": sh.tolist(),
