@@ -477,12 +477,15 @@ def plot_false_alarms(runs: dict[str, dict], path: str, rows: list[str] | None =
         for row in rows:
             fa = run["rows"].get(row, {}).get("detectors", {}).get(name, {}).get(
                 "false_alarms", {"k": None})
-            if fa["k"] is None or not fa["n"]:
-                rate.append(np.nan), lo.append(0.0), hi.append(0.0)
+            if fa["k"] is None or not fa["n"]:  # not scored: no bar
+                rate.append(np.nan)
+                lo.append(0.0)
+                hi.append(0.0)
                 continue
             ci = binomtest(fa["k"], fa["n"]).proportion_ci(0.95)
             rate.append(100 * fa["k"] / fa["n"])
-            lo.append(rate[-1] - 100 * ci.low), hi.append(100 * ci.high - rate[-1])
+            lo.append(rate[-1] - 100 * ci.low)
+            hi.append(100 * ci.high - rate[-1])
         ax.barh(y0 + (k - (len(series) - 1) / 2) * height, rate, height, xerr=[lo, hi],
                 label=label, capsize=2)
     ax.axvline(100 * target, color="k", lw=1, ls="--", label=f"target {100 * target:g} %")
