@@ -7,6 +7,7 @@ import pytest
 
 from damperwatch.cli import main
 from damperwatch.datasets import open_dataset, read_csv
+from damperwatch.simulators import TrackSettings
 
 SMALL = ["--dampers", "21", "--levels", "0.4", "0", "--speeds", "140", "160", "--length", "400",
          "--realisations", "1", "--jobs", "1", "--no-progress"]
@@ -69,6 +70,18 @@ def test_options_reach_the_spec(tmp_path):
     assert spec.channels == ("B11", "B22") and ds.compression == "none"
     assert np.all((lab["speed_kmh"] >= 140) & (lab["speed_kmh"] <= 160))
     assert set(lab["failed"]) == {"none", "11", "11+12"}
+    assert spec.n_components == 300  # the paper's track, repeating every 920 m
+
+
+def test_track_components_auto_gives_a_track_that_does_not_repeat(tmp_path):
+    out = tmp_path / "auto.h5"
+    assert main(["generate", "-o", str(out), *SMALL, "--synthesis", "gaussian",
+                 "--length", "3000", "--track-components", "auto"]) == 0
+    with open_dataset(out) as ds:
+        spec = ds.spec
+    assert spec.n_components is None
+    track = spec.track_settings(1e-3, 0.0, "gaussian")
+    assert track.period >= 3000.0 > TrackSettings().period
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -82,6 +95,7 @@ def test_options_reach_the_spec(tmp_path):
     (["--noise", "loud"], "--noise value 'loud'"),
     (["--jobs", "0"], "--jobs"),
     (["--tolerance", "0.9"], "tolerance"),
+    (["--track-components", "1"], "--track-components"),
 ])
 def test_bad_options_exit_2_with_one_line_and_no_file(tmp_path, capsys, bad, message):
     out = tmp_path / "never.h5"

@@ -205,3 +205,59 @@ def test_smoothing_eq_44():
     xin = np.array([-1.0, 0.0, 10.0, 60.0, 200.0])
     np.testing.assert_allclose(profile.evaluate(xin),
                                smoothing(xin, L0)[0] * profile.unsmoothed(xin), rtol=1e-14)
+
+
+# Periodicity: a sum of evenly spaced lines repeats every 2 pi / dOmega -------------------
+
+def _spacing_period(n: int, lam_min: float = 3.0, lam_max: float = 120.0) -> float:
+    """2 pi / dOmega of n evenly spaced wavenumbers over [2 pi / lam_max, 2 pi / lam_min]."""
+    return (n - 1) / (1.0 / lam_min - 1.0 / lam_max)
+
+
+def test_the_paper_track_repeats_every_920_m():
+    s = TrackSettings(synthesis="gaussian")  # 300 components over 3-120 m
+    assert s.component_count == 300
+    assert s.period == pytest.approx(_spacing_period(300), rel=1e-12)
+    assert 919.0 < s.period < 921.0
+    # The lines are 2 pi / P apart, so over any window of one period P their cross terms
+    # vanish: every period holds the same energy, sum |a_p|^2 / 2, whatever the window
+    # (the carrier Omega_0 P is not a multiple of 2 pi, so the profile itself comes back
+    # phase-shifted, not equal; the omitted sum-frequency terms are ~1/(Omega_0 P)).
+    p = synthesise(s, seed=3)
+    dx = s.period / 4000
+    energy = [np.mean(p.evaluate(np.arange(4000) * dx + start)[0] ** 2)
+              for start in (150.0, 150.0 + s.period, 777.0 + 3 * s.period)]
+    expected = np.sum(np.abs(p.vertical) ** 2) / 2
+    np.testing.assert_allclose(energy, expected, rtol=1e-2)
+    # A track that does not repeat holds a different energy in each of those windows.
+    q = synthesise(TrackSettings(synthesis="gaussian", length=5000.0, n_components=None), 3)
+    other = [np.mean(q.evaluate(np.arange(4000) * dx + start)[0] ** 2)
+             for start in (150.0, 150.0 + s.period, 777.0 + 3 * s.period)]
+    assert np.ptp(other) / np.mean(other) > 0.05
+
+
+def test_auto_components_do_not_repeat_within_the_length():
+    s = TrackSettings(synthesis="gaussian", length=10_000.0, n_components=None)
+    assert s.period >= s.length
+    assert s.component_count == pytest.approx(10_000.0 * (1 / 3 - 1 / 120) + 1, abs=1)
+    assert s.wavenumbers[1] - s.wavenumbers[0] <= 2 * math.pi / s.length * (1 + 1e-12)
+    with pytest.raises(Exception, match="n_components"):
+        TrackSettings(n_components=1)
+
+
+def test_band_variance_averages_down_with_length_only_without_repeats():
+    """Relative scatter over seeds of a record's 3-25 m band variance: ~1/sqrt(L) for a
+    track that does not repeat (a stationary process), flat beyond one period for 300
+    components (the record runs over the same 920 m again)."""
+    dx, n_seeds = 2.0, 16  # 2 m samples resolve the 3 m wavelengths
+
+    def spread(length: float, n_components, seeds=range(n_seeds)) -> float:
+        s = TrackSettings(synthesis="gaussian", length=length, n_components=n_components)
+        x = np.arange(s.smoothing_length, s.smoothing_length + length, dx)
+        v = [band_std(synthesise(s, seed).evaluate(x)[0], dx) ** 2 for seed in seeds]
+        return float(np.std(v) / np.mean(v))
+
+    auto = spread(800.0, None) / spread(3200.0, None)  # expected sqrt(4) = 2
+    fixed = spread(800.0, 300) / spread(3200.0, 300)  # expected ~1
+    assert 1.3 < auto < 3.1
+    assert 0.6 < fixed < 1.5

@@ -149,6 +149,11 @@ def register(subparsers) -> None:
                    help="all damper states of a cell run over the same track")
     g.add_argument("--length", type=float, default=2000.0, metavar="M",
                    help="track length in m (default 2000)")
+    g.add_argument("--track-components", type=_components, default=300, metavar="N|auto",
+                   help="spectral components of the synthesised track (default 300, the "
+                        "paper's: the track repeats every 920 m, so a longer record runs "
+                        "over the same track again); 'auto': as many as --length needs "
+                        "for the track not to repeat")
     g.add_argument("--fs", type=float, default=500.0, metavar="HZ",
                    help="sampling rate in Hz (default 500)")
     g.add_argument("--channels", action=ListAction, vocabulary=POINTS,
@@ -170,6 +175,20 @@ def register(subparsers) -> None:
     g.add_argument("--overwrite", action="store_true",
                    help="replace an existing output file instead of resuming it")
     p.set_defaults(run=run)
+
+
+def _components(text: str) -> int | None:
+    """argparse type of ``--track-components``: an integer >= 2, or 'auto' (None)."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 2 or 'auto', got {text!r}") \
+            from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 2 or 'auto', got {value}")
+    return value
 
 
 def _check_mm_tokens(option: str, tokens: list[str], named=(), zero_ok: bool = False) -> None:
@@ -214,7 +233,8 @@ def spec_from_args(args: argparse.Namespace):
         damper_tolerance=tol if args.damper_tolerance is None else args.damper_tolerance,
         spring_tolerance=tol if args.spring_tolerance is None else args.spring_tolerance,
         noise_abs=noise_abs, noise_rel=noise_rel, parameter_perturbation=args.perturb,
-        length=args.length, fs=args.fs, realisations=args.realisations, seed=args.seed,
+        length=args.length, n_components=args.track_components, fs=args.fs,
+        realisations=args.realisations, seed=args.seed,
         paired=args.paired, channels=tuple(args.channels))
 
 

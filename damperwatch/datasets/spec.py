@@ -239,7 +239,8 @@ class DatasetSpec:
         known to +/-3 %, ``speed_bias=-0.05`` for one 5 % low.  Each in
         [-0.5, 0.5] (``speed_error`` >= 0).  Default 0: the exact speed.
     n_components, wavelength_min, wavelength_max, smoothing_length
-        Track synthesis constants; see :class:`~damperwatch.simulators.TrackSettings`.
+        Track synthesis constants; see :class:`~damperwatch.simulators.TrackSettings`
+        (``n_components=None``: a track that does not repeat within ``length``).
     speed_ramp : float
         Change of speed over each record [km/h]: a record's speed (from
         ``speeds``) is its speed at the start, changing linearly with distance to
@@ -275,7 +276,7 @@ class DatasetSpec:
     perturbed: tuple[str, ...] = PERTURBABLE
     paired: bool = False
     channels: tuple[str, ...] = POINTS
-    n_components: int = _TRACK_DEFAULTS.n_components
+    n_components: int | None = _TRACK_DEFAULTS.n_components
     wavelength_min: float = _TRACK_DEFAULTS.wavelength_min
     wavelength_max: float = _TRACK_DEFAULTS.wavelength_max
     smoothing_length: float = _TRACK_DEFAULTS.smoothing_length
@@ -307,6 +308,8 @@ class DatasetSpec:
         for name, low in (("healthy_repeats", 1), ("realisations", 1), ("seed", 0),
                           ("n_components", 2)):
             value = getattr(self, name)
+            if name == "n_components" and value is None:  # as many as the length needs
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ParameterError(f"{name} must be an integer >= {low}, got {value!r}")
         combos = self.combinations
@@ -497,6 +500,13 @@ class DatasetSpec:
                              smoothing_length=self.smoothing_length,
                              cross_level_sigma=cross_level)
 
+    def _track_components(self) -> str:
+        """How many spectral components the track has and where it repeats."""
+        track = self.track_settings(1e-3, 0.0, self.synthesis[0])
+        repeat = ("does not repeat" if track.period >= self.length - 1e-6
+                  else f"repeats every {track.period:.0f} m")
+        return f"{track.component_count} components, {repeat}"
+
     # ----------------------------------------------------------- serialising
     def to_dict(self) -> dict:
         """All settings as JSON-ready plain types (ranges as ``{"range": [lo, hi]}``)."""
@@ -595,8 +605,9 @@ class DatasetSpec:
                if self.cross_level_zero_share else "")
             + (f"; logged speed {self.speed_bias:+.0%} +/-{self.speed_error:.0%}"
                if self.speed_error or self.speed_bias else ""),
-            f"track {self.length:g} m, fs {self.fs:g} Hz, channels {', '.join(self.channels)}, "
-            f"seed {self.seed}" + (", paired tracks" if self.paired else ""),
+            f"track {self.length:g} m ({self._track_components()}), fs {self.fs:g} Hz, "
+            f"channels {', '.join(self.channels)}, seed {self.seed}"
+            + (", paired tracks" if self.paired else ""),
         ]
         return "\n".join(lines)
 

@@ -151,7 +151,7 @@ class Reproduction:
             f"{self.n_records} time-domain records at {s.fs:g} Hz, computed in "
             f"{self.elapsed:.0f} s with {s.n_jobs} job(s).  Track: σ = "
             f"{s.track.sigma * 1e3:.2f} mm (QN1), {s.track.length:g} m, "
-            f"{s.track.n_components} components, {s.track.wavelength_min:g}-"
+            f"{s.track.component_count} components, {s.track.wavelength_min:g}-"
             f"{s.track.wavelength_max:g} m, L0 = {s.track.smoothing_length:g} m; bogie: "
             f"Table 1, track_factor = {s.params.track_factor:g}, J_w = {s.params.J_w:g} kg m².",
             "## Key numbers",

@@ -178,8 +178,14 @@ class TrackSettings:
         (QN1 = 1.4e-3, QN2 = 1.7e-3 at 120-160 km/h).
     synthesis : {"paper", "gaussian"}
         Fixed amplitudes, random phases (eq. 42-43), or Gaussian amplitudes.
-    n_components : int
-        Number of spectral components ``N + 1`` (paper: 300).
+    n_components : int or None
+        Number of spectral components ``N + 1`` (paper: 300).  Their spacing
+        ``dOmega`` makes the synthesised track periodic, repeating every
+        ``2 pi / dOmega`` (:attr:`period`: 920 m for 300 components over
+        3-120 m), so a longer record runs over the same track again and its
+        statistics stop averaging down with length, unlike a real line's.  None:
+        as many as ``length`` needs for the track not to repeat within it
+        (spacing ``2 pi / length``; :attr:`component_count`).
     wavelength_min, wavelength_max : float
         Wavelength range of the synthesis [m] (paper: 3 m and 120 m).
     smoothing_length : float
@@ -193,7 +199,7 @@ class TrackSettings:
     length: float = 2000.0
     sigma: float = QUALITY_SIGMA["QN1"]
     synthesis: str = "paper"
-    n_components: int = 300
+    n_components: int | None = 300
     wavelength_min: float = 3.0
     wavelength_max: float = 120.0
     smoothing_length: float = 100.0
@@ -208,8 +214,11 @@ class TrackSettings:
             raise ParameterError(
                 f"unknown synthesis {self.synthesis!r}; choose one of {list(SYNTHESES)}"
             )
-        if not (isinstance(self.n_components, int) and self.n_components >= 2):
-            raise ParameterError(f"n_components must be an integer >= 2, got {self.n_components!r}")
+        if self.n_components is not None and not (
+                isinstance(self.n_components, int) and not isinstance(self.n_components, bool)
+                and self.n_components >= 2):
+            raise ParameterError(f"n_components must be an integer >= 2, or None for as many "
+                                 f"as the length needs, got {self.n_components!r}")
         if self.wavelength_min >= self.wavelength_max:
             raise ParameterError(
                 f"wavelength_min ({self.wavelength_min} m) must be below "
@@ -246,10 +255,27 @@ class TrackSettings:
         return cls(sigma=QUALITY_SIGMA[key], **kwargs)
 
     @property
+    def component_count(self) -> int:
+        """Number of spectral components: ``n_components``, or for None the fewest
+        whose spacing is at most ``2 pi / length`` (the track does not repeat within
+        ``length``)."""
+        if self.n_components is not None:
+            return self.n_components
+        span = 1.0 / self.wavelength_min - 1.0 / self.wavelength_max  # [cycles/m]
+        # The small tolerance keeps an exact multiple from rounding up one component.
+        return max(2, math.ceil(span * self.length - 1e-9) + 1)
+
+    @property
+    def period(self) -> float:
+        """Length after which the synthesised track repeats, ``2 pi / dOmega`` [m]."""
+        span = 1.0 / self.wavelength_min - 1.0 / self.wavelength_max  # [cycles/m]
+        return (self.component_count - 1) / span
+
+    @property
     def wavenumbers(self) -> np.ndarray:
-        """``Omega_p = Omega_0 + p dOmega``, p = 0..N [rad/m], shape (n_components,)."""
+        """``Omega_p = Omega_0 + p dOmega``, p = 0..N [rad/m], shape (component_count,)."""
         lo, hi = 2 * math.pi / self.wavelength_max, 2 * math.pi / self.wavelength_min
-        return np.linspace(lo, hi, self.n_components)
+        return np.linspace(lo, hi, self.component_count)
 
     @property
     def amplitudes(self) -> np.ndarray:
