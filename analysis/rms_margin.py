@@ -59,6 +59,9 @@ HELD_OUT = (
     ("beyond: tolerances 10 %", "beyond: tolerances 10 %", 120, 2, 1100),
     ("beyond: mismatch 15 %", "beyond: mismatch 15 %", 120, 2, 1100),
     ("beyond: 300 m at 1000 Hz", "beyond: 300 m at 1000 Hz", 120, 2, 1100),
+    ("beyond: track not repeating", "beyond: track not repeating", 120, 2, 1100),
+    ("beyond: 10 km at 100 Hz, track not repeating",
+     "beyond: 10 km at 100 Hz, track not repeating", 120, 2, 1100),
 )
 
 
@@ -90,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh-seed", type=int, default=1400,
                     help="seed of the fresh 10 km / 5 km check (never looked at before)")
     ap.add_argument("--report", metavar="JSON", help="print the markdown table and exit")
+    ap.add_argument("--settings", choices=("all", "default"), default="all",
+                    help="score every setting of SETTINGS, or the detector's default only")
     args = ap.parse_args(argv)
     if args.report:
         print(report(json.loads(Path(args.report).read_text())))
@@ -104,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         row_specs("beyond: 10 km at 100 Hz", 120, 2, args.fresh_seed), cache, 1)
     print(f"records loaded in {time.perf_counter() - t0:.0f} s", flush=True)
     out = {"calibration_records": len(calib), "settings": []}
-    for mismatch, model_error in SETTINGS:
+    for mismatch, model_error in SETTINGS if args.settings == "all" else SETTINGS[:1]:
         det = RMSDetector(mismatch=mismatch, model_error=model_error, margin=0.0).fit(None)
         cal = _scored(det, calib)["log_odds"]
         margin = margin_rule(cal, 0.01)

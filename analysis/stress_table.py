@@ -126,6 +126,10 @@ BEYOND_ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "beyond: 300 m at 1000 Hz": (HARD_CONDITIONS, {"length": 300.0, "fs": 1000.0}, None),
     "beyond: 500 m at 2000 Hz": (HARD_CONDITIONS, {"length": 500.0, "fs": 2000.0}, None),
     "beyond: points B21,B22": (HARD_CONDITIONS, {}, ("B21", "B22")),
+    # The synthesis's 300 lines repeat the track every 920 m; a real line does not.
+    "beyond: track not repeating": (HARD_CONDITIONS, {"n_components": None}, None),
+    "beyond: 10 km at 100 Hz, track not repeating": (
+        HARD_CONDITIONS, {"length": 10000.0, "fs": 100.0, "n_components": None}, None),
 }
 ROWS.update(BEYOND_ROWS)
 assert set(PERTURBABLE) <= set(MISMATCH_10["perturbed"])
