@@ -98,6 +98,7 @@ ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "500 m": (REFERENCE, {"length": 500.0}, None),
     "5 km": (REFERENCE, {"length": 5000.0}, None),
     "widened": (None, {}, None),
+    "widened, track not repeating": (None, {"n_components": None}, None),
 }
 #: Beyond the calibration: the item-1 hard conditions (what the margins were set on,
 #: 2 km at 500 Hz here) with one factor pushed past anything the defaults were tuned
@@ -139,7 +140,7 @@ def row_specs(row: str, n_healthy: int, n_per_cell: int, seed: int):
     """The DatasetSpecs of one row (healthy, then faulty; several formats for ``widened``)."""
     base, changes, _ = ROWS[row]
     if base is None:
-        return widened_specs(n_healthy, n_per_cell, seed + 1, levels=LEVELS)
+        return widened_specs(n_healthy, n_per_cell, seed + 1, levels=LEVELS, **changes)
     return condition_specs(n_healthy, n_per_cell, seed, base=base, levels=LEVELS, **changes)
 
 
