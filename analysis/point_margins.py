@@ -40,7 +40,7 @@ from stress_table import load_records
 
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.detectors.kalman import KalmanDetector
-from damperwatch.detectors.point_margins import margin_rule, point_set_key
+from damperwatch.detectors.point_margins import point_set_key, pool_margin
 from damperwatch.simulators.dofs import POINTS
 
 
@@ -66,19 +66,48 @@ def point_sets(which: str) -> list[tuple[str, ...]]:
     return list(dict.fromkeys(out))
 
 
+#: Seeds of the calibration pools beyond seed 800: ``point_margins_seed<S>.json`` (this
+#: script's ``--seed S -o``); seed 801 of the pairs and the corners is also in the
+#: ``calibration`` of ``point_margins_heldout/<set>.json`` (first 160: seed 800).
+EXTRA_SEEDS = (801, 810, 811)
+
+
+def calibration_pool(key: str, out_dir: Path = Path("analysis/output"),
+                     first: dict | None = None) -> tuple[np.ndarray, list[int]]:
+    """Every stored healthy statistic of point set ``key`` (``"B,B12"``) on calibration
+    seeds, and the seed of each: 800 (``point_margins.json`` and its part files), then
+    each of ``EXTRA_SEEDS`` stored for the set."""
+    if first is None:
+        first = json.loads((out_dir / "point_margins.json").read_text())["sets"]
+        for part in sorted(out_dir.glob("point_margins_part*.json")):
+            first.update(json.loads(part.read_text())["sets"])
+    stat = list(first[key]["statistic"])
+    seeds = [800] * len(stat)
+    held = out_dir / "point_margins_heldout" / f"{key}.json"
+    for seed in EXTRA_SEEDS:
+        path = out_dir / f"point_margins_seed{seed}.json"
+        sets = json.loads(path.read_text())["sets"] if path.exists() else {}
+        if key in sets:
+            more = sets[key]["statistic"]
+        elif seed == 801 and held.exists():
+            more = json.loads(held.read_text())["calibration"][len(first[key]["statistic"]):]
+        else:
+            continue
+        stat += more
+        seeds += [seed] * len(more)
+    return np.array(stat), seeds
+
+
 def table(out: dict, false_alarm_rate: float = 0.01) -> str:
-    """``POINT_SET_MARGINS`` as Python source: :func:`margin_rule` of every set stored,
-    on the 480 records of ``point_margins_heldout.py`` (seeds 800 and 801) where that
-    has run for the set, else on the 160 of seed 800."""
-    lines = [f"# analysis/point_margins.py --table: margin_rule at {false_alarm_rate:g}",
+    """``POINT_SET_MARGINS`` as Python source: :func:`pool_margin` of every set stored, on
+    its whole calibration pool (:func:`calibration_pool`)."""
+    lines = [f"# analysis/point_margins.py --table: pool_margin at {false_alarm_rate:g}",
              "POINT_SET_MARGINS = {"]
-    heldout = Path("analysis/output/point_margins_heldout")
     for key in sorted(out["sets"], key=lambda k: (len(k.split(",")), k)):
-        more = heldout / f"{key}.json"
-        stat = (json.loads(more.read_text())["calibration"] if more.exists()
-                else out["sets"][key]["statistic"])
-        m = margin_rule(np.array(stat), false_alarm_rate)
-        lines.append(f"    {point_set_key(key.split(','))!r}: {m:.4f},  # {len(stat)} records")
+        stat, seeds = calibration_pool(key, first=out["sets"])
+        m = pool_margin(stat, false_alarm_rate)
+        lines.append(f"    {point_set_key(key.split(','))!r}: {m:.4f},  # {len(stat)} records, "
+                     f"seeds {', '.join(str(s) for s in sorted(set(seeds)))}")
     return "\n".join([*lines, "}"])
 
 
@@ -92,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--output", default="analysis/output/point_margins.json")
     ap.add_argument("--part", default="0/1", help="K/N: every N-th set from the K-th")
     ap.add_argument("--table", action="store_true",
-                    help="print POINT_SET_MARGINS from --output (margin_rule) and exit")
+                    help="print POINT_SET_MARGINS from --output (pool_margin) and exit")
     args = ap.parse_args(argv)
     if args.table:
         out = json.loads(Path(args.output).read_text())

@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from point_margins import point_sets
+from point_margins import calibration_pool, point_sets
 from stress_table import load_records, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.detectors.kalman import KalmanDetector
-from damperwatch.detectors.point_margins import margin_rule
+from damperwatch.detectors.point_margins import pool_margin
 
 OUT = Path("analysis/output/point_margins_heldout")
 FAULTS = np.array(["11", "12", "21", "22"])
@@ -55,18 +55,20 @@ def _stats(det, records):
 
 def run(args) -> None:
     cache = Path(args.cache)
-    extra = load_records(widened_specs(args.n_extra, 0, 801), cache, 1)
-    held = load_records(row_specs("widened", 100, 4, args.seed), cache, 1)
+    extra = load_records(widened_specs(args.n_extra, 0, 801), cache, 1) if args.n_extra else []
+    held = load_records(row_specs("widened", args.n_healthy, args.n_per_cell, args.seed),
+                        cache, 1)
     held_h = [r for r in held if r.metadata["labels"]["failed"] == "none"]
     held_f = [r for r in held if r.metadata["labels"]["failed"] != "none"]
     first = first_statistics()
     k, n = (int(x) for x in args.part.split("/"))
-    OUT.mkdir(parents=True, exist_ok=True)
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
     for i, points in enumerate(point_sets(args.sets)):
         if i % n != k:
             continue
         key = ",".join(points)
-        path = OUT / f"{key}.json"
+        path = out_dir / f"{key}.json"
         if path.exists():
             continue
         t0 = time.perf_counter()
@@ -74,12 +76,17 @@ def run(args) -> None:
         if key not in first:
             raise SystemExit(f"{key}: no seed-800 statistic in analysis/output/point_margins*.json;"
                              f" run point_margins.py --sets {key.replace(',', '+')} first")
-        cal = list(first[key]["statistic"])
-        if extra:  # --n-extra 0: the sets whose table margin is set on seed 800 alone
-            cal += _stats(det, extra)[0].tolist()
+        if extra:  # seed 800 and the 801 records scored here (the first round of pairs)
+            cal, seeds = list(first[key]["statistic"]), [800] * len(first[key]["statistic"])
+            more = _stats(det, extra)[0].tolist()
+            cal, seeds = cal + more, seeds + [801] * len(more)
+        else:  # --n-extra 0: the set's whole calibration pool as stored
+            pool, seeds = calibration_pool(key, first=first)
+            cal = pool.tolist()
         sh, _ = _stats(det, held_h)
         sf, best = _stats(det, held_f)
-        out = {"points": key, "calibration": cal, "heldout_healthy": sh.tolist(),
+        out = {"points": key, "calibration": cal, "calibration_seeds": sorted(set(seeds)),
+               "heldout_seed": args.seed + 1, "heldout_healthy": sh.tolist(),
                "heldout_faulty": [{"stat": float(s), "best": str(b),
                                    "failed": r.metadata["labels"]["failed"],
                                    "level": r.metadata["labels"]["level"]}
@@ -91,21 +98,55 @@ def run(args) -> None:
         print(f"{key}: {time.perf_counter() - t0:.0f} s", flush=True)
 
 
-def report(rate: float = 0.01) -> str:
-    rows = ["| points | calibration records | margin | held-out false alarms | right damper % "
-            "0 / 0.2 / 0.4 / 0.6 / 0.8 (records per level) |", "| --- | --- | --- | --- | --- |"]
-    for path in sorted(OUT.glob("*.json"), key=lambda p: (p.stem.count(","), p.stem)):
+def tabled_margins(rev: str) -> dict[str, float]:
+    """``POINT_SET_MARGINS`` of git revision ``rev``, keyed like the JSON files."""
+    import ast
+    import subprocess
+
+    src = subprocess.run(["git", "show", f"{rev}:damperwatch/detectors/point_margins.py"],
+                         check=True, capture_output=True, text=True).stdout
+    body = src[src.index("POINT_SET_MARGINS"):]
+    body = body[body.index("{"):body.index("}") + 1]
+    return {",".join(k): v for k, v in ast.literal_eval(body).items()}
+
+
+def _cells(d: dict, margin: float) -> tuple[str, list[tuple[int, int]]]:
+    h = np.array(d["heldout_healthy"])
+    cells = []
+    for level in (0.0, 0.2, 0.4, 0.6, 0.8):
+        rs = [r for r in d["heldout_faulty"] if r["level"] == level]
+        ok = sum(r["stat"] > margin and r["best"] == r["failed"] for r in rs)
+        cells.append((round(100 * ok / len(rs)), len(rs)))
+    return f"{(h > margin).sum()}/{h.size}", cells
+
+
+def report(out_dir: Path = OUT, rate: float = 0.01, compare: str | None = None,
+           pool: bool = False) -> str:
+    """Markdown table: every set's margin (:func:`pool_margin` of the calibration stored
+    with its held-out statistics, or with ``pool`` of its whole calibration pool as
+    stored now), false alarms and right damper per level on the held-out records; with
+    ``compare``, the same at the margins tabled at that git revision."""
+    old = tabled_margins(compare) if compare else {}
+    head = ("| points | calibration records (seeds) | margin | held-out false alarms | right "
+            "damper % 0 / 0.2 / 0.4 / 0.6 / 0.8 (records per level) |")
+    if compare:
+        head += f" margin at {compare} | its false alarms | its right damper % |"
+    rows = [head, "|" + " --- |" * (head.count("|") - 1)]
+    for path in sorted(out_dir.glob("*.json"), key=lambda p: (p.stem.count(","), p.stem)):
         d = json.loads(path.read_text())
-        margin = margin_rule(np.array(d["calibration"]), rate)
-        h = np.array(d["heldout_healthy"])
-        cells = []
-        for level in (0.0, 0.2, 0.4, 0.6, 0.8):
-            rs = [r for r in d["heldout_faulty"] if r["level"] == level]
-            ok = sum(r["stat"] > margin and r["best"] == r["failed"] for r in rs)
-            cells.append((round(100 * ok / len(rs)), len(rs)))
-        rows.append(f"| {d['points']} | {len(d['calibration'])} | {margin:.4f} | "
-                    f"{(h > margin).sum()}/{h.size} | "
-                    f"{' / '.join(str(c[0]) for c in cells)} ({cells[0][1]}) |")
+        if pool:
+            cal, seeds = calibration_pool(d["points"], first=first_statistics())
+            d["calibration"], d["calibration_seeds"] = cal.tolist(), sorted(set(seeds))
+        margin = pool_margin(np.array(d["calibration"]), rate)
+        fa, cells = _cells(d, margin)
+        seeds = ", ".join(str(s) for s in d.get("calibration_seeds", []))
+        row = (f"| {d['points']} | {len(d['calibration'])} ({seeds}) | {margin:.4f} | {fa} | "
+               f"{' / '.join(str(c[0]) for c in cells)} ({cells[0][1]}) |")
+        if compare:
+            fa_o, cells_o = _cells(d, old[d["points"]])
+            row += (f" {old[d['points']]:.4f} | {fa_o} | "
+                    f"{' / '.join(str(c[0]) for c in cells_o)} |")
+        rows.append(row)
     return "\n".join(rows)
 
 
@@ -113,13 +154,20 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default="default,pairs")
     ap.add_argument("--n-extra", type=int, default=320)
-    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=1000,
+                    help="stress-table seed of the held-out records (drawn with seed + 1)")
+    ap.add_argument("--n-healthy", type=int, default=100)
+    ap.add_argument("--n-per-cell", type=int, default=4, help="records per damper and level")
+    ap.add_argument("--out", default=str(OUT), help="folder of the per-set JSON files")
     ap.add_argument("--part", default="0/1", help="K/N: every N-th set from the K-th")
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--compare", help="with --report: also at the margins of this git revision")
+    ap.add_argument("--pool", action="store_true",
+                    help="with --report: margins from each set's whole calibration pool")
     args = ap.parse_args(argv)
     if args.report:
-        print(report())
+        print(report(Path(args.out), compare=args.compare, pool=args.pool))
         return 0
     run(args)
     return 0

@@ -1,17 +1,25 @@
 """The Kalman bank's margin follows the points it is given."""
 
+import importlib
 import itertools
+import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from damperwatch.detectors.kalman import DEFAULT_MARGINS, KalmanDetector
 from damperwatch.detectors.point_margins import (
+    MIN_EXCEEDANCES,
     POINT_SET_MARGINS,
+    TAIL_FRACTION,
     margin_rule,
     point_set_key,
+    pool_margin,
     simulated_margin,
     table_margin,
+    tail_margin,
 )
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators import POINTS, DamperState, TrackSettings, simulate
@@ -30,6 +38,64 @@ def test_rule_is_the_half_rate_quantile_and_the_largest_value_of_a_small_set():
 def test_rule_refuses_no_or_non_finite_statistics(bad):
     with pytest.raises(ParameterError, match="finite decision statistic"):
         margin_rule(np.array(bad), 0.01)
+
+
+def test_tail_fit_finds_the_quantile_of_an_exponential_tail():
+    # Exp(1): the 1 - 0.005 point is log(200) exactly; 500 excesses fix the scale to ~5 %.
+    s = np.random.default_rng(1).exponential(size=5000)
+    assert tail_margin(s, 0.01) == pytest.approx(math.log(200.0), abs=0.35)
+
+
+def test_tail_fit_errs_high_on_a_lighter_than_exponential_tail():
+    # N(0, 1): above u = 1.2816 (the 90 % point) the mean excess is
+    # phi(u) / 0.1 - u = 0.4735, so the fit's 99.5 % point is u + 0.4735 log(20) = 2.70,
+    # above the true 2.576: conservative, by a known amount.
+    s = np.random.default_rng(2).normal(size=20000)
+    q = tail_margin(s, 0.01)
+    assert q == pytest.approx(1.2816 + 0.4735 * math.log(20.0), abs=0.06)
+    assert q > 2.576
+
+
+def test_tail_fit_moves_with_the_statistic_and_needs_a_tail():
+    s = np.random.default_rng(3).gamma(2.0, size=400)
+    assert tail_margin(3.0 + 0.5 * s, 0.01) == pytest.approx(3.0 + 0.5 * tail_margin(s, 0.01))
+    # A rate whose point lies inside the bulk: the empirical point.
+    assert tail_margin(s, 0.4) == margin_rule(s, 0.4)
+    with pytest.raises(ParameterError, match="at least 10 healthy statistics above"):
+        tail_margin(s[:60], 0.01)
+    with pytest.raises(ParameterError, match="tail_fraction"):
+        tail_margin(s, 0.01, tail_fraction=1.0)
+
+
+def test_pool_rule_is_the_larger_estimate_and_the_largest_value_of_a_small_pool():
+    rng = np.random.default_rng(4)
+    for s in (rng.normal(size=480), rng.exponential(size=160), rng.standard_t(3, size=640)):
+        assert pool_margin(s, 0.01) == max(margin_rule(s, 0.01), tail_margin(s, 0.01))
+    small = rng.normal(size=math.ceil(MIN_EXCEEDANCES / TAIL_FRACTION) - 1)
+    assert pool_margin(small, 0.01) == small.max()
+    # Ties at the threshold leave no tail: the empirical point, no error.
+    flat = np.r_[np.zeros(200), 1.0]
+    assert pool_margin(flat, 0.01) == margin_rule(flat, 0.01)
+
+
+def _analysis_module(name):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "analysis"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.pop(0)
+
+
+def test_every_tabled_margin_is_the_pool_rule_on_its_stored_pool():
+    # One rule for every point set: the table replays pool_margin on the stored
+    # calibration statistics (analysis/output/point_margins*.json), pools of 160-800.
+    pm = _analysis_module("point_margins")
+    out = Path(__file__).resolve().parents[1] / "analysis" / "output"
+    assert len(POINT_SET_MARGINS) == 2 ** len(POINTS) - 1
+    for key, value in POINT_SET_MARGINS.items():
+        stat, seeds = pm.calibration_pool(",".join(key), out)
+        assert stat.size >= 160 and 800 in seeds
+        assert value == pytest.approx(pool_margin(stat, 0.01), abs=5e-5), key
 
 
 def test_table_is_keyed_by_sorted_sets_of_known_points():
