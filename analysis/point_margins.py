@@ -9,8 +9,11 @@ each point set and stores every record's
 :meth:`~damperwatch.detectors.kalman.KalmanDetector.decision_statistic`, so the
 per-point-set margins (``POINT_SET_MARGINS``) can be chosen and replayed offline.
 
-Seeds: 800 (calibration; never an evaluation seed: those are 400-700 of
-``robust_kalman.py`` and >= 1000 of ``stress_table.py``).
+Seeds: 800 for every set, then 801, 810, 811 for the sets whose pools were widened
+(``--seed S -o analysis/output/point_margins_seedS.json``, :data:`EXTRA_SEEDS`;
+calibration only, never an evaluation seed: those are 400-700 of ``robust_kalman.py``
+and >= 1000 of ``stress_table.py``).  ``--table`` prints ``POINT_SET_MARGINS``:
+:func:`~damperwatch.detectors.point_margins.pool_margin` of each set's whole pool.
 
 Usage::
 
@@ -19,9 +22,11 @@ Usage::
 
 In parallel, ``--part K/N -o analysis/output/point_margins_partK.json`` per process
 (``--table`` and ``point_margins_heldout.py`` read the part files beside ``-o`` too).
-This round's run (Van Loan's process noise): two processes, ``default,pairs`` then
+The Van Loan round's run: two processes, ``default,pairs`` then
 ``point_margins_heldout.py`` for those sets, then the other 20 sets; the part files
-merged into ``point_margins.json`` afterwards.
+merged into ``point_margins.json`` afterwards.  The tails round: ``--seed 801`` for
+B,B12,B21 and B,B11,B22, ``--seed 810`` for the pairs with B, the diagonal pairs and
+those two triples, ``--seed 811`` for B12,B21, B,B12 and the two triples.
 """
 
 from __future__ import annotations

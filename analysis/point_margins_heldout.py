@@ -1,17 +1,23 @@
 """Per point set: the decision statistic on calibration and on held-out records, to apply
-:func:`~damperwatch.detectors.point_margins.margin_rule` and measure what it holds.
+:func:`~damperwatch.detectors.point_margins.pool_margin` and measure what it holds.
 
-Calibration: healthy records of the widened hard conditions, seeds 800 (160 records,
-``point_margins.py``) and 801 (``--n-extra``, 320).  Held out: the "widened" row of
-``stress_table.py`` at ``--seed`` 1000 (its seed 1001: 100 healthy records, 16 per
-damper level), never used to set anything.  For every record the statistic at zero
+Calibration: the set's pool of healthy records of the widened hard conditions
+(``point_margins.calibration_pool``: seed 800, and 801, 810, 811 where stored; the first
+round scored seed 801 here, ``--n-extra 320``).  Held out: the "widened" row of
+``stress_table.py`` at ``--seed`` (its records are drawn with seed + 1): 1000 gave seed
+1001 (100 healthy records, 16 per damper level; looked at while the rule was chosen),
+``--seed 1299 --n-healthy 200`` the final evaluation on seed 1300 (200 healthy, 16 per
+level), never used to set or choose anything.  For every record the statistic at zero
 margin and the best fault are stored, so the right-damper rate and the false alarms at
-any margin follow offline (``--report``).
+any margin follow offline (``--report``, ``--compare REV`` for the margins tabled at a
+git revision, ``--pool`` for margins from the pools as stored now).
 
 Usage::
 
     nice python analysis/point_margins_heldout.py --sets pairs,default [--part 0/2]
-    python analysis/point_margins_heldout.py --report
+    nice python analysis/point_margins_heldout.py --seed 1299 --n-healthy 200 --n-extra 0 \
+        --sets B12+B21,B+B12 --out analysis/output/point_margins_1300
+    python analysis/point_margins_heldout.py --report [--out DIR] [--compare 4c302f8] [--pool]
 """
 
 from __future__ import annotations

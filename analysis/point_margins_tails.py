@@ -14,6 +14,8 @@ from the cached records' labels), and reports per point set:
 * binned means, standard deviations and maxima by speed, cross-level, format and
   track reading, and how over-represented each bin is among the top 5 % (tail share
   over overall share);
+* the generalised Pareto shape of the calibration pool's top tenth (below 0: a tail
+  lighter than the exponential of ``tail_margin``);
 * how much a linear model on what a record carries (speed, log samples) and on every
   condition explains (R^2), and the held-out mean shift before and after it;
 * offline replays of candidate rules on the calibration pools with the held-out
@@ -37,7 +39,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import spearmanr
+from scipy.stats import genpareto, spearmanr
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from point_margins import EXTRA_SEEDS, calibration_pool
@@ -150,8 +152,11 @@ def diagnose(key: str, pool: dict) -> dict:
                            "residual_sd_calibration": float(res_cal.std(ddof=1)),
                            "residual_sd_heldout": float(res_held.std(ddof=1)),
                            "heldout_mean_shift": float(res_held.mean() - res_cal.mean())}
+    u = np.quantile(cal, 0.9)
+    shape = float(genpareto.fit(cal[cal > u] - u, floc=0)[0])
     return {
         "n_calibration": int(n_cal), "calibration_seeds": sorted(set(seeds)),
+        "pareto_shape_calibration_top_tenth": shape,
         "n_heldout": int(held.size),
         "calibration": {"mean": float(cal.mean()), "sd": float(cal.std(ddof=1))},
         "heldout": {"mean": float(held.mean()), "sd": float(held.std(ddof=1)),
