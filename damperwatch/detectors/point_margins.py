@@ -39,6 +39,13 @@ entry's comment gives its pool.  Set on the statistic of the bank with Van
 Loan's process noise (:mod:`damperwatch.detectors.discretise`);
 :func:`simulated_margin` computes a margin by the same rule for any other bogie
 or setting.
+
+Held out on seed 1300 (never used to set or choose anything; 200 healthy records
+and 16 per damper level for each set, ``docs/evaluation.md``): 0 of 200 false
+alarms for each of those four sets (the previous margins: 8 of the 800), 7 of
+2000 over the ten pairs, at most 2 of 200 for any of the 13 sets evaluated (the
+ten pairs, the two triples, the four corners).  The higher margins cost the
+milder failures: B,B12,B21 right at 0.6 of c_b in 2 of 16 records instead of 8.
 """
 
 from __future__ import annotations
