@@ -10,7 +10,10 @@ round scored seed 801 here, ``--n-extra 320``).  Held out: the "widened" row of
 level), never used to set or choose anything.  For every record the statistic at zero
 margin and the best fault are stored, so the right-damper rate and the false alarms at
 any margin follow offline (``--report``, ``--compare REV`` for the margins tabled at a
-git revision, ``--pool`` for margins from the pools as stored now).
+git revision, ``--pool`` for margins from the pools as stored now).  ``--row`` takes
+another stress-table row (the widened row's seed + 1 rule is that row's alone), e.g.
+``--row "beyond: mismatch 15 %" --seed 1100 --n-healthy 120 --n-per-cell 2``, the
+records of ``stress_beyond_pairs_mismatch15.json``.
 
 Usage::
 
@@ -62,7 +65,7 @@ def _stats(det, records):
 def run(args) -> None:
     cache = Path(args.cache)
     extra = load_records(widened_specs(args.n_extra, 0, 801), cache, 1) if args.n_extra else []
-    held = load_records(row_specs("widened", args.n_healthy, args.n_per_cell, args.seed),
+    held = load_records(row_specs(args.row, args.n_healthy, args.n_per_cell, args.seed),
                         cache, 1)
     held_h = [r for r in held if r.metadata["labels"]["failed"] == "none"]
     held_f = [r for r in held if r.metadata["labels"]["failed"] != "none"]
@@ -92,7 +95,9 @@ def run(args) -> None:
         sh, _ = _stats(det, held_h)
         sf, best = _stats(det, held_f)
         out = {"points": key, "calibration": cal, "calibration_seeds": sorted(set(seeds)),
-               "heldout_seed": args.seed + 1, "heldout_healthy": sh.tolist(),
+               "heldout_row": args.row,
+               "heldout_seed": args.seed + 1 if args.row == "widened" else args.seed,
+               "heldout_healthy": sh.tolist(),
                "heldout_faulty": [{"stat": float(s), "best": str(b),
                                    "failed": r.metadata["labels"]["failed"],
                                    "level": r.metadata["labels"]["level"]}
@@ -162,6 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-extra", type=int, default=320)
     ap.add_argument("--seed", type=int, default=1000,
                     help="stress-table seed of the held-out records (drawn with seed + 1)")
+    ap.add_argument("--row", default="widened",
+                    help="stress_table.py row of the held-out records (e.g. 'beyond: mismatch "
+                         "15 %%', drawn with --seed itself)")
     ap.add_argument("--n-healthy", type=int, default=100)
     ap.add_argument("--n-per-cell", type=int, default=4, help="records per damper and level")
     ap.add_argument("--out", default=str(OUT), help="folder of the per-set JSON files")
