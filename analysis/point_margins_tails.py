@@ -1,12 +1,13 @@
 """What drives the healthy tail of the Kalman bank's decision statistic, per point set.
 
 The statistic of a healthy record (best fault's lead over "healthy" per sample, less
-three standard errors) spreads ~0.03-0.04 per sample while its own standard error is
-~0.001: a systematic misfit of the healthy family that varies with the record's
-conditions.  This script joins every stored statistic (calibration seeds 800, 801,
-810; held out seed 1001: ``analysis/output/point_margins_heldout/<set>.json`` and
-``point_margins_seed*.json``) with the conditions its record was drawn with (read back
-from the cached records' labels), and reports per point set:
+three standard errors) spreads ~0.03-0.04 per sample while a record's own standard
+error is 0.002 (5 km) to 0.008 (500 m): mostly a systematic misfit of the healthy
+family that varies with the record's conditions.  This script joins every stored
+statistic (calibration seeds 800, 801, 810, 811; held out seed 1001:
+``analysis/output/point_margins_heldout/<set>.json`` and ``point_margins_seed*.json``)
+with the conditions its record was drawn with (read back from the cached records'
+labels), and reports per point set:
 
 * Spearman's rank correlation of the statistic with every condition (sampling rate,
   samples, duration, speed, speed error, sigma, cross-level, each parameter's mismatch,

@@ -20,10 +20,11 @@ larger of the pool's empirical ``1 - false_alarm_rate / 2`` point
 pool's top tenth (:func:`tail_margin`), half the target rate so that conditions
 wider than the simulated ones keep it.
 
-The healthy statistic spreads 0.03-0.04 per sample where its own standard error
-is ~0.001: a systematic misfit of the healthy family, whose mean follows the
-record's speed and cross-level (``analysis/point_margins_tails.py``), but whose
-tail sits in no one region a record shows.  So the margin is an extreme point of
+The healthy statistic spreads 0.03-0.04 per sample where a record's own standard
+error is 0.002 (5 km) to 0.008 (500 m): mostly a systematic misfit of the healthy
+family, whose mean follows the record's speed and cross-level
+(``analysis/point_margins_tails.py``), but whose tail sits in no one region a
+record shows.  So the margin is an extreme point of
 a few hundred records, and its pool decides it: with 480 records the empirical
 point is the third largest, and the diagonal pair B12,B21 went from 0.0765 on
 seeds 800+801 to 0.0946 with seeds 810 and 811 added.
