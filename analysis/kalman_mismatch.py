@@ -9,7 +9,8 @@ of the widened conditions with a track that does not repeat (seed 1601, statisti
 0.058-0.199 against a margin of 0.0344) all had c_b 7-9 % low.
 
 This script sets the margin for ``mismatch`` = 0.10 the way ``POINT_SET_MARGINS``
-were set (:func:`~damperwatch.detectors.point_margins.margin_rule` on the 480
+are set (:func:`~damperwatch.detectors.point_margins.pool_margin`, and the earlier
+:func:`~damperwatch.detectors.point_margins.margin_rule`, on the 480
 healthy calibration records of seeds 800 and 801) and compares both settings on
 held-out records: the ``widened`` row (seed 1001: 100 healthy, 16 per level), the
 widened set on a track that does not repeat (seed 1601: 300 healthy, 4 per level,
@@ -39,7 +40,7 @@ from stress_table import load_records, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.detectors.kalman import KalmanDetector
-from damperwatch.detectors.point_margins import margin_rule
+from damperwatch.detectors.point_margins import margin_rule, pool_margin
 
 POINTS = ("B11", "B12", "B21", "B22")
 FAULTS = np.array(["11", "12", "21", "22"])
@@ -97,7 +98,10 @@ def main(argv: list[str] | None = None) -> int:
                      + load_records(widened_specs(320, 0, 801), cache, 1))
             entry["calibration"] = _stats(det, calib)["stat"]
             _save(out, path)
-        entry["margin"] = margin_rule(np.array(entry["calibration"]), 0.01)
+        # POINT_SET_MARGINS' rule (pool_margin); margin_rule was the rule before it.
+        entry["margin"] = pool_margin(np.array(entry["calibration"]), 0.01)
+        entry["margin_rule"] = margin_rule(np.array(entry["calibration"]), 0.01)
+        _save(out, path)
         print(f"mismatch {key}: margin {entry['margin']:.4f} on {len(entry['calibration'])} "
               f"records ({time.perf_counter() - t0:.0f} s)", flush=True)
         for name, (row, nh, npc, seed) in HELD_OUT.items():
