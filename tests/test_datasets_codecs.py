@@ -1,4 +1,4 @@
-"""Chunk encoding: the directly called Blosc2 filter stores what HDF5's pipeline stores."""
+"""Chunk encoding: the directly called Blosc2 filter stores what HDF5's pipeline decodes."""
 
 import sys
 
@@ -10,7 +10,7 @@ from damperwatch.datasets import schema
 
 
 @pytest.mark.parametrize("compression", ["blosc2-lz4", "blosc2-zstd"])
-def test_the_direct_filter_gives_the_pipelines_bytes_and_decodes(compression, tmp_path):
+def test_the_direct_filters_chunks_decode_to_the_records_values(compression, tmp_path):
     shape = (5, 3001)
     direct = schema._direct_filter(compression, shape)
     if sys.platform.startswith("linux"):
@@ -18,28 +18,35 @@ def test_the_direct_filter_gives_the_pipelines_bytes_and_decodes(compression, tm
     rng = np.random.default_rng(3)
     records = [rng.standard_normal((5, n)) * 0.3 for n in (3001, 2000, 17)]
     chunks = [schema.encode_chunk(acc, shape[1], compression) for acc in records]
-    # Reference: HDF5's own filter pipeline on an in-memory dataset.
-    assert chunks == [schema._filter_pipeline_chunk(acc, shape[1], compression)
-                      for acc in records]
+    # Reference: HDF5's own filter pipeline on an in-memory dataset (a B2ND frame;
+    # the direct filter writes a plain Blosc2 super-chunk: other bytes).
+    reference = [schema._filter_pipeline_chunk(acc, shape[1], compression) for acc in records]
     with h5py.File(tmp_path / "c.h5", "w") as f:
-        dset = f.create_dataset("a", (3, *shape), dtype="<f4", chunks=(1, *shape),
+        dset = f.create_dataset("a", (6, *shape), dtype="<f4", chunks=(1, *shape),
                                 fillvalue=np.nan, **schema.chunk_filters(compression))
-        for i, chunk in enumerate(chunks):
+        for i, chunk in enumerate(chunks + reference):
             dset.id.write_direct_chunk((i, 0, 0), chunk)
     with h5py.File(tmp_path / "c.h5", "r") as f:
         stored = f["a"][()]
-    for row, acc in zip(stored, records):
+    for row, acc in zip(stored, records + records):
         n = acc.shape[1]
         assert np.array_equal(row[:, :n], acc.astype(np.float32))
         assert np.isnan(row[:, n:]).all()
+    assert stored[:3].tobytes() == stored[3:].tobytes()  # NaN padding included
 
 
-def test_a_filter_that_disagrees_with_the_pipeline_is_not_used(monkeypatch):
+def test_a_filter_whose_chunks_the_pipeline_decodes_otherwise_is_not_used(monkeypatch):
     monkeypatch.setattr(schema, "_DIRECT", {})
-    real = schema._filter_pipeline_chunk
-    monkeypatch.setattr(schema, "_filter_pipeline_chunk",
-                        lambda *a: real(*a) + b"x")  # as if the plugin's output changed
+    real = schema._read_back
+
+    def off_by_one_ulp(*args):  # as if the plugin's output decoded to other values
+        values = real(*args)
+        values.view(np.uint32)[0, 0] ^= 1
+        return values
+
+    monkeypatch.setattr(schema, "_read_back", off_by_one_ulp)
     assert schema._direct_filter("blosc2-lz4", (5, 100)) is None
-    monkeypatch.setattr(schema, "_filter_pipeline_chunk", real)
+    monkeypatch.setattr(schema, "_read_back", real)
     acc = np.ones((5, 60))
-    assert schema.encode_chunk(acc, 100, "blosc2-lz4") == real(acc, 100, "blosc2-lz4")
+    assert schema.encode_chunk(acc, 100, "blosc2-lz4") == schema._filter_pipeline_chunk(
+        acc, 100, "blosc2-lz4")

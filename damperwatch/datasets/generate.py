@@ -18,6 +18,7 @@ of workers writes the same file.
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -256,6 +257,8 @@ def _forked_worker_init() -> None:
 FORKED_TASKS_PER_WORKER = 4
 #: The shared buffer of the forked pool (set before forking, so workers inherit it).
 _SLOTS: _SlotBuffer | None = None
+#: The spec the forked pool was made for (inherited by its workers like ``_SLOTS``).
+_POOL_SPEC: DatasetSpec | None = None
 
 
 class _SlotBuffer:
@@ -280,9 +283,14 @@ class _SlotBuffer:
         return memoryview(self.memory)[start:start + size]
 
 
-def _into_slots(task: Callable, spec: DatasetSpec, indices: list[int], compression: str,
+def _into_slots(task: Callable, spec: DatasetSpec | None, indices: list[int], compression: str,
                 slots: list[int]) -> tuple[list, dict]:
-    """Worker side: run the task, move each chunk into its slot (bytes if it does not fit)."""
+    """Worker side: run the task, move each chunk into its slot (bytes if it does not fit).
+
+    ``spec`` None: the pool's spec, inherited with the fork (not pickled with every task).
+    """
+    if spec is None:
+        spec = _POOL_SPEC
     if task is _compute_batch:  # encodes into the slots itself: one copy less
         return _compute_batch(spec, indices, compression, slots)
     results, timings = task(spec, indices, compression)
@@ -329,17 +337,29 @@ class _ForkedPool:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        global _SLOTS
+        global _SLOTS, _POOL_SPEC
         self.workers = workers
         self.in_flight = FORKED_TASKS_PER_WORKER * workers
         self.batch = batch
+        self.spec = spec
         self._stopping = None  # the thread of stop(), once called
         _SLOTS = self.slots = _SlotBuffer(
             self.in_flight * batch, 4 * len(spec.channels) * spec.max_samples + 65536)
+        _POOL_SPEC = spec
         self.executor = ProcessPoolExecutor(
             workers, mp_context=multiprocessing.get_context("fork"),
             initializer=_forked_worker_init)
-        self.executor.submit(int).result()  # with fork, the first submit starts every worker
+        # Every object that exists now moves to the collector's permanent generation
+        # before the fork: the workers' collections then never walk (and so never
+        # copy-on-write) the inherited heap, and the parent's are cheaper too.  Undone
+        # by shutdown().
+        gc.freeze()
+        self._froze = True
+        try:
+            self.executor.submit(int).result()  # with fork, the first submit starts every worker
+        except BaseException:
+            self.shutdown()
+            raise
 
     def results(self, task: Callable, spec: DatasetSpec, batches: list[list[int]],
                 compression: str) -> Iterator[tuple[list, dict]]:
@@ -358,8 +378,10 @@ class _ForkedPool:
             batch = next(todo, None)
             if batch is not None:
                 slots = [self.slots.free.pop() for _ in batch]
-                future = self.executor.submit(_into_slots, task, spec, batch, compression,
-                                              slots)
+                # The workers have the pool's spec already: ~2 kB less to pickle a task.
+                future = self.executor.submit(_into_slots, task,
+                                              None if spec is self.spec else spec, batch,
+                                              compression, slots)
                 pending[future] = slots
 
         for _ in range(self.in_flight):
@@ -400,12 +422,15 @@ class _ForkedPool:
 
     def shutdown(self) -> None:
         """Stop the workers (after their current task) and free the shared slots."""
-        global _SLOTS
+        global _SLOTS, _POOL_SPEC
         if self._stopping is not None:
             self._stopping.join()
         self.executor.shutdown(wait=True, cancel_futures=True)
         self.slots.memory.close()
-        _SLOTS = None
+        _SLOTS = _POOL_SPEC = None
+        if self._froze:
+            gc.unfreeze()
+            self._froze = False
 
 
 def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jobs: int,

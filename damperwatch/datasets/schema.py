@@ -32,9 +32,9 @@ import numpy as np
 
 from damperwatch.exceptions import DamperwatchError, InputDataError
 
-__all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "FORMAT", "FORMAT_VERSION",
-           "GZIP_LEVEL", "check_filters", "check_format", "chunk_filters", "early_dcpl",
-           "encode_chunk", "encode_chunk_into", "open_h5", "prepare_encoder"]
+__all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "DIRECT_BLOCKSIZE", "FORMAT",
+           "FORMAT_VERSION", "GZIP_LEVEL", "check_filters", "check_format", "chunk_filters",
+           "early_dcpl", "encode_chunk", "encode_chunk_into", "open_h5", "prepare_encoder"]
 
 FORMAT = "damperwatch-dataset"
 FORMAT_VERSION = 1
@@ -127,6 +127,17 @@ def _filter_pipeline_chunk(acc: np.ndarray, max_samples: int, compression: str) 
 _FILTER_LOCK = threading.Lock()
 
 
+def _read_back(chunk: bytes, shape: tuple[int, int], compression: str) -> np.ndarray:
+    """What HDF5's filter pipeline decodes ``chunk`` to: float32, shape ``shape``."""
+    dset, _ = _scratch(compression, shape)
+    dset.id.write_direct_chunk((0, 0, 0), chunk, filter_mask=0)
+    return dset[0]
+
+
+#: Blosc2 block size [bytes] of the chunks the direct filter writes (see _DirectFilter).
+DIRECT_BLOCKSIZE = 512 * 1024
+
+
 class _DirectFilter:
     """hdf5plugin's Blosc2 filter function, called on a chunk without HDF5 around it.
 
@@ -135,10 +146,17 @@ class _DirectFilter:
     allocates file space for every rewritten chunk and the bytes are copied
     three times.  The filter is a plain C function,
     ``blosc2_filter_function(flags, cd_nelmts, cd_values, nbytes, &buf_size, &buf)``,
-    exported by the plugin library; called with the ``cd_values`` HDF5 stored
-    for the dataset (after the filter's own ``set_local``), it returns the very
-    bytes HDF5 would store.  :meth:`load` checks that on a test chunk and
-    returns None (use the pipeline) if anything differs or is missing.
+    exported by the plugin library.  Called with the first seven ``cd_values``
+    HDF5 stored for the dataset (after the filter's own ``set_local``: no chunk
+    rank and shape) and a block size of :data:`DIRECT_BLOCKSIZE`, it writes a
+    plain Blosc2 super-chunk instead of the B2ND frame HDF5's pipeline writes:
+    the same compressor and shuffle, without B2ND's two extra copies of the
+    chunk and its zero fill (about 2.6 of the 10 million instructions the
+    filter takes per record of the issue-11 run, callgrind).  The filter's
+    decoder tells the two forms apart by their content, so every reader of the
+    filter decodes both.  :meth:`load` checks on a test chunk that HDF5's
+    pipeline decodes the direct chunk to exactly the float32 values encoded,
+    and returns None (use the pipeline) if anything differs or is missing.
     """
 
     def __init__(self, function, libc, flags: int, cd_values: tuple[int, ...],
@@ -177,16 +195,23 @@ class _DirectFilter:
                              ctypes.POINTER(ctypes.c_void_p)]
         dset, _ = _scratch(compression, shape)
         code, flags, values, _ = dset.id.get_create_plist().get_filter(0)
-        if code != BLOSC2_FILTER_ID:
+        if code != BLOSC2_FILTER_ID or len(values) < 7:
             return None
-        direct = cls(function, libc, flags, tuple(values), shape)
-        # The same bytes as HDF5's pipeline on a chunk like a record (values, padding);
-        # a few thousand values are enough to tell, and cost 10 ms less than a full record.
+        # Values 0-6: filter revision, block size, type size, chunk bytes, level,
+        # shuffle, compressor.  Without the chunk rank (value 7 on) the filter
+        # writes a plain Blosc2 super-chunk.
+        plain = (values[0], DIRECT_BLOCKSIZE, *values[2:7])
+        direct = cls(function, libc, flags, plain, shape)
+        # HDF5's pipeline must decode it to the very float32 values, padding included,
+        # on a chunk like a record; a few thousand values are enough to tell.
         rng = np.random.default_rng(0)
         test = rng.standard_normal((shape[0], max(1, min(shape[1] * 2 // 3, 4096))))
+        expected = np.full(shape, np.nan, dtype="<f4")
+        expected[:, :test.shape[1]] = test
         try:
-            same = direct(test) == _filter_pipeline_chunk(test, shape[1], compression)
-        except DamperwatchError:
+            same = _read_back(direct(test), shape, compression).tobytes() == \
+                expected.tobytes()
+        except (DamperwatchError, OSError, ValueError):
             return None
         finally:  # the in-memory file is not needed any more (nor inherited by a fork)
             _SCRATCH.pop((compression, shape))[1].close()
@@ -279,12 +304,14 @@ def encode_chunk(acc: np.ndarray, max_samples: int, compression: str) -> bytes:
     Returns
     -------
     bytes
-        The chunk after HDF5's filter pipeline, so the parent can write it with
+        The chunk as HDF5 stores it, so the parent can write it with
         ``write_direct_chunk`` without recompressing.  Blosc2 chunks come from
-        the filter itself: its C function called directly (:class:`_DirectFilter`,
-        checked against the pipeline once per process), or else HDF5's pipeline
-        on an in-memory dataset of the same layout; deflate is done here with
-        zlib (run-length matching, see below).
+        the filter itself: its C function called directly (:class:`_DirectFilter`:
+        a plain Blosc2 super-chunk, checked once per process to decode through
+        HDF5's pipeline to the very values encoded), or else HDF5's pipeline on an
+        in-memory dataset of the same layout (a B2ND frame: other bytes, the same
+        float32 values); deflate is done here with zlib (run-length matching,
+        see below).
     """
     _check_compression(compression)
     n_channels, n = acc.shape
