@@ -134,8 +134,10 @@ def _read_back(chunk: bytes, shape: tuple[int, int], compression: str) -> np.nda
     return dset[0]
 
 
-#: Blosc2 block size [bytes] of the chunks the direct filter writes (see _DirectFilter).
-DIRECT_BLOCKSIZE = 512 * 1024
+#: Blosc2 block size [bytes] of the chunks the direct filter writes (see _DirectFilter):
+#: of 256 kB (Blosc2's own choice for a plain chunk), 512 kB and 1 MB, 1 MB takes the
+#: fewest instructions and stores the smallest chunks (1.5 % above the B2ND frames).
+DIRECT_BLOCKSIZE = 1024 * 1024
 
 
 class _DirectFilter:

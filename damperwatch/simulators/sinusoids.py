@@ -93,14 +93,6 @@ def _plan(n_terms: int, n: int, step: float, carrier_step: float
     return length, block, pre, segments_fft, post
 
 
-def _ifft_in_place(x: np.ndarray) -> np.ndarray:
-    """Inverse FFT along the last axis, into ``x`` where numpy can (>= 2.0)."""
-    try:
-        return np.fft.ifft(x, axis=-1, out=x)
-    except TypeError:  # numpy < 2.0: no ``out``
-        return np.fft.ifft(x, axis=-1)
-
-
 def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
                out: np.ndarray | None = None) -> np.ndarray:
     """``Re sum_p coeffs[r, p] exp(i k_p (s0 + m ds))`` for m = 0 .. n-1.
@@ -143,8 +135,16 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
     s0 = s0 if np.ndim(s0) == 0 else np.asarray(s0, dtype=float)[:, None]
     a = np.multiply(coeffs, np.exp(1j * k * s0) * pre, order="C")
     spectrum = np.fft.fft(a, n=length, axis=-1)  # (rows, L): once per row
-    products = spectrum[:, None, :] * segments_fft  # (rows, n_blocks, L)
-    conv = _ifft_in_place(products)[..., k.size - 1:]  # overlap-save: the valid part
+    # (rows, n_blocks, L), one contiguous product per row and block: numpy runs a
+    # broadcast product (``spectrum[:, None, :] * segments_fft``) through its
+    # buffered iterator at three times the instructions, for the same bits.
+    products = np.empty((rows, n_blocks, length), dtype=complex)
+    for r in range(rows):
+        for b in range(n_blocks):
+            np.multiply(spectrum[r], segments_fft[b], out=products[r, b])
+    # Not ``out=products``: numpy copies an operand that overlaps the output first,
+    # which costs more (callgrind: 4.5 % of the transform) than a new array.
+    conv = np.fft.ifft(products, axis=-1)[..., k.size - 1:]  # overlap-save: the valid part
     conv *= post.reshape(n_blocks, block)
     full = (n_blocks - 1) * block
     blocks = out[:, :full]
