@@ -73,7 +73,10 @@ SPEEDS = ("60", "80", "100", "120", "140", "160")
 ARGS = ["generate", "-o", "d.h5", "--speeds", *SPEEDS, "--realisations", "3", "--length",
         "2000", "--fs", "500", "--no-progress"]
 N_RECORDS = 450
-_MAIN = "import sys; from damperwatch.cli import main; sys.exit(main(sys.argv[1:]))"
+#: What the ``damperwatch`` console script runs: ``console_main`` where the code has one
+#: (it ends ``generate`` without the interpreter's teardown), ``main`` before.
+_MAIN = ("import sys; import damperwatch.cli as c; "
+         "sys.exit(getattr(c, 'console_main', c.main)(sys.argv[1:]))")
 
 _SPEC = ("DatasetSpec(speeds=(60.0, 80.0, 100.0, 120.0, 140.0, 160.0), realisations={r}, "
          "length=2000.0, fs=500.0, healthy_repeats=5)")
@@ -95,6 +98,20 @@ print(json.dumps({"wall": time.perf_counter() - t1, "cpu": time.process_time() -
                   "import": t1 - t0, "simulate": totals["simulate"],
                   "encode": totals["encode"], "records": spec.n_records,
                   "compression": writer.compression}))
+"""
+
+_INSTRUCTIONS_CHILD = """
+import importlib, sys
+G = importlib.import_module("damperwatch.datasets.generate")
+from damperwatch.datasets import DatasetSpec
+G.keep_large_arrays_mapped()
+spec = SPEC
+compression = "blosc2-lz4"
+if hasattr(G, "_prepare_fork"):
+    G._prepare_fork(spec, compression)
+indices = list(range(0, spec.n_records, 15))
+for _ in range(int(sys.argv[1])):
+    G._compute_batch(spec, indices, compression)
 """
 
 _MEMORY_CHILD = """
@@ -285,6 +302,42 @@ def part_shares(codes: dict[str, Path], tmp: Path) -> list[dict]:
     return rows
 
 
+def _callgrind_total(code: Path, tmp: Path, passes: int) -> int:
+    """Instructions (callgrind ``Ir``) of the instructions child with ``passes`` passes."""
+    script = _INSTRUCTIONS_CHILD.replace("SPEC", _SPEC.format(r=3))
+    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+                          sys.executable, "-c", script, str(passes)],
+                         env=dict(_env(code), OPENBLAS_NUM_THREADS="1"), cwd=tmp,
+                         capture_output=True, text=True, check=True)
+    return int(out.stderr.rsplit("Collected : ", 1)[1].split()[0])
+
+
+def part_instructions(codes: dict[str, Path], tmp: Path) -> list[dict]:
+    """Instructions per record (callgrind), warm, in one process: independent of the load.
+
+    30 records of the run (every 15th: all speeds and damper states) simulated
+    and encoded (``_compute_batch``, default compression) once, then three
+    times; the difference over 60 records is the warm cost of a record, start-up,
+    model builds and plans excluded.  Needs ``valgrind``; about 3 minutes per code.
+    """
+    import shutil
+
+    print("\ninstructions per record (valgrind callgrind, warm, 30 records x 2 passes, "
+          "simulate + encode, one process; the same whatever the load):")
+    if shutil.which("valgrind") is None:
+        print("  valgrind not found: skipped")
+        return []
+    rows = []
+    for name, code in codes.items():
+        one, three = (_callgrind_total(code, tmp, p) for p in (1, 3))
+        r = {"code": name, "instructions_per_record": (three - one) / 60,
+             "one_pass_total": one}
+        rows.append(r)
+        print(f"  {name:<5}{r['instructions_per_record'] / 1e6:8.2f} million per record "
+              f"(whole one-pass process {one / 1e6:.0f} million)")
+    return rows
+
+
 def _tree_rss(root: int) -> int:
     """RSS of ``root`` and all its descendants [bytes]."""
     def rss(pid: int) -> int:
@@ -336,7 +389,7 @@ def part_memory(tmp: Path) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", nargs="+", default=["run", "codecs", "shares", "memory"],
-                        choices=["run", "codecs", "shares", "memory"])
+                        choices=["run", "codecs", "shares", "memory", "instructions"])
     parser.add_argument("--baseline", default=BASELINE,
                         help=f"git revision of the old path (default {BASELINE}); 'none' to skip")
     parser.add_argument("--previous", default=PREVIOUS,
@@ -361,7 +414,7 @@ def main(argv: list[str] | None = None) -> int:
         _PYCACHE = None if args.no_bytecode else tmp / "pycache"
         codes = {"new": ROOT}
         for name, rev in (("prev", args.previous), ("old", args.baseline)):
-            if rev != "none" and {"run", "shares"} & set(args.part):
+            if rev != "none" and {"run", "shares", "instructions"} & set(args.part):
                 codes[name] = baseline_tree(rev, tmp)
         for code in codes.values():
             compile_tree(code)
@@ -373,6 +426,8 @@ def main(argv: list[str] | None = None) -> int:
             results["shares"] = part_shares(codes, tmp)
         if "memory" in args.part:
             results["memory"] = part_memory(tmp)
+        if "instructions" in args.part:
+            results["instructions"] = part_instructions(codes, tmp)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0

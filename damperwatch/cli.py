@@ -18,7 +18,7 @@ import sys
 
 from damperwatch import __version__
 
-__all__ = ["COMMANDS", "main"]
+__all__ = ["COMMANDS", "console_main", "main"]
 
 #: Command modules, in the order the help lists them.
 COMMANDS = (
@@ -132,6 +132,41 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+#: Commands whose process ends without the interpreter's teardown (see console_main).
+QUICK_EXIT_COMMANDS = ("generate",)
+
+
+def console_main(argv: list[str] | None = None) -> int:
+    """The ``damperwatch`` console script: :func:`main`, then the exit.
+
+    After ``generate`` (its file closed, its workers gone) the process ends
+    with ``os._exit`` once stdout, stderr and the log handlers are flushed:
+    the interpreter's teardown of numpy, h5py and the other modules (40-90 ms
+    of CPU, after the last record and in series with everything) frees nothing
+    the operating system does not free anyway.  Other commands, and ``main``
+    called in-process, exit as usual.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; ``sys.argv[1:]`` by default.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    code = main(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command in QUICK_EXIT_COMMANDS:
+        import logging
+
+        logging.shutdown()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                code = code or 120  # what the interpreter's own failed flush at exit gives
+        os._exit(code)
+    return code
+
+
 #: Commands whose every BLAS call is small: their process starts OpenBLAS with one thread.
 SINGLE_BLAS_THREAD_COMMANDS = ("generate",)
 
@@ -162,4 +197,4 @@ def _silence_stdout() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

@@ -62,3 +62,30 @@ def test_a_command_line_registers_only_its_command(monkeypatch, tmp_path):
     assert cli.main(["--help"]) == 0
     assert cli.main(["genrate", "-o", str(tmp_path / "x.h5")]) == 2  # a typo: all choices
     assert seen == [("generate",), ("modes",), cli.COMMANDS, cli.COMMANDS]
+
+
+_CONSOLE = "import sys; from damperwatch.cli import console_main; sys.exit(console_main())"
+
+
+def _console(args: list[str], cwd) -> subprocess.CompletedProcess:
+    # Block-buffered stdout, as a pipe has it by default: only a flush gets it out.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    return subprocess.run([sys.executable, "-c", _CONSOLE, *args], cwd=cwd, env=env,
+                          capture_output=True, text=True)
+
+
+def test_the_console_scripts_quick_exit_keeps_the_output_the_file_and_the_codes(tmp_path):
+    args = ["generate", "-o", "d.h5", "--speeds", "160", "--realisations", "1", "--length",
+            "800", "--no-progress", "--dampers", "11", "--levels", "0", "--healthy-repeats",
+            "1"]
+    done = _console(args, tmp_path)
+    assert done.returncode == 0, done.stderr
+    # The last lines, printed just before os._exit, are all there (a pipe, not a tty).
+    assert done.stdout.rstrip().splitlines()[-1] == "records per failed damper: 11 1, none 1"
+    from damperwatch.datasets.store import open_dataset
+
+    with open_dataset(tmp_path / "d.h5") as ds:  # complete, closed, readable
+        assert len(ds) == 2
+    bad = _console([*args, "--seed", "1", "--jobs", "1"], tmp_path)  # other settings
+    assert bad.returncode == 2
+    assert bad.stderr.strip().startswith("damperwatch generate: error:")
