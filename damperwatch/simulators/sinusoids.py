@@ -27,7 +27,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["BLOCK_FFT_LENGTH", "cosine_sum", "cosine_sum_direct", "fft_length"]
+__all__ = ["BLOCK_FFT_LENGTH", "GROUP_BLOCKS", "cosine_sum", "cosine_sum_direct", "fft_length"]
 
 
 @lru_cache(maxsize=64)
@@ -56,6 +56,9 @@ def fft_length(target: int) -> int:
 #: FFT length of one block: small enough to stay in cache, long enough that the
 #: ``P - 1`` samples each block overlaps the next are a few per cent.
 BLOCK_FFT_LENGTH = 4096
+#: Blocks transformed together when a record has more than twice as many
+#: (``GROUP_BLOCKS`` x 64 kB per row stays in cache; fewer blocks go at once).
+GROUP_BLOCKS = 4
 
 #: 2 pi in extended precision, for the reduction of the chirp phases.
 _TWO_PI = np.longdouble("6.283185307179586476925286766559005768")
@@ -91,6 +94,14 @@ def _plan(n_terms: int, n: int, step: float, carrier_step: float
     for array in (pre, segments_fft, post):
         array.flags.writeable = False
     return length, block, pre, segments_fft, post
+
+
+def _ifft_in_place(x: np.ndarray) -> np.ndarray:
+    """Inverse FFT along the last axis, into ``x`` where numpy can (>= 2.0)."""
+    try:
+        return np.fft.ifft(x, axis=-1, out=x)
+    except TypeError:  # numpy < 2.0: no ``out``
+        return np.fft.ifft(x, axis=-1)
 
 
 def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
@@ -135,22 +146,30 @@ def cosine_sum(coeffs: np.ndarray, k: np.ndarray, s0: float, ds: float, n: int,
     s0 = s0 if np.ndim(s0) == 0 else np.asarray(s0, dtype=float)[:, None]
     a = np.multiply(coeffs, np.exp(1j * k * s0) * pre, order="C")
     spectrum = np.fft.fft(a, n=length, axis=-1)  # (rows, L): once per row
-    # (rows, n_blocks, L), one contiguous product per row and block: numpy runs a
-    # broadcast product (``spectrum[:, None, :] * segments_fft``) through its
-    # buffered iterator at three times the instructions, for the same bits.
-    products = np.empty((rows, n_blocks, length), dtype=complex)
-    for r in range(rows):
-        for b in range(n_blocks):
-            np.multiply(spectrum[r], segments_fft[b], out=products[r, b])
-    # Not ``out=products``: numpy copies an operand that overlaps the output first,
-    # which costs more (callgrind: 4.5 % of the transform) than a new array.
-    conv = np.fft.ifft(products, axis=-1)[..., k.size - 1:]  # overlap-save: the valid part
-    conv *= post.reshape(n_blocks, block)
-    full = (n_blocks - 1) * block
-    blocks = out[:, :full]
-    blocks.shape = (rows, n_blocks - 1, block)  # a view of ``out``, or an error, never a copy
-    blocks[...] = conv.real[:, :-1]
-    out[:, full:] = conv.real[:, -1, :n - full]
+    # A few blocks at a time (GROUP_BLOCKS), so that the products, their inverse
+    # FFTs and the chirp stay in cache (the whole (rows, n_blocks, L) array of a 2 km
+    # record at 60 km/h is 3 MB); the same operations on every element, the same bits.
+    group = n_blocks if n_blocks <= 2 * GROUP_BLOCKS else GROUP_BLOCKS
+    work = np.empty((rows, group, length), dtype=complex)
+    post = post.reshape(n_blocks, block)
+    for b0 in range(0, n_blocks, group):
+        b1 = min(b0 + group, n_blocks)
+        # One contiguous product per row and block: numpy runs a broadcast product
+        # (``spectrum[:, None, :] * segments_fft``) through its buffered iterator at
+        # three times the instructions, for the same bits.
+        for r in range(rows):
+            for b in range(b0, b1):
+                np.multiply(spectrum[r], segments_fft[b], out=work[r, b - b0])
+        conv = _ifft_in_place(work[:, :b1 - b0])[..., k.size - 1:]  # overlap-save: valid part
+        conv *= post[b0:b1]
+        start, stop = b0 * block, min(b1 * block, n)
+        whole = (stop - start) // block  # blocks that fit in ``out`` entirely
+        if whole:
+            dest = out[:, start:start + whole * block]
+            dest.shape = (rows, whole, block)  # a view of ``out``, or an error, never a copy
+            dest[...] = conv.real[:, :whole]
+        if start + whole * block < stop:  # the record's last, partial block
+            out[:, start + whole * block:stop] = conv.real[:, whole, :stop - start - whole * block]
     return out
 
 
