@@ -365,7 +365,9 @@ class _ForkedPool:
                 compression: str) -> Iterator[tuple[list, dict]]:
         """Results as they finish, ``in_flight`` tasks submitted (a sliding window).
 
-        Chunks come as memoryviews of the shared slots, valid until the next result.
+        The first ``in_flight`` tasks are submitted now, before the first result
+        is asked for: the workers start while the caller opens the file.  Chunks
+        come as memoryviews of the shared slots, valid until the next result.
         """
         from concurrent.futures import FIRST_COMPLETED, wait
 
@@ -386,9 +388,13 @@ class _ForkedPool:
 
         for _ in range(self.in_flight):
             submit()
+        return self._drain(pending, submit, wait, FIRST_COMPLETED)
+
+    def _drain(self, pending: dict, submit: Callable, wait: Callable, first_completed
+               ) -> Iterator[tuple[list, dict]]:
         try:
             while pending:
-                done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                done, _ = wait(list(pending), return_when=first_completed)
                 for future in done:
                     results, timings = future.result()
                     views = [self.slots.view(*chunk) if isinstance(chunk, tuple) else None
@@ -553,7 +559,7 @@ def generate(
     path = check_writable(path, overwrite=True)
     if path.exists() and overwrite:
         path.unlink()
-    pool = None
+    pool = started = None
     if backend is None and _workers(n_jobs) > 1 and _fork_available():
         # Before the file is open: no worker inherits it.
         _prepare_fork(spec, compression or DEFAULT_COMPRESSION)
@@ -562,9 +568,16 @@ def generate(
         if path.exists():
             writer = DatasetWriter.resume(path, spec, compression)
         else:
+            if pool is not None:
+                # A new file needs every record: the workers start on the first ones
+                # while this process creates the file (about 20 ms).
+                everything = np.arange(spec.n_records)
+                started = pool.results(_compute_batch, spec, _batches(
+                    everything, _batch_size(everything.size, n_jobs, batch_size)),
+                    compression or DEFAULT_COMPRESSION)
             writer = DatasetWriter.create(path, spec, compression or DEFAULT_COMPRESSION)
         with writer:
-            _fill(writer, n_jobs, backend, progress, batch_size, None, pool)
+            _fill(writer, n_jobs, backend, progress, batch_size, None, pool, started)
             if pool is not None:
                 pool.stop()  # the workers exit while the file is finished
             if not writer.finish():
@@ -608,18 +621,25 @@ def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
             pool.shutdown()
 
 
+def _batch_size(n_missing: int, n_jobs: int, batch_size: int | None) -> int:
+    """Records per task: ``batch_size``, or enough tasks per worker, at most MAX_BATCH."""
+    return batch_size or max(1, min(MAX_BATCH, math.ceil(
+        n_missing / (TASKS_PER_WORKER * max(1, _workers(n_jobs))))))
+
+
 def _fill(writer: DatasetWriter, n_jobs: int, backend: str | None, progress: bool | None,
-          batch_size: int | None, task: Callable | None, pool) -> dict[str, float]:
+          batch_size: int | None, task: Callable | None, pool,
+          started: Iterator | None = None) -> dict[str, float]:
+    """Write the missing records; ``started``: their results, already under way."""
     missing = writer.missing()
     totals = {"simulate": 0.0, "encode": 0.0, "records": 0}
     if not missing.size:
         return totals
-    workers = _workers(n_jobs)
-    size = batch_size or max(1, min(MAX_BATCH, math.ceil(
-        missing.size / (TASKS_PER_WORKER * max(1, workers)))))
+    if started is None:
+        started = _results(writer.spec, _batches(missing, _batch_size(
+            missing.size, n_jobs, batch_size)), writer.compression, n_jobs, backend, task, pool)
     with _progress_bar(missing.size, progress, writer.path.name) as bar:
-        for results, timings in _results(writer.spec, _batches(missing, size),
-                                          writer.compression, n_jobs, backend, task, pool):
+        for results, timings in started:
             for index, chunk, labels, crc in results:
                 writer.write(index, chunk, labels, crc)
             bar.update(len(results))
