@@ -24,6 +24,10 @@ compression, writing included.  Parts (``--part``, default all):
             (everything else in the parent: writing, commits, labels).
 ``memory``  Peak RSS of the process tree for 150, 600 and 1200 records of the same
             grid (``--jobs 2``): flat memory means the same peak.
+``instructions``  Instructions per record (valgrind's callgrind; not run by default,
+            about 3 minutes per code): 30 records of the run simulated and encoded
+            in one process once and three times, the difference over 60 records;
+            the one figure the load of a shared machine does not move.
 
 The machine is shared: wall-clock rates depend on the load, so every figure
 comes with the load average, and the quiet-machine rate is *estimated* from CPU
@@ -35,7 +39,7 @@ a temporary ``PYTHONPYCACHEPREFIX`` by an untimed warm-up); ``--no-bytecode``
 compiles the modules at every start instead (``PYTHONDONTWRITEBYTECODE=1`` with a
 source tree, about 65 ms of CPU per command).
 
-Usage: ``python benchmarks/bench_generate.py [--part run codecs shares memory]
+Usage: ``python benchmarks/bench_generate.py [--part run codecs shares memory instructions]
 [--baseline REV] [--previous REV] [--repeat N] [--no-bytecode] [--json FILE]``.
 Each part takes well under 3 minutes on a quiet 2-core machine; under heavy load
 run the parts one at a time.
