@@ -333,6 +333,11 @@ def part_instructions(codes: dict[str, Path], tmp: Path) -> list[dict]:
         return []
     rows = []
     for name, code in codes.items():
+        # Untimed, without valgrind: the bytecode of every module the child imports is
+        # written first (else the first measured run compiles it, and the difference
+        # of the two runs loses that).
+        subprocess.run([sys.executable, "-c", _INSTRUCTIONS_CHILD.replace(
+            "SPEC", _SPEC.format(r=3)), "0"], env=_env(code), cwd=tmp, check=True)
         one, three = (_callgrind_total(code, tmp, p) for p in (1, 3))
         r = {"code": name, "instructions_per_record": (three - one) / 60,
              "one_pass_total": one}
