@@ -73,23 +73,6 @@ def test_one_and_two_workers_give_identical_files(small_file, tmp_path):
         assert np.array_equal(la[name], lb[name]), name
 
 
-def test_early_writeback_leaves_the_same_file(small_file, tmp_path, monkeypatch):
-    from damperwatch.datasets import writer
-
-    started = []
-    real = writer._start_writeback
-    monkeypatch.setattr(writer, "WRITEBACK_BYTES", 1)  # after every chunk
-    monkeypatch.setattr(writer, "_start_writeback", lambda fd: started.append(fd) or real(fd))
-    again = generate(SMALL, tmp_path / "again.h5", n_jobs=1)
-    assert len(started) == SMALL.n_records
-    with open_dataset(small_file) as a, open_dataset(again) as b:
-        xa, la = a.arrays()
-        xb, lb = b.arrays()
-    assert xa.tobytes() == xb.tobytes()
-    for name in la:
-        assert np.array_equal(la[name], lb[name]), name
-
-
 def test_record_is_independent_of_what_was_computed_before():
     first = record_for(SMALL, 13)
     for i in (0, 5, 19):

@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import sys
 import time
 import zlib
 from collections.abc import Sequence
@@ -46,50 +45,10 @@ from damperwatch.datasets.schema import (
 from damperwatch.datasets.spec import DatasetSpec
 from damperwatch.exceptions import DamperwatchError, InputDataError
 
-__all__ = ["COMMIT_INTERVAL", "WRITEBACK_BYTES", "DatasetWriter"]
+__all__ = ["COMMIT_INTERVAL", "DatasetWriter"]
 
 #: Seconds between commits (labels, flush, fsync, done flags) of finished records.
 COMMIT_INTERVAL = 1.0
-
-
-#: Chunk bytes after which the kernel is asked to start writing them out (Linux).
-WRITEBACK_BYTES = 8 << 20
-
-
-def _sync_file_range():
-    """libc's ``sync_file_range`` (Linux), or None."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        import ctypes
-
-        function = ctypes.CDLL(None, use_errno=True).sync_file_range
-    except (OSError, AttributeError):
-        return None
-    function.argtypes = [ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint]
-    function.restype = ctypes.c_int
-    return function
-
-
-_SYNC_FILE_RANGE = None
-_SYNC_FILE_RANGE_LOADED = False
-#: ``SYNC_FILE_RANGE_WRITE``: start writeback of the dirty pages, do not wait.
-_SYNC_FILE_RANGE_WRITE = 2
-
-
-def _start_writeback(fd: int) -> None:
-    """Start writing the file's dirty pages to disk in the background (Linux; no waiting).
-
-    Without it the pages wait in the page cache for the commit's ``fsync``, and
-    the last commit, after the last record, waits for up to a second's worth of
-    chunks (about 100 MB) to reach the disk: the command's serial tail.  The
-    same bytes are written either way, only earlier.
-    """
-    global _SYNC_FILE_RANGE, _SYNC_FILE_RANGE_LOADED
-    if not _SYNC_FILE_RANGE_LOADED:
-        _SYNC_FILE_RANGE, _SYNC_FILE_RANGE_LOADED = _sync_file_range(), True
-    if _SYNC_FILE_RANGE is not None:
-        _SYNC_FILE_RANGE(fd, 0, 0, _SYNC_FILE_RANGE_WRITE)  # a hint: errors do not matter
 
 
 def _not_resumable(exc: Exception) -> DamperwatchError:
@@ -164,7 +123,6 @@ class DatasetWriter:
         self._dtype = self._labels.dtype
         self._pending: list[tuple[int, tuple, int]] = []
         self._last_commit = time.monotonic()
-        self._unflushed = 0  # chunk bytes written since writeback was last started
         self._fd = os.open(self.path, os.O_RDONLY)
         self._mark_open(1)
 
@@ -275,10 +233,6 @@ class DatasetWriter:
         self._acc.id.write_direct_chunk((int(index), 0, 0), chunk, filter_mask=0)
         self._pending.append((int(index), tuple(labels),
                               zlib.crc32(chunk) if crc is None else int(crc)))
-        self._unflushed += len(chunk)
-        if self._unflushed >= WRITEBACK_BYTES:
-            self._unflushed = 0
-            _start_writeback(self._fd)
         if time.monotonic() - self._last_commit >= COMMIT_INTERVAL:
             self.commit()
 
