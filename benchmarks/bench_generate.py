@@ -53,6 +53,11 @@ Three runs at load 3.5-6.2 the same morning: new 86-115 / 115-159 records/s, rat
 1.34-1.40.  ``--part memory``: 258, 276, 284 MB for 150, 600, 1200 records.  The
 targets (200 records/s, 1.8x) need a quiet machine to be shown; see
 ``docs/datasets.md``.
+
+Measured 2026-12-16, 14:11 UTC (``--part run --repeat 3 --previous 4c302f8``, load 2.6-4.0,
+450 records each, range of 3 repeats): whole command ``--jobs 1`` / ``--jobs 2``: new
+87-120 / 92-148 records/s, 4c302f8 87-99 / 133-144, old 37-42 / 32-57; ``--part
+instructions``: 34.1 against 38.5 million instructions per record (4c302f8).
 """
 
 from __future__ import annotations
