@@ -18,6 +18,7 @@ of workers writes the same file.
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -256,6 +257,8 @@ def _forked_worker_init() -> None:
 FORKED_TASKS_PER_WORKER = 4
 #: The shared buffer of the forked pool (set before forking, so workers inherit it).
 _SLOTS: _SlotBuffer | None = None
+#: The spec the forked pool was made for (inherited by its workers like ``_SLOTS``).
+_POOL_SPEC: DatasetSpec | None = None
 
 
 class _SlotBuffer:
@@ -280,9 +283,14 @@ class _SlotBuffer:
         return memoryview(self.memory)[start:start + size]
 
 
-def _into_slots(task: Callable, spec: DatasetSpec, indices: list[int], compression: str,
+def _into_slots(task: Callable, spec: DatasetSpec | None, indices: list[int], compression: str,
                 slots: list[int]) -> tuple[list, dict]:
-    """Worker side: run the task, move each chunk into its slot (bytes if it does not fit)."""
+    """Worker side: run the task, move each chunk into its slot (bytes if it does not fit).
+
+    ``spec`` None: the pool's spec, inherited with the fork (not pickled with every task).
+    """
+    if spec is None:
+        spec = _POOL_SPEC
     if task is _compute_batch:  # encodes into the slots itself: one copy less
         return _compute_batch(spec, indices, compression, slots)
     results, timings = task(spec, indices, compression)
@@ -329,23 +337,37 @@ class _ForkedPool:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        global _SLOTS
+        global _SLOTS, _POOL_SPEC
         self.workers = workers
         self.in_flight = FORKED_TASKS_PER_WORKER * workers
         self.batch = batch
+        self.spec = spec
         self._stopping = None  # the thread of stop(), once called
         _SLOTS = self.slots = _SlotBuffer(
             self.in_flight * batch, 4 * len(spec.channels) * spec.max_samples + 65536)
+        _POOL_SPEC = spec
         self.executor = ProcessPoolExecutor(
             workers, mp_context=multiprocessing.get_context("fork"),
             initializer=_forked_worker_init)
-        self.executor.submit(int).result()  # with fork, the first submit starts every worker
+        # Every object that exists now moves to the collector's permanent generation
+        # before the fork: the workers' collections then never walk (and so never
+        # copy-on-write) the inherited heap, and the parent's are cheaper too.  Undone
+        # by shutdown().
+        gc.freeze()
+        self._froze = True
+        try:
+            self.executor.submit(int).result()  # with fork, the first submit starts every worker
+        except BaseException:
+            self.shutdown()
+            raise
 
     def results(self, task: Callable, spec: DatasetSpec, batches: list[list[int]],
                 compression: str) -> Iterator[tuple[list, dict]]:
         """Results as they finish, ``in_flight`` tasks submitted (a sliding window).
 
-        Chunks come as memoryviews of the shared slots, valid until the next result.
+        The first ``in_flight`` tasks are submitted now, before the first result
+        is asked for: the workers start while the caller opens the file.  Chunks
+        come as memoryviews of the shared slots, valid until the next result.
         """
         from concurrent.futures import FIRST_COMPLETED, wait
 
@@ -358,15 +380,21 @@ class _ForkedPool:
             batch = next(todo, None)
             if batch is not None:
                 slots = [self.slots.free.pop() for _ in batch]
-                future = self.executor.submit(_into_slots, task, spec, batch, compression,
-                                              slots)
+                # The workers have the pool's spec already: ~2 kB less to pickle a task.
+                future = self.executor.submit(_into_slots, task,
+                                              None if spec is self.spec else spec, batch,
+                                              compression, slots)
                 pending[future] = slots
 
         for _ in range(self.in_flight):
             submit()
+        return self._drain(pending, submit, wait, FIRST_COMPLETED)
+
+    def _drain(self, pending: dict, submit: Callable, wait: Callable, first_completed
+               ) -> Iterator[tuple[list, dict]]:
         try:
             while pending:
-                done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                done, _ = wait(list(pending), return_when=first_completed)
                 for future in done:
                     results, timings = future.result()
                     views = [self.slots.view(*chunk) if isinstance(chunk, tuple) else None
@@ -400,12 +428,15 @@ class _ForkedPool:
 
     def shutdown(self) -> None:
         """Stop the workers (after their current task) and free the shared slots."""
-        global _SLOTS
+        global _SLOTS, _POOL_SPEC
         if self._stopping is not None:
             self._stopping.join()
         self.executor.shutdown(wait=True, cancel_futures=True)
         self.slots.memory.close()
-        _SLOTS = None
+        _SLOTS = _POOL_SPEC = None
+        if self._froze:
+            gc.unfreeze()
+            self._froze = False
 
 
 def _results(spec: DatasetSpec, batches: list[list[int]], compression: str, n_jobs: int,
@@ -528,7 +559,7 @@ def generate(
     path = check_writable(path, overwrite=True)
     if path.exists() and overwrite:
         path.unlink()
-    pool = None
+    pool = started = None
     if backend is None and _workers(n_jobs) > 1 and _fork_available():
         # Before the file is open: no worker inherits it.
         _prepare_fork(spec, compression or DEFAULT_COMPRESSION)
@@ -537,9 +568,16 @@ def generate(
         if path.exists():
             writer = DatasetWriter.resume(path, spec, compression)
         else:
+            if pool is not None:
+                # A new file needs every record: the workers start on the first ones
+                # while this process creates the file (about 20 ms).
+                everything = np.arange(spec.n_records)
+                started = pool.results(_compute_batch, spec, _batches(
+                    everything, _batch_size(everything.size, n_jobs, batch_size)),
+                    compression or DEFAULT_COMPRESSION)
             writer = DatasetWriter.create(path, spec, compression or DEFAULT_COMPRESSION)
         with writer:
-            _fill(writer, n_jobs, backend, progress, batch_size, None, pool)
+            _fill(writer, n_jobs, backend, progress, batch_size, None, pool, started)
             if pool is not None:
                 pool.stop()  # the workers exit while the file is finished
             if not writer.finish():
@@ -583,18 +621,25 @@ def fill(writer: DatasetWriter, n_jobs: int = 1, backend: str | None = None,
             pool.shutdown()
 
 
+def _batch_size(n_missing: int, n_jobs: int, batch_size: int | None) -> int:
+    """Records per task: ``batch_size``, or enough tasks per worker, at most MAX_BATCH."""
+    return batch_size or max(1, min(MAX_BATCH, math.ceil(
+        n_missing / (TASKS_PER_WORKER * max(1, _workers(n_jobs))))))
+
+
 def _fill(writer: DatasetWriter, n_jobs: int, backend: str | None, progress: bool | None,
-          batch_size: int | None, task: Callable | None, pool) -> dict[str, float]:
+          batch_size: int | None, task: Callable | None, pool,
+          started: Iterator | None = None) -> dict[str, float]:
+    """Write the missing records; ``started``: their results, already under way."""
     missing = writer.missing()
     totals = {"simulate": 0.0, "encode": 0.0, "records": 0}
     if not missing.size:
         return totals
-    workers = _workers(n_jobs)
-    size = batch_size or max(1, min(MAX_BATCH, math.ceil(
-        missing.size / (TASKS_PER_WORKER * max(1, workers)))))
+    if started is None:
+        started = _results(writer.spec, _batches(missing, _batch_size(
+            missing.size, n_jobs, batch_size)), writer.compression, n_jobs, backend, task, pool)
     with _progress_bar(missing.size, progress, writer.path.name) as bar:
-        for results, timings in _results(writer.spec, _batches(missing, size),
-                                          writer.compression, n_jobs, backend, task, pool):
+        for results, timings in started:
             for index, chunk, labels, crc in results:
                 writer.write(index, chunk, labels, crc)
             bar.update(len(results))
