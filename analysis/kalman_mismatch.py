@@ -51,6 +51,10 @@ HELD_OUT = {
     "widened, track not repeating (seed 1601)": ("widened, track not repeating", 300, 1, 1600),
     "widened, track not repeating (seed 1701, fresh)": ("widened, track not repeating", 200, 4,
                                                         1700),
+    # Scored at 5 % by stress_table.py first (3/400 and 2/400 at the pool margin 0.0393).
+    "widened (seed 1801, fresh)": ("widened", 400, 4, 1800),
+    "widened, track not repeating (seed 1901, fresh)": ("widened, track not repeating", 400, 4,
+                                                        1900),
 }
 
 
@@ -82,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--mismatch", type=float, nargs="+", default=[0.05, 0.10])
     ap.add_argument("--report", metavar="JSON")
+    ap.add_argument("--held-out", nargs="+", choices=list(HELD_OUT), default=list(HELD_OUT),
+                    help="held-out sets to score (default all)")
     args = ap.parse_args(argv)
     if args.report:
         print(report(json.loads(Path(args.report).read_text())))
@@ -105,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mismatch {key}: margin {entry['margin']:.4f} on {len(entry['calibration'])} "
               f"records ({time.perf_counter() - t0:.0f} s)", flush=True)
         for name, (row, nh, npc, seed) in HELD_OUT.items():
-            if name in entry["held_out"]:
+            if name in entry["held_out"] or name not in args.held_out:
                 continue
             records = load_records(row_specs(row, nh, npc, seed), cache, 1)
             entry["held_out"][name] = _stats(det, records)
