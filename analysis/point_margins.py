@@ -125,6 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("-o", "--output", default="analysis/output/point_margins.json")
     ap.add_argument("--part", default="0/1", help="K/N: every N-th set from the K-th")
+    ap.add_argument("--mismatch", type=float, default=None,
+                    help="the bank's mismatch (default: the detector's, 0.05)")
+    ap.add_argument("--track-components", default="300",
+                    help="components of the records' track: 300 (the calibration so far) or "
+                         "'auto' (a track that does not repeat within the record)")
     ap.add_argument("--table", action="store_true",
                     help="print POINT_SET_MARGINS from --output (pool_margin) and exit")
     args = ap.parse_args(argv)
@@ -134,12 +139,16 @@ def main(argv: list[str] | None = None) -> int:
             out["sets"].update(json.loads(part.read_text())["sets"])  # --part runs, -o each
         print(table(out))
         return 0
-    records = load_records(widened_specs(args.n_healthy, 0, args.seed), Path(args.cache),
-                           args.jobs)
+    components = None if args.track_components == "auto" else int(args.track_components)
+    changes = {} if components == 300 else {"n_components": components}
+    records = load_records(widened_specs(args.n_healthy, 0, args.seed, **changes),
+                           Path(args.cache), args.jobs)
+    settings = {} if args.mismatch is None else {"mismatch": args.mismatch}
     out_path = Path(args.output)
     out = json.loads(out_path.read_text()) if out_path.exists() else {}
     out.setdefault("sets", {})
-    out.update({"seed": args.seed, "n_records": len(records),
+    out.update({"seed": args.seed, "n_records": len(records), "detector": settings,
+                "track_components": args.track_components,
                 "formats": sorted({f"{r.fs:g} Hz, {r.n_samples} samples" for r in records})})
     k, n = (int(x) for x in args.part.split("/"))
     for i, points in enumerate(point_sets(args.sets)):
@@ -147,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         key = ",".join(points)
         start = time.perf_counter()
-        det = KalmanDetector(points=points, margin=0.0).fit(None)
+        det = KalmanDetector(points=points, margin=0.0, **settings).fit(None)
         prof = det._scan(records)  # lead and its standard error kept apart, to replay rules
         lead, se = det._lead_and_se(prof)
         stat = lead - det.gap_sigmas * se
