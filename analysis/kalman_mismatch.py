@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from stress_table import load_records, row_specs
+from stress_table import load_records, right_by_level, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.detectors.kalman import KalmanDetector
@@ -138,11 +138,9 @@ def report(res: dict) -> str:
             continue
         for name, s in e["held_out"].items():
             c = _cells(s, e["margin"])
-            right = [c[f"right_{lv}"] for lv in LEVELS]
-            pct = " / ".join(str(round(100 * k / n)) if n else "-" for k, n in right)
+            right = right_by_level([c[f"right_{lv}"] for lv in LEVELS])
             lines.append(f"| {key} | {e['margin']:.4f} ({len(e['calibration'])}) | {name} | "
-                         f"{c['false_alarms'][0]}/{c['false_alarms'][1]} | {pct} "
-                         f"({right[0][1]}) |")
+                         f"{c['false_alarms'][0]}/{c['false_alarms'][1]} | {right} |")
     return "\n".join(lines)
 
 

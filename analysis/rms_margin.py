@@ -41,7 +41,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from stress_table import load_records, row_specs
+from stress_table import load_records, right_by_level, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.detectors.point_margins import margin_rule
@@ -135,11 +135,9 @@ def report(res: dict) -> str:
              "| --- | --- | --- | --- | --- | --- |"]
     for e in res["settings"]:
         for name, c in e["rows"].items():
-            right = [c[f"right_{lv}"] for lv in LEVELS]
-            pct = " / ".join(f"{round(100 * k / n) if n else '-'}" for k, n in right)
+            right = right_by_level([c[f"right_{lv}"] for lv in LEVELS])
             lines.append(f"| {e['mismatch']:.2f} | {e['model_error']:.2f} | {e['margin']:.3f} "
-                         f"| {name} | {c['false_alarms']}/{c['n_healthy']} | {pct} "
-                         f"({right[0][1]}) |")
+                         f"| {name} | {c['false_alarms']}/{c['n_healthy']} | {right} |")
     return "\n".join(lines)
 
 

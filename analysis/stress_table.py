@@ -407,6 +407,13 @@ def _write(out: dict, path: str) -> None:
     tmp.replace(target)
 
 
+def right_by_level(counts: list) -> str:
+    """``"a / b / ... (n)"`` from (right, records) per level: percentages, "-" for none,
+    and the records of the first level."""
+    pct = " / ".join(str(round(100 * k / n)) if n else "-" for k, n in counts)
+    return f"{pct} ({counts[0][1]})"
+
+
 def _pct(cell: dict) -> str:
     return "-" if cell["value"] is None else f"{100 * cell['value']:.0f}"
 

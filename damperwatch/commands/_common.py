@@ -11,8 +11,8 @@ from damperwatch.simulators.parameters import DamperState
 from damperwatch.simulators.track import QUALITY_SIGMA, SYNTHESES, TrackSettings
 
 __all__ = ["INPUT_OPTIONS", "LOGGER_NAME", "SIGMA_MM_RANGE", "ListAction", "add_damper_arguments",
-           "add_track_arguments", "check_mm", "damper_from_args", "input_paths", "jobs_type",
-           "move_positionals", "nonnegative_int", "note",
+           "add_track_arguments", "check_mm", "components_type", "damper_from_args",
+           "input_paths", "jobs_type", "move_positionals", "nonnegative_int", "note",
            "parse_corner_value", "positive_int", "progress_bar", "seed_type", "setup_logging",
            "split_list", "track_from_args"]
 
@@ -155,6 +155,22 @@ def positive_int(text: str) -> int:
     value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def components_type(text: str) -> int | None:
+    """argparse type of ``--track-components``: an integer >= 2, or ``auto`` (None).
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    """
+    if text.strip().lower() == "auto":
+        return None
+    value = _integer(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 2 or 'auto', got {value}")
     return value
 
 

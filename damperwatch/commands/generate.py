@@ -82,6 +82,7 @@ def register(subparsers) -> None:
     """
     from damperwatch.commands._common import (
         ListAction,
+        components_type,
         jobs_type,
         nonnegative_int,
         positive_int,
@@ -149,7 +150,7 @@ def register(subparsers) -> None:
                    help="all damper states of a cell run over the same track")
     g.add_argument("--length", type=float, default=2000.0, metavar="M",
                    help="track length in m (default 2000)")
-    g.add_argument("--track-components", type=_components, default=300, metavar="N|auto",
+    g.add_argument("--track-components", type=components_type, default=300, metavar="N|auto",
                    help="spectral components of the synthesised track (default 300, the "
                         "paper's: the track repeats every 920 m, so a longer record runs "
                         "over the same track again); 'auto': as many as --length needs "
@@ -175,20 +176,6 @@ def register(subparsers) -> None:
     g.add_argument("--overwrite", action="store_true",
                    help="replace an existing output file instead of resuming it")
     p.set_defaults(run=run)
-
-
-def _components(text: str) -> int | None:
-    """argparse type of ``--track-components``: an integer >= 2, or 'auto' (None)."""
-    if text.strip().lower() == "auto":
-        return None
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 2 or 'auto', got {text!r}") \
-            from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 2 or 'auto', got {value}")
-    return value
 
 
 def _check_mm_tokens(option: str, tokens: list[str], named=(), zero_ok: bool = False) -> None:

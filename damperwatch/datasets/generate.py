@@ -369,8 +369,6 @@ class _ForkedPool:
         is asked for: the workers start while the caller opens the file.  Chunks
         come as memoryviews of the shared slots, valid until the next result.
         """
-        from concurrent.futures import FIRST_COMPLETED, wait
-
         if max(len(b) for b in batches) > self.batch:
             raise ParameterError(f"batches of more than {self.batch} records for this pool")
         todo = iter(batches)
@@ -388,13 +386,15 @@ class _ForkedPool:
 
         for _ in range(self.in_flight):
             submit()
-        return self._drain(pending, submit, wait, FIRST_COMPLETED)
+        return self._drain(pending, submit)
 
-    def _drain(self, pending: dict, submit: Callable, wait: Callable, first_completed
-               ) -> Iterator[tuple[list, dict]]:
+    def _drain(self, pending: dict, submit: Callable) -> Iterator[tuple[list, dict]]:
+        """The results of ``pending`` as they finish, ``submit`` refilling the window."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+
         try:
             while pending:
-                done, _ = wait(list(pending), return_when=first_completed)
+                done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
                 for future in done:
                     results, timings = future.result()
                     views = [self.slots.view(*chunk) if isinstance(chunk, tuple) else None
