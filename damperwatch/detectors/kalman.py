@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -459,10 +459,18 @@ REDUCED_NUISANCE: tuple[str, ...] = (
     "c_b", *(f"damping {c}" for c in CORNERS), "k_b", *(f"stiffness {c}" for c in CORNERS),
     "m_b", "J_btheta", "failed damper")
 _N_REDUCED = len(REDUCED_NUISANCE)
+#: The whole-bogie terms of ``REDUCED_NUISANCE`` (c_b, k_b, m_b, J_btheta) and their indices.
+COMMON_NUISANCE: tuple[str, ...] = ("c_b", "k_b", "m_b", "J_btheta")
+_COMMON = np.array([REDUCED_NUISANCE.index(name) for name in COMMON_NUISANCE])
+#: Grid of the second pass's bogie (relative change of each ``COMMON_NUISANCE`` term):
+#: coarse enough that neighbouring records share its models, fine enough that the
+#: linearisation error left (second order in the step) is small.
+RECENTRE_STEP = 0.025
 
 
 def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], tolerance: float,
-                    mismatch: float, hold: str = "") -> NuisanceDesign:
+                    mismatch: float, hold: str = "",
+                    centre: np.ndarray | None = None) -> NuisanceDesign:
     """Bounds of the nuisance profile of one hypothesis.
 
     Parameters
@@ -477,6 +485,12 @@ def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], toler
     hold : str
         For "none": a corner whose own damping change is held at 0 (that corner
         exactly at the bogie's c_b); "" holds none.
+    centre : ndarray, shape (4,), optional
+        Relative changes of c_b, k_b, m_b and J_btheta of the bogie the bank is
+        built at, off the model's (``COMMON_NUISANCE``; zero by default).  The
+        common terms are then relative to that bogie, bounded so that the
+        bogie's total change ``(1 + centre) (1 + g) - 1`` stays within
+        ``mismatch``.
 
     Returns
     -------
@@ -491,6 +505,10 @@ def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], toler
     t, m = tolerance, mismatch
     lower = np.array([-m, -t, -t, -t, -t, -m, -t, -t, -t, -t, -m, -m, 0.0])
     upper = -lower
+    if centre is not None:
+        c = np.asarray(centre, dtype=float)
+        lower[_COMMON] = (1.0 - m) / (1.0 + c) - 1.0
+        upper[_COMMON] = (1.0 + m) / (1.0 + c) - 1.0
     if hypothesis.corner:
         i = CORNERS.index(hypothesis.corner)
         full[i] = 0.0
@@ -641,7 +659,8 @@ class KalmanDetector(ModelBasedDetector):
     mismatch : float
         Half-width of the test bogie's c_b, k_b, m_b and J_btheta off the
         model's (fraction), profiled out.  ``tolerance = mismatch = 0`` runs the
-        plain bank.
+        plain bank.  10 %: the width of the family of bogies the default margins
+        hold over (every Table 1 parameter within 10 %).
     wavelength_min : float or None
         Shortest track wavelength [m]: the track spectra are low-passed there
         (:func:`~damperwatch.detectors.shaping.track_input_model`).  3 m, where
@@ -701,6 +720,14 @@ class KalmanDetector(ModelBasedDetector):
         differences: Vuong's test of two non-nested models) that a fault needs
         on top of ``margin``: the threshold scales with the record's own
         evidence, so it holds for any points, length and speed.
+    relinearise : bool
+        Profile the nuisance twice: the second time with the whole bank rebuilt
+        at the bogie the first pass's healthy profile found (c_b, k_b, m_b and
+        J_btheta rounded to ``RECENTRE_STEP``; the track profile too), within
+        the same ``mismatch`` box.  The innovations are linear in the nuisance
+        only near the bogie the bank is built at; a bogie 9 % heavier with 9 %
+        softer springs was read as a failed damper without it.  About twice
+        the time of one pass.
 
     Attributes
     ----------
@@ -727,13 +754,14 @@ class KalmanDetector(ModelBasedDetector):
                  levels: Sequence[float] = (0.0, 0.2, 0.4, 0.6, 0.8),
                  params: BogieParameters | None = None, sigma: float = 1.4e-3,
                  cross_level_sigma: float = 0.7e-3, measurement_noise: float = 0.02,
-                 tolerance: float = 0.05, mismatch: float = 0.05,
+                 tolerance: float = 0.05, mismatch: float = 0.10,
                  wavelength_min: float | None = 3.0, lowpass_order: int = 4,
                  pade_order: int = 6, max_fs: float = 100.0, speed_resolution: float = 1.0,
                  method: str = "steady-state", margin: float | None = None,
                  false_alarm_rate: float = 0.01, temperature: float = 0.005,
                  threshold: float = 0.5, delay_range: float = 0.05,
-                 profile_track: bool = True, gap_sigmas: float = 3.0) -> None:
+                 profile_track: bool = True, gap_sigmas: float = 3.0,
+                 relinearise: bool = True) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -755,6 +783,7 @@ class KalmanDetector(ModelBasedDetector):
         self.delay_range = delay_range
         self.profile_track = profile_track
         self.gap_sigmas = gap_sigmas
+        self.relinearise = relinearise
 
     # fitting ---------------------------------------------------------------------------
 
@@ -770,8 +799,10 @@ class KalmanDetector(ModelBasedDetector):
             raise ParameterError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
         check_fraction("delay_range", self.delay_range, 0.5)
         check_positive("gap_sigmas", self.gap_sigmas, "", allow_zero=True)
-        if not isinstance(self.profile_track, (bool, np.bool_)):
-            raise ParameterError(f"profile_track must be True or False, got {self.profile_track!r}")
+        for name in ("profile_track", "relinearise"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ParameterError(f"{name} must be True or False, got "
+                                     f"{getattr(self, name)!r}")
         healthy = 1.0 - self.tolerance - self.mismatch
         lv = check_levels(self.levels)
         if lv.max() >= healthy:
@@ -907,17 +938,28 @@ class KalmanDetector(ModelBasedDetector):
         return [filter_model(*key) for key in self._bank_keys(speed_kmh, fs, track)]
 
     def _bank_keys(self, speed_kmh: float, fs: float,
-                   track: tuple[float, float, float] | None = None) -> list[tuple]:
-        """:func:`filter_model` arguments of the bank's models, in ``filter_models`` order."""
+                   track: tuple[float, float, float] | None = None,
+                   centre: np.ndarray | None = None) -> list[tuple]:
+        """:func:`filter_model` arguments of the bank's models, in ``filter_models`` order
+        (at the bogie ``centre`` off the model's, :meth:`_centred_bogie`)."""
         v = self._speed(speed_kmh)
-        p = self._bogie()
+        p = self._centred_bogie(centre)
         keys = [self._model_key(p, h.damper, v, fs, track) for h in self._hypotheses()]
         if self._profiled():
             keys += [self._model_key(q, d, v, fs, track) for q, d in _sensitivity_states(p)]
         return keys
 
+    def _centred_bogie(self, centre: np.ndarray | None) -> BogieParameters:
+        """The model's bogie with c_b, k_b, m_b and J_btheta changed by ``centre`` (relative)."""
+        p = self._bogie()
+        if centre is None or not np.any(centre):
+            return p
+        return replace(p, **{name: getattr(p, name) * (1.0 + float(c))
+                             for name, c in zip(COMMON_NUISANCE, centre)})
+
     def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float,
-                       family: bool = True) -> tuple[float, float, float]:
+                       family: bool = True,
+                       centre: np.ndarray | None = None) -> tuple[float, float, float]:
         """Delay factor, cross-level sigma and sensor noise that fit the healthy model best.
 
         Coordinate search of the nominal healthy filter's likelihood (its
@@ -927,7 +969,7 @@ class KalmanDetector(ModelBasedDetector):
         of a family of tracks, delays and sensors, and a fault must explain the
         record better than that member does.
         """
-        p = self._bogie()
+        p = self._centred_bogie(centre)
         m, n = y.shape[0], y.shape[1] - start
         cache: dict = {}
 
@@ -1030,11 +1072,39 @@ class KalmanDetector(ModelBasedDetector):
 
     def _segment_profile(self, y: np.ndarray, start: int, speed_kmh: float,
                          fs: float, family: bool = True) -> _Profile:
-        """The bank over ``y[:, start:]`` at one speed [km/h] (``y`` shape (m, n_samples))."""
-        m, n = y.shape[0], y.shape[1] - start
+        """The bank over ``y[:, start:]`` at one speed [km/h] (``y`` shape (m, n_samples)).
+
+        With ``relinearise``, the track profile and the bank run a second time
+        at the bogie the first pass's healthy profile found (its common terms
+        rounded to ``RECENTRE_STEP``), and that pass is the result: the
+        innovations are linear in the nuisance only near the bogie the
+        sensitivities are taken at, and a bogie several per cent off in two
+        terms at once (m_b up and k_b down) was fitted worse as healthy than as
+        a failed damper.
+        """
         track = self._track_profile(y, start, self._speed(speed_kmh), fs, family)
+        out = self._bank_profile(y, start, speed_kmh, fs, track, None)
+        if not (self.relinearise and self._profiled()):
+            return out
+        centre = np.round(out.theta[0, _COMMON] / RECENTRE_STEP) * RECENTRE_STEP
+        centre = np.round(centre, 12) + 0.0  # a stable cache key; no -0.0
+        if not np.any(centre):
+            return out
+        # The delay, cross-level and noise again at that bogie: the first pass's delay
+        # took up part of the bogie's misfit (seed 800 record 37: 0.958 of the model's
+        # delay at the model's bogie, 0.983 at its own; the speed was 0.9 % low).
+        track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, centre)
+        return self._bank_profile(y, start, speed_kmh, fs, track, centre)
+
+    def _bank_profile(self, y: np.ndarray, start: int, speed_kmh: float, fs: float,
+                      track: tuple[float, float, float], centre: np.ndarray | None) -> _Profile:
+        """Every hypothesis profiled with the bank built at the bogie ``centre``
+        (relative changes of ``COMMON_NUISANCE``; None: the model's); ``theta``
+        returned relative to the model's bogie."""
+        m, n = y.shape[0], y.shape[1] - start
         n_hyp = self.hypothesis_labels_.size
-        runs = self._innovations_batch(self._bank_keys(speed_kmh, fs, track), y, start)
+        runs = self._innovations_batch(self._bank_keys(speed_kmh, fs, track, centre), y,
+                                       start)
         bank, sens = runs[:n_hyp], runs[n_hyp:]
         out = _Profile(ll=np.empty(n_hyp), theta=np.zeros((n_hyp, _N_REDUCED)),
                        ll_grid=np.empty(n_hyp), theta_grid=np.zeros((n_hyp, _N_REDUCED)),
@@ -1069,7 +1139,8 @@ class KalmanDetector(ModelBasedDetector):
                 jobs += [(out.ll_held, out.theta_held, k, hyp, (1.0, 1.0), corner)
                          for k, corner in enumerate(CORNERS)]
             for ll, theta, row, hyp_, interval, hold in jobs:
-                design = nuisance_design(hyp_, interval, self.tolerance, self.mismatch, hold)
+                design = nuisance_design(hyp_, interval, self.tolerance, self.mismatch, hold,
+                                         centre)
                 At, bt, gt = design.T.T @ A @ design.T, design.T.T @ b, design.T.T @ g
                 # One majorise-minimise step of (n m / 2) log q + (n / 2) g' theta, with
                 # q(theta) = c + 2 b' theta + theta' A theta (innovations linear in theta).
@@ -1084,19 +1155,23 @@ class KalmanDetector(ModelBasedDetector):
         faults = np.flatnonzero(self.hypothesis_corners_ != "")
         best = int(faults[np.argmax(out.ll[faults])])
         d = (self._sample_ll(bank[best], out.theta[best], self._hypotheses()[best], _interval(
-            self, best), J if sens else None, g if sens else None)
+            self, best), J if sens else None, g if sens else None, centre)
              - self._sample_ll(bank[0], out.theta[0], self._hypotheses()[0], (1.0, 1.0),
-                               J if sens else None, g if sens else None))
+                               J if sens else None, g if sens else None, centre))
         out.gap_se[...] = _batch_se(d)
+        if centre is not None:  # the common terms relative to the model's bogie
+            for theta in (out.theta, out.theta_grid, out.theta_held):
+                theta[:, _COMMON] = (1.0 + centre) * (1.0 + theta[:, _COMMON]) - 1.0
         return out
 
     def _sample_ll(self, run: _Innovations, theta: np.ndarray, hyp: Hypothesis,
                    interval: tuple[float, float], J: np.ndarray | None,
-                   g: np.ndarray | None) -> np.ndarray:
+                   g: np.ndarray | None, centre: np.ndarray | None = None) -> np.ndarray:
         """Per-sample log-likelihood of one profiled hypothesis, shape (n,); sums to its LL."""
         nu, logdet = run.nu, run.logdet_sum / run.nu.shape[1]
         if J is not None:
-            design = nuisance_design(hyp, interval, self.tolerance, self.mismatch)
+            design = nuisance_design(hyp, interval, self.tolerance, self.mismatch,
+                                     centre=centre)
             direction = design.T @ theta[design.free]
             nu = nu + np.tensordot(direction, J, axes=1)
             logdet += float(g @ direction)
