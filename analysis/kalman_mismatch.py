@@ -47,14 +47,14 @@ FAULTS = np.array(["11", "12", "21", "22"])
 LEVELS = (0.0, 0.2, 0.4, 0.6, 0.8)
 #: Held-out sets: name -> (stress-table row, healthy, per cell, stress-table seed).
 HELD_OUT = {
-    "widened (seed 1001)": ("widened", 100, 4, 1000),
-    "widened, track not repeating (seed 1601)": ("widened, track not repeating", 300, 1, 1600),
-    "widened, track not repeating (seed 1701, fresh)": ("widened, track not repeating", 200, 4,
-                                                        1700),
+    # Stress-table rows renamed when the hard conditions' track stopped repeating: the
+    # sets measured on the 300-line track are now "widened, 300-line track".
+    "widened (seed 1001)": ("widened, 300-line track", 100, 4, 1000),
+    "widened, track not repeating (seed 1601)": ("widened", 300, 1, 1600),
+    "widened, track not repeating (seed 1701, fresh)": ("widened", 200, 4, 1700),
     # Scored at 5 % by stress_table.py first (3/400 and 2/400 at the pool margin 0.0393).
-    "widened (seed 1801, fresh)": ("widened", 400, 4, 1800),
-    "widened, track not repeating (seed 1901, fresh)": ("widened, track not repeating", 400, 4,
-                                                        1900),
+    "widened (seed 1801, fresh)": ("widened, 300-line track", 400, 4, 1800),
+    "widened, track not repeating (seed 1901, fresh)": ("widened", 400, 4, 1900),
 }
 
 

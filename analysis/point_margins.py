@@ -103,13 +103,34 @@ def calibration_pool(key: str, out_dir: Path = Path("analysis/output"),
     return np.array(stat), seeds
 
 
-def table(out: dict, false_alarm_rate: float = 0.01) -> str:
-    """``POINT_SET_MARGINS`` as Python source: :func:`pool_margin` of every set stored, on
-    its whole calibration pool (:func:`calibration_pool`)."""
+#: The calibration statistics of the table in use: the relinearised round (two passes of
+#: the bank, mismatch 10 %, a track that does not repeat), one file per seed and part.
+POOL_DIR = Path(__file__).resolve().parent / "output" / "point_margins_2pass"
+
+
+def round_pool(key: str, pool_dir: Path = POOL_DIR) -> tuple[np.ndarray, list[int]]:
+    """Every healthy statistic of point set ``key`` (``"B,B12"``) stored in ``pool_dir``
+    (this script's ``-o`` files), and the seed of each."""
+    stat: list[float] = []
+    seeds: list[int] = []
+    for path in sorted(pool_dir.glob("*.json")):
+        d = json.loads(path.read_text())
+        more = d["sets"].get(key, {}).get("statistic", [])
+        stat += more
+        seeds += [d["seed"]] * len(more)
+    return np.array(stat), seeds
+
+
+def table(pool_dir: Path = POOL_DIR, false_alarm_rate: float = 0.01) -> str:
+    """``POINT_SET_MARGINS`` as Python source: :func:`pool_margin` of every set stored in
+    ``pool_dir``, on its whole pool (:func:`round_pool`)."""
     lines = [f"# analysis/point_margins.py --table: pool_margin at {false_alarm_rate:g}",
              "POINT_SET_MARGINS = {"]
-    for key in sorted(out["sets"], key=lambda k: (len(k.split(",")), k)):
-        stat, seeds = calibration_pool(key, first=out["sets"])
+    keys = set()
+    for path in pool_dir.glob("*.json"):
+        keys |= set(json.loads(path.read_text())["sets"])
+    for key in sorted(keys, key=lambda k: (len(k.split(",")), k)):
+        stat, seeds = round_pool(key, pool_dir)
         m = pool_margin(stat, false_alarm_rate)
         lines.append(f"    {point_set_key(key.split(','))!r}: {m:.4f},  # {len(stat)} records, "
                      f"seeds {', '.join(str(s) for s in sorted(set(seeds)))}")
@@ -123,28 +144,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sets", default="default,pairs")
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--jobs", type=int, default=1)
-    ap.add_argument("-o", "--output", default="analysis/output/point_margins.json")
+    ap.add_argument("-o", "--output",
+                    default="analysis/output/point_margins_2pass/seed800.json",
+                    help="statistics file (--table: every file in its folder)")
     ap.add_argument("--part", default="0/1", help="K/N: every N-th set from the K-th")
     ap.add_argument("--mismatch", type=float, default=None,
-                    help="the bank's mismatch (default: the detector's, 0.05)")
-    ap.add_argument("--track-components", default="300",
-                    help="components of the records' track: 300 (the calibration so far) or "
-                         "'auto' (a track that does not repeat within the record)")
+                    help="the bank's mismatch (default: the detector's, 0.10)")
+    ap.add_argument("--track-components", default="auto",
+                    help="components of the records' track: 'auto' (a track that does not "
+                         "repeat within the record: the hard conditions' since the "
+                         "relinearised round) or 300 (the paper's, the calibration before)")
     ap.add_argument("--table", action="store_true",
                     help="print POINT_SET_MARGINS from --output (pool_margin) and exit")
     args = ap.parse_args(argv)
     if args.table:
-        out = json.loads(Path(args.output).read_text())
-        for part in sorted(Path(args.output).parent.glob("point_margins_part*.json")):
-            out["sets"].update(json.loads(part.read_text())["sets"])  # --part runs, -o each
-        print(table(out))
+        print(table(Path(args.output).parent))
         return 0
     components = None if args.track_components == "auto" else int(args.track_components)
-    changes = {} if components == 300 else {"n_components": components}
+    changes = {"n_components": components}
     records = load_records(widened_specs(args.n_healthy, 0, args.seed, **changes),
                            Path(args.cache), args.jobs)
     settings = {} if args.mismatch is None else {"mismatch": args.mismatch}
     out_path = Path(args.output)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
     out = json.loads(out_path.read_text()) if out_path.exists() else {}
     out.setdefault("sets", {})
     out.update({"seed": args.seed, "n_records": len(records), "detector": settings,

@@ -53,15 +53,16 @@ SETTINGS = ((0.05, 0.02), (0.10, 0.02), (0.05, 0.04), (0.10, 0.04), (0.15, 0.02)
 #: Held-out rows: (name, stress-table row, healthy, per cell, seed).
 HELD_OUT = (
     ("widened (seed 1001)", "widened", 100, 4, 1000),
-    ("beyond: hard", "beyond: hard", 120, 2, 1100),
-    ("beyond: 10 km at 100 Hz", "beyond: 10 km at 100 Hz", 120, 2, 1100),
+    # The rows as renamed when the hard conditions' track stopped repeating; the other
+    # beyond rows were on the 300-line track when the closing note's figures were made.
+    ("beyond: hard", "beyond: 300-line track", 120, 2, 1100),
+    ("beyond: 10 km at 100 Hz", "beyond: 10 km at 100 Hz, 300-line track", 120, 2, 1100),
     ("beyond: cross-level 0-2 mm", "beyond: cross-level 0-2 mm", 120, 2, 1100),
     ("beyond: tolerances 10 %", "beyond: tolerances 10 %", 120, 2, 1100),
     ("beyond: mismatch 15 %", "beyond: mismatch 15 %", 120, 2, 1100),
     ("beyond: 300 m at 1000 Hz", "beyond: 300 m at 1000 Hz", 120, 2, 1100),
-    ("beyond: track not repeating", "beyond: track not repeating", 120, 2, 1100),
-    ("beyond: 10 km at 100 Hz, track not repeating",
-     "beyond: 10 km at 100 Hz, track not repeating", 120, 2, 1100),
+    ("beyond: track not repeating", "beyond: hard", 120, 2, 1100),
+    ("beyond: 10 km at 100 Hz, track not repeating", "beyond: 10 km at 100 Hz", 120, 2, 1100),
 )
 
 

@@ -98,7 +98,9 @@ ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "500 m": (REFERENCE, {"length": 500.0}, None),
     "5 km": (REFERENCE, {"length": 5000.0}, None),
     "widened": (None, {}, None),
-    "widened, track not repeating": (None, {"n_components": None}, None),
+    # The hard conditions' track does not repeat (n_components=None); the paper's
+    # 300 lines repeat it every 920 m.
+    "widened, 300-line track": (None, {"n_components": 300}, None),
 }
 #: Beyond the calibration: the item-1 hard conditions (what the margins were set on,
 #: 2 km at 500 Hz here) with one factor pushed past anything the defaults were tuned
@@ -127,10 +129,11 @@ BEYOND_ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "beyond: 300 m at 1000 Hz": (HARD_CONDITIONS, {"length": 300.0, "fs": 1000.0}, None),
     "beyond: 500 m at 2000 Hz": (HARD_CONDITIONS, {"length": 500.0, "fs": 2000.0}, None),
     "beyond: points B21,B22": (HARD_CONDITIONS, {}, ("B21", "B22")),
-    # The synthesis's 300 lines repeat the track every 920 m; a real line does not.
-    "beyond: track not repeating": (HARD_CONDITIONS, {"n_components": None}, None),
-    "beyond: 10 km at 100 Hz, track not repeating": (
-        HARD_CONDITIONS, {"length": 10000.0, "fs": 100.0, "n_components": None}, None),
+    # The paper's 300 lines repeat the track every 920 m; a real line does not (the
+    # hard conditions' own track does not either).
+    "beyond: 300-line track": (HARD_CONDITIONS, {"n_components": 300}, None),
+    "beyond: 10 km at 100 Hz, 300-line track": (
+        HARD_CONDITIONS, {"length": 10000.0, "fs": 100.0, "n_components": 300}, None),
 }
 ROWS.update(BEYOND_ROWS)
 assert set(PERTURBABLE) <= set(MISMATCH_10["perturbed"])

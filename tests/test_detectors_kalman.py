@@ -16,6 +16,7 @@ from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.filterpy_adapter import run_filterpy
 from damperwatch.detectors.hypotheses import Hypothesis
 from damperwatch.detectors.kalman import (
+    COMMON_NUISANCE,
     REDUCED_NUISANCE,
     KalmanDetector,
     filter_model,
@@ -384,8 +385,9 @@ def test_nuisance_bounds_keep_a_healthy_bogie_healthy():
 
 def test_profile_absorbs_a_mismatched_healthy_bogie():
     """A healthy bogie 4 % heavier and 4 % softer than the model: the plain bank finds
-    a failed damper fits it better; the profiled bank calls it healthy and sees the
-    frame mass and the springs move the right way."""
+    a failed damper fits it better; the profiled bank calls it healthy, sees the frame
+    heavier, and finds the bounce stiffness-to-mass ratio k_b / m_b (what the frame's
+    accelerations fix: its bounce frequency squared) 0.96 / 1.04 of the model's."""
     bogie = BogieParameters().with_changes(m_b=2700.0 * 1.04, k_b=0.616e6 * 0.96)
     rec = _record(params=bogie, seed=4, speed=80.0, length=1000.0)
     # The plain bank: neither the bogie nor the track and sensor profiled.
@@ -402,7 +404,52 @@ def test_profile_absorbs_a_mismatched_healthy_bogie():
     assert gap(profiled) < 0 and profiled.predict([rec])[0] == "none"
     theta = profiled.nuisance_estimates([rec])[0, 0]
     est = dict(zip(REDUCED_NUISANCE, theta))
-    assert est["m_b"] > 0.02 and est["k_b"] < -0.02
+    assert est["m_b"] > 0.02
+    assert (1 + est["k_b"]) / (1 + est["m_b"]) == pytest.approx(0.96 / 1.04, abs=0.03)
+
+
+def test_a_centred_design_keeps_the_whole_bogie_within_the_mismatch():
+    """Built at a bogie ``centre`` off the model's, the common terms are bounded so that
+    the bogie's total change (1 + centre) (1 + g) - 1 spans exactly -m..m; the
+    per-corner terms and the failed damper's offset are untouched."""
+    t, m = 0.05, 0.10
+    centre = np.array([0.075, -0.1, 0.025, -0.05])
+    hyp = Hypothesis("21", "21", 0.6)
+    plain = nuisance_design(hyp, (0.5, 0.7), t, m)
+    moved = nuisance_design(hyp, (0.5, 0.7), t, m, centre=centre)
+    full_lo, full_hi = np.zeros(len(REDUCED_NUISANCE)), np.zeros(len(REDUCED_NUISANCE))
+    full_lo[moved.free], full_hi[moved.free] = moved.lower, moved.upper
+    common = [REDUCED_NUISANCE.index(name) for name in COMMON_NUISANCE]
+    np.testing.assert_allclose((1 + centre) * (1 + full_lo[common]) - 1, -m, atol=1e-15)
+    np.testing.assert_allclose((1 + centre) * (1 + full_hi[common]) - 1, m, atol=1e-15)
+    other = np.setdiff1d(np.flatnonzero(moved.free), common)
+    plain_lo = np.zeros(len(REDUCED_NUISANCE))
+    plain_lo[plain.free] = plain.lower
+    np.testing.assert_array_equal(full_lo[other], plain_lo[other])
+    np.testing.assert_array_equal(moved.T, plain.T)
+
+
+def test_second_pass_fits_a_bogie_far_off_in_two_terms():
+    """A healthy bogie 9 % heavier with 9 % softer springs (like the calibration record
+    that scored 0.118 with one pass): the innovations are no longer linear in the
+    nuisance that far from the bank's bogie, so the bank rebuilt where the first pass
+    found the bogie fits it as healthy far better, its lead of a failed damper falls,
+    and the estimates stay within the mismatch box of the model's bogie."""
+    bogie = BogieParameters().with_changes(m_b=2700.0 * 1.09, k_b=0.616e6 * 0.91)
+    rec = _record(params=bogie, seed=4, speed=80.0, length=1000.0)
+    one = KalmanDetector(relinearise=False).fit()
+    two = KalmanDetector().fit()
+
+    def healthy_ll(det):
+        return det.log_likelihood([rec])[0][det.hypothesis_labels_ == "none"].max()
+
+    n = one._scan([rec]).n[0]
+    assert healthy_ll(two) > healthy_ll(one) + 0.1 * n  # per sample, as m = 4 channels
+    assert two.decision_statistic([rec])[0] < one.decision_statistic([rec])[0]
+    theta = two.nuisance_estimates([rec])[0]
+    common = [REDUCED_NUISANCE.index(name) for name in COMMON_NUISANCE]
+    assert np.all(np.abs(theta[:, common]) <= two.mismatch + 1e-12)
+    assert theta[0, REDUCED_NUISANCE.index("m_b")] > 0.05  # the heavier frame seen
 
 
 def test_severity_is_relative_to_the_bogie_own_damping():

@@ -14,7 +14,10 @@ logged speed never exact.  :func:`hard_conditions_spec` is the
 * every healthy damper and every spring within +/-5 % per corner;
 * cross-level drawn in 0-1 mm, and exactly 0 (both rails alike) in a quarter
   of the records;
-* Gaussian track synthesis, vertical sigma drawn in 1.0-2.2 mm;
+* Gaussian track synthesis, vertical sigma drawn in 1.0-2.2 mm, with as many
+  spectral lines as the record's length needs for the track not to repeat
+  within it (``n_components=None``; the paper's 300 lines repeat every 920 m,
+  so a long record's statistics would stop averaging down as a real line's do);
 * white sensor noise, 0.02 m/s^2 plus 2 % of each channel's RMS;
 * speed drawn in 60-160 km/h; the speed handed to the detectors (the label and
   record ``speed_kmh``) off the true one (label ``true_speed_kmh``) by up to
@@ -58,6 +61,7 @@ HARD_CONDITIONS: dict = {
     "speeds": Range(*TARGET_SPEEDS),
     "sigma": Range(1.0e-3, 2.2e-3),
     "synthesis": ("gaussian",),
+    "n_components": None,
     "cross_level": Range(0.0, 1.0e-3),
     "cross_level_zero_share": 0.25,
     "damper_tolerance": 0.05,

@@ -616,6 +616,36 @@ class _Profile:
     gap_se: np.ndarray
 
 
+def _best_fits(profiles: list[_Profile]) -> tuple[_Profile, np.ndarray]:
+    """Each hypothesis's best fit over several passes of the bank on one record, and the
+    pass each class-decision fit (``ll``) comes from, shape (n_hypotheses,)."""
+    if len(profiles) == 1:
+        return profiles[0], np.zeros(profiles[0].ll.size, dtype=int)
+    fields = {}
+    for ll_name, theta_name in (("ll", "theta"), ("ll_grid", "theta_grid"),
+                                ("ll_held", "theta_held")):
+        ll = np.stack([getattr(p, ll_name) for p in profiles])
+        which = np.argmax(ll, axis=0)  # the first pass on a tie
+        cols = np.arange(ll.shape[1])
+        fields[ll_name] = ll[which, cols]
+        fields[theta_name] = np.stack([getattr(p, theta_name) for p in profiles])[which, cols]
+        if ll_name == "ll":
+            source = which
+    return _Profile(**fields, n=profiles[0].n, track=profiles[source[0]].track,
+                    gap_se=np.zeros(())), source
+
+
+@dataclass(frozen=True)
+class _BankPass:
+    """What one pass of the bank leaves for the per-sample log-likelihoods."""
+
+    bank: list  # _Innovations of each hypothesis
+    J: np.ndarray | None  # (p, m, n) innovation sensitivities
+    g: np.ndarray | None  # (p,) log det S sensitivities per sample
+    centre: np.ndarray | None
+    theta: np.ndarray  # (n_hypotheses, len(REDUCED_NUISANCE)), relative to ``centre``
+
+
 @dataclass(frozen=True)
 class _Innovations:
     """Innovations of one model after the lead-in, with their covariance."""
@@ -1076,31 +1106,45 @@ class KalmanDetector(ModelBasedDetector):
 
         With ``relinearise``, the track profile and the bank run a second time
         at the bogie the first pass's healthy profile found (its common terms
-        rounded to ``RECENTRE_STEP``), and that pass is the result: the
-        innovations are linear in the nuisance only near the bogie the
-        sensitivities are taken at, and a bogie several per cent off in two
-        terms at once (m_b up and k_b down) was fitted worse as healthy than as
-        a failed damper.
+        rounded to ``RECENTRE_STEP``), and each hypothesis keeps the better of
+        its two fits: the innovations are linear in the nuisance only near the
+        bogie the sensitivities are taken at, and a bogie several per cent off
+        in two terms at once (m_b up and k_b down) was fitted worse as healthy
+        than as a failed damper.  A failed damper's own fit stays at the
+        model's bogie when that is better (the healthy fit moves the bogie to
+        take up the fault).
         """
         track = self._track_profile(y, start, self._speed(speed_kmh), fs, family)
-        out = self._bank_profile(y, start, speed_kmh, fs, track, None)
-        if not (self.relinearise and self._profiled()):
-            return out
-        centre = np.round(out.theta[0, _COMMON] / RECENTRE_STEP) * RECENTRE_STEP
-        centre = np.round(centre, 12) + 0.0  # a stable cache key; no -0.0
-        if not np.any(centre):
-            return out
-        # The delay, cross-level and noise again at that bogie: the first pass's delay
-        # took up part of the bogie's misfit (seed 800 record 37: 0.958 of the model's
-        # delay at the model's bogie, 0.983 at its own; the speed was 0.9 % low).
-        track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, centre)
-        return self._bank_profile(y, start, speed_kmh, fs, track, centre)
+        passes = [self._bank_profile(y, start, speed_kmh, fs, track, None)]
+        if self.relinearise and self._profiled():
+            centre = np.round(passes[0][0].theta[0, _COMMON] / RECENTRE_STEP) * RECENTRE_STEP
+            centre = np.round(centre, 12) + 0.0  # a stable cache key; no -0.0
+            if np.any(centre):
+                # The delay, cross-level and noise again at that bogie: the first pass's
+                # delay took up part of the bogie's misfit (seed 800 record 37: 0.958 of
+                # the model's delay at the model's bogie, 0.983 at its own).
+                track = self._track_profile(y, start, self._speed(speed_kmh), fs, family,
+                                            centre)
+                passes.append(self._bank_profile(y, start, speed_kmh, fs, track, centre))
+        out, source = _best_fits([p for p, _ in passes])
+        # How much of the best fault's lead over the healthy bogie is chance: the
+        # standard error of the summed per-sample log-likelihood differences (Vuong's
+        # statistic for non-nested models), from batch means (the differences are
+        # correlated over a few filter time constants).
+        faults = np.flatnonzero(self.hypothesis_corners_ != "")
+        best = int(faults[np.argmax(out.ll[faults])])
+        d = (self._sample_ll(passes[source[best]][1], best)
+             - self._sample_ll(passes[source[0]][1], 0))
+        out.gap_se[...] = _batch_se(d)
+        return out
 
     def _bank_profile(self, y: np.ndarray, start: int, speed_kmh: float, fs: float,
-                      track: tuple[float, float, float], centre: np.ndarray | None) -> _Profile:
+                      track: tuple[float, float, float],
+                      centre: np.ndarray | None) -> tuple[_Profile, _BankPass]:
         """Every hypothesis profiled with the bank built at the bogie ``centre``
-        (relative changes of ``COMMON_NUISANCE``; None: the model's); ``theta``
-        returned relative to the model's bogie."""
+        (relative changes of ``COMMON_NUISANCE``; None: the model's): ``theta``
+        relative to the model's bogie, and what the per-sample log-likelihoods
+        need (``gap_se`` left at 0)."""
         m, n = y.shape[0], y.shape[1] - start
         n_hyp = self.hypothesis_labels_.size
         runs = self._innovations_batch(self._bank_keys(speed_kmh, fs, track, centre), y,
@@ -1148,33 +1192,24 @@ class KalmanDetector(ModelBasedDetector):
                 q = max(c + 2 * bt @ r + r @ At @ r, 1e-12 * c)
                 ll[row] = _profiled_ll(q, run.logdet_sum + n * float(gt @ r), n, m)
                 theta[row, design.free] = r
-        # How much of the best fault's lead over the healthy bogie is chance: the
-        # standard error of the summed per-sample log-likelihood differences (Vuong's
-        # statistic for non-nested models), from batch means (the differences are
-        # correlated over a few filter time constants).
-        faults = np.flatnonzero(self.hypothesis_corners_ != "")
-        best = int(faults[np.argmax(out.ll[faults])])
-        d = (self._sample_ll(bank[best], out.theta[best], self._hypotheses()[best], _interval(
-            self, best), J if sens else None, g if sens else None, centre)
-             - self._sample_ll(bank[0], out.theta[0], self._hypotheses()[0], (1.0, 1.0),
-                               J if sens else None, g if sens else None, centre))
-        out.gap_se[...] = _batch_se(d)
+        done = _BankPass(bank=bank, J=J if sens else None, g=g if sens else None,
+                         centre=centre, theta=out.theta.copy())
         if centre is not None:  # the common terms relative to the model's bogie
             for theta in (out.theta, out.theta_grid, out.theta_held):
                 theta[:, _COMMON] = (1.0 + centre) * (1.0 + theta[:, _COMMON]) - 1.0
-        return out
+        return out, done
 
-    def _sample_ll(self, run: _Innovations, theta: np.ndarray, hyp: Hypothesis,
-                   interval: tuple[float, float], J: np.ndarray | None,
-                   g: np.ndarray | None, centre: np.ndarray | None = None) -> np.ndarray:
-        """Per-sample log-likelihood of one profiled hypothesis, shape (n,); sums to its LL."""
+    def _sample_ll(self, done: _BankPass, h: int) -> np.ndarray:
+        """Per-sample log-likelihood of hypothesis ``h`` as profiled in one pass of the bank,
+        shape (n,); sums to its LL."""
+        run = done.bank[h]
         nu, logdet = run.nu, run.logdet_sum / run.nu.shape[1]
-        if J is not None:
-            design = nuisance_design(hyp, interval, self.tolerance, self.mismatch,
-                                     centre=centre)
-            direction = design.T @ theta[design.free]
-            nu = nu + np.tensordot(direction, J, axes=1)
-            logdet += float(g @ direction)
+        if done.J is not None:
+            design = nuisance_design(self._hypotheses()[h], _interval(self, h), self.tolerance,
+                                     self.mismatch, centre=done.centre)
+            direction = design.T @ done.theta[h, design.free]
+            nu = nu + np.tensordot(direction, done.J, axes=1)
+            logdet += float(done.g @ direction)
         m, n = nu.shape
         q = np.einsum("an,ab,bn->n", nu, np.linalg.inv(run.S), nu)
         alpha = max(q.sum() / (n * m), 1e-300)
