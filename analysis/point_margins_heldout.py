@@ -15,6 +15,10 @@ another stress-table row (the widened row's seed + 1 rule is that row's alone), 
 ``--row "beyond: mismatch 15 %" --seed 1100 --n-healthy 120 --n-per-cell 2``, the
 records of ``stress_beyond_pairs_mismatch15.json``.
 
+The relinearised round (two passes of the bank, mismatch 10 %, track not repeating):
+``--n-extra 0`` takes the pools of ``point_margins.POOL_DIR``, and held out on seed 2100
+(``--seed 2099 --out analysis/output/point_margins_2pass_heldout``).
+
 Usage::
 
     nice python analysis/point_margins_heldout.py --sets pairs,default [--part 0/2]
@@ -34,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from point_margins import calibration_pool, point_sets
+from point_margins import point_sets, round_pool
 from stress_table import load_records, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
@@ -82,15 +86,15 @@ def run(args) -> None:
             continue
         t0 = time.perf_counter()
         det = KalmanDetector(points=points, margin=0.0).fit(None)
-        if key not in first:
+        if extra and key not in first:
             raise SystemExit(f"{key}: no seed-800 statistic in analysis/output/point_margins*.json;"
                              f" run point_margins.py --sets {key.replace(',', '+')} first")
         if extra:  # seed 800 and the 801 records scored here (the first round of pairs)
             cal, seeds = list(first[key]["statistic"]), [800] * len(first[key]["statistic"])
             more = _stats(det, extra)[0].tolist()
             cal, seeds = cal + more, seeds + [801] * len(more)
-        else:  # --n-extra 0: the set's whole calibration pool as stored
-            pool, seeds = calibration_pool(key, first=first)
+        else:  # --n-extra 0: the set's whole pool of the round in use, as stored
+            pool, seeds = round_pool(key)
             cal = pool.tolist()
         sh, _ = _stats(det, held_h)
         sf, best = _stats(det, held_f)
@@ -146,7 +150,7 @@ def report(out_dir: Path = OUT, rate: float = 0.01, compare: str | None = None,
     for path in sorted(out_dir.glob("*.json"), key=lambda p: (p.stem.count(","), p.stem)):
         d = json.loads(path.read_text())
         if pool:
-            cal, seeds = calibration_pool(d["points"], first=first_statistics())
+            cal, seeds = round_pool(d["points"])
             d["calibration"], d["calibration_seeds"] = cal.tolist(), sorted(set(seeds))
         margin = pool_margin(np.array(d["calibration"]), rate)
         fa, cells = _cells(d, margin)

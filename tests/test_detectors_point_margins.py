@@ -88,12 +88,11 @@ def _analysis_module(name):
 
 def test_every_tabled_margin_is_the_pool_rule_on_its_stored_pool():
     # One rule for every point set: the table replays pool_margin on the stored
-    # calibration statistics (analysis/output/point_margins*.json), pools of 160-800.
+    # calibration statistics of the round in use (analysis/output/point_margins_2pass).
     pm = _analysis_module("point_margins")
-    out = Path(__file__).resolve().parents[1] / "analysis" / "output"
     assert len(POINT_SET_MARGINS) == 2 ** len(POINTS) - 1
     for key, value in POINT_SET_MARGINS.items():
-        stat, seeds = pm.calibration_pool(",".join(key), out)
+        stat, seeds = pm.round_pool(",".join(key))
         assert stat.size >= 160 and 800 in seeds
         assert value == pytest.approx(pool_margin(stat, 0.01), abs=5e-5), key
 
