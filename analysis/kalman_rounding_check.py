@@ -32,6 +32,13 @@ Usage::
 
     python analysis/kalman_rounding_check.py --save /tmp/kalman_reference.npz
     python analysis/kalman_rounding_check.py --compare /tmp/kalman_reference.npz
+    python analysis/kalman_rounding_check.py --compare /tmp/kalman_reference.npz \
+        --perturb-q 1e-15    # the floor: Q changed at its own rounding
+
+The floor matters: ``P`` is only defined to about 1e-7 of its largest entry
+by the Riccati equation's conditioning, so a change of ``Q`` at 1e-15 (what
+any other exact discretisation leaves) already moves ``P`` and ``K`` by
+1e-7 to 1e-6 and the decision statistic by several 1e-7.
 """
 
 from __future__ import annotations
@@ -116,12 +123,32 @@ def _scores(records) -> dict[str, np.ndarray]:
     return out
 
 
+def _perturb_q(eps: float) -> None:
+    """Make ``filter_model`` build every Q perturbed by a relative ``eps`` (seeded)."""
+    from damperwatch.detectors import kalman
+
+    discretise = kalman.discretise
+
+    def perturbed(A, W, dt):
+        F, Q = discretise(A, W, dt)
+        U = np.random.default_rng(0).uniform(-1.0, 1.0, Q.shape)
+        return F, Q * (1.0 + eps * (U + U.T))
+
+    kalman.discretise = perturbed
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--save", help="store the reference figures in this .npz file")
     group.add_argument("--compare", help="compare with the reference in this .npz file")
+    parser.add_argument("--perturb-q", type=float, default=0.0, metavar="EPS",
+                        help="multiply every model's Q by 1 + EPS (U + U') with U uniform "
+                             "in [-1, 1] (seeded): how far a rounding-level change of the "
+                             "model moves the figures (the floor of any comparison)")
     args = parser.parse_args(argv)
+    if args.perturb_q:
+        _perturb_q(args.perturb_q)
     start = time.perf_counter()
     records = _records()
     now = {**_matrices(), **_scores(records)}

@@ -128,7 +128,7 @@ def _kalman_in_fresh_process(revision: str | None, speed: float, n: int, seed: i
 
 def _clear_kalman_caches() -> None:
     for cached in (kalman.filter_model, kalman.steady_state_filter, kalman._modal_filter,
-                   kalman._noise_free_model):
+                   kalman._noise_free_model, kalman._state_space, kalman._track_input_model):
         cached.cache_clear()
 
 

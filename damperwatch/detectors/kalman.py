@@ -169,6 +169,13 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
     return FilterModel(F=F, H=H, Q=Q, R=R, dt=dt)
 
 
+# The bank's models share their parts: the 31 models of one bank have one track model,
+# and every bank of a detector the same 31 (bogie, damper state) pairs.  Cached as they
+# are (read, never written), so the models are built from the very same arrays.
+_state_space = lru_cache(maxsize=128)(state_space)
+_track_input_model = lru_cache(maxsize=64)(track_input_model)
+
+
 @lru_cache(maxsize=512)
 def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
                       fs: float, points: tuple[str, ...], sigma: float,
@@ -188,10 +195,10 @@ def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: f
     rounding: indefinite, and likelihoods that moved by tens on a 5 km record
     when ``P`` moved by rounding).
     """
-    ss = state_space(params, damper)
-    track = track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma,
-                              2 * params.a_b * delay_factor,
-                              pade_order, wavelength_min, lowpass_order)
+    ss = _state_space(params, damper)
+    track = _track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma,
+                               2 * params.a_b * delay_factor,
+                               pade_order, wavelength_min, lowpass_order)
     nb, nt = ss.A.shape[0], track.A.shape[0]
     A = np.block([[ss.A, ss.B @ track.E], [np.zeros((nt, nb)), track.A]])
     G = np.vstack([np.zeros((nb, 2)), track.G])
