@@ -276,7 +276,8 @@ def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
     Raises
     ------
     ParameterError
-        If the closed loop is too close to a defective matrix to diagonalise.
+        If the closed loop is too close to a defective matrix to diagonalise (the
+        eigenvectors' 1-norm condition number estimated above 1e10).
     """
     F, H, Q, R = model.F, model.H, model.Q, model.R
     P = solve_riccati(F, H, Q, R)
@@ -284,12 +285,19 @@ def steady_state_filter(model: FilterModel) -> SteadyStateFilter:
     K = np.linalg.solve(S, H @ P).T
     closed = F @ (np.eye(F.shape[0]) - K @ H)
     lam, V = np.linalg.eig(closed)
-    if np.linalg.cond(V) > 1e10:
+    # V^-1 F K by LU (getrf, getrs: what np.linalg.solve does, the same result), and the
+    # LU's 1-norm condition estimate (at least cond_2(V) / n) for the guard instead of
+    # an SVD of V, which took a quarter of the time of the eigendecomposition.
+    getrf, getrs, gecon = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs", "gecon"),
+                                                               (V,))
+    lu, piv, info = getrf(V)
+    rcond = gecon(lu, np.abs(V).sum(axis=0).max(), norm="1")[0] if info == 0 else 0.0
+    if not rcond * 1e10 > 1.0:
         raise ParameterError("the Kalman predictor's closed loop cannot be diagonalised; "
                              "change measurement_noise slightly")
     keep = lam.imag >= 0
     weight = np.where(lam.imag > 0, 2.0, 1.0)[keep]
-    forcing = np.linalg.solve(V, F @ K)[keep]
+    forcing = getrs(lu, piv, (F @ K).astype(V.dtype))[0][keep]
     output = (H @ V)[:, keep] * weight
     return SteadyStateFilter(model=model, P=P, S=S, K=K, mu=lam[keep], forcing=forcing,
                              output=output)
@@ -321,9 +329,19 @@ def _modal_filter(*model_args) -> _ModalFilter:
 
 
 #: Block length of :func:`modal_innovations`' recursion [samples] and the most modes
-#: it runs at once (the working set, 128 modes x 8 k samples, stays near the caches).
+#: it runs at once (two filters of the bank: the working set, 64 modes x 8 k samples,
+#: about 5 MB at 100 Hz for 2 km, stays near the 4 MB cache; 128 modes took 1.4x as long).
 _BLOCK = 64
-_MODES_PER_PASS = 128
+_MODES_PER_PASS = 64
+
+
+def _interleaved(a: np.ndarray) -> np.ndarray:
+    """A complex (r, c) array as a real (r, 2 c) one, columns re, im, re, im, ...: a
+    real matrix times it, viewed as complex, is the product with ``a``."""
+    out = np.empty((a.shape[0], 2 * a.shape[1]))
+    out[:, 0::2] = a.real
+    out[:, 1::2] = a.imag
+    return out
 
 
 def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
@@ -333,12 +351,14 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
     ``z[k] = mu z[k-1] + g[k-1]`` with ``g = forcing @ y``, and
     ``nu = y - Re(output @ z)`` (:class:`SteadyStateFilter`).  Instead of one
     :func:`scipy.signal.lfilter` per mode, the modes of all filters run
-    together: time is cut into blocks of ``_BLOCK`` samples laid side by side,
-    so one vector operation advances every mode in every block by one sample;
-    the block ends then carry over, ``s[b] = mu^L s[b-1] + end[b-1]``, and
-    ``mu^(j+1) s[b-1]`` is added at sample j of block b.  The same sums as the
-    sequential recursion in another order (only non-negative powers of
-    ``|mu| < 1``: no growth), equal to it within rounding.
+    together: time is cut into blocks of ``_BLOCK`` samples laid side by side.
+    First each block's end state from a zero start,
+    ``e[b] = sum_j mu^(L-1-j) g[b L + j]``, one matrix product for all blocks;
+    then the states entering the blocks, ``s[b] = mu^L s[b-1] + e[b-1]``; then
+    every mode in every block is advanced from its entering state by one vector
+    operation per sample.  The same sums as the sequential recursion in
+    another order (only non-negative powers of ``|mu| < 1``: no growth), equal
+    to it within rounding.
 
     Parameters
     ----------
@@ -357,9 +377,11 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
     L = _BLOCK
     nb = max(1, -(-n // L))
     # The input one sample late (the prior at k uses y up to k - 1), zero-padded to
-    # nb * L, sample k = b L + j stored at row j nb + b.
+    # nb * L: by block (nb, L m) for the block ends, and with sample k = b L + j at
+    # row j nb + b for the recursion.
     late = np.zeros((nb * L, m))
     late[1:n] = y[:, :n - 1].T
+    by_block = late.reshape(nb, L * m)
     late = late.reshape(nb, L, m).transpose(1, 0, 2).reshape(L * nb, m)
     out: list[np.ndarray] = []
     start = 0
@@ -371,19 +393,27 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
             stop += 1
         group = filters[start:stop]
         mu = np.concatenate([f.mu for f in group])
-        z = (late @ np.concatenate([f.forcing for f in group]).T).reshape(L, nb, modes)
-        buf = np.empty((nb, modes), dtype=complex)
-        for j in range(1, L):  # within each block, from a zero start
-            np.multiply(z[j - 1], mu, out=buf)
-            z[j] += buf
+        forcing = np.concatenate([f.forcing for f in group])  # (modes, m)
+        # Real inputs times complex coefficients as real products on the interleaved
+        # (re, im) view (numpy's mixed real-complex matmul does not call BLAS: 5x slower).
+        g = (late @ _interleaved(forcing.T)).view(complex).reshape(L, nb, modes)
+        # Block ends from a zero start: e[b] = sum_{j, c} y_late[b L + j, c] forcing[:, c]
+        # mu^(L-1-j), one product with the powers folded into the forcing.
         power = np.cumprod(np.broadcast_to(mu, (L, modes)), axis=0)  # mu^(j+1)
+        fold = np.empty((L, m, modes), dtype=complex)
+        fold[-1] = forcing.T
+        fold[:-1] = power[L - 2::-1, None, :] * forcing.T[None]
+        ends = (by_block @ _interleaved(fold.reshape(L * m, modes))).view(complex)
         carry = np.zeros((nb, modes), dtype=complex)  # state entering each block
         for b in range(1, nb):
             np.multiply(carry[b - 1], power[-1], out=carry[b])
-            carry[b] += z[-1, b - 1]
-        for j in range(L):
-            np.multiply(carry, power[j], out=buf)
-            z[j] += buf
+            carry[b] += ends[b - 1]
+        # Each block from its entering state: z[j] = mu z[j-1] + g[j], z[-1] = carry.
+        buf = np.multiply(carry, mu, out=carry)
+        g[0] += buf
+        for j in range(1, L):
+            np.multiply(g[j - 1], mu, out=buf)
+            g[j] += buf
         # Re(output @ z) of every filter as one real product on the interleaved
         # (re, im) view of z, with the outputs block-diagonal (one block per filter).
         W = np.zeros((2 * modes, m * len(group)))
@@ -393,7 +423,7 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
             W[2 * col:2 * (col + k):2, m * i:m * (i + 1)] = f.output.real.T
             W[2 * col + 1:2 * (col + k):2, m * i:m * (i + 1)] = -f.output.imag.T
             col += k
-        hx = (z.reshape(L * nb, modes).view(float) @ W).reshape(L, nb, len(group), m)
+        hx = (g.reshape(L * nb, modes).view(float) @ W).reshape(L, nb, len(group), m)
         hx = hx.transpose(2, 3, 1, 0).reshape(len(group), m, nb * L)[:, :, :n]
         out += list(y - hx)
         start = stop
