@@ -96,12 +96,14 @@ first = next(i for i in range(spec.n_records)
              if spec.cell(i)["state"].failed == "21" and spec.cell(i)["state"].level == 0.4)
 records = [record_for(spec, first + k) for k in range(n)]
 det = make_detector("kalman").fit(None)
-times, verdicts = [], []
+times, cpu, verdicts = [], [], []
 for r in records:
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     verdicts.append(det.detect([r])[0])
     times.append(time.perf_counter() - start)
-print(json.dumps({"cold_s": times[0], "warm": times[1:], "damper": verdicts[0].damper,
+    cpu.append(time.process_time() - start_cpu)
+print(json.dumps({"cold_s": times[0], "warm": times[1:], "cold_cpu_s": cpu[0],
+                  "warm_cpu": cpu[1:], "damper": verdicts[0].damper,
                   "remaining_fraction": verdicts[0].remaining_fraction}))
 """
 
@@ -229,14 +231,21 @@ def main(argv=None) -> dict:
                 warm = statistics.median(t for r in runs[key] for t in r["warm"])
                 figures[key] = {"cold_s": cold, "warm_s": warm, "damper": runs[key][0]["damper"],
                                 "remaining_fraction": runs[key][0]["remaining_fraction"]}
+                if all("warm_cpu" in r for r in runs[key]):  # CPU time: less load-dependent
+                    figures[key]["warm_cpu_s"] = statistics.median(
+                        t for r in runs[key] for t in r["warm_cpu"])
+                cpu = figures[key].get("warm_cpu_s")
                 print(f"  {label:24s} {cold:10.3f} {warm:10.3f}  {runs[key][0]['damper']} "
-                      f"({runs[key][0]['remaining_fraction']:.2f} of c_b)")
+                      f"({runs[key][0]['remaining_fraction']:.2f} of c_b)"
+                      + ("" if cpu is None else f"  warm CPU {cpu:.3f} s"))
             b, n = figures["before"], figures["now"]
             out["kalman_before_now"] = {**figures, "speedup_warm": b["warm_s"] / n["warm_s"],
                                         "speedup_cold": b["cold_s"] / n["cold_s"],
                                         "before_revision": args.before}
             print(f"  speed-up: {b['warm_s'] / n['warm_s']:.2f}x warm, "
-                  f"{b['cold_s'] / n['cold_s']:.2f}x cold")
+                  f"{b['cold_s'] / n['cold_s']:.2f}x cold"
+                  + (f", {b['warm_cpu_s'] / n['warm_cpu_s']:.2f}x warm CPU time"
+                     if "warm_cpu_s" in b and "warm_cpu_s" in n else ""))
     if fast and base:
         out["kalman_filterpy_ratio"] = {"cold": base["cold_s"] / fast["cold_s"],
                                         "warm": base["warm_s"] / fast["warm_s"]}
