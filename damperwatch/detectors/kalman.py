@@ -171,9 +171,21 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
 
 # The bank's models share their parts: the 31 models of one bank have one track model,
 # and every bank of a detector the same 31 (bogie, damper state) pairs.  Cached as they
-# are (read, never written), so the models are built from the very same arrays.
-_state_space = lru_cache(maxsize=128)(state_space)
-_track_input_model = lru_cache(maxsize=64)(track_input_model)
+# are, read-only, so the models are built from the very same arrays.
+@lru_cache(maxsize=128)
+def _state_space(params: BogieParameters, damper: DamperState):
+    ss = state_space(params, damper)
+    for a in (ss.A, ss.B, ss.C, ss.D):
+        a.setflags(write=False)
+    return ss
+
+
+@lru_cache(maxsize=64)
+def _track_input_model(*args):
+    track = track_input_model(*args)
+    for a in (track.A, track.G, track.Qc, track.E):
+        a.setflags(write=False)
+    return track
 
 
 @lru_cache(maxsize=512)
