@@ -407,7 +407,8 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
         mu = np.concatenate([f.mu for f in group])
         forcing = np.concatenate([f.forcing for f in group])  # (modes, m)
         # Real inputs times complex coefficients as real products on the interleaved
-        # (re, im) view (numpy's mixed real-complex matmul does not call BLAS: 5x slower).
+        # (re, im) view: numpy's mixed real-complex matmul casts the real operand and
+        # multiplies in complex arithmetic, twice the work (measured 1.3-2x slower).
         g = (late @ _interleaved(forcing.T)).view(complex).reshape(L, nb, modes)
         # Block ends from a zero start: e[b] = sum_{j, c} y_late[b L + j, c] forcing[:, c]
         # mu^(L-1-j), one product with the powers folded into the forcing.
