@@ -15,6 +15,7 @@ from damperwatch.datasets.spec import Range
 from damperwatch.datasets.store import open_dataset
 from damperwatch.detectors.base import LABELS, DamperDetector
 from damperwatch.detectors.evaluation import (
+    batch_length,
     evaluate,
     format_report,
     hard_conditions_spec,
@@ -210,6 +211,31 @@ def test_dataset_and_record_list_give_the_same_result(dataset):
     a, b = from_file["detectors"]["c"], from_list["detectors"]["c"]
     assert a["confusion"] == b["confusion"]
     assert a["severity_mae"] == pytest.approx(b["severity_mae"])
+
+
+def test_batches_shrink_so_that_every_worker_gets_some():
+    assert batch_length(60, 64, n_jobs=1) == 64
+    assert batch_length(60, 64, n_jobs=2) == 8  # 4 batches per worker
+    assert batch_length(10_000, 64, n_jobs=2) == 64  # never above batch_size
+    assert batch_length(3, 64, n_jobs=2) == 1
+
+
+def test_result_does_not_depend_on_the_batching(dataset):
+    # What makes the smaller batches of n_jobs > 1 safe: every figure but the timing
+    # is the same for one 64-record batch and batches of 4.
+    from damperwatch.detectors.rms import RMSDetector
+
+    with open_dataset(dataset) as ds:
+        indices = np.arange(0, len(ds), 2)
+        det = RMSDetector().fit(None)
+        one, many = (evaluate({"rms": det}, ds, indices=indices, batch_size=b)
+                     for b in (64, 4))
+    for result in (one, many):
+        for metrics in result["detectors"].values():
+            metrics.pop("seconds_per_record", None)
+    assert len(indices) > 4
+    assert json.dumps(one, sort_keys=True, default=str) == \
+        json.dumps(many, sort_keys=True, default=str)
 
 
 def test_train_and_evaluate_commands(tmp_path, dataset, capsys):

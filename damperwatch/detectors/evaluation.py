@@ -39,6 +39,7 @@ __all__ = [
     "SPEED_BIN",
     "TARGETS",
     "TARGET_SPEEDS",
+    "batch_length",
     "evaluate",
     "format_report",
     "hard_conditions_spec",
@@ -190,6 +191,43 @@ def _batches(data, indices, batch_size: int) -> Iterator[list[Record]]:
         yield batch
 
 
+#: Batches per worker when ``evaluate`` runs on several: enough to share the records
+#: evenly (one 64-record batch kept a 60-record evaluation on one worker).
+BATCHES_PER_WORKER = 4
+
+
+def batch_length(n_records: int, batch_size: int, n_jobs: int = 1) -> int:
+    """Records per detector call of :func:`evaluate`: ``batch_size``, fewer for many workers.
+
+    With one process every batch is ``batch_size`` records.  With ``n_jobs``
+    workers (joblib; -1 = all cores) a batch holds at most
+    ``ceil(n_records / (BATCHES_PER_WORKER * workers))`` records, so that each
+    worker gets about ``BATCHES_PER_WORKER`` batches.  A record's result does
+    not depend on the batch it is scored in.
+
+    Parameters
+    ----------
+    n_records : int
+        Records to score.
+    batch_size : int
+        Most records per call.
+    n_jobs : int
+        Worker processes.
+
+    Returns
+    -------
+    int
+        Records per batch, >= 1.
+    """
+    if n_jobs == 1:
+        return max(1, int(batch_size))
+    from joblib import effective_n_jobs
+
+    workers = max(1, effective_n_jobs(n_jobs))
+    share = -(-int(n_records) // (BATCHES_PER_WORKER * workers))
+    return max(1, min(int(batch_size), share))
+
+
 def _run_batch(detector: DamperDetector, records: list[Record], failed: np.ndarray) -> dict:
     # One scoring pass per record: the verdicts and the severity of the true damper come
     # from the same evidence (``detect`` followed by ``remaining_fraction`` scored every
@@ -310,7 +348,9 @@ def evaluate(
     speeds : (float, float)
         Speed range [km/h] over which the targets are checked.
     batch_size : int
-        Records per detector call.
+        Most records per detector call.  With ``n_jobs`` other than 1 the
+        batches are made smaller when needed, so that every worker gets a few
+        (:func:`batch_length`); results do not depend on the batching.
     n_jobs : int
         Worker processes (joblib) over batches.
     overwrite : bool
@@ -368,6 +408,7 @@ def evaluate(
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     failed_sorted = truth["failed"][order]
+    batch_size = batch_length(len(use), batch_size, n_jobs)
     bounds = np.arange(0, len(use), batch_size)
     result = {"n_records": len(use), "n_excluded": int((~single).sum()),
               "label_counts": {lab: int(np.sum(truth["failed"] == lab)) for lab in LABELS},
