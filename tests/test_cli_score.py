@@ -96,6 +96,18 @@ def test_one_bad_file_does_not_stop_the_others(files, capsys):
     assert "Traceback" not in captured.err
 
 
+def test_two_workers_print_what_one_prints(files, capsys):
+    order = [files["bad"], files["healthy"], files["missing"], files["failed21"]]
+    outputs = []
+    for jobs in ("1", "2"):
+        code = main(["score", *order, "--speed", str(SPEED), "--json", "--jobs", jobs])
+        outputs.append((code, capsys.readouterr()))
+    (code1, one), (code2, two) = outputs
+    assert code1 == code2 == 2
+    assert two.out == one.out and two.err == one.err
+    assert [d["file"] for d in _json_lines(two.out)] == order
+
+
 def test_missing_point_is_named(files, capsys):
     code = main(["score", files["front"], "--speed", str(SPEED), "--points", "B21,B22"])
     err = capsys.readouterr().err

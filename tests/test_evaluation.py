@@ -238,6 +238,20 @@ def test_result_does_not_depend_on_the_batching(dataset):
         json.dumps(many, sort_keys=True, default=str)
 
 
+def test_two_workers_give_the_result_of_one(dataset):
+    from damperwatch.detectors.rms import RMSDetector
+
+    with open_dataset(dataset) as ds:
+        indices = np.arange(0, len(ds), 2)
+        det = RMSDetector().fit(None)
+        one, two = (evaluate({"rms": det}, ds, indices=indices, n_jobs=j) for j in (1, 2))
+    for result in (one, two):
+        for metrics in result["detectors"].values():
+            metrics.pop("seconds_per_record", None)
+    assert json.dumps(one, sort_keys=True, default=str) == \
+        json.dumps(two, sort_keys=True, default=str)
+
+
 def test_train_and_evaluate_commands(tmp_path, dataset, capsys):
     model = tmp_path / "clf.skops"
     assert main(["train", str(dataset), "--detector", "classifier", "-o", str(model)]) == 0

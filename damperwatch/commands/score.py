@@ -265,7 +265,7 @@ def _add_scale_arguments(p: argparse.ArgumentParser) -> None:
                         "bounded for hours of record); one line per window with its start "
                         "and end in s and m, then the whole file")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="files scored in parallel (joblib processes; -1 = all cores; "
+                   help="files scored in parallel (worker processes; -1 = all cores; "
                         "default 1); output in the order given")
     p.add_argument("--dask", metavar="ADDRESS",
                    help="score the files on this Dask scheduler (pip install "
@@ -405,8 +405,9 @@ def score_files(detector, files: list[str], speed_kmh: float | None = None,
     options : dict, optional
         ``read_csv`` keyword arguments (:func:`read_options`).
     jobs : int
-        Files scored in parallel by joblib processes (-1: all cores); the
-        output order is the order of ``files`` whatever the workers.
+        Files scored in parallel by worker processes (-1: all cores; forked
+        from this one on Linux, joblib's otherwise); the output order is the
+        order of ``files`` whatever the workers.
     dask : str, optional
         Address of a Dask scheduler to score on instead (``joblib``'s dask backend).
     history : HistoryWriter, optional
@@ -452,13 +453,18 @@ def score_files(detector, files: list[str], speed_kmh: float | None = None,
 
 def _map_files(detector, files: list[str], options: dict, jobs: int, dask: str | None,
                history: tuple = (False, None)) -> list[dict]:
-    """``_score_one`` over the files, serially, with joblib processes, or on Dask."""
+    """``_score_one`` over the files: serially, in forked workers, joblib's, or on Dask."""
     from damperwatch.exceptions import ParameterError
 
     if jobs == 0:
         raise ParameterError("--jobs must be a non-zero integer (-1 = all cores)")
     if dask is None and (jobs == 1 or len(files) == 1):
         return [_score_one(detector, path, options, history) for path in files]
+    from damperwatch._forkmap import forked_map, use_fork, workers_for
+
+    if dask is None and use_fork(jobs):  # the workers inherit the detector
+        return forked_map(_score_one, ((path, options, history) for path in files),
+                          min(workers_for(jobs), len(files)), shared=detector)
     import joblib
 
     tasks = (joblib.delayed(_score_one)(detector, path, options, history) for path in files)

@@ -221,9 +221,9 @@ def batch_length(n_records: int, batch_size: int, n_jobs: int = 1) -> int:
     """
     if n_jobs == 1:
         return max(1, int(batch_size))
-    from joblib import effective_n_jobs
+    from damperwatch._forkmap import workers_for
 
-    workers = max(1, effective_n_jobs(n_jobs))
+    workers = workers_for(n_jobs)
     share = -(-int(n_records) // (BATCHES_PER_WORKER * workers))
     return max(1, min(int(batch_size), share))
 
@@ -352,7 +352,10 @@ def evaluate(
         batches are made smaller when needed, so that every worker gets a few
         (:func:`batch_length`); results do not depend on the batching.
     n_jobs : int
-        Worker processes (joblib) over batches.
+        Worker processes over batches (-1 = all cores): forked from this one
+        on Linux (:mod:`damperwatch._forkmap`; they inherit the detectors),
+        joblib's otherwise or inside a ``joblib.parallel_config`` of another
+        backend.  The same results for any number.
     overwrite : bool
         Replace existing output files.
 
@@ -413,10 +416,19 @@ def evaluate(
     result = {"n_records": len(use), "n_excluded": int((~single).sum()),
               "label_counts": {lab: int(np.sum(truth["failed"] == lab)) for lab in LABELS},
               "detectors": {}}
+    from damperwatch._forkmap import forked_map, use_fork, workers_for
+
+    forked = use_fork(n_jobs)
     for name, det in named.items():
-        parts = Parallel(n_jobs=n_jobs)(
-            delayed(_run_batch)(det, batch, failed_sorted[b:b + batch_size])
-            for b, batch in zip(bounds, _batches(data, use[order], batch_size)))
+        batches = zip(bounds, _batches(data, use[order], batch_size))
+        if forked:  # the workers inherit the detector (see damperwatch._forkmap)
+            parts = forked_map(_run_batch, ((batch, failed_sorted[b:b + batch_size])
+                                            for b, batch in batches),
+                               workers_for(n_jobs), shared=det)
+        else:
+            parts = Parallel(n_jobs=n_jobs)(
+                delayed(_run_batch)(det, batch, failed_sorted[b:b + batch_size])
+                for b, batch in batches)
         out = {key: np.concatenate([p[key] for p in parts])[inverse] for key in parts[0]
                if key != "seconds"}
         out["seconds"] = sum(p["seconds"] for p in parts)
