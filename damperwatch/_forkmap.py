@@ -58,7 +58,13 @@ def use_fork(n_jobs: int) -> bool:
 
 
 def workers_for(n_jobs: int) -> int:
-    """Worker processes for ``n_jobs`` (joblib's rule: -1 = all cores, -2 = all but one)."""
+    """Worker processes for ``n_jobs`` (joblib's rule: -1 = all cores, -2 = all but one).
+
+    Parameters
+    ----------
+    n_jobs : int
+        Worker processes asked for.
+    """
     from joblib import effective_n_jobs
 
     return max(1, effective_n_jobs(n_jobs))
