@@ -116,6 +116,8 @@ from damperwatch.datasets import DatasetSpec
 G.keep_large_arrays_mapped()
 spec = SPEC
 compression = "blosc2-lz4"
+if hasattr(G, "check_feasible"):
+    G.check_feasible(spec)
 if hasattr(G, "_prepare_fork"):
     G._prepare_fork(spec, compression)
 indices = list(range(0, spec.n_records, 15))
@@ -327,7 +329,11 @@ def part_instructions(codes: dict[str, Path], tmp: Path) -> list[dict]:
     30 records of the run (every 15th: all speeds and damper states) simulated
     and encoded (``_compute_batch``, default compression) once, then three
     times; the difference over 60 records is the warm cost of a record, start-up,
-    model builds and plans excluded.  Needs ``valgrind``; about 3 minutes per code.
+    model builds and plans excluded.  A run with no pass gives the start-up to
+    where ``generate`` forks (imports, spec, feasibility check, encoder); the
+    one-pass run less that and 30 warm records is the warm-up of a process
+    (models, chirp-z plans, scan tables: what every forked worker builds for
+    itself).  Needs ``valgrind``; about 4 minutes per code.
     """
     import shutil
 
@@ -343,12 +349,17 @@ def part_instructions(codes: dict[str, Path], tmp: Path) -> list[dict]:
         # of the two runs loses that).
         subprocess.run([sys.executable, "-c", _INSTRUCTIONS_CHILD.replace(
             "SPEC", _SPEC.format(r=3)), "0"], env=_env(code), cwd=tmp, check=True)
-        one, three = (_callgrind_total(code, tmp, p) for p in (1, 3))
-        r = {"code": name, "instructions_per_record": (three - one) / 60,
-             "one_pass_total": one}
+        zero, one, three = (_callgrind_total(code, tmp, p) for p in (0, 1, 3))
+        per_record = (three - one) / 60
+        r = {"code": name, "instructions_per_record": per_record,
+             "one_pass_total": one, "start_total": zero,
+             "warm_up": one - zero - 30 * per_record}
         rows.append(r)
-        print(f"  {name:<5}{r['instructions_per_record'] / 1e6:8.2f} million per record "
-              f"(whole one-pass process {one / 1e6:.0f} million)")
+        print(f"  {name:<5}{per_record / 1e6:8.2f} million per record "
+              f"(whole one-pass process {one / 1e6:.0f} million; start-up to the fork "
+              f"{zero / 1e6:.0f} million = {zero / per_record:.0f} records; warm-up of a "
+              f"process, first pass less a warm one, {r['warm_up'] / 1e6:.0f} million = "
+              f"{r['warm_up'] / per_record:.1f} records)")
     return rows
 
 

@@ -215,6 +215,20 @@ def test_write_read_round_trip_is_exact_in_float32_and_keeps_speed_and_lead_in(t
     assert back.rms() == pytest.approx(rec.rms(), rel=1e-8)
 
 
+def test_blank_comment_and_indented_lines_inside_the_data(tmp_path):
+    # Lines that are not data are skipped wherever they are, indented rows are data,
+    # and an error still names the file's own line number.
+    rows = _good_rows()
+    clean = read_csv(_csv(tmp_path / "clean.csv", HEADER, rows), speed_kmh=140.0)
+    odd = [*rows[:100], "", "   ", "# a note", "  # an indented note", *rows[100:]]
+    odd[200] = "  " + odd[200]
+    back = read_csv(_csv(tmp_path / "odd.csv", HEADER, odd), speed_kmh=140.0)
+    assert back.accelerations.tobytes() == clean.accelerations.tobytes()
+    odd[300] = odd[300].replace(",", ";", 1)  # file line 302: the header is line 1
+    with pytest.raises(InputDataError, match="line 302 has 5 fields"):
+        read_csv(_csv(tmp_path / "bad.csv", HEADER, odd), speed_kmh=140.0)
+
+
 def test_exported_dataset_record_reads_back_identical(tmp_path):
     spec = DatasetSpec(corners=("21",), levels=(0.0,), length=1000.0)
     ds_path = generate(spec, tmp_path / "ds.h5")

@@ -14,7 +14,6 @@ problem (see ``docs/datasets.md``).
 
 from __future__ import annotations
 
-import io
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -349,13 +348,60 @@ def _parse_header(lines, columns, required, fs, where):
     return names, mapped, points
 
 
+#: First characters of a line that is data for sure (not blank, not a comment): such
+#: lines skip the full test of :func:`_is_content` (most of the reading time otherwise).
+_DATA_START = frozenset("0123456789+-.")
+
+
+def _is_content(line: str) -> bool:
+    """A line that is neither blank nor a ``#`` comment."""
+    return line[:1] in _DATA_START or bool(line.strip() and not line.lstrip().startswith("#"))
+
+
+class _Rows(Sequence):
+    """``(line number, line)`` of the content lines of a text, made only when asked for.
+
+    Reading a 2 km record (25 000 lines) built a tuple per line for the error
+    messages that name a line; this keeps the lines and the indices of the
+    content lines, and hands the lines to ``np.loadtxt`` as a list.
+
+    Parameters
+    ----------
+    lines : list of str
+        All lines of the text.
+    index : list of int
+        0-based indices of the content lines, ascending.
+    """
+
+    def __init__(self, lines: list[str], index: list[int]) -> None:
+        self.lines, self.index = lines, index
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return _Rows(self.lines, self.index[k])
+        i = self.index[k]
+        return i + 1, self.lines[i]
+
+    def texts(self) -> list[str]:
+        """The lines themselves (a slice of ``lines`` when they are consecutive)."""
+        if not self.index:
+            return []
+        first, last = self.index[0], self.index[-1]
+        if last - first + 1 == len(self.index):
+            return self.lines[first:last + 1]
+        return [self.lines[i] for i in self.index]
+
+
 def _parse_table(rows, names, mapped, where) -> np.ndarray:
     """The data rows as a float array, shape (n_samples, n_columns), finite where used."""
     if not rows:
         raise InputDataError(f"{where} has a header but no data rows")
+    texts = rows.texts() if isinstance(rows, _Rows) else [line for _, line in rows]
     try:
-        data = np.loadtxt(io.StringIO("\n".join(line for _, line in rows)), delimiter=",",
-                          ndmin=2, dtype=float)
+        data = np.loadtxt(texts, delimiter=",", ndmin=2, dtype=float)
     except ValueError:
         raise InputDataError(f"{where}: {_first_bad_cell(rows, names)}") from None
     if data.shape[1] != len(names):
@@ -542,13 +588,13 @@ def read_csv(
     path = Path(path)
     where = f"CSV file {str(path)!r}"
     text = _read_text(path, where)
-    numbered = list(enumerate(text.splitlines(), start=1))
-    lines = [(n, line) for n, line in numbered
-             if line.strip() and not line.lstrip().startswith("#")]
+    all_lines = text.splitlines()
+    lines = _Rows(all_lines, [i for i, line in enumerate(all_lines) if _is_content(line)])
     if not lines:
         raise InputDataError(f"{where} is empty; expected a header line such as "
                              f"{TIME_COLUMN},B,B11,B12,B21,B22 and one row per sample")
-    header = parse_metadata([(n, line) for n, line in numbered[:lines[0][0] - 1]
+    header = parse_metadata([(n, line) for n, line in enumerate(all_lines[:lines[0][0] - 1],
+                                                                start=1)
                              if line.lstrip().startswith("#")], where)
     names, mapped, points = _parse_header(lines, columns, required, fs, where)
     rows = lines[1:]
