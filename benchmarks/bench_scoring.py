@@ -24,7 +24,7 @@ REV`` every command also runs with the package of git revision REV (``git archiv
 on ``PYTHONPATH``), interleaved with this tree's, so the two are compared in one run.
 
 Usage: ``python benchmarks/bench_scoring.py [--detector rms kalman classifier]
-[--part evaluate score] [--baseline REV] [--json FILE]``.  Every command runs from
+[--part evaluate score] [--baseline REV] [--repeat N] [--json FILE]``.  Every command runs from
 compiled bytecode, as an installed package does (written by an untimed warm-up run).
 
 Measured 2026-12-16, 10:38 UTC (``--detector rms --part evaluate --baseline 0fcc070``,
@@ -72,6 +72,12 @@ def baseline_tree(rev: str, tmp: Path) -> Path:
 #: Folder of the compiled bytecode of every code's modules (set in main): the commands
 #: run from bytecode, as an installed package does, not compiling every module at start.
 _PYCACHE: Path | None = None
+
+
+def best(args: list[str], cwd: Path, code: Path | None, repeat: int) -> tuple[float, float]:
+    """The fastest of ``repeat`` runs of ``damperwatch ARGS``: (least wall s, least CPU s)."""
+    runs = [cli(args, cwd, code) for _ in range(repeat)]
+    return min(r[0] for r in runs), min(r[1] for r in runs)
 
 
 def cli(args: list[str], cwd: Path, code: Path | None = None) -> tuple[float, float]:
@@ -130,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", metavar="REV",
                         help="also run every command with the package of this git revision")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="run every command this many times, take the fastest (wall and "
+                             "CPU separately)")
     args = parser.parse_args(argv)
     print(f"evaluate / score throughput; {os.cpu_count()} CPU(s), load {_load():.1f}")
     rows: list[dict] = []
@@ -161,9 +170,10 @@ def main(argv: list[str] | None = None) -> int:
             for det in args.detector:
                 for jobs in (1, 2):
                     for name, code in codes.items():
-                        runs = [cli(["evaluate", "ds.h5", "--detector", det, *model.get(det, []),
-                                     "--max-records", str(n), "--jobs", str(jobs), "-o",
-                                     f"ev-{name}-{det}-{jobs}-{n}"], tmp, code)
+                        runs = [best(["evaluate", "ds.h5", "--detector", det,
+                                      *model.get(det, []), "--max-records", str(n), "--jobs",
+                                      str(jobs), "-o", f"ev-{name}-{det}-{jobs}-{n}",
+                                      "--overwrite"], tmp, code, args.repeat)
                                 for n in (10, 60)]
                         rows.append(_row(f"evaluate {det}" + (f" ({name})" if args.baseline
                                                                else ""),
@@ -177,9 +187,9 @@ def main(argv: list[str] | None = None) -> int:
             for det in args.detector:
                 for jobs in (1, 2):
                     for name, code in codes.items():
-                        runs = [cli(["score", "--speed", "140", "--detector", det,
-                                     *model.get(det, []), "--json", "--jobs", str(jobs),
-                                     *files[:n]], tmp, code)
+                        runs = [best(["score", "--speed", "140", "--detector", det,
+                                      *model.get(det, []), "--json", "--jobs", str(jobs),
+                                      *files[:n]], tmp, code, args.repeat)
                                 for n in (5, 30)]
                         rows.append(_row(f"score {det}" + (f" ({name})" if args.baseline
                                                             else ""),
