@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import sys
 import time
 import zlib
 from collections.abc import Sequence
@@ -49,6 +50,28 @@ __all__ = ["COMMIT_INTERVAL", "DatasetWriter"]
 
 #: Seconds between commits (labels, flush, fsync, done flags) of finished records.
 COMMIT_INTERVAL = 1.0
+
+
+def _writeback_starter():
+    """Linux's ``sync_file_range``, to start writing a file's dirty pages without waiting.
+
+    Returns the C function, or None where it is not available.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        import ctypes
+
+        function = ctypes.CDLL(None, use_errno=True).sync_file_range
+    except (OSError, AttributeError):
+        return None
+    function.argtypes = [ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint]
+    function.restype = ctypes.c_int
+    return function
+
+
+#: ``SYNC_FILE_RANGE_WRITE``: start the writeback of the dirty pages, do not wait for it.
+_SYNC_FILE_RANGE_WRITE = 2
 
 
 def _not_resumable(exc: Exception) -> DamperwatchError:
@@ -124,6 +147,7 @@ class DatasetWriter:
         self._pending: list[tuple[int, tuple, int]] = []
         self._last_commit = time.monotonic()
         self._fd = os.open(self.path, os.O_RDONLY)
+        self._writeback = _writeback_starter()
         self._mark_open(1)
 
     def _mark_open(self, value: int) -> None:
@@ -231,6 +255,12 @@ class DatasetWriter:
             ``zlib.crc32(chunk)`` if already computed (by the worker).
         """
         self._acc.id.write_direct_chunk((int(index), 0, 0), chunk, filter_mask=0)
+        if self._writeback is not None:
+            # The chunk starts on its way to the disk now: a commit's fsync then waits
+            # for the last few chunks only, not for everything since the last commit
+            # (the final commit is in series with the whole run).  Advisory: the
+            # commits' fsync is what makes records durable.
+            self._writeback(self._fd, 0, 0, _SYNC_FILE_RANGE_WRITE)
         self._pending.append((int(index), tuple(labels),
                               zlib.crc32(chunk) if crc is None else int(crc)))
         if time.monotonic() - self._last_commit >= COMMIT_INTERVAL:
