@@ -28,6 +28,11 @@ compression, writing included.  Parts (``--part``, default all):
             about 3 minutes per code): 30 records of the run simulated and encoded
             in one process once and three times, the difference over 60 records;
             the one figure the load of a shared machine does not move.
+``timeline``  One run of the command (this code) with timestamps, ``--jobs 2`` then
+            ``--jobs 1`` (``--repeat`` times): the serial start before the first
+            worker batch, how busy the workers are and how much of that is CPU,
+            the parent's CPU and commits, the tail after the last batch (not run
+            by default).
 
 The machine is shared: wall-clock rates depend on the load, so every figure
 comes with the load average, and the quiet-machine rate is *estimated* from CPU
@@ -123,6 +128,49 @@ if hasattr(G, "_prepare_fork"):
 indices = list(range(0, spec.n_records, 15))
 for _ in range(int(sys.argv[1])):
     G._compute_batch(spec, indices, compression)
+"""
+
+#: The console script's run of the issue's command with timestamps (``time.time()``
+#: less the start the bench passes in), per process into ``LOG_DIR/<pid>.txt``: the
+#: parent's phases and every worker batch's start, wall and CPU seconds.
+_TIMELINE_CHILD = """
+import os, resource, sys, time
+T0, LOG = float(sys.argv[1]), sys.argv[2]
+def mark(what):
+    with open(os.path.join(LOG, f"{os.getpid()}.txt"), "a") as fh:
+        fh.write(f"{time.time() - T0:.4f} {what}\\n")
+mark("start")
+import damperwatch.cli as cli
+import damperwatch.datasets.generate
+import damperwatch.datasets.writer as W
+G = sys.modules["damperwatch.datasets.generate"]
+mark("imported")
+batch = G._compute_batch
+def timed_batch(spec, indices, compression, slots=None):
+    t, c = time.time(), time.process_time()
+    out = batch(spec, indices, compression, slots)
+    mark(f"batch {len(indices)} {t - T0:.4f} {time.time() - t:.4f} {time.process_time() - c:.4f}")
+    return out
+G._compute_batch = timed_batch
+def wrap(owner, name, label):
+    inner = getattr(owner, name)
+    def outer(*args, **kwargs):
+        mark(label + " start")
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            mark(label + " end")
+    setattr(owner, name, outer)
+wrap(G._ForkedPool, "__init__", "pool")
+wrap(W.DatasetWriter, "commit", "commit")
+wrap(W.DatasetWriter, "finish", "finish")
+exit_ = os._exit
+def quick_exit(code):
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    mark(f"cpu {usage.ru_utime + usage.ru_stime:.4f}")
+    exit_(code)
+os._exit = quick_exit  # the console script's end, and a forked worker's
+cli.console_main(sys.argv[3:])
 """
 
 _MEMORY_CHILD = """
@@ -363,6 +411,63 @@ def part_instructions(codes: dict[str, Path], tmp: Path) -> list[dict]:
     return rows
 
 
+def part_timeline(tmp: Path, jobs: int = 2) -> dict:
+    """Where the wall time of one ``--jobs J`` run of the issue's command goes.
+
+    The console script runs with timestamps (:data:`_TIMELINE_CHILD`): the
+    serial start (interpreter, imports, checks, fork) until the first worker
+    batch starts, how busy the workers are from then on (the sum of their
+    batches' wall time over the span: below 100 % when they wait for the
+    parent to free a slot, or for a task), their CPU against that wall time
+    (below it when another process has the core), the parent's CPU, the
+    commits, and the tail after the last batch.
+    """
+    log = tmp / "timeline"
+    log.mkdir(exist_ok=True)
+    for f in log.iterdir():
+        f.unlink()
+    (tmp / "d.h5").unlink(missing_ok=True)
+    load0 = _load()
+    t0 = time.time()
+    subprocess.run([sys.executable, "-c", _TIMELINE_CHILD, repr(t0), str(log), *ARGS,
+                    "--jobs", str(jobs)], cwd=tmp, env=_env(ROOT), check=True,
+                   stdout=subprocess.DEVNULL)
+    wall = time.time() - t0
+    events = {}
+    for f in log.iterdir():
+        events[int(f.stem)] = [line.split() for line in f.read_text().splitlines()]
+    parent = min(events, key=lambda pid: float(events[pid][0][0]))
+    workers = {pid: [e for e in ev if e[1] == "batch"] for pid, ev in events.items()
+               if pid != parent and any(e[1] == "batch" for e in ev)}
+    if jobs == 1:
+        workers = {parent: [e for e in events[parent] if e[1] == "batch"]}
+    first = min(float(b[3]) for bs in workers.values() for b in bs)
+    last = max(float(b[3]) + float(b[4]) for bs in workers.values() for b in bs)
+    ev = {e[1] + ("" if len(e) < 3 else " " + e[2]): float(e[0]) for e in events[parent]
+          if e[1] != "batch"}
+    commits = [float(b[0]) - float(a[0]) for a, b in zip(events[parent], events[parent][1:])
+               if a[1] == "commit" and a[2] == "start" and b[1] == "commit"]
+    cpu_parent = next(float(e[2]) for e in reversed(events[parent]) if e[1] == "cpu")
+    print(f"\ntimeline of one --jobs {jobs} run ({N_RECORDS} records; load {load0:.1f} -> "
+          f"{_load():.1f}): whole {wall:.2f} s")
+    print(f"  interpreter + imports {ev['imported']:.3f} s; first batch starts at "
+          f"{first:.3f} s (serial start); last batch ends at {last:.3f} s; tail "
+          f"{wall - last:.3f} s")
+    rows = {}
+    for pid, bs in workers.items():
+        busy = sum(float(b[4]) for b in bs)
+        cpu = sum(float(b[5]) for b in bs)
+        rows[pid] = {"batches": len(bs), "busy": busy, "cpu": cpu}
+        print(f"  worker {pid}: {len(bs)} batches, busy {busy:.2f} s of {last - first:.2f} s "
+              f"({busy / (last - first):.0%}), CPU {cpu:.2f} s ({cpu / busy:.0%} of its busy "
+              f"wall)")
+    print(f"  parent CPU {cpu_parent:.2f} s (start-up, writing, commits); commits "
+          f"{', '.join(f'{1e3 * c:.0f}' for c in commits)} ms")
+    return {"jobs": jobs, "wall": wall, "serial_start": first, "last_batch_end": last,
+            "tail": wall - last, "workers": list(rows.values()), "parent_cpu": cpu_parent,
+            "commits": commits, "load_before": load0}
+
+
 def _tree_rss(root: int) -> int:
     """RSS of ``root`` and all its descendants [bytes]."""
     def rss(pid: int) -> int:
@@ -414,7 +519,8 @@ def part_memory(tmp: Path) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", nargs="+", default=["run", "codecs", "shares", "memory"],
-                        choices=["run", "codecs", "shares", "memory", "instructions"])
+                        choices=["run", "codecs", "shares", "memory", "instructions",
+                                 "timeline"])
     parser.add_argument("--baseline", default=BASELINE,
                         help=f"git revision of the old path (default {BASELINE}); 'none' to skip")
     parser.add_argument("--previous", default=PREVIOUS,
@@ -453,6 +559,9 @@ def main(argv: list[str] | None = None) -> int:
             results["memory"] = part_memory(tmp)
         if "instructions" in args.part:
             results["instructions"] = part_instructions(codes, tmp)
+        if "timeline" in args.part:
+            results["timeline"] = [part_timeline(tmp, jobs) for jobs in (2, 1)
+                                   for _ in range(args.repeat)]
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
