@@ -258,3 +258,25 @@ def test_a_killed_writers_file_is_recovered_keeping_only_intact_records(dataset_
         assert not a.killed and a.complete
         assert np.array_equal(a.arrays()[0], b.arrays()[0], equal_nan=True)
     assert not list(tmp_path.glob(".*recovering"))
+
+
+def test_the_writeback_call_is_accepted_by_the_kernel(tmp_path):
+    # DatasetWriter.write starts each chunk's writeback with sync_file_range; a wrong
+    # signature or flag would fail silently (-1, EINVAL) and only cost time, so check it.
+    import os
+    import sys
+
+    from damperwatch.datasets import writer
+
+    start = writer._writeback_starter()
+    if not sys.platform.startswith("linux"):
+        assert start is None
+        return
+    path = tmp_path / "f.bin"
+    path.write_bytes(b"x" * 65536)
+    fd = os.open(path, os.O_RDONLY)  # the writer's own read-only descriptor
+    try:
+        assert start(fd, 0, 0, writer._SYNC_FILE_RANGE_WRITE) == 0
+        assert start(fd, 0, 0, 1 << 20) == -1  # an unknown flag is refused: the call is real
+    finally:
+        os.close(fd)
