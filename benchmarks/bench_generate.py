@@ -63,6 +63,14 @@ Measured 2026-12-16, 14:11 UTC (``--part run --repeat 3 --previous 4c302f8``, lo
 450 records each, range of 3 repeats): whole command ``--jobs 1`` / ``--jobs 2``: new
 87-120 / 92-148 records/s, 4c302f8 87-99 / 133-144, old 37-42 / 32-57; ``--part
 instructions``: 34.1 against 38.5 million instructions per record (4c302f8).
+
+Measured 2026-12-16, 16:15 UTC (``--part run timeline --repeat 3 --previous fed57b4``,
+load 4.2-4.9 from other jobs, 450 records each, range of 3 repeats): whole command
+``--jobs 1`` / ``--jobs 2``: new 92-147 / 114-187 records/s, fed57b4 95-126 / 151-194,
+old 37-47 / 30-34; timeline of ``--jobs 2``: serial start 0.28-0.33 s, workers busy
+97-99 % but on the CPU 51-61 % of that. ``--part instructions``: 34.05 million
+instructions per record, start-up to the fork 775 million (23 records), warm-up of a
+process 302 million (8.9 records).
 """
 
 from __future__ import annotations
