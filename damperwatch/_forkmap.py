@@ -50,8 +50,8 @@ def use_fork(n_jobs: int) -> bool:
     n_jobs : int
         Worker processes asked for (-1 = all cores; 1 = none).
     """
-    if n_jobs == 1 or not fork_available():
-        return False
+    if n_jobs == 1 or not fork_available() or workers_for(n_jobs) == 1:
+        return False  # one worker (e.g. -2 on 2 cores): joblib runs it in this process
     from joblib.parallel import get_active_backend
 
     return type(get_active_backend()[0]).__name__ == "LokyBackend"

@@ -35,5 +35,6 @@ def test_a_task_error_is_raised_in_the_caller():
 
 def test_other_joblib_backends_are_left_to_joblib():
     assert use_fork(2) and not use_fork(1)
+    assert not use_fork(-(os.cpu_count() or 1))  # all cores but all: one worker, no fork
     with joblib.parallel_config(backend="threading"):
         assert not use_fork(2)
