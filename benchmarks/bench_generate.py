@@ -28,6 +28,11 @@ compression, writing included.  Parts (``--part``, default all):
             about 3 minutes per code): 30 records of the run simulated and encoded
             in one process once and three times, the difference over 60 records;
             the one figure the load of a shared machine does not move.
+``timeline``  One run of the command (this code) with timestamps, ``--jobs 2`` then
+            ``--jobs 1`` (``--repeat`` times): the serial start before the first
+            worker batch, how busy the workers are and how much of that is CPU,
+            the parent's CPU and commits, the tail after the last batch (not run
+            by default).
 
 The machine is shared: wall-clock rates depend on the load, so every figure
 comes with the load average, and the quiet-machine rate is *estimated* from CPU
@@ -58,6 +63,14 @@ Measured 2026-12-16, 14:11 UTC (``--part run --repeat 3 --previous 4c302f8``, lo
 450 records each, range of 3 repeats): whole command ``--jobs 1`` / ``--jobs 2``: new
 87-120 / 92-148 records/s, 4c302f8 87-99 / 133-144, old 37-42 / 32-57; ``--part
 instructions``: 34.1 against 38.5 million instructions per record (4c302f8).
+
+Measured 2026-12-16, 16:15 UTC (``--part run timeline --repeat 3 --previous fed57b4``,
+load 4.2-4.9 from other jobs, 450 records each, range of 3 repeats): whole command
+``--jobs 1`` / ``--jobs 2``: new 92-147 / 114-187 records/s, fed57b4 95-126 / 151-194,
+old 37-47 / 30-34; timeline of ``--jobs 2``: serial start 0.28-0.33 s, workers busy
+97-99 % but on the CPU 51-61 % of that. ``--part instructions``: 34.05 million
+instructions per record, start-up to the fork 775 million (23 records), warm-up of a
+process 302 million (8.9 records).
 """
 
 from __future__ import annotations
@@ -116,11 +129,56 @@ from damperwatch.datasets import DatasetSpec
 G.keep_large_arrays_mapped()
 spec = SPEC
 compression = "blosc2-lz4"
+if hasattr(G, "check_feasible"):
+    G.check_feasible(spec)
 if hasattr(G, "_prepare_fork"):
     G._prepare_fork(spec, compression)
 indices = list(range(0, spec.n_records, 15))
 for _ in range(int(sys.argv[1])):
     G._compute_batch(spec, indices, compression)
+"""
+
+#: The console script's run of the issue's command with timestamps (``time.time()``
+#: less the start the bench passes in), per process into ``LOG_DIR/<pid>.txt``: the
+#: parent's phases and every worker batch's start, wall and CPU seconds.
+_TIMELINE_CHILD = """
+import os, resource, sys, time
+T0, LOG = float(sys.argv[1]), sys.argv[2]
+def mark(what):
+    with open(os.path.join(LOG, f"{os.getpid()}.txt"), "a") as fh:
+        fh.write(f"{time.time() - T0:.4f} {what}\\n")
+mark("start")
+import damperwatch.cli as cli
+import damperwatch.datasets.generate
+import damperwatch.datasets.writer as W
+G = sys.modules["damperwatch.datasets.generate"]
+mark("imported")
+batch = G._compute_batch
+def timed_batch(spec, indices, compression, slots=None):
+    t, c = time.time(), time.process_time()
+    out = batch(spec, indices, compression, slots)
+    mark(f"batch {len(indices)} {t - T0:.4f} {time.time() - t:.4f} {time.process_time() - c:.4f}")
+    return out
+G._compute_batch = timed_batch
+def wrap(owner, name, label):
+    inner = getattr(owner, name)
+    def outer(*args, **kwargs):
+        mark(label + " start")
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            mark(label + " end")
+    setattr(owner, name, outer)
+wrap(G._ForkedPool, "__init__", "pool")
+wrap(W.DatasetWriter, "commit", "commit")
+wrap(W.DatasetWriter, "finish", "finish")
+exit_ = os._exit
+def quick_exit(code):
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    mark(f"cpu {usage.ru_utime + usage.ru_stime:.4f}")
+    exit_(code)
+os._exit = quick_exit  # the console script's end, and a forked worker's
+cli.console_main(sys.argv[3:])
 """
 
 _MEMORY_CHILD = """
@@ -327,7 +385,11 @@ def part_instructions(codes: dict[str, Path], tmp: Path) -> list[dict]:
     30 records of the run (every 15th: all speeds and damper states) simulated
     and encoded (``_compute_batch``, default compression) once, then three
     times; the difference over 60 records is the warm cost of a record, start-up,
-    model builds and plans excluded.  Needs ``valgrind``; about 3 minutes per code.
+    model builds and plans excluded.  A run with no pass gives the start-up to
+    where ``generate`` forks (imports, spec, feasibility check, encoder); the
+    one-pass run less that and 30 warm records is the warm-up of a process
+    (models, chirp-z plans, scan tables: what every forked worker builds for
+    itself).  Needs ``valgrind``; about 4 minutes per code.
     """
     import shutil
 
@@ -343,13 +405,75 @@ def part_instructions(codes: dict[str, Path], tmp: Path) -> list[dict]:
         # of the two runs loses that).
         subprocess.run([sys.executable, "-c", _INSTRUCTIONS_CHILD.replace(
             "SPEC", _SPEC.format(r=3)), "0"], env=_env(code), cwd=tmp, check=True)
-        one, three = (_callgrind_total(code, tmp, p) for p in (1, 3))
-        r = {"code": name, "instructions_per_record": (three - one) / 60,
-             "one_pass_total": one}
+        zero, one, three = (_callgrind_total(code, tmp, p) for p in (0, 1, 3))
+        per_record = (three - one) / 60
+        r = {"code": name, "instructions_per_record": per_record,
+             "one_pass_total": one, "start_total": zero,
+             "warm_up": one - zero - 30 * per_record}
         rows.append(r)
-        print(f"  {name:<5}{r['instructions_per_record'] / 1e6:8.2f} million per record "
-              f"(whole one-pass process {one / 1e6:.0f} million)")
+        print(f"  {name:<5}{per_record / 1e6:8.2f} million per record "
+              f"(whole one-pass process {one / 1e6:.0f} million; start-up to the fork "
+              f"{zero / 1e6:.0f} million = {zero / per_record:.0f} records; warm-up of a "
+              f"process, first pass less a warm one, {r['warm_up'] / 1e6:.0f} million = "
+              f"{r['warm_up'] / per_record:.1f} records)")
     return rows
+
+
+def part_timeline(tmp: Path, jobs: int = 2) -> dict:
+    """Where the wall time of one ``--jobs J`` run of the issue's command goes.
+
+    The console script runs with timestamps (:data:`_TIMELINE_CHILD`): the
+    serial start (interpreter, imports, checks, fork) until the first worker
+    batch starts, how busy the workers are from then on (the sum of their
+    batches' wall time over the span: below 100 % when they wait for the
+    parent to free a slot, or for a task), their CPU against that wall time
+    (below it when another process has the core), the parent's CPU, the
+    commits, and the tail after the last batch.
+    """
+    log = tmp / "timeline"
+    log.mkdir(exist_ok=True)
+    for f in log.iterdir():
+        f.unlink()
+    (tmp / "d.h5").unlink(missing_ok=True)
+    load0 = _load()
+    t0 = time.time()
+    subprocess.run([sys.executable, "-c", _TIMELINE_CHILD, repr(t0), str(log), *ARGS,
+                    "--jobs", str(jobs)], cwd=tmp, env=_env(ROOT), check=True,
+                   stdout=subprocess.DEVNULL)
+    wall = time.time() - t0
+    events = {}
+    for f in log.iterdir():
+        events[int(f.stem)] = [line.split() for line in f.read_text().splitlines()]
+    parent = min(events, key=lambda pid: float(events[pid][0][0]))
+    workers = {pid: [e for e in ev if e[1] == "batch"] for pid, ev in events.items()
+               if pid != parent and any(e[1] == "batch" for e in ev)}
+    if jobs == 1:
+        workers = {parent: [e for e in events[parent] if e[1] == "batch"]}
+    first = min(float(b[3]) for bs in workers.values() for b in bs)
+    last = max(float(b[3]) + float(b[4]) for bs in workers.values() for b in bs)
+    ev = {e[1] + ("" if len(e) < 3 else " " + e[2]): float(e[0]) for e in events[parent]
+          if e[1] != "batch"}
+    commits = [float(b[0]) - float(a[0]) for a, b in zip(events[parent], events[parent][1:])
+               if a[1] == "commit" and a[2] == "start" and b[1] == "commit"]
+    cpu_parent = next(float(e[2]) for e in reversed(events[parent]) if e[1] == "cpu")
+    print(f"\ntimeline of one --jobs {jobs} run ({N_RECORDS} records; load {load0:.1f} -> "
+          f"{_load():.1f}): whole {wall:.2f} s")
+    print(f"  interpreter + imports {ev['imported']:.3f} s; first batch starts at "
+          f"{first:.3f} s (serial start); last batch ends at {last:.3f} s; tail "
+          f"{wall - last:.3f} s")
+    rows = {}
+    for pid, bs in workers.items():
+        busy = sum(float(b[4]) for b in bs)
+        cpu = sum(float(b[5]) for b in bs)
+        rows[pid] = {"batches": len(bs), "busy": busy, "cpu": cpu}
+        print(f"  worker {pid}: {len(bs)} batches, busy {busy:.2f} s of {last - first:.2f} s "
+              f"({busy / (last - first):.0%}), CPU {cpu:.2f} s ({cpu / busy:.0%} of its busy "
+              f"wall)")
+    print(f"  parent CPU {cpu_parent:.2f} s (start-up, writing, commits); commits "
+          f"{', '.join(f'{1e3 * c:.0f}' for c in commits)} ms")
+    return {"jobs": jobs, "wall": wall, "serial_start": first, "last_batch_end": last,
+            "tail": wall - last, "workers": list(rows.values()), "parent_cpu": cpu_parent,
+            "commits": commits, "load_before": load0}
 
 
 def _tree_rss(root: int) -> int:
@@ -403,7 +527,8 @@ def part_memory(tmp: Path) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", nargs="+", default=["run", "codecs", "shares", "memory"],
-                        choices=["run", "codecs", "shares", "memory", "instructions"])
+                        choices=["run", "codecs", "shares", "memory", "instructions",
+                                 "timeline"])
     parser.add_argument("--baseline", default=BASELINE,
                         help=f"git revision of the old path (default {BASELINE}); 'none' to skip")
     parser.add_argument("--previous", default=PREVIOUS,
@@ -442,6 +567,9 @@ def main(argv: list[str] | None = None) -> int:
             results["memory"] = part_memory(tmp)
         if "instructions" in args.part:
             results["instructions"] = part_instructions(codes, tmp)
+        if "timeline" in args.part:
+            results["timeline"] = [part_timeline(tmp, jobs) for jobs in (2, 1)
+                                   for _ in range(args.repeat)]
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0

@@ -39,6 +39,7 @@ __all__ = [
     "SPEED_BIN",
     "TARGETS",
     "TARGET_SPEEDS",
+    "batch_length",
     "evaluate",
     "format_report",
     "hard_conditions_spec",
@@ -190,6 +191,43 @@ def _batches(data, indices, batch_size: int) -> Iterator[list[Record]]:
         yield batch
 
 
+#: Batches per worker when ``evaluate`` runs on several: enough to share the records
+#: evenly (one 64-record batch kept a 60-record evaluation on one worker).
+BATCHES_PER_WORKER = 4
+
+
+def batch_length(n_records: int, batch_size: int, n_jobs: int = 1) -> int:
+    """Records per detector call of :func:`evaluate`: ``batch_size``, fewer for many workers.
+
+    With one process every batch is ``batch_size`` records.  With ``n_jobs``
+    workers (joblib; -1 = all cores) a batch holds at most
+    ``ceil(n_records / (BATCHES_PER_WORKER * workers))`` records, so that each
+    worker gets about ``BATCHES_PER_WORKER`` batches.  A record's result does
+    not depend on the batch it is scored in.
+
+    Parameters
+    ----------
+    n_records : int
+        Records to score.
+    batch_size : int
+        Most records per call.
+    n_jobs : int
+        Worker processes.
+
+    Returns
+    -------
+    int
+        Records per batch, >= 1.
+    """
+    if n_jobs == 1:
+        return max(1, int(batch_size))
+    from damperwatch._forkmap import workers_for
+
+    workers = workers_for(n_jobs)
+    share = -(-int(n_records) // (BATCHES_PER_WORKER * workers))
+    return max(1, min(int(batch_size), share))
+
+
 def _run_batch(detector: DamperDetector, records: list[Record], failed: np.ndarray) -> dict:
     # One scoring pass per record: the verdicts and the severity of the true damper come
     # from the same evidence (``detect`` followed by ``remaining_fraction`` scored every
@@ -310,9 +348,14 @@ def evaluate(
     speeds : (float, float)
         Speed range [km/h] over which the targets are checked.
     batch_size : int
-        Records per detector call.
+        Most records per detector call.  With ``n_jobs`` other than 1 the
+        batches are made smaller when needed, so that every worker gets a few
+        (:func:`batch_length`); results do not depend on the batching.
     n_jobs : int
-        Worker processes (joblib) over batches.
+        Worker processes over batches (-1 = all cores): forked from this one
+        on Linux (:mod:`damperwatch._forkmap`; they inherit the detectors),
+        joblib's otherwise or inside a ``joblib.parallel_config`` of another
+        backend.  The same results for any number.
     overwrite : bool
         Replace existing output files.
 
@@ -368,14 +411,24 @@ def evaluate(
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     failed_sorted = truth["failed"][order]
+    batch_size = batch_length(len(use), batch_size, n_jobs)
     bounds = np.arange(0, len(use), batch_size)
     result = {"n_records": len(use), "n_excluded": int((~single).sum()),
               "label_counts": {lab: int(np.sum(truth["failed"] == lab)) for lab in LABELS},
               "detectors": {}}
+    from damperwatch._forkmap import forked_map, use_fork, workers_for
+
+    forked = use_fork(n_jobs)
     for name, det in named.items():
-        parts = Parallel(n_jobs=n_jobs)(
-            delayed(_run_batch)(det, batch, failed_sorted[b:b + batch_size])
-            for b, batch in zip(bounds, _batches(data, use[order], batch_size)))
+        batches = zip(bounds, _batches(data, use[order], batch_size))
+        if forked:  # the workers inherit the detector (see damperwatch._forkmap)
+            parts = forked_map(_run_batch, ((batch, failed_sorted[b:b + batch_size])
+                                            for b, batch in batches),
+                               workers_for(n_jobs), shared=det)
+        else:
+            parts = Parallel(n_jobs=n_jobs)(
+                delayed(_run_batch)(det, batch, failed_sorted[b:b + batch_size])
+                for b, batch in batches)
         out = {key: np.concatenate([p[key] for p in parts])[inverse] for key in parts[0]
                if key != "seconds"}
         out["seconds"] = sum(p["seconds"] for p in parts)
