@@ -30,23 +30,22 @@ point is the third largest, and the diagonal pair B12,B21 went from 0.0765 on
 seeds 800+801 to 0.0946 with seeds 810 and 811 added.
 
 ``POINT_SET_MARGINS`` holds the result for Table 1 and the default detector
-settings (``analysis/point_margins.py --table``; never an evaluation seed):
-160 healthy records of seed 800 for every point set; 320 more of seed 801 for
-the ten pairs and the four corner points; 160 more of seed 810 for the pairs
-with B and the diagonal pairs, and for the triples B,B11,B22 and B,B12,B21 (with
-their 320 of seed 801); 160 more of seed 811 for B12,B21, B,B12 and those two
-triples (the four sets whose false alarms exceeded the target held out).  Each
-entry's comment gives its pool.  Set on the statistic of the bank with Van
-Loan's process noise (:mod:`damperwatch.detectors.discretise`);
-:func:`simulated_margin` computes a margin by the same rule for any other bogie
-or setting.
+settings (``analysis/point_margins.py --table``; never an evaluation seed), set
+again in the relinearised round (the bank's second linearisation pass, ``mismatch``
+10 %, calibration records on a track that does not repeat): 160 healthy records of
+seed 800 for every point set, 160 more of seed 801 for the four corners, all five
+points and B21,B22 (``analysis/output/point_margins_2pass``).  Each entry's comment
+gives its pool.  Pools of 160 are small for a 1 % target (the margin is then about
+the pool's largest value; last round, four sets with such pools exceeded the target
+held out until their pools grew to 640-800).  :func:`simulated_margin` computes a
+margin by the same rule for any other bogie or setting.
 
-Held out on seed 1300 (never used to set or choose anything; 200 healthy records
-and 16 per damper level for each set, ``docs/evaluation.md``): 0 of 200 false
-alarms for each of those four sets (the previous margins: 8 of the 800), 7 of
-2000 over the ten pairs, at most 2 of 200 for any of the 13 sets evaluated (the
-ten pairs, the two triples, the four corners).  The higher margins cost the
-milder failures: B,B12,B21 right at 0.6 of c_b in 2 of 16 records instead of 8.
+Held out on seed 2100 (never used to set or choose anything, ``docs/evaluation.md``):
+0 of 300 healthy records raised a false alarm with the four corners, with all five
+points and with B21,B22.  One calibration record of seed 801 (all five points: 0.247,
+the next 0.028) shows the second pass's own failure mode: its track profile, at the
+re-centred bogie, chose a delay 3 % off and a failed damper fitted there; the first
+pass alone scored it -0.30.  It sets the all-five margin (0.052).
 """
 
 from __future__ import annotations
@@ -67,37 +66,37 @@ __all__ = ["MIN_EXCEEDANCES", "POINT_SET_MARGINS", "TAIL_FRACTION", "SimulatedMa
 #: (sorted point names): ``analysis/point_margins.py --table``, :func:`pool_margin` at 1 %
 #: on each set's pool of healthy records (seeds given).
 POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
-    ('B',): 0.0874,  # 160 records, seeds 800
-    ('B11',): 0.1075,  # 160 records, seeds 800
-    ('B12',): 0.1099,  # 160 records, seeds 800
-    ('B21',): 0.0487,  # 160 records, seeds 800
-    ('B22',): 0.0439,  # 160 records, seeds 800
-    ('B', 'B11'): 0.0843,  # 640 records, seeds 800, 801, 810
-    ('B', 'B12'): 0.0763,  # 800 records, seeds 800, 801, 810, 811
-    ('B', 'B21'): 0.0772,  # 640 records, seeds 800, 801, 810
-    ('B', 'B22'): 0.0807,  # 640 records, seeds 800, 801, 810
-    ('B11', 'B12'): 0.0171,  # 480 records, seeds 800, 801
-    ('B11', 'B21'): 0.0403,  # 480 records, seeds 800, 801
-    ('B11', 'B22'): 0.0886,  # 640 records, seeds 800, 801, 810
-    ('B12', 'B21'): 0.0946,  # 800 records, seeds 800, 801, 810, 811
-    ('B12', 'B22'): 0.0395,  # 480 records, seeds 800, 801
-    ('B21', 'B22'): 0.0318,  # 480 records, seeds 800, 801
-    ('B', 'B11', 'B12'): 0.0212,  # 160 records, seeds 800
-    ('B', 'B11', 'B21'): 0.1081,  # 160 records, seeds 800
-    ('B', 'B11', 'B22'): 0.1024,  # 800 records, seeds 800, 801, 810, 811
-    ('B', 'B12', 'B21'): 0.0999,  # 800 records, seeds 800, 801, 810, 811
-    ('B', 'B12', 'B22'): 0.1547,  # 160 records, seeds 800
-    ('B', 'B21', 'B22'): 0.0445,  # 160 records, seeds 800
-    ('B11', 'B12', 'B21'): 0.0696,  # 160 records, seeds 800
-    ('B11', 'B12', 'B22'): 0.1164,  # 160 records, seeds 800
-    ('B11', 'B21', 'B22'): 0.0818,  # 160 records, seeds 800
-    ('B12', 'B21', 'B22'): 0.0807,  # 160 records, seeds 800
-    ('B', 'B11', 'B12', 'B21'): 0.1505,  # 160 records, seeds 800
-    ('B', 'B11', 'B12', 'B22'): 0.2112,  # 160 records, seeds 800
-    ('B', 'B11', 'B21', 'B22'): 0.1437,  # 160 records, seeds 800
-    ('B', 'B12', 'B21', 'B22'): 0.1474,  # 160 records, seeds 800
-    ('B11', 'B12', 'B21', 'B22'): 0.0393,  # 480 records, seeds 800, 801
-    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0840,  # 160 records, seeds 800
+    ('B',): 0.0912,  # 160 records, seeds 800
+    ('B11',): 0.0904,  # 160 records, seeds 800
+    ('B12',): 0.0928,  # 160 records, seeds 800
+    ('B21',): 0.0400,  # 160 records, seeds 800
+    ('B22',): 0.0387,  # 160 records, seeds 800
+    ('B', 'B11'): 0.0888,  # 160 records, seeds 800
+    ('B', 'B12'): 0.0785,  # 160 records, seeds 800
+    ('B', 'B21'): 0.0775,  # 160 records, seeds 800
+    ('B', 'B22'): 0.0801,  # 160 records, seeds 800
+    ('B11', 'B12'): 0.0129,  # 160 records, seeds 800
+    ('B11', 'B21'): 0.0566,  # 160 records, seeds 800
+    ('B11', 'B22'): 0.0808,  # 160 records, seeds 800
+    ('B12', 'B21'): 0.0770,  # 160 records, seeds 800
+    ('B12', 'B22'): 0.0449,  # 160 records, seeds 800
+    ('B21', 'B22'): 0.0431,  # 320 records, seeds 800, 801
+    ('B', 'B11', 'B12'): 0.0075,  # 160 records, seeds 800
+    ('B', 'B11', 'B21'): 0.0234,  # 160 records, seeds 800
+    ('B', 'B11', 'B22'): 0.0966,  # 160 records, seeds 800
+    ('B', 'B12', 'B21'): 0.1078,  # 160 records, seeds 800
+    ('B', 'B12', 'B22'): 0.0233,  # 160 records, seeds 800
+    ('B', 'B21', 'B22'): 0.0118,  # 160 records, seeds 800
+    ('B11', 'B12', 'B21'): 0.0196,  # 160 records, seeds 800
+    ('B11', 'B12', 'B22'): 0.0215,  # 160 records, seeds 800
+    ('B11', 'B21', 'B22'): 0.0329,  # 160 records, seeds 800
+    ('B12', 'B21', 'B22'): 0.0443,  # 160 records, seeds 800
+    ('B', 'B11', 'B12', 'B21'): 0.0262,  # 160 records, seeds 800
+    ('B', 'B11', 'B12', 'B22'): 0.0319,  # 160 records, seeds 800
+    ('B', 'B11', 'B21', 'B22'): 0.0505,  # 160 records, seeds 800
+    ('B', 'B12', 'B21', 'B22'): 0.0301,  # 160 records, seeds 800
+    ('B11', 'B12', 'B21', 'B22'): 0.0250,  # 320 records, seeds 800, 801
+    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0519,  # 320 records, seeds 800, 801
 }
 
 
