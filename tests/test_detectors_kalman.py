@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -450,6 +451,26 @@ def test_second_pass_fits_a_bogie_far_off_in_two_terms():
     common = [REDUCED_NUISANCE.index(name) for name in COMMON_NUISANCE]
     assert np.all(np.abs(theta[:, common]) <= two.mismatch + 1e-12)
     assert theta[0, REDUCED_NUISANCE.index("m_b")] > 0.05  # the heavier frame seen
+
+
+def test_profiled_second_pass_delay_keeps_the_better_healthy_fit():
+    """second_pass_delay="profiled" lets the first pass's delay compete with the new
+    search at the re-centred bogie by the profiled healthy fit, so the healthy bogie
+    fits at least as well as with the search alone; an unknown choice is refused."""
+    bogie = BogieParameters().with_changes(m_b=2700.0 * 1.08, k_b=0.616e6 * 0.93,
+                                           c_b=9050.0 * 0.92)
+    rec = _record(params=bogie, seed=6, speed=120.0, length=1000.0)
+    rec = replace(rec, speed_kmh=120.0 * 1.025)  # a logged speed 2.5 % high
+
+    def healthy_ll(det):
+        return det.log_likelihood([rec])[0][det.hypothesis_labels_ == "none"].max()
+
+    search = healthy_ll(KalmanDetector().fit())
+    # Here the search at the new bogie picks 1.017 of the model's delay, the record's is
+    # 1.025 (the speed): the first pass's delay (1.025) wins, a strictly better fit.
+    assert healthy_ll(KalmanDetector(second_pass_delay="profiled").fit()) > search
+    with pytest.raises(ParameterError, match="second_pass_delay"):
+        KalmanDetector(second_pass_delay="best").fit()
 
 
 def test_severity_is_relative_to_the_bogie_own_damping():

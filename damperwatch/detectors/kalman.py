@@ -83,8 +83,9 @@ from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "METHODS", "NOISE_RATIOS", "NUISANCE",
-           "REDUCED_NUISANCE", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
+__all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "METHODS",
+           "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP", "REDUCED_NUISANCE",
+           "SECOND_PASS_DELAYS", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "modal_innovations",
            "nuisance_design", "solve_riccati", "speed_segments", "steady_state_filter"]
 
@@ -512,6 +513,8 @@ _N_REDUCED = len(REDUCED_NUISANCE)
 #: The whole-bogie terms of ``REDUCED_NUISANCE`` (c_b, k_b, m_b, J_btheta) and their indices.
 COMMON_NUISANCE: tuple[str, ...] = ("c_b", "k_b", "m_b", "J_btheta")
 _COMMON = np.array([REDUCED_NUISANCE.index(name) for name in COMMON_NUISANCE])
+#: Choices of ``KalmanDetector(second_pass_delay=)``.
+SECOND_PASS_DELAYS: tuple[str, ...] = ("search", "profiled")
 #: Grid of the second pass's bogie (relative change of each ``COMMON_NUISANCE`` term):
 #: coarse enough that neighbouring records share its models, fine enough that the
 #: linearisation error left (second order in the step) is small.
@@ -808,6 +811,13 @@ class KalmanDetector(ModelBasedDetector):
         only near the bogie the bank is built at; a bogie 9 % heavier with 9 %
         softer springs was read as a failed damper without it.  About twice
         the time of one pass.
+    second_pass_delay : {"search", "profiled"}
+        The second pass's trailing-wheelset delay: "search" (default, what the
+        margins were set with) searches it again with the plain healthy model
+        at the new bogie; "profiled" also runs the bank at the first pass's
+        delay and keeps whichever gives the better profiled healthy fit (right
+        on the two calibration records where the search alone goes astray or
+        is needed; not yet calibrated: its margins are ``POINT_SET_MARGINS``'s).
 
     Attributes
     ----------
@@ -841,7 +851,7 @@ class KalmanDetector(ModelBasedDetector):
                  false_alarm_rate: float = 0.01, temperature: float = 0.005,
                  threshold: float = 0.5, delay_range: float = 0.05,
                  profile_track: bool = True, gap_sigmas: float = 3.0,
-                 relinearise: bool = True) -> None:
+                 relinearise: bool = True, second_pass_delay: str = "search") -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -864,6 +874,7 @@ class KalmanDetector(ModelBasedDetector):
         self.profile_track = profile_track
         self.gap_sigmas = gap_sigmas
         self.relinearise = relinearise
+        self.second_pass_delay = second_pass_delay
 
     # fitting ---------------------------------------------------------------------------
 
@@ -879,6 +890,9 @@ class KalmanDetector(ModelBasedDetector):
             raise ParameterError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
         check_fraction("delay_range", self.delay_range, 0.5)
         check_positive("gap_sigmas", self.gap_sigmas, "", allow_zero=True)
+        if self.second_pass_delay not in SECOND_PASS_DELAYS:
+            raise ParameterError(f"unknown second_pass_delay {self.second_pass_delay!r}; "
+                                 f"choose one of {list(SECOND_PASS_DELAYS)}")
         for name in ("profile_track", "relinearise"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} must be True or False, got "
@@ -1038,8 +1052,8 @@ class KalmanDetector(ModelBasedDetector):
                              for name, c in zip(COMMON_NUISANCE, centre)})
 
     def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float,
-                       family: bool = True,
-                       centre: np.ndarray | None = None) -> tuple[float, float, float]:
+                       family: bool = True, centre: np.ndarray | None = None,
+                       delay: float | None = None) -> tuple[float, float, float]:
         """Delay factor, cross-level sigma and sensor noise that fit the healthy model best.
 
         Coordinate search of the nominal healthy filter's likelihood (its
@@ -1064,8 +1078,9 @@ class KalmanDetector(ModelBasedDetector):
                 cache[k] = _profiled_ll(c, run.logdet_sum, n, m)
             return tracks[int(np.argmax([cache[k] for k in keys]))]
 
-        best = (1.0, float(self.cross_level_sigma), float(self.measurement_noise))
-        if self.delay_range > 0:
+        best = (1.0 if delay is None else float(delay), float(self.cross_level_sigma),
+                float(self.measurement_noise))
+        if self.delay_range > 0 and delay is None:
             step = self.delay_range / 3
             d = best_of([(1.0 + k * step, *best[1:]) for k in range(-3, 4)])[0]
             best = best_of([(x, *best[1:]) for x in (d - step / 2, d, d + step / 2)])
@@ -1173,9 +1188,18 @@ class KalmanDetector(ModelBasedDetector):
                 # The delay, cross-level and noise again at that bogie: the first pass's
                 # delay took up part of the bogie's misfit (seed 800 record 37: 0.958 of
                 # the model's delay at the model's bogie, 0.983 at its own).
-                track = self._track_profile(y, start, self._speed(speed_kmh), fs, family,
-                                            centre)
-                passes.append(self._bank_profile(y, start, speed_kmh, fs, track, centre))
+                second = self._track_profile(y, start, self._speed(speed_kmh), fs, family,
+                                             centre)
+                passes.append(self._bank_profile(y, start, speed_kmh, fs, second, centre))
+                if self.second_pass_delay == "profiled" and second[0] != track[0]:
+                    # The plain healthy model's delay search can go astray at the new
+                    # bogie (seed 801 record 80); the first pass's delay competes, by the
+                    # profiled healthy fit (analysis/kalman_second_pass_delay.py).
+                    held = self._track_profile(y, start, self._speed(speed_kmh), fs,
+                                               family, centre, delay=track[0])
+                    alt = self._bank_profile(y, start, speed_kmh, fs, held, centre)
+                    if alt[0].ll[0] > passes[-1][0].ll[0]:
+                        passes[-1] = alt
         out, source = _best_fits([p for p, _ in passes])
         # How much of the best fault's lead over the healthy bogie is chance: the
         # standard error of the summed per-sample log-likelihood differences (Vuong's
