@@ -150,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--part", default="0/1", help="K/N: every N-th set from the K-th")
     ap.add_argument("--mismatch", type=float, default=None,
                     help="the bank's mismatch (default: the detector's, 0.10)")
+    ap.add_argument("--second-pass-delay", choices=("search", "profiled"), default=None,
+                    help="the bank's second_pass_delay (default: the detector's, 'search'); "
+                         "write 'profiled' statistics outside the table's POOL_DIR")
     ap.add_argument("--track-components", default="auto",
                     help="components of the records' track: 'auto' (a track that does not "
                          "repeat within the record: the hard conditions' since the "
@@ -165,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     records = load_records(widened_specs(args.n_healthy, 0, args.seed, **changes),
                            Path(args.cache), args.jobs)
     settings = {} if args.mismatch is None else {"mismatch": args.mismatch}
+    if args.second_pass_delay is not None:
+        settings["second_pass_delay"] = args.second_pass_delay
     out_path = Path(args.output)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out = json.loads(out_path.read_text()) if out_path.exists() else {}
