@@ -31,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from point_margins import point_sets
+from point_margins_heldout import _stats
 from stress_table import load_records
 
 from damperwatch.datasets.conditions import widened_specs
@@ -42,11 +43,8 @@ def score(records: list, points: tuple[str, ...], mismatch: float,
     """Decision statistic and verdict of every record, and seconds per record."""
     det = KalmanDetector(points=points, mismatch=mismatch, relinearise=relinearise).fit()
     t = time.perf_counter()
-    prof = det._scan(records)
+    stat, best = _stats(det, records)
     seconds = (time.perf_counter() - t) / max(1, len(records))
-    stat = det._statistic(prof)
-    cls = det._class_ll(prof.ll)
-    best = np.array(["none", "11", "12", "21", "22"])[1 + np.argmax(cls[:, 1:], axis=1)]
     return {"statistic": stat.tolist(), "best_fault": best.tolist(), "margin": det.margin_,
             "seconds_per_record": seconds}
 

@@ -30,29 +30,11 @@ from stress_table import load_records
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.detectors import kalman as K
 from damperwatch.detectors.speed import estimate_speed
-from damperwatch.simulators import DamperState
 
 CACHE = Path("/tmp/damperwatch-stress-cache")
 ALL5 = ("B", "B11", "B12", "B21", "B22")
 CORNERS4 = ("B11", "B12", "B21", "B22")
 CASES = [(801, 80, ALL5), (801, 80, CORNERS4), (800, 37, CORNERS4), (800, 37, ALL5)]
-
-
-def track_at(det, y, start, speed, fs, centre, delay):
-    """Cross-level and noise profiled as ``_track_profile`` does, the delay held."""
-    p = det._centred_bogie(centre)
-    m, n = y.shape[0], y.shape[1] - start
-
-    def best(tracks):
-        runs = det._innovations_batch(
-            [det._model_key(p, DamperState(), speed, fs, t) for t in tracks], y, start)
-        ll = [K._profiled_ll(float(np.sum((r.nu @ r.nu.T) * np.linalg.inv(r.S))),
-                             r.logdet_sum, n, m) for r in runs]
-        return tracks[int(np.argmax(ll))]
-
-    t = (delay, float(det.cross_level_sigma), float(det.measurement_noise))
-    t = best([(t[0], r * det.sigma, t[2]) for r in K.CROSS_LEVEL_RATIOS])
-    return best([(*t[:2], r * det.measurement_noise) for r in K.NOISE_RATIOS])
 
 
 def main() -> int:
@@ -75,7 +57,8 @@ def main() -> int:
         print(f"seed {seed} record {i}, {len(pts)} points: record's delay {true:.4f}, "
               f"cross-correlation {xcorr:.4f}; first pass: delay {tr[0]:.4f}, healthy "
               f"{p1.ll[0] / n:.3f} per sample, lead {(p1.ll[faults].max() - p1.ll[0]) / n:+.4f}")
-        for name, tr2 in (("first pass's delay", track_at(det, y, start, v, fs, c, tr[0])),
+        for name, tr2 in (("first pass's delay",
+                           det._track_profile(y, start, v, fs, True, c, delay=tr[0])),
                           ("full search", det._track_profile(y, start, v, fs, True, c))):
             p2, _ = det._bank_profile(y, start, r.speed_kmh, fs, tr2, c)
             print(f"    second pass, {name:19s} delay {tr2[0]:.4f}: healthy "
