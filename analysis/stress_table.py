@@ -30,8 +30,9 @@ geometry 2 %), a speed given 5 % low or high or off by up to 6 %, speeds of
 40-200 km/h, cross-level up to 2 mm, sigma 0.5-3.5 mm, per-corner tolerances of
 10 %, sensor noise of 0.05 m/s^2 + 5 %, the paper's fixed-amplitude track
 synthesis, 10 km at 100 Hz, 300 m at 1000 Hz, 500 m at 2000 Hz, and the rear points
-B21,B22 alone (every detector, Kalman included).  ``beyond: hard`` is the base on
-the same seed.
+B21,B22 alone (every detector, Kalman included), and records with no lead-in
+(cut off at the analysis start, as a logger's CSV starts mid-run).
+``beyond: hard`` is the base on the same seed.
 
 Rows 1-11 use the same seed, so their records share tracks, speeds and
 tolerance draws and differ only by the row's factor (a paired comparison);
@@ -106,6 +107,8 @@ ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
 #: 2 km at 500 Hz here) with one factor pushed past anything the defaults were tuned
 #: on.  ``beyond: hard`` is the base itself, on the same seed (a paired comparison).
 _WIDTHS = HARD_CONDITIONS["perturbation_widths"]
+#: A row's pseudo-change: the records' lead-in is cut off after generation.
+CUT_LEAD_IN = "cut_lead_in"
 BEYOND_ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "beyond: hard": (HARD_CONDITIONS, {}, None),
     "beyond: mismatch 15 %": (HARD_CONDITIONS, {
@@ -134,6 +137,9 @@ BEYOND_ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     "beyond: 300-line track": (HARD_CONDITIONS, {"n_components": 300}, None),
     "beyond: 10 km at 100 Hz, 300-line track": (
         HARD_CONDITIONS, {"length": 10000.0, "fs": 100.0, "n_components": 300}, None),
+    # A logger's CSV starts with the bogie already running: the records' lead-in cut
+    # off (analysis_start 0), as `score` reads a file with no '# analysis_start_s:'.
+    "beyond: no lead-in": (HARD_CONDITIONS, {CUT_LEAD_IN: True}, None),
 }
 ROWS.update(BEYOND_ROWS)
 assert set(PERTURBABLE) <= set(MISMATCH_10["perturbed"])
@@ -142,6 +148,7 @@ assert set(PERTURBABLE) <= set(MISMATCH_10["perturbed"])
 def row_specs(row: str, n_healthy: int, n_per_cell: int, seed: int):
     """The DatasetSpecs of one row (healthy, then faulty; several formats for ``widened``)."""
     base, changes, _ = ROWS[row]
+    changes = {k: v for k, v in changes.items() if k != CUT_LEAD_IN}
     if base is None:
         return widened_specs(n_healthy, n_per_cell, seed + 1, levels=LEVELS, **changes)
     return condition_specs(n_healthy, n_per_cell, seed, base=base, levels=LEVELS, **changes)
@@ -202,6 +209,17 @@ def load_records(specs, cache: Path, jobs: int) -> list:
         with open_dataset(_cached(spec, cache, jobs)) as ds:
             out += list(ds.records())
     return out
+
+
+def cut_lead_in(record):
+    """The record from its analysis start on, as a logger would have written it
+    (``analysis_start`` 0; labels kept)."""
+    import dataclasses
+
+    start = math.ceil(record.analysis_start * record.fs - 1e-9)
+    trace = None if record.speed_trace is None else record.speed_trace[start:]
+    return dataclasses.replace(record, accelerations=record.accelerations[:, start:],
+                               analysis_start=0.0, speed_trace=trace)
 
 
 def _cell(metric: dict | None) -> dict:
@@ -284,6 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--figures", help="write the evaluation figures of the 'widened' row here")
+    ap.add_argument("--filter-run-in", type=float, default=None, metavar="S",
+                    help="set kalman.FILTER_RUN_IN_S (0: the Kalman detector before it, "
+                         "scoring the filters' start-up where a record has no lead-in)")
     ap.add_argument("--label", default="", help="what was measured (branch, commit)")
     ap.add_argument("--resume", action="store_true",
                     help="keep the rows (and pairs) already in --output; run the others")
@@ -316,6 +337,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     names = args.detectors.split(",")
     cache = Path(args.cache)
+    if args.filter_run_in is not None:
+        import damperwatch.detectors.kalman as kalman
+
+        kalman.FILTER_RUN_IN_S = args.filter_run_in
 
     from damperwatch.detectors.evaluation import evaluate, write_evaluation
 
@@ -338,6 +363,8 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         specs = row_specs(row, args.n_healthy, args.n_per_cell, args.seed)
         records = load_records(specs, cache, args.jobs)
+        if ROWS[row][1].get(CUT_LEAD_IN):
+            records = [cut_lead_in(r) for r in records]
         t_gen = time.perf_counter() - t0
         points = ROWS[row][2]
         # Two points on the reference: the Kalman detector's results are the ten pairs

@@ -83,8 +83,8 @@ from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "METHODS",
-           "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP", "REDUCED_NUISANCE",
+__all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "FILTER_RUN_IN_S",
+           "METHODS", "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP", "REDUCED_NUISANCE",
            "SECOND_PASS_DELAYS", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "modal_innovations",
            "nuisance_design", "solve_riccati", "speed_segments", "steady_state_filter"]
@@ -579,6 +579,13 @@ def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], toler
 #: Largest relative speed spread (max / min - 1 is at most about twice this) within one
 #: segment of a record's ``speed_trace``: within +/-2 % the bank at the mean speed fits.
 SEGMENT_SPREAD = 0.02
+#: Seconds of every record left out of the likelihood whatever its lead-in [s]: the
+#: filters start from a zero state, and a record that starts with the bogie already
+#: running (a logger's CSV, no lead-in) gives every filter a start-up transient that
+#: favours one hypothesis or another by chance (a damper gone scored as healthy:
+#: ``analysis/kalman_run_in.py``).  Shorter than any simulated lead-in (2.9 s at
+#: 250 km/h), so records with one score as before.
+FILTER_RUN_IN_S = 2.0
 
 
 def speed_segments(trace: np.ndarray, spread: float = SEGMENT_SPREAD,
@@ -1134,11 +1141,13 @@ class KalmanDetector(ModelBasedDetector):
         step = max(1, math.floor(rec.fs / self.max_fs + 1e-9))
         y = rec.select(self.points_).accelerations[:, ::step]
         fs = rec.fs / step
-        start = math.ceil(rec.analysis_start * fs - 1e-9)
+        # The filters' own start-up is left out even where the record has no lead-in.
+        start = math.ceil(max(rec.analysis_start, FILTER_RUN_IN_S) * fs - 1e-9)
         if y.shape[1] - start < 10:
             raise InputDataError(
-                f"record has {y.shape[1]} samples but its lead-in ends at sample {start}; "
-                "it needs samples after the lead-in to be scored"
+                f"record has {y.shape[1]} samples ({y.shape[1] / fs:.2f} s) but its lead-in "
+                f"(or the filters' {FILTER_RUN_IN_S:g} s start-up) ends at sample {start}; "
+                "it needs samples after it to be scored: use a longer record"
             )
         trace = getattr(rec, "speed_trace", None)
         if trace is None:
