@@ -42,6 +42,13 @@ def files(tmp_path_factory):
         if name == "healthy":  # as a logger writes it: no speed anywhere in the file
             write_csv(Record(clean.accelerations, clean.fs, clean.channels), folder / "bare.csv")
             out["bare"] = str(folder / "bare.csv")
+    # A front damper gone: the four-equal-corners delay filters read it ~10 % off.
+    rec = simulate(SPEED, DamperState({"11": 0.0}), track=track, seed=9)
+    start = int(np.ceil(rec.analysis_start * rec.fs))
+    for name, speed in (("failed11", SPEED), ("failed11-bare", None)):
+        write_csv(Record(rec.accelerations[:, start:], rec.fs, rec.channels, speed),
+                  folder / f"{name}.csv")
+        out[name] = str(folder / f"{name}.csv")
     (folder / "semicolon.csv").write_text("time_s;B11\n0;0.1\n0.002;0.2\n")
     out["bad"] = str(folder / "semicolon.csv")
     out["missing"] = str(folder / "does-not-exist.csv")
@@ -66,7 +73,9 @@ def test_default_kalman_needs_no_model_and_prints_json(files, capsys):
     lines = _json_lines(captured.out)
     assert [d["file"] for d in lines] == [files["healthy"], files["failed21"]]
     for d in lines:
-        assert set(d) == KEYS | ESTIMATE_KEYS and d["detector"] == "kalman"
+        # A failed damper's verdict: the speed is checked with that bogie's filters.
+        filters = {"speed_filters"} if d["damper"] != "none" else set()
+        assert set(d) == KEYS | ESTIMATE_KEYS | filters and d["detector"] == "kalman"
         assert d["speed_kmh"] == SPEED  # the given speed is used, the estimate reported
         assert set(d["scores"]) == {"none", "11", "12", "21", "22"}
         assert sum(d["scores"].values()) == pytest.approx(1.0)
@@ -139,6 +148,32 @@ def test_a_given_speed_far_off_is_warned_about_and_kept(files, capsys):
     assert line["speed_kmh"] == pytest.approx(1.08 * SPEED)
     assert abs(line["speed_estimate_kmh"] - SPEED) < abs(line["speed_estimate_kmh"] - 1.08 * SPEED)
     assert "speed_warning" in line and "check the speed" in captured.err
+
+
+def test_a_failed_damper_does_not_raise_a_speed_warning(files, capsys):
+    from damperwatch.datasets.csvio import read_csv
+    from damperwatch.detectors.speed import estimate_speed
+
+    # The four-equal-corners filters alone are far off on this record (the bias the
+    # verdict's filters remove); otherwise the test would prove nothing.
+    naive = estimate_speed(read_csv(files["failed11-bare"]))
+    assert abs(naive.speed_kmh / SPEED - 1) > 0.04
+    assert main(["score", files["failed11"], "--json"]) == 0
+    captured = capsys.readouterr()
+    (line,) = _json_lines(captured.out)
+    assert line["damper"] == "11" and line["speed_kmh"] == SPEED
+    assert "speed_warning" not in line and "check the speed" not in captured.err
+    assert line["speed_filters"].startswith("damper 11 at")
+    assert abs(line["speed_estimate_kmh"] / SPEED - 1) < 0.015
+
+
+def test_no_speed_and_a_failed_damper_is_scored_at_the_failed_bogies_speed(files, capsys):
+    assert main(["score", files["failed11-bare"], "--json"]) == 0
+    (line,) = _json_lines(capsys.readouterr().out)
+    assert line["damper"] == "11" and line["remaining_fraction"] < 0.3
+    assert line["speed_source"] == "estimated from the front-rear delay"
+    assert line["speed_kmh"] == line["speed_estimate_kmh"]
+    assert abs(line["speed_kmh"] / SPEED - 1) < 0.015
 
 
 def test_units_g_give_the_same_verdict(files, capsys):

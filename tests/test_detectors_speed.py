@@ -94,3 +94,60 @@ def test_bad_input_is_named():
         estimate_speed(short, search_kmh=(100.0, 50.0))
     with pytest.raises(ParameterError, match="Record"):
         estimate_speed(np.zeros((4, 100)))
+
+
+@pytest.fixture(scope="module")
+def failed():
+    """One record per corner with its damper gone (Table 1 bogie, cross-level 0.6 mm)."""
+    spec = DatasetSpec(speeds=(100.0,), synthesis=("gaussian",), sigma=Range(1.0e-3, 2.0e-3),
+                       cross_level=(0.6e-3,), levels=(0.0,), healthy=False, length=1000.0,
+                       fs=200.0, seed=1210, noise_abs=0.02, noise_rel=0.02)
+    return [record_for(spec, i) for i in range(spec.n_records)]
+
+
+def test_the_failed_bogies_filters_remove_the_bias_of_a_failed_damper(failed):
+    naive_errors = []
+    for rec in failed:
+        labels = rec.metadata["labels"]
+        true = labels["true_speed_kmh"]
+        naive_errors.append(abs(estimate_speed(rec).speed_kmh / true - 1))
+        fixed = estimate_speed(rec, dampers={labels["failed"]: 0.0})
+        # The failed bogie's own filters read the delay within 1.5 % ...
+        assert abs(fixed.speed_kmh / true - 1) < 0.015, (labels["failed"], fixed)
+        assert abs(fixed.speed_kmh - true) < 3 * fixed.uncertainty_kmh
+        assert fixed.sides_kmh is None  # no sides' spread: the filters are the bogie's
+    # ... where the four-equal-corners filters are far off (docs: up to 15 %).
+    assert max(naive_errors) > 0.05
+
+
+def test_per_corner_filters_of_four_equal_corners_are_the_symmetric_ones(failed):
+    rec = failed[0]
+    plain = estimate_speed(rec)
+    # Every corner at the same fraction other than 1 (so the per-corner path runs)
+    # equals the symmetric filters of a bogie with that c_b.
+    import dataclasses
+
+    from damperwatch.simulators.parameters import BogieParameters
+
+    half = estimate_speed(rec, dampers=dict.fromkeys(("11", "12", "21", "22"), 0.5))
+    p = BogieParameters()
+    symmetric = estimate_speed(rec, params=dataclasses.replace(p, c_b=0.5 * p.c_b))
+    assert half.speed_kmh == pytest.approx(symmetric.speed_kmh, rel=1e-9)
+    assert plain.speed_kmh != pytest.approx(half.speed_kmh, rel=1e-9)
+
+
+def test_per_corner_filters_need_every_corner(failed):
+    rec = failed[0].select(["B11", "B21"])
+    # Two points cannot give the corner displacements: the equal-corner filters are used.
+    assert estimate_speed(rec, dampers={"11": 0.0}).speed_kmh == estimate_speed(rec).speed_kmh
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"dampers": {"13": 0.5}}, "unknown corner"),
+    ({"dampers": {"11": -0.1}}, r"dampers\['11'\]"),
+    ({"springs": {"21": 0.0}}, r"springs\['21'\]"),
+    ({"dampers": {"11": float("nan")}}, "fraction"),
+])
+def test_bad_corner_fractions_are_named(failed, kwargs, message):
+    with pytest.raises(ParameterError, match=message):
+        estimate_speed(failed[0], **kwargs)

@@ -133,7 +133,7 @@ def check_speed(record, path: str) -> None:
 SPEED_WARNING = 0.03
 
 
-def resolve_speed(record, path: str, params=None):
+def resolve_speed(record, path: str, params=None, dampers: dict | None = None):
     """The record with a running speed, and what the record itself says of it.
 
     A record with no speed (no column, no ``# speed_kmh:`` line, no ``--speed``)
@@ -151,6 +151,9 @@ def resolve_speed(record, path: str, params=None):
         Its file, for the messages.
     params : BogieParameters, optional
         The bogie (its half wheelbase ``a_b`` sets the delay); Table 1 by default.
+    dampers : dict of str to float, optional
+        Remaining damping by corner (e.g. a verdict's ``{"21": 0.4}``): the
+        estimate uses this bogie's inverse filters (``estimate_speed(dampers=)``).
 
     Returns
     -------
@@ -177,7 +180,7 @@ def resolve_speed(record, path: str, params=None):
         return record, info
     given = record.speed_kmh
     try:
-        est = estimate_speed(record, given, params=params)
+        est = estimate_speed(record, given, params=params, dampers=dampers)
     except InputDataError as exc:
         if given is not None:
             return record, info
@@ -189,7 +192,7 @@ def resolve_speed(record, path: str, params=None):
         # The delay lies outside +/-5 % of the given speed (or the record cannot tell
         # it): search the whole range.
         with contextlib.suppress(InputDataError):
-            est = estimate_speed(record, None, params=params)
+            est = estimate_speed(record, None, params=params, dampers=dampers)
     if est.from_data:
         info = {"speed_estimate_kmh": float(est.speed_kmh),
                 "speed_uncertainty_kmh": float(est.uncertainty_kmh)}
@@ -369,8 +372,12 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
     required = tuple(getattr(detector, "points_", ()) or getattr(detector, "points", ()))
     try:
         record = read_csv(path, required=required or None, **options)
-        record, speed_info = resolve_speed(record, path, getattr(detector, "params", None))
-        result = detector.detect([record])[0].to_dict()
+        params = getattr(detector, "params", None)
+        scored, speed_info = resolve_speed(record, path, params)
+        result = detector.detect([scored])[0].to_dict()
+        scored, result, speed_info = _fault_aware_speed(detector, record, scored, result,
+                                                        speed_info, path)
+        record = scored
         if history[0]:
             from damperwatch.monitoring.record import history_payload
 
@@ -381,6 +388,53 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
         return {"file": path, "error": message}
     return {"file": path, **result, "speed_kmh": float(record.speed_kmh),
             "speed_source": record.metadata.get("speed_source"), **speed_info}
+
+
+#: A speed estimated from the delay with no verdict in hand that the verdict's own
+#: bogie moves by more than this: the record is scored again at the moved speed.
+RESCORE = 0.02
+
+
+def _fault_aware_speed(detector, record, scored, result: dict, info: dict, path: str):
+    """Check the speed again with the failed damper the verdict found.
+
+    The front-rear delay is read through the frame's inverse filters, which assume
+    four equal corners; a failed damper biases it (up to 15 % at 0 of c_b).  With
+    the verdict's damper and remaining fraction the filters are those of the failed
+    bogie, so the speed warning does not fire on a correct speed because a damper
+    failed.  A record whose speed came from the delay is scored once more if its
+    speed moves by more than :data:`RESCORE`.
+
+    Returns
+    -------
+    scored : Record
+        The record as scored (speed set).
+    result : dict
+        The verdict (again, if the record was scored again).
+    info : dict
+        The speed information, from the failed bogie's filters when a damper failed
+        (``speed_filters`` says which).
+    """
+    from damperwatch.exceptions import InputDataError
+    from damperwatch.simulators.dofs import CORNERS
+
+    if record.speed_trace is not None or result["damper"] not in CORNERS \
+            or not info.get("speed_estimate_kmh"):
+        return scored, result, info
+    fault = {result["damper"]: min(max(float(result["remaining_fraction"]), 0.0), 1.0)}
+    try:
+        again, new_info = resolve_speed(record, path, getattr(detector, "params", None),
+                                        dampers=fault)
+    except InputDataError:
+        return scored, result, info
+    if not new_info.get("speed_estimate_kmh"):
+        return scored, result, info
+    new_info["speed_filters"] = (f"damper {result['damper']} at "
+                                 f"{fault[result['damper']]:.2f} of c_b (the verdict)")
+    if record.speed_kmh is None and abs(again.speed_kmh / scored.speed_kmh - 1.0) > RESCORE:
+        result = detector.detect([again])[0].to_dict()
+        return again, result, new_info
+    return (again if record.speed_kmh is None else scored), result, new_info
 
 
 def score_files(detector, files: list[str], speed_kmh: float | None = None,

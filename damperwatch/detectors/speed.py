@@ -55,6 +55,7 @@ not include the half wheelbase's own error:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,14 +63,18 @@ import scipy.signal
 
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
+from damperwatch.simulators.dofs import CORNERS
 from damperwatch.simulators.parameters import BogieParameters
 from damperwatch.simulators.sinusoids import cosine_sum
 
-__all__ = ["FRONT_POINTS", "REAR_POINTS", "SEARCH_KMH", "SpeedEstimate", "estimate_speed"]
+__all__ = ["CORNER_POINTS", "FRONT_POINTS", "REAR_POINTS", "SEARCH_KMH", "SpeedEstimate",
+           "estimate_speed"]
 
 #: Frame points above the front (leading) and the rear wheelset.
 FRONT_POINTS: tuple[str, ...] = ("B11", "B12")
 REAR_POINTS: tuple[str, ...] = ("B21", "B22")
+#: The four corner points, in corner order (11, 12, 21, 22).
+CORNER_POINTS: tuple[str, ...] = ("B11", "B12", "B21", "B22")
 #: Speeds [km/h] searched when none is given.
 SEARCH_KMH: tuple[float, float] = (20.0, 250.0)
 #: Welch segment length [s] (the longest delay searched, 0.45 s, is a small part of it).
@@ -139,22 +144,31 @@ class SpeedEstimate:
         return self.speed_kmh / self.given_kmh - 1.0
 
 
-def _inputs(record: Record, params: BogieParameters, nperseg: int):
-    """Cross-spectrum and coherence of the recovered front and rear inputs (accelerations)."""
+def _inputs(record: Record, params: BogieParameters, nperseg: int,
+            corners: tuple[np.ndarray, np.ndarray] | None = None):
+    """Cross-spectrum and coherence of the recovered front and rear inputs (accelerations).
+
+    ``corners`` = (damping, stiffness) fractions of ``c_b`` and ``k_b`` per corner in
+    ``CORNER_POINTS`` order, shape (4,) each: the per-corner inverse filters
+    (:func:`_corner_inputs`, all four corner points needed).  None: four equal corners.
+    """
     x = np.asarray(record.analysed(), dtype=float)
     channels = list(record.channels)
-    front = np.mean([x[channels.index(p)] for p in FRONT_POINTS if p in channels], axis=0)
-    rear = np.mean([x[channels.index(p)] for p in REAR_POINTS if p in channels], axis=0)
-    bounce, pitch_a = 0.5 * (front + rear), 0.5 * (front - rear)  # z'', a_b theta''
-    n = bounce.size
+    n = x.shape[1]
     w = 2.0 * np.pi * np.fft.rfftfreq(n, 1.0 / record.fs)
     p = params
-    spring = p.k_b + 1j * w * p.c_b
-    to_sum = (-p.m_b * w**2 + 4.0 * spring) / (2.0 * spring)              # (u1 + u2)'' / z''
-    to_diff = (-p.J_btheta * w**2 + 4.0 * p.a_b**2 * spring) / (2.0 * p.a_b**2 * spring)
-    u_sum = np.fft.irfft(np.fft.rfft(bounce) * to_sum, n)
-    u_diff = np.fft.irfft(np.fft.rfft(pitch_a) * to_diff, n)  # (u1 - u2)'' from a_b theta''
-    u1, u2 = 0.5 * (u_sum + u_diff), 0.5 * (u_sum - u_diff)
+    if corners is not None:
+        u1, u2 = _corner_inputs([x[channels.index(c)] for c in CORNER_POINTS], w, p, *corners)
+    else:
+        front = np.mean([x[channels.index(q)] for q in FRONT_POINTS if q in channels], axis=0)
+        rear = np.mean([x[channels.index(q)] for q in REAR_POINTS if q in channels], axis=0)
+        bounce, pitch_a = 0.5 * (front + rear), 0.5 * (front - rear)  # z'', a_b theta''
+        spring = p.k_b + 1j * w * p.c_b
+        to_sum = (-p.m_b * w**2 + 4.0 * spring) / (2.0 * spring)          # (u1 + u2)'' / z''
+        to_diff = (-p.J_btheta * w**2 + 4.0 * p.a_b**2 * spring) / (2.0 * p.a_b**2 * spring)
+        u_sum = np.fft.irfft(np.fft.rfft(bounce) * to_sum, n)
+        u_diff = np.fft.irfft(np.fft.rfft(pitch_a) * to_diff, n)  # (u1 - u2)'' from a_b theta''
+        u1, u2 = 0.5 * (u_sum + u_diff), 0.5 * (u_sum - u_diff)
     kw = dict(fs=record.fs, window="hann", nperseg=nperseg, noverlap=nperseg // 2,
               detrend="constant")
     f, c12 = scipy.signal.csd(u1, u2, **kw)                   # E[conj(U1) U2]
@@ -167,6 +181,76 @@ def _inputs(record: Record, params: BogieParameters, nperseg: int):
     coh = np.abs(c12) ** 2 / np.maximum(p11 * p22, np.finfo(float).tiny)
     coh[f > MAX_FREQUENCY] = 0.0
     return f, c12, np.clip(coh, 0.0, MAX_COHERENCE), n / record.fs
+
+
+def _corner_inputs(points: list[np.ndarray], w: np.ndarray, p: BogieParameters,
+                   damping: np.ndarray, stiffness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The front and rear wheelsets' input accelerations from the four corner points,
+    with each corner's own primary spring and damper.
+
+    The frame's bounce and pitch equations, with the corner displacements ``z_c``
+    measured (the points lie above the springs) and dynamic stiffness
+    ``D_c = s_c k_b + i w d_c c_b``::
+
+        -m_b w^2 z  = sum_c D_c (u_c - z_c)
+        -J w^2 theta = sum_c (+/-a_b) D_c (u_c - z_c)      (+ front, - rear)
+
+    with both wheels of a wheelset on the same input (the cross-level, the
+    difference between the rails, is the roll's and is left out: it leaks only
+    through the difference of the two corners of an axle).  In accelerations, with
+    ``F = D_11 + D_12`` and ``R = D_21 + D_22``::
+
+        F u_1'' + R u_2'' = sum_c D_c z_c'' - m_b w^2 z''                  (= b)
+        F u_1'' - R u_2'' = sum_c (+/-1) D_c z_c'' - J w^2 theta'' / a_b    (= q)
+
+    so ``u_1'' = (b + q) / 2F`` and ``u_2'' = (b - q) / 2R``; four equal corners give
+    the symmetric filters of :func:`_inputs`.
+
+    Parameters
+    ----------
+    points : list of ndarray
+        Accelerations [m/s^2] at B11, B12, B21, B22, each shape (n,).
+    w : ndarray
+        Angular frequencies [rad/s] of ``rfft`` of length n.
+    p : BogieParameters
+    damping, stiffness : ndarray
+        Per-corner fractions of ``c_b`` and ``k_b``, shape (4,), corner order.
+
+    Returns
+    -------
+    u1, u2 : ndarray
+        Front and rear input accelerations [m/s^2], shape (n,).
+    """
+    n = points[0].size
+    spectra = [np.fft.rfft(a) for a in points]
+    dyn = [s * p.k_b + 1j * w * d * p.c_b for d, s in zip(damping, stiffness)]
+    sign = (1.0, 1.0, -1.0, -1.0)
+    bounce = 0.25 * sum(spectra)                                    # z''
+    pitch = 0.5 * (spectra[0] + spectra[1] - spectra[2] - spectra[3]) / (2.0 * p.a_b)
+    b = sum(d * a for d, a in zip(dyn, spectra)) - p.m_b * w**2 * bounce
+    q = sum(s * d * a for s, d, a in zip(sign, dyn, spectra)) - p.J_btheta * w**2 * pitch / p.a_b
+    front, rear = dyn[0] + dyn[1], dyn[2] + dyn[3]
+    return np.fft.irfft((b + q) / (2.0 * front), n), np.fft.irfft((b - q) / (2.0 * rear), n)
+
+
+def _corner_fractions(dampers, springs) -> tuple[np.ndarray, np.ndarray] | None:
+    """(damping, stiffness) fractions per corner, shape (4,) each; None if all are 1."""
+    out = []
+    for name, given, top in (("dampers", dampers, 2.0), ("springs", springs, 2.0)):
+        values = np.ones(len(CORNERS))
+        for corner, value in dict(given or {}).items():
+            if corner not in CORNERS:
+                raise ParameterError(f"{name}: unknown corner {corner!r}; valid: {list(CORNERS)}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not 0.0 <= value <= top or (name == "springs" and value == 0.0):
+                raise ParameterError(f"{name}[{corner!r}] must be a fraction in "
+                                     f"{'(0' if name == 'springs' else '[0'}, {top:g}], "
+                                     f"got {value!r}")
+            values[CORNERS.index(corner)] = float(value)
+        out.append(values)
+    if np.all(out[0] == 1.0) and np.all(out[1] == 1.0):
+        return None
+    return out[0], out[1]
 
 
 def _check(record: Record) -> None:
@@ -188,7 +272,9 @@ def _missing_points(record: Record) -> str:
 
 def estimate_speed(record: Record, speed_kmh: float | None = None, *,
                    params: BogieParameters | None = None, refine: float = 0.05,
-                   search_kmh: tuple[float, float] = SEARCH_KMH) -> SpeedEstimate:
+                   search_kmh: tuple[float, float] = SEARCH_KMH,
+                   dampers: Mapping[str, float] | None = None,
+                   springs: Mapping[str, float] | None = None) -> SpeedEstimate:
     """Estimate the running speed from the front-rear delay ``2 a_b / V`` of a record.
 
     Parameters
@@ -212,6 +298,13 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
         Relative half-width of the search around a given speed (default 0.05).
     search_kmh : (float, float)
         Speeds [km/h] searched when none is given (default 20-250).
+    dampers, springs : mapping of str to float, optional
+        Remaining damping (fraction of ``c_b``) and stiffness (fraction of
+        ``k_b``) by corner (``"11"``, ...; corners not named are 1.0), e.g. the
+        failed damper a detector found.  With all four corner points the inverse
+        filters are then those of this bogie (:func:`_corner_inputs`), which
+        removes the bias a failed damper gives the four-equal-corners filters
+        (up to 15 % at 0 of c_b); with fewer points they are ignored.
 
     Returns
     -------
@@ -227,6 +320,9 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
     """
     _check(record)
     params = BogieParameters() if params is None else params
+    corners = _corner_fractions(dampers, springs)
+    if corners is not None and not all(c in record.channels for c in CORNER_POINTS):
+        corners = None  # the per-corner filters need every corner's displacement
     if not (isinstance(refine, (int, float)) and 0 < refine < 0.5):
         raise ParameterError(f"refine must be a fraction in (0, 0.5), got {refine!r}")
     lo, hi = (float(v) for v in search_kmh)
@@ -257,7 +353,7 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
             f"record too short to estimate the speed: {n / record.fs:.2f} s after the lead-in, "
             f"the delay at {lo:g} km/h is {tau_hi:.2f} s; use a record of at least "
             f"{4 * tau_hi:.1f} s or give the speed (--speed)")
-    tau, sigma_tau, ratio, edge = _search(record, params, tau_lo, tau_hi, nperseg)
+    tau, sigma_tau, ratio, edge = _search(record, params, tau_lo, tau_hi, nperseg, corners)
     if given is not None and edge:
         return SpeedEstimate(given, refine * given, False, given, ratio,
                              "the delay's correlation peaks at the edge of "
@@ -266,7 +362,7 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
     speed = 2.0 * params.a_b / tau * 3.6
     sigma = speed * math.hypot(sigma_tau / tau, SYSTEMATIC)
     sides = None
-    if all(p in record.channels for p in FRONT_POINTS + REAR_POINTS):
+    if corners is None and all(p in record.channels for p in CORNER_POINTS):
         # Each side on its own: they agree on a symmetric bogie and part when a damper
         # has failed (the frame filters then leak the roll into bounce and pitch).
         try:
@@ -281,10 +377,10 @@ def estimate_speed(record: Record, speed_kmh: float | None = None, *,
 
 
 def _search(record: Record, params: BogieParameters, tau_lo: float, tau_hi: float,
-            nperseg: int) -> tuple[float, float, float, bool]:
+            nperseg: int, corners=None) -> tuple[float, float, float, bool]:
     """The delay [s] with its statistical standard deviation, the peak ratio, and
     whether the peak lies on the edge of the lags searched."""
-    f, c12, coh, duration = _inputs(record, params, nperseg)
+    f, c12, coh, duration = _inputs(record, params, nperseg, corners)
     keep = (f > 0) & (coh > 0)  # only bins with weight enter the lag scan (speed)
     if not keep.any():
         raise InputDataError("the front and rear points share no coherent band below "
