@@ -153,6 +153,24 @@ def test_windows_tile_the_record_and_match_read_csv(measured, monkeypatch):
     np.testing.assert_array_equal(joined, whole.accelerations)
 
 
+def test_each_window_gets_the_seconds_before_it_as_lead_in(measured):
+    """A window's filters start on the previous window's last seconds (left out of its
+    statistics), so the Kalman bank's start-up run-in costs no window its own data."""
+    from damperwatch.commands.score_windows import _with_run_in
+
+    wins = list(csvstream.iter_windows(measured["clean"], 300.0))
+    out = list(_with_run_in(iter(wins), 2.0))
+    assert [w.index for w, _ in out] == [w.index for w in wins]
+    first = out[0][1]
+    assert first is wins[0].record  # nothing before the first window
+    for (prev, _), (win, rec) in itertools.pairwise(out):
+        k = round(2.0 * rec.fs)
+        assert rec.analysis_start == pytest.approx(k / rec.fs)
+        np.testing.assert_array_equal(rec.accelerations[:, :k],
+                                      prev.record.accelerations[:, -k:])
+        np.testing.assert_array_equal(rec.analysed(), win.record.accelerations)
+
+
 def test_score_window_lines_and_whole_file(measured, capsys):
     assert main(["score", measured["clean"], "--window", "400", "--json", "--detector", "rms"]) == 0
     lines = _json(capsys.readouterr().out)

@@ -74,7 +74,8 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
                    help="subtract each channel's mean (gravity, sensor offsets)")
     g.add_argument("--skip", type=float, default=None, metavar="S",
                    help="seconds at the start of each record to leave out (lead-in; default "
-                        "the file's '# analysis_start_s:' line, else 0)")
+                        "the file's '# analysis_start_s:' line, else 0; the kalman "
+                        "detector leaves out at least its filters' first 2 s)")
 
 
 def read_options(args: argparse.Namespace) -> dict:

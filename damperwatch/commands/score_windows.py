@@ -50,20 +50,47 @@ def pool_windows(scores: np.ndarray, weights: np.ndarray, threshold: float
     return label, pooled
 
 
+def _with_run_in(windows, seconds: float):
+    """The windows, each after the first with the last ``seconds`` of the one before
+    prepended as its lead-in: a filter then starts on data the statistics leave out
+    (the Kalman bank's ``FILTER_RUN_IN_S``), and no window loses its own first seconds."""
+    import dataclasses
+
+    prev = None
+    for win in windows:
+        rec = win.record
+        if prev is not None and rec.analysis_start == 0.0:
+            k = min(prev.n_samples, round(seconds * rec.fs))
+            trace = None
+            if rec.speed_trace is not None and prev.speed_trace is not None:
+                trace = np.concatenate([prev.speed_trace[-k:], rec.speed_trace])
+            elif rec.speed_trace is not None or prev.speed_trace is not None:
+                k = 0  # one logged, one constant: keep the window as read
+            if k:
+                rec = dataclasses.replace(
+                    rec, accelerations=np.concatenate([prev.accelerations[:, -k:],
+                                                       rec.accelerations], axis=1),
+                    analysis_start=k / rec.fs, speed_trace=trace)
+        prev = win.record
+        yield win, rec
+
+
 def _file_windows(detector, path: str, window_m: float, options: dict, as_json: bool, out):
     from damperwatch.commands.score import format_detection
     from damperwatch.datasets.csvstream import iter_windows
     from damperwatch.detectors.base import LABELS
+    from damperwatch.detectors.kalman import FILTER_RUN_IN_S
 
     required = tuple(getattr(detector, "points_", ()) or getattr(detector, "points", ()))
     scores, weights, labels, fractions, spans = [], [], [], [], []
-    for win in iter_windows(path, window_m, required=required or None, **options):
-        det = detector.detect([win.record])[0].to_dict()
+    for win, record in _with_run_in(iter_windows(path, window_m, required=required or None,
+                                                 **options), FILTER_RUN_IN_S):
+        det = detector.detect([record])[0].to_dict()
         span = {"window": win.index, "start_s": win.start_s, "end_s": win.end_s,
                 "start_m": win.start_m, "end_m": win.end_m,
                 "speed_kmh": float(win.record.speed_kmh)}
         scores.append([det["scores"][lab] for lab in LABELS])
-        weights.append(win.record.analysed().shape[1])
+        weights.append(record.analysed().shape[1])
         labels.append(det["damper"])
         fractions.append(det["remaining_fraction"])
         spans.append((win.start_s, win.end_s, win.start_m, win.end_m))
@@ -82,10 +109,11 @@ def _file_windows(detector, path: str, window_m: float, options: dict, as_json: 
         frac = np.array(fractions)
         other = [i for i, lab in enumerate(labels) if lab != label]
         if other:
-            for win in iter_windows(path, window_m, required=required or None, **options):
+            for win, record in _with_run_in(iter_windows(path, window_m,
+                                                         required=required or None,
+                                                         **options), FILTER_RUN_IN_S):
                 if win.index in other:
-                    frac[win.index] = float(detector.remaining_fraction([win.record],
-                                                                        [label])[0])
+                    frac[win.index] = float(detector.remaining_fraction([record], [label])[0])
         remaining = float(np.sum(w * frac) / w.sum())
     whole = {"damper": label, "remaining_fraction": remaining,
              "fault_score": float(1 - pooled[0]),
