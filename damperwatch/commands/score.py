@@ -391,20 +391,25 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
             "speed_source": record.metadata.get("speed_source"), **speed_info}
 
 
-#: A speed estimated from the delay with no verdict in hand that the verdict's own
-#: bogie moves by more than this: the record is scored again at the moved speed.
-RESCORE = 0.02
+#: A speed estimated from the delay that the verdict's own bogie moves by more than
+#: this: the record (if it came with no speed) is scored again at the moved speed.
+RESCORE = 0.01
+#: Most times a record with no speed is scored again (each at the speed its last
+#: verdict's bogie gives).
+MAX_RESCORES = 3
 
 
 def _fault_aware_speed(detector, record, scored, result: dict, info: dict, path: str):
     """Check the speed again with the failed damper the verdict found.
 
     The front-rear delay is read through the frame's inverse filters, which assume
-    four equal corners; a failed damper biases it (up to 15 % at 0 of c_b).  With
+    four equal corners; a failed damper biases it (up to 18 % at 0 of c_b).  With
     the verdict's damper and remaining fraction the filters are those of the failed
     bogie, so the speed warning does not fire on a correct speed because a damper
-    failed.  A record whose speed came from the delay is scored once more if its
-    speed moves by more than :data:`RESCORE`.
+    failed.  A record whose speed came from the delay is scored again at the new
+    speed while it moves by more than :data:`RESCORE` (at most
+    :data:`MAX_RESCORES` times: the verdict's severity, read at a speed far off,
+    is itself off).
 
     Returns
     -------
@@ -419,23 +424,30 @@ def _fault_aware_speed(detector, record, scored, result: dict, info: dict, path:
     from damperwatch.exceptions import InputDataError
     from damperwatch.simulators.dofs import CORNERS
 
-    if record.speed_trace is not None or result["damper"] not in CORNERS \
-            or not info.get("speed_estimate_kmh"):
+    if record.speed_trace is not None or not info.get("speed_estimate_kmh"):
         return scored, result, info
-    fault = {result["damper"]: min(max(float(result["remaining_fraction"]), 0.0), 1.0)}
-    try:
-        again, new_info = resolve_speed(record, path, getattr(detector, "params", None),
-                                        dampers=fault)
-    except InputDataError:
-        return scored, result, info
-    if not new_info.get("speed_estimate_kmh"):
-        return scored, result, info
-    new_info["speed_filters"] = (f"damper {result['damper']} at "
-                                 f"{fault[result['damper']]:.2f} of c_b (the verdict)")
-    if record.speed_kmh is None and abs(again.speed_kmh / scored.speed_kmh - 1.0) > RESCORE:
-        result = detector.detect([again])[0].to_dict()
-        return again, result, new_info
-    return (again if record.speed_kmh is None else scored), result, new_info
+    for attempt in range(MAX_RESCORES + 1):
+        if result["damper"] not in CORNERS:
+            return scored, result, info
+        fault = {result["damper"]: min(max(float(result["remaining_fraction"]), 0.0), 1.0)}
+        try:
+            again, new_info = resolve_speed(record, path, getattr(detector, "params", None),
+                                            dampers=fault)
+        except InputDataError:
+            return scored, result, info
+        if not new_info.get("speed_estimate_kmh"):
+            return scored, result, info
+        new_info["speed_filters"] = (f"damper {result['damper']} at "
+                                     f"{fault[result['damper']]:.2f} of c_b (the verdict)")
+        if record.speed_kmh is not None:  # a given speed: kept, only checked
+            return scored, result, new_info
+        if abs(again.speed_kmh / scored.speed_kmh - 1.0) <= RESCORE:
+            return again, result, new_info
+        if attempt == MAX_RESCORES:  # not settled: the speed the verdict was found at
+            return scored, result, info
+        scored, info = again, new_info
+        result = detector.detect([scored])[0].to_dict()
+    return scored, result, info
 
 
 def score_files(detector, files: list[str], speed_kmh: float | None = None,
