@@ -85,7 +85,7 @@ from damperwatch.simulators.simulate import kmh_to_ms
 
 __all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "FILTER_RUN_IN_S",
            "METHODS", "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP", "REDUCED_NUISANCE",
-           "SECOND_PASS_DELAYS", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
+           "REMOVE_OFFSET", "SECOND_PASS_DELAYS", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "modal_innovations",
            "nuisance_design", "solve_riccati", "speed_segments", "steady_state_filter"]
 
@@ -586,6 +586,9 @@ SEGMENT_SPREAD = 0.02
 #: ``analysis/kalman_run_in.py``).  Shorter than any simulated lead-in (2.9 s at
 #: 250 km/h), so records with one score as before.
 FILTER_RUN_IN_S = 2.0
+#: Each channel's mean over the scored samples is removed before filtering (a sensor's
+#: static offset; ``analysis/kalman_offsets.py``).
+REMOVE_OFFSET = True
 
 
 def speed_segments(trace: np.ndarray, spread: float = SEGMENT_SPREAD,
@@ -1143,6 +1146,11 @@ class KalmanDetector(ModelBasedDetector):
         fs = rec.fs / step
         # The filters' own start-up is left out even where the record has no lead-in.
         start = math.ceil(max(rec.analysis_start, FILTER_RUN_IN_S) * fs - 1e-9)
+        if REMOVE_OFFSET and y.shape[1] > start:
+            # A frame's vertical acceleration averages to ~0 over a run (its velocity is
+            # bounded); a sensor's static offset is not in the model and would be read
+            # as a misfit (0.05 m/s^2 moved a healthy statistic by up to +0.12).
+            y = y - y[:, start:].mean(axis=1, keepdims=True)
         if y.shape[1] - start < 10:
             raise InputDataError(
                 f"record has {y.shape[1]} samples ({y.shape[1] / fs:.2f} s) but its lead-in "
