@@ -6,6 +6,8 @@ in each majorise-minimise step, such a problem in about a dozen unknowns.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["box_qp"]
@@ -65,14 +67,15 @@ def box_qp(A: np.ndarray, u: np.ndarray, lower: np.ndarray, upper: np.ndarray,
         step = x - minimum(maximum(x - g, lower), upper)
         if np.abs(step).max() <= 1e-13 * (np.abs(x).max() + span):
             break
-        eps = min(float(np.linalg.norm(step)), 1e-3 * width)
+        eps = min(math.sqrt(float(step @ step)), 1e-3 * width)  # np.linalg.norm's arithmetic
         move = ~(((x <= lower + eps) & (g > 0)) | ((x >= upper - eps) & (g < 0)))
         x_new, f_new = x, f
         if move.any():
             d = np.zeros(n)
             k = int(move.sum())
-            Af = A[move][:, move] if k < n else A
-            d[move] = -np.linalg.solve(Af + ridge * np.eye(k), g[move])
+            Af = A[np.ix_(move, move)] if k < n else A.copy()
+            Af.flat[::k + 1] += ridge  # Af + ridge I, the same sums
+            d[move] = -np.linalg.solve(Af, g[move])
             x_new, f_new = search(x, f, g, d)
         if f_new >= f:
             curvature = float(g @ A @ g)
