@@ -107,9 +107,56 @@ print(json.dumps({"cold_s": times[0], "warm": times[1:], "cold_cpu_s": cpu[0],
                   "remaining_fraction": verdicts[0].remaining_fraction}))
 """
 
+#: The repeated-bogie case: one test bogie off the model (c_b +5 %, k_b -3 %, m_b +4 %,
+#: J_btheta -2 %: the second pass runs), healthy, 2 km at 140 km/h and 500 Hz, each
+#: record a new Gaussian track (cross-level 0.5 mm) and new sensor noise (0.02 m/s^2),
+#: scored one at a time by one detector in one process, as a fleet's records of one
+#: bogie are.  Prints one JSON line with the time, the CPU time and the models built
+#: (the compact-filter cache's misses) per record, then the same for the same records
+#: scored a second time (every model built already: what is left once a fleet's
+#: combinations of delay, cross-level, noise and second-pass bogie are all built).
+_FLEET_TIMER = r"""
+import json, sys, time
+from dataclasses import replace
+import numpy as np
+from damperwatch.detectors import kalman
+from damperwatch.detectors.registry import make_detector
+from damperwatch.simulators import BogieParameters, DamperState, simulate
+from damperwatch.simulators.track import TrackSettings
+speed, n, seed = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+p = BogieParameters()
+p = p.with_changes(c_b=p.c_b * 1.05, k_b=p.k_b * 0.97, m_b=p.m_b * 1.04,
+                   J_btheta=p.J_btheta * 0.98)
+track = TrackSettings(length=2000.0, synthesis="gaussian", cross_level_sigma=0.5e-3)
+records = []
+for k in range(n):
+    r = simulate(speed, DamperState(), params=p, track=track, seed=seed + k, fs=500.0)
+    noise = np.random.default_rng(seed + k).normal(0.0, 0.02, r.accelerations.shape)
+    records.append(replace(r, accelerations=r.accelerations + noise))
+det = make_detector("kalman").fit(None)
+times, cpu, builds, verdicts = [], [], [], []
+for r in records:
+    misses = kalman._modal_filter.cache_info().misses
+    start, start_cpu = time.perf_counter(), time.process_time()
+    verdicts.append(det.detect([r])[0].damper)
+    times.append(time.perf_counter() - start)
+    cpu.append(time.process_time() - start_cpu)
+    builds.append(kalman._modal_filter.cache_info().misses - misses)
+again, again_cpu = [], []  # the same records once more: every model already built
+for r in records:
+    start, start_cpu = time.perf_counter(), time.process_time()
+    det.detect([r])
+    again.append(time.perf_counter() - start)
+    again_cpu.append(time.process_time() - start_cpu)
+print(json.dumps({"times": times, "cpu": cpu, "builds": builds, "verdicts": verdicts,
+                  "again": again, "again_cpu": again_cpu}))
+"""
 
-def _kalman_in_fresh_process(revision: str | None, speed: float, n: int, seed: int) -> dict:
-    """Run ``_KALMAN_TIMER`` on the package of ``revision`` (None: this checkout)."""
+
+def _kalman_in_fresh_process(revision: str | None, speed: float, n: int, seed: int,
+                             timer: str = _KALMAN_TIMER) -> dict:
+    """Run ``timer`` (``_KALMAN_TIMER``) on the package of ``revision`` (None: this
+    checkout)."""
     here = Path(__file__).resolve().parent
     with tempfile.TemporaryDirectory() as tmp:
         root = str(here.parent)
@@ -123,9 +170,51 @@ def _kalman_in_fresh_process(revision: str | None, speed: float, n: int, seed: i
                     tar.extractall(tmp)
             root = tmp
         env = {**os.environ, "PYTHONPATH": root}
-        proc = subprocess.run([sys.executable, "-c", _KALMAN_TIMER, str(speed), str(n), str(seed)],
+        proc = subprocess.run([sys.executable, "-c", timer, str(speed), str(n), str(seed)],
                               env=env, cwd=tmp, capture_output=True, text=True, check=True)
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _fleet(args) -> dict | None:
+    """The repeated-bogie case (``_FLEET_TIMER``), before and now, alternately."""
+    runs: dict = {"before": [], "now": []}
+    try:
+        for _ in range(args.rounds):
+            for key, rev in (("before", args.before), ("now", None)):
+                runs[key].append(_kalman_in_fresh_process(rev, 140.0, args.fleet_records, 100,
+                                                          timer=_FLEET_TIMER))
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"repeated bogie, before ({args.before}) and now: not available ({exc})")
+        return None
+    n = args.fleet_records
+    print(f"\nrepeated bogie: {n} healthy records of one test bogie off the model, one "
+          f"detector, fresh process each,\nalternately {args.rounds} times "
+          f"(median; CPU in brackets):")
+    print(f"  {'':24s} {'first [s]':>14s} {'next [s]':>14s} {'models/record':>14s} "
+          f"{'all built [s]':>14s}")
+    figures = {}
+    for key, label in (("before", f"before ({args.before})"), ("now", "now")):
+        rs = runs[key]
+        f = {"first_s": statistics.median(r["times"][0] for r in rs),
+             "first_cpu_s": statistics.median(r["cpu"][0] for r in rs),
+             "next_s": statistics.median(t for r in rs for t in r["times"][1:]),
+             "next_cpu_s": statistics.median(t for r in rs for t in r["cpu"][1:]),
+             "models_per_next_record": statistics.mean(b for r in rs for b in r["builds"][1:]),
+             "all_built_s": statistics.median(t for r in rs for t in r["again"]),
+             "all_built_cpu_s": statistics.median(t for r in rs for t in r["again_cpu"]),
+             "verdicts": rs[0]["verdicts"], "n_records": n}
+        figures[key] = f
+        print(f"  {label:24s} {f['first_s']:6.3f} ({f['first_cpu_s']:5.3f}) "
+              f"{f['next_s']:6.3f} ({f['next_cpu_s']:5.3f}) {f['models_per_next_record']:14.1f} "
+              f"{f['all_built_s']:6.3f} ({f['all_built_cpu_s']:5.3f})")
+    b, w = figures["before"], figures["now"]
+    ratios = {k: b[k] / w[k] for k in ("first_s", "first_cpu_s", "next_s", "next_cpu_s",
+                                       "all_built_s", "all_built_cpu_s")}
+    print(f"  speed-up: first {ratios['first_s']:.2f}x ({ratios['first_cpu_s']:.2f}x CPU), "
+          f"next {ratios['next_s']:.2f}x ({ratios['next_cpu_s']:.2f}x CPU), all built "
+          f"{ratios['all_built_s']:.2f}x ({ratios['all_built_cpu_s']:.2f}x CPU); same verdicts: "
+          f"{b['verdicts'] == w['verdicts']}")
+    return {**figures, "speedup": ratios, "before_revision": args.before}
 
 
 def _clear_kalman_caches() -> None:
@@ -164,6 +253,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--only", help="time only these rows, comma-separated detector "
                                        "names, 'filterpy' (the Kalman baseline) and "
                                        "'before' (the Kalman detector before and now)")
+    parser.add_argument("--rounds", type=int, default=2,
+                        help="alternate rounds of the fresh-process before/now timings "
+                             "(default 2)")
+    parser.add_argument("--fleet-records", type=int, default=12,
+                        help="records of the repeated-bogie case (default 12)")
     parser.add_argument("--before", default=BEFORE_REVISION,
                         help=f"git revision of the 'before' Kalman detector "
                              f"(default {BEFORE_REVISION})")
@@ -218,13 +312,14 @@ def main(argv=None) -> dict:
     if not args.only or "before" in args.only.split(","):
         runs: dict = {"before": [], "now": []}
         try:
-            for _ in range(2):
+            for _ in range(args.rounds):
                 for key, rev in (("before", args.before), ("now", None)):
                     runs[key].append(_kalman_in_fresh_process(rev, 140.0, args.repeats + 1, 7))
         except (OSError, subprocess.CalledProcessError) as exc:
             print(f"kalman before ({args.before}) and now: not available ({exc})")
         else:
-            print("\nkalman detector, each in a fresh process, same records, alternately twice:")
+            print(f"\nkalman detector, each in a fresh process, same records, alternately "
+                  f"{args.rounds} times:")
             figures = {}
             for key, label in (("before", f"before ({args.before})"), ("now", "now")):
                 cold = statistics.median(r["cold_s"] for r in runs[key])
@@ -246,6 +341,8 @@ def main(argv=None) -> dict:
                   f"{b['cold_s'] / n['cold_s']:.2f}x cold"
                   + (f", {b['warm_cpu_s'] / n['warm_cpu_s']:.2f}x warm CPU time"
                      if "warm_cpu_s" in b and "warm_cpu_s" in n else ""))
+    if not args.only or "fleet" in args.only.split(","):
+        out["kalman_fleet"] = _fleet(args)
     if fast and base:
         out["kalman_filterpy_ratio"] = {"cold": base["cold_s"] / fast["cold_s"],
                                         "warm": base["warm_s"] / fast["warm_s"]}
