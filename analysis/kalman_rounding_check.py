@@ -248,7 +248,7 @@ def _compare(ref: dict, now: dict) -> tuple[dict, bool]:
         limit = limits.get(kind, TOL_MATRIX)
         ok &= d <= limit
         summary[kind] = {"max_difference": d, "limit": limit, "at": key}
-        print(f"  {kind:30s} max diff {d:9.2e}  (limit {limit:.0e}, at {key})"
+        print(f"  {kind:30s} max diff {d:9.2e}  (limit {limit:.2g}, at {key})"
               f"{'' if d <= limit else '  EXCEEDED'}")
     return summary, ok
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from damperwatch.detectors import kalman
 from damperwatch.detectors.kalman import KalmanDetector, filter_model
 from damperwatch.detectors.riccati import solve_riccati
 
@@ -59,3 +60,78 @@ def test_riccati_solution_is_within_3e7_of_the_refined_one(index):
     scale = np.abs(truth).max()
     assert np.abs(_refined(m, truth, 1) - truth).max() < 2e-9 * scale  # converged
     assert np.abs(P - truth).max() < 6e-7 * scale
+
+
+# the opt-in filter store on disk ---------------------------------------------------------
+
+_CACHES = (kalman.filter_model, kalman.steady_state_filter, kalman._modal_filter,
+           kalman._noise_free_model)
+
+def _clear_caches() -> None:
+    for cached in _CACHES:
+        cached.cache_clear()
+
+
+def _store_record():
+    from damperwatch.simulators import DamperState, simulate
+    from damperwatch.simulators.track import TrackSettings
+
+    track = TrackSettings(length=400.0, synthesis="gaussian", cross_level_sigma=0.5e-3)
+    return simulate(120.0, DamperState({"21": 0.4}), track=track, seed=4, fs=100.0)
+
+
+def _small_bank():
+    # One pass of the bank at the model's track: 31 models, a second to build.
+    return KalmanDetector(relinearise=False, profile_track=False, delay_range=0.0).fit()
+
+
+def test_filter_store_gives_the_same_filters_without_building_them(monkeypatch, tmp_path):
+    """A second process (caches emptied) reads every filter back, builds none, and scores
+    the record bit for bit as the first did; without the store it would build them."""
+    from damperwatch.detectors import filter_store
+
+    monkeypatch.setenv(filter_store.ENV_VAR, str(tmp_path))
+    rec, det = _store_record(), _small_bank()
+    _clear_caches()
+    first = det.log_likelihood([rec])
+    files = list(tmp_path.rglob("*.npz"))
+    assert len(files) == len(det._bank_keys(rec.speed_kmh, rec.fs))
+    _clear_caches()
+
+    class NoBuild:
+        @staticmethod
+        def __wrapped__(model):
+            raise AssertionError("a filter was built although it is stored")
+
+    monkeypatch.setattr(kalman, "steady_state_filter", NoBuild)
+    np.testing.assert_array_equal(det.log_likelihood([rec]), first)
+    monkeypatch.delenv(filter_store.ENV_VAR)
+    _clear_caches()
+    with pytest.raises(AssertionError, match="was built"):
+        det.log_likelihood([rec])
+    _clear_caches()
+
+
+def test_filter_store_rebuilds_unreadable_or_foreign_files(monkeypatch, tmp_path):
+    """Corrupt files, files holding pickled objects (never unpickled) and files of another
+    code fingerprint are missing files: built again, the same result."""
+    from damperwatch.detectors import filter_store
+
+    monkeypatch.setenv(filter_store.ENV_VAR, str(tmp_path))
+    rec, det = _store_record(), _small_bank()
+    _clear_caches()
+    ref = det.log_likelihood([rec])
+    files = sorted(tmp_path.rglob("*.npz"))
+    files[0].write_bytes(b"not an npz file")
+    np.savez(files[1], key=np.array([object()], dtype=object), mu=np.zeros(1))
+    _clear_caches()
+    np.testing.assert_array_equal(det.log_likelihood([rec]), ref)
+    assert filter_store.FilterStore(tmp_path).load("no such model") is None
+    # Another fingerprint (a changed package) has a directory of its own.
+    monkeypatch.setattr(filter_store, "code_fingerprint", lambda: "f" * 64)
+    filter_store._STORES.clear()
+    _clear_caches()
+    np.testing.assert_array_equal(det.log_likelihood([rec]), ref)
+    assert len({p.parent for p in tmp_path.rglob("*.npz")}) == 2
+    filter_store._STORES.clear()
+    _clear_caches()

@@ -68,6 +68,7 @@ from sklearn.utils.validation import check_is_fitted
 from damperwatch.detectors.base import LABELS, check_records
 from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.discretise import discretise
+from damperwatch.detectors.filter_store import filter_store
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
 from damperwatch.detectors.model_based import (
     Evidence,
@@ -335,10 +336,24 @@ def _modal_filter(*model_args) -> _ModalFilter:
     the delay, cross-level and noise), so the large caches of ``filter_model``
     and ``steady_state_filter`` turn over; this one keeps, for 8192 models in
     about 40 MB (some 260 banks), only what :func:`modal_innovations` needs.
+    With ``DAMPERWATCH_KALMAN_CACHE`` set, also kept on disk across processes
+    (:mod:`~damperwatch.detectors.filter_store`; opt-in).
     """
+    store = filter_store()
+    key = repr(model_args) if store is not None else ""
+    if store is not None:
+        # Another process may have built it (DAMPERWATCH_KALMAN_CACHE, filter_store.py).
+        hit = store.load(key)
+        if hit is not None:
+            return _ModalFilter(mu=hit["mu"], forcing=hit["forcing"], output=hit["output"],
+                                S=hit["S"], logdet_S=float(hit["logdet_S"]))
     f = steady_state_filter.__wrapped__(filter_model(*model_args))
-    return _ModalFilter(mu=f.mu, forcing=f.forcing, output=f.output, S=f.S,
-                        logdet_S=f.logdet_S)
+    out = _ModalFilter(mu=f.mu, forcing=f.forcing, output=f.output, S=f.S,
+                       logdet_S=f.logdet_S)
+    if store is not None:
+        store.save(key, {"mu": out.mu, "forcing": out.forcing, "output": out.output,
+                         "S": out.S, "logdet_S": np.array(out.logdet_S)})
+    return out
 
 
 #: Block length of :func:`modal_innovations`' recursion [samples] and the most modes
