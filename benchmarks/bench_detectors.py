@@ -28,6 +28,16 @@ baseline a researcher would write.
    ``scipy.signal.csd`` pair by pair (the usual way); both are checked equal
    (relative difference printed) before they are timed.
 
+3. The repeated bogie (``--only fleet``): one test bogie off the model, healthy 2 km
+   records at 140 km/h scored one at a time in one process, before and now in fresh
+   processes alternately (``_FLEET_TIMER``): the first record, the next ones (new
+   records of the same bogie: the models of their delay, cross-level, noise and
+   second-pass bogie are built once, then kept), the models built per record, and
+   the same records once more (every model built).  Then processes in turn with the
+   opt-in filter store (``DAMPERWATCH_KALMAN_CACHE``,
+   :mod:`~damperwatch.detectors.filter_store`): one process fills it, a second
+   scores other records of the bogie with and without it.
+
 Usage: ``python benchmarks/bench_detectors.py [--repeats N] [--json FILE]``.
 The figures depend on the machine's load: run it on an otherwise idle machine,
 and compare ratios measured in one run rather than absolute times.
@@ -133,15 +143,22 @@ for k in range(n):
     r = simulate(speed, DamperState(), params=p, track=track, seed=seed + k, fs=500.0)
     noise = np.random.default_rng(seed + k).normal(0.0, 0.02, r.accelerations.shape)
     records.append(replace(r, accelerations=r.accelerations + noise))
+try:  # the opt-in filter store (round kspeed): its reads are not builds
+    from damperwatch.detectors.filter_store import filter_store
+except ImportError:
+    def filter_store():
+        return None
+store = filter_store()
 det = make_detector("kalman").fit(None)
 times, cpu, builds, verdicts = [], [], [], []
 for r in records:
-    misses = kalman._modal_filter.cache_info().misses
+    misses = kalman._modal_filter.cache_info().misses - (store.hits if store else 0)
     start, start_cpu = time.perf_counter(), time.process_time()
     verdicts.append(det.detect([r])[0].damper)
     times.append(time.perf_counter() - start)
     cpu.append(time.process_time() - start_cpu)
-    builds.append(kalman._modal_filter.cache_info().misses - misses)
+    builds.append(kalman._modal_filter.cache_info().misses - (store.hits if store else 0)
+                  - misses)
 again, again_cpu = [], []  # the same records once more: every model already built
 for r in records:
     start, start_cpu = time.perf_counter(), time.process_time()
@@ -154,9 +171,9 @@ print(json.dumps({"times": times, "cpu": cpu, "builds": builds, "verdicts": verd
 
 
 def _kalman_in_fresh_process(revision: str | None, speed: float, n: int, seed: int,
-                             timer: str = _KALMAN_TIMER) -> dict:
+                             timer: str = _KALMAN_TIMER, env: dict | None = None) -> dict:
     """Run ``timer`` (``_KALMAN_TIMER``) on the package of ``revision`` (None: this
-    checkout)."""
+    checkout), with ``env`` added to the environment."""
     here = Path(__file__).resolve().parent
     with tempfile.TemporaryDirectory() as tmp:
         root = str(here.parent)
@@ -169,7 +186,7 @@ def _kalman_in_fresh_process(revision: str | None, speed: float, n: int, seed: i
                 except TypeError:  # Python without tarfile filters
                     tar.extractall(tmp)
             root = tmp
-        env = {**os.environ, "PYTHONPATH": root}
+        env = {**os.environ, "PYTHONPATH": root, **(env or {})}
         proc = subprocess.run([sys.executable, "-c", timer, str(speed), str(n), str(seed)],
                               env=env, cwd=tmp, capture_output=True, text=True, check=True)
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -214,7 +231,53 @@ def _fleet(args) -> dict | None:
           f"next {ratios['next_s']:.2f}x ({ratios['next_cpu_s']:.2f}x CPU), all built "
           f"{ratios['all_built_s']:.2f}x ({ratios['all_built_cpu_s']:.2f}x CPU); same verdicts: "
           f"{b['verdicts'] == w['verdicts']}")
-    return {**figures, "speedup": ratios, "before_revision": args.before}
+    out = {**figures, "speedup": ratios, "before_revision": args.before}
+    out["store"] = _fleet_store(args)
+    return out
+
+
+def _fleet_store(args) -> dict | None:
+    """Processes in turn on one bogie with the opt-in filter store
+    (``DAMPERWATCH_KALMAN_CACHE``): a first process fills it (records of seeds 100 on),
+    then a second one scores other records of the same bogie (seeds 300 on) with the
+    store and, for comparison, without it."""
+    from damperwatch.detectors.filter_store import ENV_VAR
+
+    n = args.fleet_records
+    with tempfile.TemporaryDirectory() as store:
+        try:
+            fill = _kalman_in_fresh_process(None, 140.0, n, 100, _FLEET_TIMER, {ENV_VAR: store})
+            runs = {"without the store": [], "with the store": []}
+            for _ in range(args.rounds):
+                runs["without the store"].append(
+                    _kalman_in_fresh_process(None, 140.0, n, 300, _FLEET_TIMER, {ENV_VAR: ""}))
+                runs["with the store"].append(
+                    _kalman_in_fresh_process(None, 140.0, n, 300, _FLEET_TIMER,
+                                             {ENV_VAR: store}))
+        except (OSError, subprocess.CalledProcessError) as exc:
+            print(f"filter store: not available ({exc})")
+            return None
+    print(f"\nrepeated bogie, process after process: a first process filled the filter store "
+          f"(DAMPERWATCH_KALMAN_CACHE; {sum(fill['builds'])} models for {n} records); a "
+          f"second one scores {n} other records of the bogie (median of {args.rounds}):")
+    figures = {}
+    for key, rs in runs.items():
+        f = {"first_s": statistics.median(r["times"][0] for r in rs),
+             "first_cpu_s": statistics.median(r["cpu"][0] for r in rs),
+             "next_s": statistics.median(t for r in rs for t in r["times"][1:]),
+             "next_cpu_s": statistics.median(t for r in rs for t in r["cpu"][1:]),
+             "models_per_record": statistics.mean(b for r in rs for b in r["builds"]),
+             "verdicts": rs[0]["verdicts"]}
+        figures[key] = f
+        print(f"  {key:24s} first {f['first_s']:6.3f} ({f['first_cpu_s']:5.3f} CPU)  next "
+              f"{f['next_s']:6.3f} ({f['next_cpu_s']:5.3f} CPU)  models built per record "
+              f"{f['models_per_record']:5.1f}")
+    a, b = figures["without the store"], figures["with the store"]
+    ratios = {k: a[k] / b[k] for k in ("first_s", "first_cpu_s", "next_s", "next_cpu_s")}
+    print(f"  speed-up with the store: first {ratios['first_s']:.2f}x "
+          f"({ratios['first_cpu_s']:.2f}x CPU), next {ratios['next_s']:.2f}x "
+          f"({ratios['next_cpu_s']:.2f}x CPU); same verdicts: {a['verdicts'] == b['verdicts']}")
+    return {**figures, "speedup": ratios, "models_filled": sum(fill["builds"])}
 
 
 def _clear_kalman_caches() -> None:

@@ -104,7 +104,9 @@ def test_filter_store_gives_the_same_filters_without_building_them(monkeypatch, 
             raise AssertionError("a filter was built although it is stored")
 
     monkeypatch.setattr(kalman, "steady_state_filter", NoBuild)
+    hits = filter_store.filter_store().hits
     np.testing.assert_array_equal(det.log_likelihood([rec]), first)
+    assert filter_store.filter_store().hits - hits == len(files)
     monkeypatch.delenv(filter_store.ENV_VAR)
     _clear_caches()
     with pytest.raises(AssertionError, match="was built"):

@@ -70,12 +70,18 @@ class FilterStore:
     directory : str or Path
         Where the files go (created if missing), in a subdirectory named by
         :func:`code_fingerprint`.
+
+    Attributes
+    ----------
+    hits : int
+        Filters read back so far.
     """
 
     def __init__(self, directory: str | os.PathLike) -> None:
         self.directory = Path(directory) / code_fingerprint()[:16]
         self.directory.mkdir(parents=True, exist_ok=True)
         self._warned = False
+        self.hits = 0
 
     def _path(self, key: str) -> Path:
         return self.directory / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".npz")
@@ -96,9 +102,11 @@ class FilterStore:
             with np.load(self._path(key), allow_pickle=False) as data:
                 if str(data["key"]) != key:  # a hash collision, or a foreign file
                     return None
-                return {name: np.array(data[name]) for name in FIELDS}
+                out = {name: np.array(data[name]) for name in FIELDS}
         except (OSError, KeyError, ValueError, EOFError):
             return None
+        self.hits += 1
+        return out
 
     def save(self, key: str, arrays: dict[str, np.ndarray]) -> None:
         """Store the filter of the model ``key`` (atomically; a failure only warns once).
