@@ -46,7 +46,9 @@ Two paths compute the innovations:
     track-profile candidates) run together in one blocked pass
     (:func:`modal_innovations`).  Each model's filter is kept, compact, in a
     cache of 8192 (about 40 MB) across records: records whose track profile
-    lands on the same delay, cross-level and noise reuse the bank.
+    lands on the same delay, cross-level and noise reuse the bank.  With
+    ``DAMPERWATCH_KALMAN_CACHE`` set to a directory, also across processes
+    (:mod:`damperwatch.detectors.filter_store`, opt-in).
 ``"filterpy"``
     filterpy's ``KalmanFilter`` predict/update loop (the reference, slow),
     through :mod:`damperwatch.detectors.filterpy_adapter`, started at the
