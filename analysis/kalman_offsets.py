@@ -18,9 +18,7 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -35,16 +33,9 @@ OFFSETS = (0.05, 0.2, 0.5)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n-healthy", type=int, default=12)
-    ap.add_argument("--n-faulty", type=int, default=8)
-    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
-    ap.add_argument("-o", "--output", default="analysis/output/kalman_offsets.json")
+    ap = stress_table.probe_parser(__doc__, "analysis/output/kalman_offsets.json")
     args = ap.parse_args(argv)
-    specs = stress_table.row_specs("beyond: hard", 100, 3, 2400)
-    healthy = stress_table.load_records(specs[:1], Path(args.cache), 1)[:args.n_healthy]
-    faulty = stress_table.load_records(specs[1:], Path(args.cache), 1)
-    faulty = [r for r in faulty if r.metadata["labels"]["level"] <= 0.4][:args.n_faulty]
+    healthy, faulty = stress_table.probe_records(args.n_healthy, args.n_faulty, args.cache)
     det = kalman.KalmanDetector().fit(None)
     rng = np.random.default_rng(2461)
     rows = []
@@ -75,10 +66,7 @@ def main(argv: list[str] | None = None) -> int:
             abs(r["statistic"]["0 removed"] - r["statistic"]["0 kept"]) for r in sub))
         summary[kind] = cell
     out = {"margin": margin, "offsets_m_s2": OFFSETS, "rows": rows, "summary": summary}
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(out, indent=1) + "\n")
-    print(json.dumps(summary, indent=1))
-    return 0
+    return stress_table.save_probe(out, args.output, summary)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,9 @@ import numpy as np
 import damperwatch.detectors.kalman as kalman
 from damperwatch.records import Record
 from damperwatch.simulators import DamperState, TrackSettings, simulate
+
+sys.path.insert(0, str(Path(__file__).parent))
+import stress_table
 
 SKIPS = (0.0, 0.5, 1.0, 2.0, 3.0)
 STATES = {"none": {}, "11 at 0": {"11": 0.0}, "21 at 0.4": {"21": 0.4}}
@@ -67,10 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         summary[state]["n"] = len(sub)
     out = {"margin": margin, "skips_s": SKIPS, "default_run_in_s": default_run_in,
            "rows": rows, "right_decision_by_skip": summary}
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(out, indent=1) + "\n")
-    print(json.dumps(summary, indent=1))
-    return 0
+    return stress_table.save_probe(out, args.output, summary)
 
 
 if __name__ == "__main__":

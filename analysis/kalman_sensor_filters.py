@@ -18,9 +18,7 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -45,16 +43,9 @@ def filtered(rec, kind: str, corner: float, order: int):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n-healthy", type=int, default=12)
-    ap.add_argument("--n-faulty", type=int, default=8)
-    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
-    ap.add_argument("-o", "--output", default="analysis/output/kalman_sensor_filters.json")
+    ap = stress_table.probe_parser(__doc__, "analysis/output/kalman_sensor_filters.json")
     args = ap.parse_args(argv)
-    specs = stress_table.row_specs("beyond: hard", 100, 3, 2400)
-    healthy = stress_table.load_records(specs[:1], Path(args.cache), 1)[:args.n_healthy]
-    faulty = stress_table.load_records(specs[1:], Path(args.cache), 1)
-    faulty = [r for r in faulty if r.metadata["labels"]["level"] <= 0.4][:args.n_faulty]
+    healthy, faulty = stress_table.probe_records(args.n_healthy, args.n_faulty, args.cache)
     kal = KalmanDetector().fit(None)
     rms = make_detector("rms").fit(None)
     rows = []
@@ -77,10 +68,7 @@ def main(argv: list[str] | None = None) -> int:
             det: {name: int(sum(r[det][name] == r["failed"] for r in sub))
                   for name in sub[0]["statistic"]} for det in ("kalman", "rms")}}
     out = {"margin": kal.margin_, "rows": rows, "right_verdicts": summary}
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(out, indent=1) + "\n")
-    print(json.dumps(summary, indent=1))
-    return 0
+    return stress_table.save_probe(out, args.output, summary)
 
 
 if __name__ == "__main__":

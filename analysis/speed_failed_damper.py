@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +34,9 @@ from damperwatch.datasets.spec import DatasetSpec, Range
 from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.speed import estimate_speed
 from damperwatch.simulators.dofs import CORNERS
+
+sys.path.insert(0, str(Path(__file__).parent))
+import stress_table
 
 SPEC = DatasetSpec(corners=CORNERS, levels=(0.0, 0.4, 0.8), healthy=True,
                    speeds=(60.0, 100.0, 160.0), synthesis=("gaussian",),
@@ -81,10 +84,7 @@ def main(argv: list[str] | None = None) -> int:
                          "over_3pc": int((e > 0.03).sum())}
         summary[str(level)] = cell
     out = {"spec": SPEC.summary(), "rows": rows, "summary": summary}
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(out, indent=1) + "\n")
-    print(json.dumps(summary, indent=1))
-    return 0
+    return stress_table.save_probe(out, args.output, summary)
 
 
 if __name__ == "__main__":

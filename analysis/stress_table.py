@@ -222,6 +222,36 @@ def cut_lead_in(record):
                                analysis_start=0.0, speed_trace=trace)
 
 
+def probe_records(n_healthy: int, n_faulty: int, cache: str, max_level: float = 0.4,
+                  row: str = "beyond: hard", seed: int = 2400) -> tuple[list, list]:
+    """The first ``n_healthy`` healthy records and ``n_faulty`` faulty ones (at most
+    ``max_level`` of c_b) of a stress row as this table generates it (100 healthy and 3
+    per damper and level; the probes of ``analysis/kalman_*.py`` score these)."""
+    specs = row_specs(row, 100, 3, seed)
+    healthy = load_records(specs[:1], Path(cache), 1)[:n_healthy]
+    faulty = load_records(specs[1:], Path(cache), 1)
+    return healthy, [r for r in faulty if r.metadata["labels"]["level"] <= max_level][:n_faulty]
+
+
+def probe_parser(doc: str, output: str) -> argparse.ArgumentParser:
+    """The options of a probe on :func:`probe_records` (``--n-healthy``, ``--n-faulty``,
+    ``--cache``, ``-o``)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--n-healthy", type=int, default=12)
+    ap.add_argument("--n-faulty", type=int, default=8)
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("-o", "--output", default=output)
+    return ap
+
+
+def save_probe(out: dict, path: str, summary: dict) -> int:
+    """Write a probe's ``out`` as JSON to ``path`` and print its ``summary``; 0 (exit code)."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(out, indent=1) + "\n")
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
 def _cell(metric: dict | None) -> dict:
     return {"value": None, "n": 0} if metric is None else metric
 
