@@ -76,6 +76,7 @@ from damperwatch.detectors.model_based import (
     check_positive,
 )
 from damperwatch.detectors.point_margins import table_margin
+from damperwatch.detectors.point_settings import point_set_settings
 from damperwatch.detectors.riccati import solve_riccati
 from damperwatch.detectors.shaping import track_input_model
 from damperwatch.exceptions import InputDataError, ParameterError
@@ -83,7 +84,7 @@ from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "METHODS",
+__all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "DIAGONAL", "METHODS",
            "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP", "REDUCED_NUISANCE",
            "SECOND_PASS_DELAYS", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "modal_innovations",
@@ -462,6 +463,8 @@ NOISE_RATIOS: tuple[float, ...] = (0.35, 0.7, 1.4, 2.8)
 #: ``point_margins.POINT_SET_MARGINS`` (``margin=None``): the first calibration, on the
 #: tuning records of ``analysis/robust_kalman.py`` (four points, and B21,B22 for fewer).
 DEFAULT_MARGINS: dict[int, float] = {1: 0.02, 2: 0.02, 3: 0.02, 4: 0.0034}
+#: The diagonally opposite corner of each corner (a half turn of the bogie).
+DIAGONAL: dict[str, str] = {"11": "22", "22": "11", "12": "21", "21": "12"}
 #: Relative step of the finite-difference sensitivities.
 _SENSITIVITY_STEP = 0.03
 
@@ -751,8 +754,11 @@ class KalmanDetector(ModelBasedDetector):
         without it the model expects frame vibration the track does not excite
         and a slightly failed damper, which transmits less of it, fits a healthy
         record better.  None keeps the ORE B176 spectrum at all wavelengths.
-    lowpass_order : int
-        Order of that Butterworth low-pass.
+    lowpass_order : int or None
+        Order of that Butterworth low-pass.  None (default): the point set's
+        (:mod:`~damperwatch.detectors.point_settings`): 8 for a pair on one
+        wheelset (B11,B12 or B21,B22), closer to the records' sharp cut at 3 m,
+        4 for every other set (what their margins were set with).
     pade_order : int
         Order of the Pade approximant of the trailing wheelset's delay.
     max_fs : float
@@ -790,7 +796,10 @@ class KalmanDetector(ModelBasedDetector):
         the model's ``2 a_b / V``: the delay is searched on seven points over
         ``1 +/- delay_range`` (then half a step either side of the best) with
         the healthy model.  A given speed off by a few per cent, or a wheelbase
-        that is not the model's, moves the delay; 0 uses the model's.
+        that is not the model's, moves the delay; 0 uses the model's.  None
+        (default): the point set's, 0.03 for a pair on one wheelset (one axle
+        fixes the front wheelset's delay weakly, and a wider search takes up
+        misfit), 0.05 for every other set.
     profile_track : bool
         Also profile the cross-level intensity (``CROSS_LEVEL_RATIOS`` of
         ``sigma``, from both rails alike to as rough as the level) and the
@@ -818,6 +827,14 @@ class KalmanDetector(ModelBasedDetector):
         delay and keeps whichever gives the better profiled healthy fit (right
         on the two calibration records where the search alone goes astray or
         is needed; not yet calibrated: its margins are ``POINT_SET_MARGINS``'s).
+    fault_tracks : bool or None
+        Also run the bank at the track (delay, cross-level, noise) that fits the
+        best fault and at the one that fits its diagonal partner, every
+        hypothesis keeping its best fit: seen from one axle, a failed damper and
+        the diagonally opposite one differ only in the phase of the front/rear
+        delay, which the healthy model's delay search blurs.  About twice the
+        time.  None (default): the point set's, True for a pair on one wheelset
+        (:mod:`~damperwatch.detectors.point_settings`), False for every other set.
 
     Attributes
     ----------
@@ -845,13 +862,14 @@ class KalmanDetector(ModelBasedDetector):
                  params: BogieParameters | None = None, sigma: float = 1.4e-3,
                  cross_level_sigma: float = 0.7e-3, measurement_noise: float = 0.02,
                  tolerance: float = 0.05, mismatch: float = 0.10,
-                 wavelength_min: float | None = 3.0, lowpass_order: int = 4,
+                 wavelength_min: float | None = 3.0, lowpass_order: int | None = None,
                  pade_order: int = 6, max_fs: float = 100.0, speed_resolution: float = 1.0,
                  method: str = "steady-state", margin: float | None = None,
                  false_alarm_rate: float = 0.01, temperature: float = 0.005,
-                 threshold: float = 0.5, delay_range: float = 0.05,
+                 threshold: float = 0.5, delay_range: float | None = None,
                  profile_track: bool = True, gap_sigmas: float = 3.0,
-                 relinearise: bool = True, second_pass_delay: str = "search") -> None:
+                 relinearise: bool = True, second_pass_delay: str = "search",
+                 fault_tracks: bool | None = None) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -875,6 +893,7 @@ class KalmanDetector(ModelBasedDetector):
         self.gap_sigmas = gap_sigmas
         self.relinearise = relinearise
         self.second_pass_delay = second_pass_delay
+        self.fault_tracks = fault_tracks
 
     # fitting ---------------------------------------------------------------------------
 
@@ -888,11 +907,20 @@ class KalmanDetector(ModelBasedDetector):
         check_positive("temperature", self.temperature, "per sample")
         if self.method not in METHODS:
             raise ParameterError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
-        check_fraction("delay_range", self.delay_range, 0.5)
+        if self.delay_range is not None:
+            check_fraction("delay_range", self.delay_range, 0.5)
+        if self.lowpass_order is not None and not isinstance(self.lowpass_order,
+                                                             (int, np.integer)):
+            raise ParameterError(f"lowpass_order must be an integer or None, got "
+                                 f"{self.lowpass_order!r}")
         check_positive("gap_sigmas", self.gap_sigmas, "", allow_zero=True)
         if self.second_pass_delay not in SECOND_PASS_DELAYS:
             raise ParameterError(f"unknown second_pass_delay {self.second_pass_delay!r}; "
                                  f"choose one of {list(SECOND_PASS_DELAYS)}")
+        if self.fault_tracks is not None and not isinstance(self.fault_tracks,
+                                                            (bool, np.bool_)):
+            raise ParameterError(f"fault_tracks must be True, False or None, got "
+                                 f"{self.fault_tracks!r}")
         for name in ("profile_track", "relinearise"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} must be True or False, got "
@@ -905,7 +933,7 @@ class KalmanDetector(ModelBasedDetector):
                 f"within the healthy band is not failed), got a level of {lv.max():g}")
         if self.wavelength_min is not None:
             track_input_model(10.0, self.sigma, self.cross_level_sigma, 2.5, self.pade_order,
-                              self.wavelength_min, self.lowpass_order)
+                              self.wavelength_min, self._setting("lowpass_order"))
 
     def fit(self, records: Sequence[Record] | None = None,
             y: Sequence[str] | None = None) -> KalmanDetector:
@@ -986,6 +1014,16 @@ class KalmanDetector(ModelBasedDetector):
 
     # scoring ---------------------------------------------------------------------------
 
+    def _setting(self, name: str):
+        """``lowpass_order``, ``delay_range`` or ``fault_tracks`` as given, or (None) the
+        point set's own
+        (:func:`~damperwatch.detectors.point_settings.point_set_settings`)."""
+        value = getattr(self, name)
+        if value is not None:
+            return value
+        points = getattr(self, "points_", self.points)
+        return point_set_settings(points)[name]
+
     def _profiled(self) -> bool:
         return self.tolerance > 0 or self.mismatch > 0
 
@@ -999,7 +1037,7 @@ class KalmanDetector(ModelBasedDetector):
         delay, xl, noise = track or (1.0, self.cross_level_sigma, self.measurement_noise)
         return (params, damper, speed, float(fs), self.points_, float(self.sigma),
                 float(xl), float(noise), int(self.pade_order), self.wavelength_min,
-                int(self.lowpass_order), float(delay))
+                int(self._setting("lowpass_order")), float(delay))
 
     def _speed(self, speed_kmh: float) -> float:
         v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution
@@ -1053,8 +1091,10 @@ class KalmanDetector(ModelBasedDetector):
 
     def _track_profile(self, y: np.ndarray, start: int, speed: float, fs: float,
                        family: bool = True, centre: np.ndarray | None = None,
-                       delay: float | None = None) -> tuple[float, float, float]:
-        """Delay factor, cross-level sigma and sensor noise that fit the healthy model best.
+                       delay: float | None = None,
+                       damper: DamperState | None = None) -> tuple[float, float, float]:
+        """Delay factor, cross-level sigma and sensor noise that fit the healthy model best
+        (or, with ``damper``, that model with those dampers).
 
         Coordinate search of the nominal healthy filter's likelihood (its
         intensity scale profiled out) over ``DELAY_FACTORS`` (then half a step
@@ -1072,7 +1112,8 @@ class KalmanDetector(ModelBasedDetector):
             keys = [tuple(round(x, 12) for x in track) for track in tracks]
             todo = [k for k in dict.fromkeys(keys) if k not in cache]
             runs = self._innovations_batch(
-                [self._model_key(p, DamperState(), speed, fs, k) for k in todo], y, start)
+                [self._model_key(p, damper or DamperState(), speed, fs, k) for k in todo],
+                y, start)
             for k, run in zip(todo, runs):
                 c = float(np.sum((run.nu @ run.nu.T) * np.linalg.inv(run.S)))
                 cache[k] = _profiled_ll(c, run.logdet_sum, n, m)
@@ -1080,8 +1121,9 @@ class KalmanDetector(ModelBasedDetector):
 
         best = (1.0 if delay is None else float(delay), float(self.cross_level_sigma),
                 float(self.measurement_noise))
-        if self.delay_range > 0 and delay is None:
-            step = self.delay_range / 3
+        delay_range = self._setting("delay_range")
+        if delay_range > 0 and delay is None:
+            step = delay_range / 3
             d = best_of([(1.0 + k * step, *best[1:]) for k in range(-3, 4)])[0]
             best = best_of([(x, *best[1:]) for x in (d - step / 2, d, d + step / 2)])
         if self.profile_track and family:
@@ -1200,6 +1242,8 @@ class KalmanDetector(ModelBasedDetector):
                     alt = self._bank_profile(y, start, speed_kmh, fs, held, centre)
                     if alt[0].ll[0] > passes[-1][0].ll[0]:
                         passes[-1] = alt
+        if self._setting("fault_tracks") and self._profiled():
+            passes += self._fault_track_passes(y, start, speed_kmh, fs, family, passes)
         out, source = _best_fits([p for p, _ in passes])
         # How much of the best fault's lead over the healthy bogie is chance: the
         # standard error of the summed per-sample log-likelihood differences (Vuong's
@@ -1211,6 +1255,35 @@ class KalmanDetector(ModelBasedDetector):
              - self._sample_ll(passes[source[0]][1], 0))
         out.gap_se[...] = _batch_se(d)
         return out
+
+    def _fault_track_passes(self, y: np.ndarray, start: int, speed_kmh: float, fs: float,
+                            family: bool, passes: list) -> list:
+        """More passes of the bank, each at the track (delay, cross-level, noise) that fits
+        one fault best: the best fault so far and its diagonal partner.
+
+        A failed damper and the diagonally opposite one are mirror images under a half
+        turn of the bogie: seen from one axle they differ only in which wheelset leads,
+        that is in the sign of the front/rear delay's phase.  The delay the healthy model
+        picks on a faulty record takes up part of the fault, and at that delay the
+        diagonal partner can fit as well as the failed damper (seed 2200: 8 of 14 such
+        records right at the true speed's delay).  Every hypothesis then keeps its
+        best fit over all passes (:func:`_best_fits`): each is profiled over the same
+        family of tracks, the healthy bogie included.
+        """
+        out, source = _best_fits([p for p, _ in passes])
+        faults = np.flatnonzero(self.hypothesis_corners_ != "")
+        best = int(faults[np.argmax(out.ll[faults])])
+        centre = passes[source[best]][1].centre
+        corner = str(self.hypothesis_corners_[best])
+        extra = []
+        for c in (corner, DIAGONAL[corner]):
+            rows = np.flatnonzero(self.hypothesis_corners_ == c)
+            h = int(rows[np.argmax(out.ll[rows])])
+            damper = self._hypotheses()[h].damper
+            track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, centre,
+                                        damper=damper)
+            extra.append(self._bank_profile(y, start, speed_kmh, fs, track, centre))
+        return extra
 
     def _bank_profile(self, y: np.ndarray, start: int, speed_kmh: float, fs: float,
                       track: tuple[float, float, float],

@@ -1,0 +1,63 @@
+"""Kalman-bank track-model settings that depend on the points measured.
+
+Two points on one wheelset (B11,B12 or B21,B22) see the frame's bounce-pitch
+combination and roll at that axle only.  There the healthy family's profile
+is weak (changing c_b by 10 % moves the exact log-likelihood of a 2 km record
+by about 150 against 15 000 with the four corners), and whatever the track
+model gets wrong is taken up by the nuisance and, more, by the fault
+hypotheses' extra freedom.  Two parts of the track model did that, measured on
+the calibration pools (seeds 800, 801) and on seed 2200
+(``analysis/axle_pair_settings.py``, ``docs/evaluation.md``, round b2pair):
+
+* the band limit: every record's track holds no wavelength below 3 m (a sharp
+  cut); a 4th-order Butterworth at 3 m still expects a third of the power at
+  1.1 times the cut-off wavenumber and misses a third at 0.9 of it.  At 60-80
+  km/h the cut-off (V / 3 m, 5.5-7.4 Hz) lies on the frame's bounce and pitch
+  modes, and the healthy statistic of these pairs grows as the speed falls.
+  An 8th-order low-pass is closer to the cut;
+* the trailing wheelset's delay: with one axle measured the front wheelset's
+  input reaches the points only through the frame, so the delay is weakly
+  fixed and its search takes up misfit: on healthy B21,B22 records the search
+  ended at its edge (+/-5.8 %) on 35 % of the records, where the speed error of
+  the conditions is at most 3 %.  The search is kept to +/-3 %.
+
+For every other point set the settings are the ones the current margins and
+stress table were computed with (``DEFAULT_POINT_SETTINGS``): nothing changes
+for three or more points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+__all__ = ["AXLE_PAIRS", "AXLE_PAIR_SETTINGS", "DEFAULT_POINT_SETTINGS",
+           "point_set_settings"]
+
+#: The two-point sets on one wheelset that take ``AXLE_PAIR_SETTINGS`` (sorted names).  The
+#: front pair B11,B12 is the same case mirrored, but its margin was set with the default
+#: settings and its pool has not been scored again: it keeps them until it is.
+AXLE_PAIRS: tuple[tuple[str, ...], ...] = (("B21", "B22"),)
+#: ``lowpass_order``, ``delay_range``, ``fault_tracks`` of a Kalman bank on every other set.
+DEFAULT_POINT_SETTINGS: dict[str, float] = {"lowpass_order": 4, "delay_range": 0.05,
+                                            "fault_tracks": False}
+#: The same for a pair on one wheelset (``AXLE_PAIRS``).
+AXLE_PAIR_SETTINGS: dict[str, float] = {"lowpass_order": 8, "delay_range": 0.03,
+                                        "fault_tracks": True}
+
+
+def point_set_settings(points: Sequence[str]) -> dict[str, float]:
+    """``lowpass_order``, ``delay_range`` and ``fault_tracks`` of the default Kalman bank.
+
+    Parameters
+    ----------
+    points : sequence of str
+        Point names (``POINTS``), in any order.
+
+    Returns
+    -------
+    dict
+        ``AXLE_PAIR_SETTINGS`` for a pair on one wheelset, else
+        ``DEFAULT_POINT_SETTINGS`` (a copy).
+    """
+    key = tuple(sorted(points))
+    return dict(AXLE_PAIR_SETTINGS if key in AXLE_PAIRS else DEFAULT_POINT_SETTINGS)

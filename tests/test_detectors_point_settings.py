@@ -1,0 +1,122 @@
+"""Per-point-set track-model settings of the Kalman bank (round b2pair)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+from damperwatch.detectors.kalman import DIAGONAL, KalmanDetector
+from damperwatch.detectors.point_settings import (
+    AXLE_PAIR_SETTINGS,
+    AXLE_PAIRS,
+    DEFAULT_POINT_SETTINGS,
+    point_set_settings,
+)
+from damperwatch.exceptions import ParameterError
+from damperwatch.simulators import POINTS, DamperState, TrackSettings, simulate
+from damperwatch.simulators.track import quality_constant, vertical_psd
+
+
+def test_only_the_rear_axle_pair_gets_its_own_settings():
+    assert AXLE_PAIRS == (("B21", "B22"),)
+    for size in range(1, len(POINTS) + 1):
+        for points in itertools.combinations(POINTS, size):
+            want = AXLE_PAIR_SETTINGS if tuple(sorted(points)) in AXLE_PAIRS else \
+                DEFAULT_POINT_SETTINGS
+            assert point_set_settings(points) == want
+            assert point_set_settings(points[::-1]) == want
+    # Every set of three or more points keeps the settings its margin was set with.
+    assert DEFAULT_POINT_SETTINGS == {"lowpass_order": 4, "delay_range": 0.05,
+                                      "fault_tracks": False}
+
+
+def test_diagonal_partner_is_the_corner_a_half_turn_away():
+    # A half turn about the vertical axis maps frame point (x, y) to (-x, -y): wheelset
+    # j to 3 - j and side k to 3 - k.
+    for corner, partner in DIAGONAL.items():
+        j, k = int(corner[0]), int(corner[1])
+        assert partner == f"{3 - j}{3 - k}"
+        assert DIAGONAL[partner] == corner
+
+
+def _misplaced_power(order: int) -> float:
+    """Level power the Butterworth-limited ORE B176 model puts where a track cut sharply at
+    3 m has none (above the cut) or misses where it has all (3-4 m), relative to the
+    3-4 m power of the sharp cut."""
+    wc = 2 * math.pi / 3.0
+    q = quality_constant(1.4e-3)
+
+    def b2(w):
+        return 1.0 / (1.0 + (w / wc) ** (2 * order))
+
+    above = scipy.integrate.quad(lambda w: vertical_psd(w, q) * b2(w), wc, 20 * wc)[0]
+    lo = 2 * math.pi / 4.0
+    missing = scipy.integrate.quad(lambda w: vertical_psd(w, q) * (1 - b2(w)), lo, wc)[0]
+    band = scipy.integrate.quad(lambda w: vertical_psd(w, q), lo, wc)[0]
+    return (above + missing) / band
+
+
+def test_order_eight_is_closer_to_the_records_sharp_cut_than_order_four():
+    # The synthesis of every record holds no wavelength below 3 m (a brick wall): the
+    # order-4 low-pass misplaces 37 % of the power of the 3-4 m band, order 8 20 %.
+    # Independent of the filters' state spaces (integrals of the formulas).
+    four, eight = _misplaced_power(4), _misplaced_power(8)
+    assert 0.3 < four < 0.45
+    assert eight < 0.6 * four
+
+
+def _short(damper=None, seed=3, speed=120.0):
+    track = TrackSettings(length=400.0, synthesis="gaussian", cross_level_sigma=0.5e-3)
+    return simulate(speed, damper, track=track, fs=100.0, seed=seed)
+
+
+@pytest.mark.parametrize("points", [("B11", "B12", "B21", "B22"),
+                                    ("B", "B11", "B12", "B21", "B22")])
+def test_three_or_more_points_score_exactly_as_before(points):
+    """The default bank on the corners and on all five points is the bank with the
+    settings of main 65b9a2b spelled out: the same log-likelihoods, bit for bit."""
+    recs = [_short(seed=61), _short(DamperState({"12": 0.4}), seed=62)]
+    new = KalmanDetector(points=points).fit(None)
+    old = KalmanDetector(points=points, lowpass_order=4, delay_range=0.05,
+                         fault_tracks=False).fit(None)
+    np.testing.assert_array_equal(new.log_likelihood(recs), old.log_likelihood(recs))
+    np.testing.assert_array_equal(new.decision_statistic(recs), old.decision_statistic(recs))
+    assert new.get_params()["lowpass_order"] is None
+
+
+def test_an_axle_pair_runs_its_own_settings():
+    rec = _short(seed=63)
+    new = KalmanDetector(points=("B22", "B21")).fit(None)
+    spelled = KalmanDetector(points=("B22", "B21"), **AXLE_PAIR_SETTINGS).fit(None)
+    np.testing.assert_array_equal(new.log_likelihood([rec]), spelled.log_likelihood([rec]))
+    old = KalmanDetector(points=("B22", "B21"), **DEFAULT_POINT_SETTINGS).fit(None)
+    assert not np.array_equal(new.log_likelihood([rec]), old.log_likelihood([rec]))
+
+
+def test_a_fully_failed_rear_damper_is_not_absorbed_by_the_healthy_family():
+    """Damper 21 at 0 of c_b seen by B21,B22 only: it takes away a quarter of the bogie's
+    damping and half of the rear axle's, far beyond the healthy family (c_b within 10 %,
+    each corner within 5 %), and it is on the measured axle, so it must be found, and as
+    21.  With the settings of every other point set (order-4 low-pass, +/-5 % delay
+    search, no fault tracks) this record (1 km, 120 km/h) was read as the diagonal
+    damper 12."""
+    track = TrackSettings(length=1000.0, synthesis="gaussian", cross_level_sigma=0.3e-3)
+    failed = simulate(120.0, DamperState({"21": 0.0}), track=track, fs=100.0, seed=42)
+    det = KalmanDetector(points=("B21", "B22")).fit(None)
+    assert det.decision_statistic([failed])[0] > det.margin_
+    assert det.predict([failed])[0] == "21"
+    old = KalmanDetector(points=("B21", "B22"), **DEFAULT_POINT_SETTINGS).fit(None)
+    assert old.predict([failed])[0] == "12"  # what the test guards against
+
+
+def test_a_bad_setting_is_refused():
+    with pytest.raises(ParameterError, match="fault_tracks"):
+        KalmanDetector(fault_tracks="yes").fit(None)
+    with pytest.raises(ParameterError, match="lowpass_order"):
+        KalmanDetector(lowpass_order=2.5).fit(None)
+    with pytest.raises(ParameterError, match="lowpass_order"):
+        KalmanDetector(lowpass_order=9).fit(None)
