@@ -1,5 +1,6 @@
 """The Kalman bank's margin follows the points it is given."""
 
+import dataclasses
 import importlib
 import itertools
 import math
@@ -119,12 +120,23 @@ def test_detector_takes_the_table_for_its_points_and_the_count_rule_otherwise(mo
     assert KalmanDetector(points=pair).fit(None).margin_ == DEFAULT_MARGINS[2]
 
 
+def _with_sensor_noise(rec, seed):
+    """The record with the hard conditions' sensor noise (0.02 m/s^2 plus 2 % of each
+    channel's RMS): the margins hold for the conditions they were set on, which always
+    have it (a noise-free 400 m healthy record scores 0.019 on B21,B22 since round
+    b2pair, above its margin of 0.008; docs/evaluation.md)."""
+    acc = rec.accelerations
+    std = np.sqrt(0.02**2 + (0.02 * np.sqrt(np.mean(acc**2, axis=1))) ** 2)
+    noise = std[:, None] * np.random.default_rng(seed).standard_normal(acc.shape)
+    return dataclasses.replace(rec, accelerations=acc + noise)
+
+
 @pytest.fixture(scope="module")
 def short_records():
     track = TrackSettings(length=400.0, synthesis="gaussian", cross_level_sigma=0.5e-3)
     healthy = simulate(100.0, track=track, fs=100.0, seed=3)
     failed = simulate(100.0, damper=DamperState({"21": 0.0}), track=track, fs=100.0, seed=4)
-    return healthy, failed
+    return _with_sensor_noise(healthy, 3), _with_sensor_noise(failed, 4)
 
 
 def test_statistic_above_the_margin_is_exactly_a_detected_fault(short_records):
