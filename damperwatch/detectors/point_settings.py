@@ -1,7 +1,7 @@
 """Kalman-bank track-model settings that depend on the points measured.
 
-Two points on one wheelset (B11,B12 or B21,B22) see the frame's bounce-pitch
-combination and roll at that axle only.  There the healthy family's profile
+Two points on one wheelset (B21,B22; B11,B12 mirrored) see the frame's
+bounce-pitch combination and roll at that axle only.  There the healthy family's profile
 is weak (changing c_b by 10 % moves the exact log-likelihood of a 2 km record
 by about 150 against 15 000 with the four corners), and whatever the track
 model gets wrong is taken up by the nuisance and, more, by the fault
@@ -11,9 +11,10 @@ the calibration pools (seeds 800, 801) and on seed 2200
 
 * the band limit: every record's track holds no wavelength below 3 m (a sharp
   cut); a 4th-order Butterworth at 3 m still expects a third of the power at
-  1.1 times the cut-off wavenumber and misses a third at 0.9 of it.  At 60-80
-  km/h the cut-off (V / 3 m, 5.5-7.4 Hz) lies on the frame's bounce and pitch
-  modes, and the healthy statistic of these pairs grows as the speed falls.
+  1.1 times the cut-off wavenumber and misses 30 % at 0.9 of it (37 % of the
+  3-4 m band's power misplaced; 20 % at order 8).  At 60-80 km/h the cut-off
+  (V / 3 m, 5.6-7.4 Hz) lies between the frame's bounce (4.8 Hz) and pitch
+  (7.5 Hz) modes, and the pair's healthy statistic grows as the speed falls.
   An 8th-order low-pass is closer to the cut;
 * the trailing wheelset's delay: with one axle measured the front wheelset's
   input reaches the points only through the frame, so the delay is weakly
@@ -21,9 +22,16 @@ the calibration pools (seeds 800, 801) and on seed 2200
   ended at its edge (+/-5.8 %) on 35 % of the records, where the speed error of
   the conditions is at most 3 %.  The search is kept to +/-3 %.
 
-For every other point set the settings are the ones the current margins and
-stress table were computed with (``DEFAULT_POINT_SETTINGS``): nothing changes
-for three or more points.
+A third step takes the fault's side of the delay: the bank also runs at the
+track that fits the best fault and at the one that fits its diagonal partner
+(``fault_tracks``; a failed damper and the diagonally opposite one differ, seen
+from one axle, only in the phase of the front/rear delay).
+
+Only B21,B22 takes these settings (``AXLE_PAIRS``), with its margin set again
+on them.  B11,B12 is the same case mirrored but keeps the defaults until its
+pool is scored with them.  Every other point set keeps the settings the current
+margins and stress table were computed with (``DEFAULT_POINT_SETTINGS``):
+nothing changes for three or more points.
 """
 
 from __future__ import annotations
