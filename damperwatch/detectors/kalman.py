@@ -1018,7 +1018,7 @@ class KalmanDetector(ModelBasedDetector):
         """``lowpass_order``, ``delay_range`` or ``fault_tracks`` as given, or (None) the
         point set's own
         (:func:`~damperwatch.detectors.point_settings.point_set_settings`)."""
-        value = getattr(self, name)
+        value = getattr(self, name, None)  # None in a model saved before it existed
         if value is not None:
             return value
         points = getattr(self, "points_", self.points)
