@@ -74,7 +74,8 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
                    help="subtract each channel's mean (gravity, sensor offsets)")
     g.add_argument("--skip", type=float, default=None, metavar="S",
                    help="seconds at the start of each record to leave out (lead-in; default "
-                        "the file's '# analysis_start_s:' line, else 0)")
+                        "the file's '# analysis_start_s:' line, else 0; the kalman "
+                        "detector leaves out at least its filters' first 2 s)")
 
 
 def read_options(args: argparse.Namespace) -> dict:
@@ -133,7 +134,7 @@ def check_speed(record, path: str) -> None:
 SPEED_WARNING = 0.03
 
 
-def resolve_speed(record, path: str, params=None):
+def resolve_speed(record, path: str, params=None, dampers: dict | None = None):
     """The record with a running speed, and what the record itself says of it.
 
     A record with no speed (no column, no ``# speed_kmh:`` line, no ``--speed``)
@@ -151,6 +152,9 @@ def resolve_speed(record, path: str, params=None):
         Its file, for the messages.
     params : BogieParameters, optional
         The bogie (its half wheelbase ``a_b`` sets the delay); Table 1 by default.
+    dampers : dict of str to float, optional
+        Remaining damping by corner (e.g. a verdict's ``{"21": 0.4}``): the
+        estimate uses this bogie's inverse filters (``estimate_speed(dampers=)``).
 
     Returns
     -------
@@ -177,7 +181,7 @@ def resolve_speed(record, path: str, params=None):
         return record, info
     given = record.speed_kmh
     try:
-        est = estimate_speed(record, given, params=params)
+        est = estimate_speed(record, given, params=params, dampers=dampers)
     except InputDataError as exc:
         if given is not None:
             return record, info
@@ -189,7 +193,7 @@ def resolve_speed(record, path: str, params=None):
         # The delay lies outside +/-5 % of the given speed (or the record cannot tell
         # it): search the whole range.
         with contextlib.suppress(InputDataError):
-            est = estimate_speed(record, None, params=params)
+            est = estimate_speed(record, None, params=params, dampers=dampers)
     if est.from_data:
         info = {"speed_estimate_kmh": float(est.speed_kmh),
                 "speed_uncertainty_kmh": float(est.uncertainty_kmh)}
@@ -369,8 +373,12 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
     required = tuple(getattr(detector, "points_", ()) or getattr(detector, "points", ()))
     try:
         record = read_csv(path, required=required or None, **options)
-        record, speed_info = resolve_speed(record, path, getattr(detector, "params", None))
-        result = detector.detect([record])[0].to_dict()
+        params = getattr(detector, "params", None)
+        scored, speed_info = resolve_speed(record, path, params)
+        result = detector.detect([scored])[0].to_dict()
+        scored, result, speed_info = _fault_aware_speed(detector, record, scored, result,
+                                                        speed_info, path)
+        record = scored
         if history[0]:
             from damperwatch.monitoring.record import history_payload
 
@@ -381,6 +389,65 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
         return {"file": path, "error": message}
     return {"file": path, **result, "speed_kmh": float(record.speed_kmh),
             "speed_source": record.metadata.get("speed_source"), **speed_info}
+
+
+#: A speed estimated from the delay that the verdict's own bogie moves by more than
+#: this: the record (if it came with no speed) is scored again at the moved speed.
+RESCORE = 0.01
+#: Most times a record with no speed is scored again (each at the speed its last
+#: verdict's bogie gives).
+MAX_RESCORES = 3
+
+
+def _fault_aware_speed(detector, record, scored, result: dict, info: dict, path: str):
+    """Check the speed again with the failed damper the verdict found.
+
+    The front-rear delay is read through the frame's inverse filters, which assume
+    four equal corners; a failed damper biases it (up to 18 % at 0 of c_b).  With
+    the verdict's damper and remaining fraction the filters are those of the failed
+    bogie, so the speed warning does not fire on a correct speed because a damper
+    failed.  A record whose speed came from the delay is scored again at the new
+    speed while it moves by more than :data:`RESCORE` (at most
+    :data:`MAX_RESCORES` times: the verdict's severity, read at a speed far off,
+    is itself off).
+
+    Returns
+    -------
+    scored : Record
+        The record as scored (speed set).
+    result : dict
+        The verdict (again, if the record was scored again).
+    info : dict
+        The speed information, from the failed bogie's filters when a damper failed
+        (``speed_filters`` says which).
+    """
+    from damperwatch.exceptions import InputDataError
+    from damperwatch.simulators.dofs import CORNERS
+
+    if record.speed_trace is not None or not info.get("speed_estimate_kmh"):
+        return scored, result, info
+    for attempt in range(MAX_RESCORES + 1):
+        if result["damper"] not in CORNERS:
+            return scored, result, info
+        fault = {result["damper"]: min(max(float(result["remaining_fraction"]), 0.0), 1.0)}
+        try:
+            again, new_info = resolve_speed(record, path, getattr(detector, "params", None),
+                                            dampers=fault)
+        except InputDataError:
+            return scored, result, info
+        if not new_info.get("speed_estimate_kmh"):
+            return scored, result, info
+        new_info["speed_filters"] = (f"damper {result['damper']} at "
+                                     f"{fault[result['damper']]:.2f} of c_b (the verdict)")
+        if record.speed_kmh is not None:  # a given speed: kept, only checked
+            return scored, result, new_info
+        if abs(again.speed_kmh / scored.speed_kmh - 1.0) <= RESCORE:
+            return again, result, new_info
+        if attempt == MAX_RESCORES:  # not settled: the speed the verdict was found at
+            return scored, result, info
+        scored, info = again, new_info
+        result = detector.detect([scored])[0].to_dict()
+    return scored, result, info
 
 
 def score_files(detector, files: list[str], speed_kmh: float | None = None,

@@ -46,7 +46,9 @@ Two paths compute the innovations:
     track-profile candidates) run together in one blocked pass
     (:func:`modal_innovations`).  Each model's filter is kept, compact, in a
     cache of 8192 (about 40 MB) across records: records whose track profile
-    lands on the same delay, cross-level and noise reuse the bank.
+    lands on the same delay, cross-level and noise reuse the bank.  With
+    ``DAMPERWATCH_KALMAN_CACHE`` set to a directory, also across processes
+    (:mod:`damperwatch.detectors.filter_store`, opt-in).
 ``"filterpy"``
     filterpy's ``KalmanFilter`` predict/update loop (the reference, slow),
     through :mod:`damperwatch.detectors.filterpy_adapter`, started at the
@@ -68,6 +70,7 @@ from sklearn.utils.validation import check_is_fitted
 from damperwatch.detectors.base import LABELS, check_records
 from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.discretise import discretise
+from damperwatch.detectors.filter_store import filter_store
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
 from damperwatch.detectors.model_based import (
     Evidence,
@@ -84,9 +87,10 @@ from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
 from damperwatch.simulators.simulate import kmh_to_ms
 
-__all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "DIAGONAL", "METHODS",
-           "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP", "REDUCED_NUISANCE",
-           "SECOND_PASS_DELAYS", "SEGMENT_SPREAD", "FilterModel", "KalmanDetector",
+__all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "DIAGONAL",
+           "FILTER_RUN_IN_S", "METHODS", "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP",
+           "REDUCED_NUISANCE", "REMOVE_OFFSET", "SECOND_PASS_DELAYS", "SEGMENT_SPREAD",
+           "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "modal_innovations",
            "nuisance_design", "solve_riccati", "speed_segments", "steady_state_filter"]
 
@@ -336,10 +340,24 @@ def _modal_filter(*model_args) -> _ModalFilter:
     the delay, cross-level and noise), so the large caches of ``filter_model``
     and ``steady_state_filter`` turn over; this one keeps, for 8192 models in
     about 40 MB (some 260 banks), only what :func:`modal_innovations` needs.
+    With ``DAMPERWATCH_KALMAN_CACHE`` set, also kept on disk across processes
+    (:mod:`~damperwatch.detectors.filter_store`; opt-in).
     """
+    store = filter_store()
+    key = repr(model_args) if store is not None else ""
+    if store is not None:
+        # Another process may have built it (DAMPERWATCH_KALMAN_CACHE, filter_store.py).
+        hit = store.load(key)
+        if hit is not None:
+            return _ModalFilter(mu=hit["mu"], forcing=hit["forcing"], output=hit["output"],
+                                S=hit["S"], logdet_S=float(hit["logdet_S"]))
     f = steady_state_filter.__wrapped__(filter_model(*model_args))
-    return _ModalFilter(mu=f.mu, forcing=f.forcing, output=f.output, S=f.S,
-                        logdet_S=f.logdet_S)
+    out = _ModalFilter(mu=f.mu, forcing=f.forcing, output=f.output, S=f.S,
+                       logdet_S=f.logdet_S)
+    if store is not None:
+        store.save(key, {"mu": out.mu, "forcing": out.forcing, "output": out.output,
+                         "S": out.S, "logdet_S": np.array(out.logdet_S)})
+    return out
 
 
 #: Block length of :func:`modal_innovations`' recursion [samples] and the most modes
@@ -582,6 +600,16 @@ def nuisance_design(hypothesis: Hypothesis, interval: tuple[float, float], toler
 #: Largest relative speed spread (max / min - 1 is at most about twice this) within one
 #: segment of a record's ``speed_trace``: within +/-2 % the bank at the mean speed fits.
 SEGMENT_SPREAD = 0.02
+#: Seconds of every record left out of the likelihood whatever its lead-in [s]: the
+#: filters start from a zero state, and a record that starts with the bogie already
+#: running (a logger's CSV, no lead-in) gives every filter a start-up transient that
+#: favours one hypothesis or another by chance (a damper gone scored as healthy:
+#: ``analysis/kalman_run_in.py``).  Shorter than any simulated lead-in (2.9 s at
+#: 250 km/h), so records with one score as before.
+FILTER_RUN_IN_S = 2.0
+#: Each channel's mean over the scored samples is removed before filtering (a sensor's
+#: static offset; ``analysis/kalman_offsets.py``).
+REMOVE_OFFSET = True
 
 
 def speed_segments(trace: np.ndarray, spread: float = SEGMENT_SPREAD,
@@ -1176,11 +1204,18 @@ class KalmanDetector(ModelBasedDetector):
         step = max(1, math.floor(rec.fs / self.max_fs + 1e-9))
         y = rec.select(self.points_).accelerations[:, ::step]
         fs = rec.fs / step
-        start = math.ceil(rec.analysis_start * fs - 1e-9)
+        # The filters' own start-up is left out even where the record has no lead-in.
+        start = math.ceil(max(rec.analysis_start, FILTER_RUN_IN_S) * fs - 1e-9)
+        if REMOVE_OFFSET and y.shape[1] > start:
+            # A frame's vertical acceleration averages to ~0 over a run (its velocity is
+            # bounded); a sensor's static offset is not in the model and would be read
+            # as a misfit (0.05 m/s^2 moved a healthy statistic by up to +0.12).
+            y = y - y[:, start:].mean(axis=1, keepdims=True)
         if y.shape[1] - start < 10:
             raise InputDataError(
-                f"record has {y.shape[1]} samples but its lead-in ends at sample {start}; "
-                "it needs samples after the lead-in to be scored"
+                f"record has {y.shape[1]} samples ({y.shape[1] / fs:.2f} s) but its lead-in "
+                f"(or the filters' {FILTER_RUN_IN_S:g} s start-up) ends at sample {start}; "
+                "it needs samples after it to be scored: use a longer record"
             )
         trace = getattr(rec, "speed_trace", None)
         if trace is None:
