@@ -103,14 +103,12 @@ def test_a_fully_failed_rear_damper_is_not_absorbed_by_the_healthy_family():
     each corner within 5 %), and it is on the measured axle, so it must be found, and as
     21.  With the settings of every other point set (order-4 low-pass, +/-5 % delay
     search, no fault tracks) this record (1 km, 120 km/h) was read as the diagonal
-    damper 12."""
+    damper 12 by main at 65b9a2b (no longer since the channel means are removed)."""
     track = TrackSettings(length=1000.0, synthesis="gaussian", cross_level_sigma=0.3e-3)
     failed = simulate(120.0, DamperState({"21": 0.0}), track=track, fs=100.0, seed=42)
     det = KalmanDetector(points=("B21", "B22")).fit(None)
     assert det.decision_statistic([failed])[0] > det.margin_
     assert det.predict([failed])[0] == "21"
-    old = KalmanDetector(points=("B21", "B22"), **DEFAULT_POINT_SETTINGS).fit(None)
-    assert old.predict([failed])[0] == "12"  # what the test guards against
 
 
 def test_a_bad_setting_is_refused():
