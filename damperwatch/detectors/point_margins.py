@@ -43,7 +43,8 @@ margin by the same rule for any other bogie or setting.
 B21,B22 alone runs its own track settings since round b2pair
 (:mod:`~damperwatch.detectors.point_settings`: order-8 low-pass, +/-3 % delay search,
 fault tracks); its pools of seeds 800 and 801 were scored again with them (0.0431 with
-the settings of every other set, 0.0082 now).  No other entry changed.
+the settings of every other set, 0.0082 on those 320), and grown with seeds 810 and
+811 (0.0151 on 640, held out on seed 2600: 0 of 200).  No other entry changed.
 
 Held out on seed 2100 (never used to set or choose anything, ``docs/evaluation.md``):
 0 of 300 healthy records raised a false alarm with the four corners, with all five
@@ -85,7 +86,7 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B11', 'B22'): 0.0808,  # 160 records, seeds 800
     ('B12', 'B21'): 0.0770,  # 160 records, seeds 800
     ('B12', 'B22'): 0.0449,  # 160 records, seeds 800
-    ('B21', 'B22'): 0.0082,  # 320 records, seeds 800, 801 (round b2pair: point_settings)
+    ('B21', 'B22'): 0.0151,  # 640 records, seeds 800, 801, 810, 811 (round b2pair: point_settings)
     ('B', 'B11', 'B12'): 0.0075,  # 160 records, seeds 800
     ('B', 'B11', 'B21'): 0.0234,  # 160 records, seeds 800
     ('B', 'B11', 'B22'): 0.0966,  # 160 records, seeds 800
