@@ -51,8 +51,8 @@ more than its uncertainty.  Given the failed damper (``dampers=``, e.g. a
 detector's verdict; ``springs=`` likewise), the filters are those of that bogie
 (:func:`_corner_inputs`: every corner's own spring and damper in the frame's
 bounce and pitch equations), which removes most of that bias; ``damperwatch
-score`` reads the delay again so once it has a verdict.  A given speed bounds the estimate to its window.  It does
-not include the half wheelbase's own error:
+score`` reads the delay again so once it has a verdict.  A given speed bounds the
+estimate to its window.  It does not include the half wheelbase's own error:
 ``a_b`` is taken from ``params`` (a 1 % error in ``a_b`` is a 1 % error in V).
 """
 
