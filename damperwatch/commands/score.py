@@ -373,12 +373,10 @@ def _score_one(detector, path: str, options: dict, history: tuple = (False, None
     required = tuple(getattr(detector, "points_", ()) or getattr(detector, "points", ()))
     try:
         record = read_csv(path, required=required or None, **options)
-        params = getattr(detector, "params", None)
-        scored, speed_info = resolve_speed(record, path, params)
+        scored, speed_info = resolve_speed(record, path, getattr(detector, "params", None))
         result = detector.detect([scored])[0].to_dict()
-        scored, result, speed_info = _fault_aware_speed(detector, record, scored, result,
+        record, result, speed_info = _fault_aware_speed(detector, record, scored, result,
                                                         speed_info, path)
-        record = scored
         if history[0]:
             from damperwatch.monitoring.record import history_payload
 
@@ -426,26 +424,25 @@ def _fault_aware_speed(detector, record, scored, result: dict, info: dict, path:
 
     if record.speed_trace is not None or not info.get("speed_estimate_kmh"):
         return scored, result, info
-    for attempt in range(MAX_RESCORES + 1):
-        if result["damper"] not in CORNERS:
-            return scored, result, info
+    rescores = 0
+    while result["damper"] in CORNERS:
         fault = {result["damper"]: min(max(float(result["remaining_fraction"]), 0.0), 1.0)}
         try:
             again, new_info = resolve_speed(record, path, getattr(detector, "params", None),
                                             dampers=fault)
         except InputDataError:
-            return scored, result, info
+            break
         if not new_info.get("speed_estimate_kmh"):
-            return scored, result, info
+            break
         new_info["speed_filters"] = (f"damper {result['damper']} at "
                                      f"{fault[result['damper']]:.2f} of c_b (the verdict)")
         if record.speed_kmh is not None:  # a given speed: kept, only checked
             return scored, result, new_info
         if abs(again.speed_kmh / scored.speed_kmh - 1.0) <= RESCORE:
             return again, result, new_info
-        if attempt == MAX_RESCORES:  # not settled: the speed the verdict was found at
-            return scored, result, info
-        scored, info = again, new_info
+        if rescores == MAX_RESCORES:  # not settled: the speed the verdict was found at
+            break
+        scored, info, rescores = again, new_info, rescores + 1
         result = detector.detect([scored])[0].to_dict()
     return scored, result, info
 
