@@ -77,13 +77,13 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B12',): 0.0928,  # 160 records, seeds 800
     ('B21',): 0.0400,  # 160 records, seeds 800
     ('B22',): 0.0387,  # 160 records, seeds 800
-    ('B', 'B11'): 0.0888,  # 160 records, seeds 800
-    ('B', 'B12'): 0.0785,  # 160 records, seeds 800
+    ('B', 'B11'): 0.0883,  # 640 records, seeds 800, 801, 810, 811
+    ('B', 'B12'): 0.0799,  # 640 records, seeds 800, 801, 810, 811
     ('B', 'B21'): 0.0775,  # 160 records, seeds 800
-    ('B', 'B22'): 0.0801,  # 160 records, seeds 800
+    ('B', 'B22'): 0.0831,  # 640 records, seeds 800, 801, 810, 811
     ('B11', 'B12'): 0.0129,  # 160 records, seeds 800
     ('B11', 'B21'): 0.0566,  # 160 records, seeds 800
-    ('B11', 'B22'): 0.0808,  # 160 records, seeds 800
+    ('B11', 'B22'): 0.0858,  # 640 records, seeds 800, 801, 810, 811
     ('B12', 'B21'): 0.0770,  # 160 records, seeds 800
     ('B12', 'B22'): 0.0449,  # 160 records, seeds 800
     ('B21', 'B22'): 0.0151,  # 640 records, seeds 800, 801, 810, 811 (round b2pair: point_settings)
