@@ -27,6 +27,11 @@ The Van Loan round's run: two processes, ``default,pairs`` then
 merged into ``point_margins.json`` afterwards.  The tails round: ``--seed 801`` for
 B,B12,B21 and B,B11,B22, ``--seed 810`` for the pairs with B, the diagonal pairs and
 those two triples, ``--seed 811`` for B12,B21, B,B12 and the two triples.
+Round pairs640 (the table in use, ``POOL_DIR``): ``--seed S --sets P --cache
+/tmp/b2pair-cache -o analysis/output/point_margins_2pass/seedS.json`` for S in 801, 810,
+811 and each of the nine pairs P other than B21,B22 (default settings; B21,B22 had its
+640 from round b2pair), so that every pair's pool holds 640 records of seeds 800, 801,
+810 and 811; the entries already in those files were left as they were.
 """
 
 from __future__ import annotations

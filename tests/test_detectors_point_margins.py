@@ -98,6 +98,22 @@ def test_every_tabled_margin_is_the_pool_rule_on_its_stored_pool():
         assert value == pytest.approx(pool_margin(stat, 0.01), abs=5e-5), key
 
 
+def test_every_pair_has_a_pool_of_640_from_four_calibration_seeds():
+    # Issue 8, item 2: a pool of 160 is too small for a 1 % point (the margin is then its
+    # largest value), so every pair's entry comes from 160 healthy records of each of the
+    # calibration seeds 800, 801, 810, 811 (round pairs640), and says so in its comment.
+    pm = _analysis_module("point_margins")
+    source = (Path(__file__).resolve().parents[1] / "damperwatch" / "detectors"
+              / "point_margins.py").read_text()
+    for pair in itertools.combinations(sorted(POINTS), 2):
+        stat, seeds = pm.round_pool(",".join(pair))
+        assert stat.size == 640, pair
+        assert {s: seeds.count(s) for s in set(seeds)} == {800: 160, 801: 160, 810: 160,
+                                                           811: 160}, pair
+        assert f"{pair!r}: {POINT_SET_MARGINS[pair]:.4f},  # 640 records, seeds 800, 801, " \
+               "810, 811" in source, pair
+
+
 def test_table_is_keyed_by_sorted_sets_of_known_points():
     assert POINT_SET_MARGINS, "the point-set table is empty"
     for key, value in POINT_SET_MARGINS.items():
