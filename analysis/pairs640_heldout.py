@@ -13,8 +13,8 @@ Every record's decision statistic at zero margin (lead, standard error, samples)
 best fault and the severity given the true damper are stored per pair and stage in
 ``analysis/output/pairs640_heldout2700/<pair>_<stage>.json``, so the false alarms and the
 right damper at any margin replay offline: ``--report`` at ``POINT_SET_MARGINS`` as it is
-now and, with ``--compare REV``, at the margins of that revision (79a25be: the pairs'
-160-record pools).  Stages, scored in this order so that a run cut short still has every
+now and the false alarms at the margins of git revision ``--compare`` (default 79a25be:
+eight pairs on 160-record pools).  Stages, scored in this order so that a run cut short still has every
 pair: ``healthy0`` (the first 25 healthy records of each format), ``faulty``, ``extra``
 (B21,B22 only), ``healthy1`` (the other 25 of each format).
 
@@ -167,14 +167,15 @@ def summary(r: dict, margin: float) -> dict:
             "largest_healthy": float(stat[healthy].max()) if n else None}
 
 
-def report(compare: str | None = None) -> str:
-    """Markdown table of every stored pair at the current margins (and at ``compare``'s):
-    the row's records (every stage but ``extra``), and B21,B22 with its extra records."""
-    old = tabled_margins(compare) if compare else {}
-    head = ("| points | margin | false alarms (95 % upper) | largest healthy | right "
-            "damper at 0 / 0.2 / 0.4 / 0.6 / 0.8 (of n) | severity MAE (n) |")
-    if compare:
-        head += f" margin at {compare} | its false alarms |"
+def report(compare: str = "79a25be") -> str:
+    """Markdown table of every stored pair at ``POINT_SET_MARGINS`` as it is now, with the
+    margin and false alarms at git revision ``compare``: the row's records (every stage
+    but ``extra``), then B21,B22 with its extra records."""
+    old = tabled_margins(compare)
+    head = (f"| points | margin at {compare} -> now | false alarms now (95 % upper) | "
+            f"false alarms at {compare}'s margin | largest held-out healthy | right damper "
+            "% at 0 / 0.2 / 0.4 / 0.6 / 0.8 of c_b (records per level) | severity MAE "
+            "(faulty records) |")
     rows = [head, "|" + " --- |" * (head.count("|") - 1)]
     keys = [k.replace("+", ",") for k in ORDER.split(",")]
     row_stages = tuple(s for s in STAGES if s != "extra")
@@ -183,17 +184,19 @@ def report(compare: str | None = None) -> str:
         if not r or (stages == STAGES and "extra" not in found):
             continue
         m = POINT_SET_MARGINS[tuple(key.split(","))]
-        s = summary(r, m)
+        s, so = summary(r, m), summary(r, old[key])
         k, n = s["false_alarms"]
-        cells = " / ".join(f"{a}/{b}" for a, b in s["right"].values())
-        name = key if stages == row_stages else f"{key} with its extra records"
-        row = (f"| {name} | {m:.4f} | {k}/{n} ({100 * s['upper_bound']:.1f} %) | "
-               f"{s['largest_healthy']:.4f} | {cells} | {s['severity_mae'][0]:.3f} "
-               f"({s['severity_mae'][1]}) |")
-        if compare:
-            so = summary(r, old[key])
-            row += f" {old[key]:.4f} | {so['false_alarms'][0]}/{so['false_alarms'][1]} |"
-        rows.append(row)
+        counts = [b for _, b in s["right"].values()]
+        cells = " / ".join("-" if b == 0 else f"{round(100 * a / b)}"
+                           for a, b in s["right"].values())
+        cells += (f" ({counts[0]})" if len(set(counts)) == 1
+                  else f" ({' / '.join(str(b) for b in counts)})")
+        name = key if stages == row_stages else f"{key}, with its extra records"
+        mae, n_f = s["severity_mae"]
+        rows.append(f"| {name} | {old[key]:.4f} -> {m:.4f} | {k}/{n} "
+                    f"({100 * s['upper_bound']:.1f} %) | {so['false_alarms'][0]}/"
+                    f"{so['false_alarms'][1]} | {s['largest_healthy']:.4f} | {cells} | "
+                    f"{'-' if mae is None else f'{mae:.3f}'} ({n_f}) |")
     return "\n".join(rows)
 
 
@@ -205,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generate", action="store_true",
                     help="only simulate the records into --cache (no scoring)")
     ap.add_argument("--report", action="store_true")
-    ap.add_argument("--compare", help="with --report: also at this git revision's margins")
+    ap.add_argument("--compare", default="79a25be",
+                    help="with --report: the git revision of the margins before")
     args = ap.parse_args(argv)
     if args.report:
         print(report(args.compare))
