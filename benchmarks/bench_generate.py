@@ -86,6 +86,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The user's Blosc2 thread count, if any: each code sets its own default (or none).
+_USER_BLOSC_NTHREADS = os.environ.get("BLOSC_NTHREADS")
 #: The commit before the performance work of issue 11 (gzip chunks, loky workers).
 BASELINE = "eb6e720"
 #: The state after the first round of that work (chirp-z closed form, Blosc2 through an
@@ -228,6 +230,8 @@ def _env(code: Path) -> dict:
     No thread settings of our own.
     """
     env = dict(os.environ, PYTHONPATH=str(code))
+    if _USER_BLOSC_NTHREADS is None:  # set by damperwatch's import here, not by the user
+        env.pop("BLOSC_NTHREADS", None)
     if _PYCACHE is not None:
         env.pop("PYTHONDONTWRITEBYTECODE", None)
         env["PYTHONPYCACHEPREFIX"] = str(_PYCACHE)

@@ -36,6 +36,15 @@ __all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "DIRECT_BLOCKSIZE", 
            "FORMAT_VERSION", "GZIP_LEVEL", "check_filters", "check_format", "chunk_filters",
            "early_dcpl", "encode_chunk", "encode_chunk_into", "open_h5", "prepare_encoder"]
 
+# hdf5plugin's Blosc2 filter takes its thread count from BLOSC_NTHREADS.  Unset, it
+# runs threads of its own on every chunk, which a record's chunk (0.6 MB) does not
+# repay and which leave the cores idle while the workers, our parallelism, wait on
+# them: the issue-11 run took 3.5 s in one process and 4.1-4.3 s in each of two at
+# once, 2.2 s and 2.3-2.5 s with one thread (2026-12-16, quiet machine).  A value the
+# user set is kept.  The decoded values do not depend on it; the stored chunk records
+# the thread count in one header byte.
+os.environ.setdefault("BLOSC_NTHREADS", "1")
+
 FORMAT = "damperwatch-dataset"
 FORMAT_VERSION = 1
 #: Deflate level recorded in the filter pipeline (decoding does not depend on it).
