@@ -38,11 +38,12 @@ __all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "DIRECT_BLOCKSIZE", 
 
 # hdf5plugin's Blosc2 filter takes its thread count from BLOSC_NTHREADS.  Unset, it
 # starts new threads for every chunk (4 per chunk here, by strace), which a record's
-# chunk (0.6 MB) does not repay and which leave the cores idle while the workers, our
-# parallelism, wait on them (one encode: 6.5 ms against 2.9 ms on one thread): the issue-11 run took 3.5 s in one process and 4.1-4.3 s in each of two at
-# once, 2.2 s and 2.3-2.5 s with one thread (2026-12-16, quiet machine).  A value the
-# user set is kept.  The decoded values do not depend on it; the stored chunk records
-# the thread count in one header byte.
+# chunk (0.6 MB) does not repay and which leave a core idle while the workers, our
+# parallelism, wait on them: one encode took 6.5 ms against 2.9 ms on one thread (100
+# encodes), and the issue-11 run 1.56 s against 1.31 s with --jobs 2, 2.19 s against
+# 2.13 s with --jobs 1 (benchmarks/bench_generate.py, one run, 2026-12-16).  A value
+# the user set is kept.  The decoded values do not depend on it; the stored chunk
+# records the thread count in one header byte.
 os.environ.setdefault("BLOSC_NTHREADS", "1")
 
 FORMAT = "damperwatch-dataset"
