@@ -28,6 +28,9 @@ compression, writing included.  Parts (``--part``, default all):
             about 3 minutes per code): 30 records of the run simulated and encoded
             in one process once and three times, the difference over 60 records;
             the one figure the load of a shared machine does not move.
+``ceiling``   Two ``--jobs 1`` commands at once against one alone: what two
+            independent processes give on this machine, the most ``--jobs 2`` can
+            reach over ``--jobs 1`` (not run by default).
 ``timeline``  One run of the command (this code) with timestamps, ``--jobs 2`` then
             ``--jobs 1`` (``--repeat`` times): the serial start before the first
             worker batch, how busy the workers are and how much of that is CPU,
@@ -71,6 +74,19 @@ old 37-47 / 30-34; timeline of ``--jobs 2``: serial start 0.28-0.33 s, workers b
 97-99 % but on the CPU 51-61 % of that. ``--part instructions``: 34.05 million
 instructions per record, start-up to the fork 775 million (23 records), warm-up of a
 process 302 million (8.9 records).
+
+Measured 2026-12-16, 20:46-20:52 UTC (the helper's job paused, load 1.3-1.5 from its
+queue; ``--part run --repeat 2 --previous 79a25be``, then ``--part ceiling timeline
+--repeat 3``), after Blosc2 went to one thread (``BLOSC_NTHREADS=1`` unless set;
+79a25be is the commit before): whole command ``--jobs 1`` / ``--jobs 2``: new 211 /
+344 records/s (ratio 1.63; generation time 1.67), 79a25be 200-206 / 287-289 (1.41),
+old (eb6e720) 56-57 / 75.  Ceiling: one ``--jobs 1`` command alone 2.29 s, two at once
+2.32 s, so two processes give 1.97x one on this machine.  Timeline: ``--jobs 2`` 1.39-1.48
+s, serial start 0.19-0.22 s (``--jobs 1``: 0.15-0.17 s), workers on the CPU 86-97 % of
+their busy time, parent 0.51-0.53 s of CPU.  ``perf stat``: 2.37 s of CPU for ``--jobs 1``,
+2.47 s for ``--jobs 2`` (1.77 CPUs used over 1.40 s).  The 1.8x target needs the
+``--jobs 2`` run 0.07 s shorter: about its serial start (imports 0.13 s, the encoder's
+check 0.04 s, the fork) plus the parent's writing.
 """
 
 from __future__ import annotations
@@ -308,6 +324,41 @@ def part_run(codes: dict[str, Path], tmp: Path, repeat: int = 1) -> list[dict]:
     return rows
 
 
+def part_ceiling(tmp: Path, repeat: int = 1) -> dict:
+    """What two processes can give on this machine: two ``--jobs 1`` commands at once.
+
+    The same command (this code) alone, then two copies started together in
+    separate folders, ``repeat`` times each.  Two independent processes share
+    nothing of ours (no pool, no parent, no file), so ``2 x alone / together`` is
+    the most any ``--jobs 2`` could reach over ``--jobs 1`` here, before its own
+    serial start and its parent's writing.
+    """
+    alone, together = [], []
+    dirs = [tmp / "ceiling-a", tmp / "ceiling-b"]
+    for d in dirs:
+        d.mkdir(exist_ok=True)
+    cmd = [sys.executable, "-c", _MAIN, *ARGS, "--jobs", "1"]
+    for _ in range(repeat):
+        alone.append(exact_run(ROOT, 1, dirs[0])["wall"])
+        for d in dirs:
+            (d / "d.h5").unlink(missing_ok=True)
+        t0 = time.perf_counter()
+        procs = [subprocess.Popen(cmd, cwd=d, env=_env(ROOT), stdout=subprocess.DEVNULL)
+                 for d in dirs]
+        ends = []
+        for proc in procs:
+            if proc.wait() != 0:
+                raise RuntimeError("a ceiling run failed")
+            ends.append(time.perf_counter() - t0)
+        together.append(max(ends))
+    best_alone, best_together = min(alone), min(together)
+    ratio = 2 * best_alone / best_together
+    print(f"\nceiling: one --jobs 1 command alone {best_alone:.2f} s, two at once "
+          f"{best_together:.2f} s (fastest of {repeat}): two processes give {ratio:.2f}x "
+          "one here (the most --jobs 2 could reach over --jobs 1)")
+    return {"alone_s": alone, "together_s": together, "ratio": ratio}
+
+
 def _print_run(r: dict, name: str) -> dict:
     r["code"] = name
     print(f"{name:<5}{r['jobs']:>5}{r['wall']:>8.2f}{r['rate_wall']:>7.0f}"
@@ -532,7 +583,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", nargs="+", default=["run", "codecs", "shares", "memory"],
                         choices=["run", "codecs", "shares", "memory", "instructions",
-                                 "timeline"])
+                                 "timeline", "ceiling"])
     parser.add_argument("--baseline", default=BASELINE,
                         help=f"git revision of the old path (default {BASELINE}); 'none' to skip")
     parser.add_argument("--previous", default=PREVIOUS,
@@ -571,6 +622,8 @@ def main(argv: list[str] | None = None) -> int:
             results["memory"] = part_memory(tmp)
         if "instructions" in args.part:
             results["instructions"] = part_instructions(codes, tmp)
+        if "ceiling" in args.part:
+            results["ceiling"] = part_ceiling(tmp, args.repeat)
         if "timeline" in args.part:
             results["timeline"] = [part_timeline(tmp, jobs) for jobs in (2, 1)
                                    for _ in range(args.repeat)]
