@@ -17,6 +17,10 @@ seed 2410 (fresh).
 Usage::
 
     nice -n 10 python analysis/speed_failed_damper.py [-o analysis/output/speed_failed_damper.json]
+        [--seed S] [--length M] [--fs HZ] [--perturbation F] [--realisations N]
+
+Held out (after the loop was fixed): ``--seed 2720`` (the same recipe) and ``--seed 2721
+--length 2000 --fs 500 --perturbation 0.1`` (other length, rate and bogie spread).
 """
 
 from __future__ import annotations
@@ -48,11 +52,23 @@ SPEC = DatasetSpec(corners=CORNERS, levels=(0.0, 0.4, 0.8), healthy=True,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default="analysis/output/speed_failed_damper.json")
+    ap.add_argument("--seed", type=int, default=SPEC.seed,
+                    help=f"dataset seed (default {SPEC.seed}, the seed the rescoring loop was "
+                         "chosen on; any other is held out)")
+    ap.add_argument("--length", type=float, default=SPEC.length, help="record length [m]")
+    ap.add_argument("--fs", type=float, default=SPEC.fs, help="sampling rate [Hz]")
+    ap.add_argument("--perturbation", type=float, default=SPEC.parameter_perturbation,
+                    help="bogie parameter perturbation (fraction, four-parameter family)")
+    ap.add_argument("--realisations", type=int, default=SPEC.realisations,
+                    help="records per cell (damper state x speed x cross-level)")
     args = ap.parse_args(argv)
+    spec = dataclasses.replace(SPEC, seed=args.seed, length=args.length, fs=args.fs,
+                               parameter_perturbation=args.perturbation,
+                               realisations=args.realisations)
     det = KalmanDetector().fit(None)
     rows = []
-    for i in range(SPEC.n_records):
-        rec = record_for(SPEC, i)
+    for i in range(spec.n_records):
+        rec = record_for(spec, i)
         lab = rec.metadata["labels"]
         true = lab["true_speed_kmh"]
         bare = dataclasses.replace(rec, speed_kmh=None)
@@ -83,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             cell[way] = {"max_abs": float(e.max()), "median_abs": float(np.median(e)),
                          "over_3pc": int((e > 0.03).sum())}
         summary[str(level)] = cell
-    out = {"spec": SPEC.summary(), "rows": rows, "summary": summary}
+    out = {"spec": spec.summary(), "rows": rows, "summary": summary}
     return stress_table.save_probe(out, args.output, summary)
 
 

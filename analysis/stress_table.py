@@ -317,6 +317,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-per-cell", type=int, default=2,
                     help="records per damper and level per row (x4 dampers per level)")
     ap.add_argument("--seed", type=int, default=1000, help="held-out seed (>= 1000)")
+    ap.add_argument("--levels", default=None,
+                    help="damper levels of the faulty records, comma-separated fractions of "
+                         "c_b (default 0,0.2,0.4,0.6,0.8); also the levels --markdown shows")
     ap.add_argument("--rows", default="all",
                     help="row names separated by ';', all, reference (the one-factor rows "
                          "and widened), beyond, or none (e.g. pairs only)")
@@ -345,6 +348,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="draw the false alarms of the runs' rows with 95 %% intervals and "
                          "exit")
     args = ap.parse_args(argv)
+    global LEVELS
+    if args.levels:
+        LEVELS = tuple(sorted(float(v) for v in args.levels.split(",")))
     if args.markdown:
         print(markdown([json.loads(Path(p).read_text()) for p in args.markdown]))
         return 0
@@ -374,7 +380,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from damperwatch.detectors.evaluation import evaluate, write_evaluation
 
-    out = {"label": args.label, "seed": args.seed, "n_healthy": args.n_healthy,
+    out = {"label": args.label, "seed": args.seed, "levels": list(LEVELS),
+           "n_healthy": args.n_healthy,
            "n_per_cell": args.n_per_cell, "rows": {}, "started": time.strftime("%H:%M:%S")}
     if args.resume and Path(args.output).exists():
         out = json.loads(Path(args.output).read_text())
