@@ -50,3 +50,21 @@ def test_a_filter_whose_chunks_the_pipeline_decodes_otherwise_is_not_used(monkey
     acc = np.ones((5, 60))
     assert schema.encode_chunk(acc, 100, "blosc2-lz4") == schema._filter_pipeline_chunk(
         acc, 100, "blosc2-lz4")
+
+
+@pytest.mark.parametrize("user_value", [None, "3"])
+def test_blosc2_runs_on_one_thread_unless_the_user_chose(user_value):
+    """Blosc2's own threads, started anew for every chunk, cost more than they give
+    (docs/datasets.md): loading the schema sets one thread, keeping a user's value."""
+    import os
+    import subprocess
+
+    env = {k: v for k, v in os.environ.items() if k != "BLOSC_NTHREADS"}
+    if user_value is not None:
+        env["BLOSC_NTHREADS"] = user_value
+    code = ("import os, numpy as np; from damperwatch.datasets import schema; "
+            "schema.encode_chunk(np.zeros((5, 100)), 100, 'blosc2-lz4'); "
+            "print(os.environ.get('BLOSC_NTHREADS'))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == (user_value or "1")
