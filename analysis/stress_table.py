@@ -102,6 +102,8 @@ ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     # The hard conditions' track does not repeat (n_components=None); the paper's
     # 300 lines repeat it every 920 m.
     "widened, 300-line track": (None, {"n_components": 300}, None),
+    # The issue's "four or five points": the same records with the centre point too.
+    "widened, all five points": (None, {}, tuple(POINTS)),
 }
 #: Beyond the calibration: the item-1 hard conditions (what the margins were set on,
 #: 2 km at 500 Hz here) with one factor pushed past anything the defaults were tuned
@@ -406,8 +408,9 @@ def main(argv: list[str] | None = None) -> int:
         points = ROWS[row][2]
         # Two points on the reference: the Kalman detector's results are the ten pairs
         # (--pairs); beyond the calibration it is scored on its own row.
+        # The reference B21,B22 row's Kalman figures are the pairs' (--pairs).
         dets = _detectors([n for n in names if points is None or n != "kalman"
-                           or row in BEYOND_ROWS], points, classifiers)
+                           or row in BEYOND_ROWS or len(points) > 2], points, classifiers)
         batch = max(4, math.ceil(len(records) / (4 * args.jobs)))
         res, errors, excluded = None, {}, {}
         for name, det in dets.items():
