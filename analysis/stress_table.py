@@ -102,6 +102,8 @@ ROWS: dict[str, tuple[dict | None, dict, tuple[str, ...] | None]] = {
     # The hard conditions' track does not repeat (n_components=None); the paper's
     # 300 lines repeat it every 920 m.
     "widened, 300-line track": (None, {"n_components": 300}, None),
+    # The issue's "four or five points": the same records with the centre point too.
+    "widened, all five points": (None, {}, tuple(POINTS)),
 }
 #: Beyond the calibration: the item-1 hard conditions (what the margins were set on,
 #: 2 km at 500 Hz here) with one factor pushed past anything the defaults were tuned
@@ -317,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-per-cell", type=int, default=2,
                     help="records per damper and level per row (x4 dampers per level)")
     ap.add_argument("--seed", type=int, default=1000, help="held-out seed (>= 1000)")
+    ap.add_argument("--levels", default=None,
+                    help="damper levels of the faulty records, comma-separated fractions of "
+                         "c_b (default 0,0.2,0.4,0.6,0.8); also the levels --markdown shows")
     ap.add_argument("--rows", default="all",
                     help="row names separated by ';', all, reference (the one-factor rows "
                          "and widened), beyond, or none (e.g. pairs only)")
@@ -345,6 +350,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="draw the false alarms of the runs' rows with 95 %% intervals and "
                          "exit")
     args = ap.parse_args(argv)
+    global LEVELS
+    if args.levels:
+        LEVELS = tuple(sorted(float(v) for v in args.levels.split(",")))
     if args.markdown:
         print(markdown([json.loads(Path(p).read_text()) for p in args.markdown]))
         return 0
@@ -374,7 +382,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from damperwatch.detectors.evaluation import evaluate, write_evaluation
 
-    out = {"label": args.label, "seed": args.seed, "n_healthy": args.n_healthy,
+    out = {"label": args.label, "seed": args.seed, "levels": list(LEVELS),
+           "n_healthy": args.n_healthy,
            "n_per_cell": args.n_per_cell, "rows": {}, "started": time.strftime("%H:%M:%S")}
     if args.resume and Path(args.output).exists():
         out = json.loads(Path(args.output).read_text())
@@ -399,8 +408,9 @@ def main(argv: list[str] | None = None) -> int:
         points = ROWS[row][2]
         # Two points on the reference: the Kalman detector's results are the ten pairs
         # (--pairs); beyond the calibration it is scored on its own row.
+        # The reference B21,B22 row's Kalman figures are the pairs' (--pairs).
         dets = _detectors([n for n in names if points is None or n != "kalman"
-                           or row in BEYOND_ROWS], points, classifiers)
+                           or row in BEYOND_ROWS or len(points) > 2], points, classifiers)
         batch = max(4, math.ceil(len(records) / (4 * args.jobs)))
         res, errors, excluded = None, {}, {}
         for name, det in dets.items():

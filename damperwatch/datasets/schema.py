@@ -36,6 +36,16 @@ __all__ = ["CODECS", "COMPRESSIONS", "DEFAULT_COMPRESSION", "DIRECT_BLOCKSIZE", 
            "FORMAT_VERSION", "GZIP_LEVEL", "check_filters", "check_format", "chunk_filters",
            "early_dcpl", "encode_chunk", "encode_chunk_into", "open_h5", "prepare_encoder"]
 
+# hdf5plugin's Blosc2 filter takes its thread count from BLOSC_NTHREADS.  Unset, it
+# starts new threads for every chunk (4 per chunk here, by strace), which a record's
+# chunk (0.6 MB) does not repay and which leave a core idle while the workers, our
+# parallelism, wait on them: one encode took 6.5 ms against 2.9 ms on one thread (100
+# encodes), and the issue-11 run 1.56 s against 1.31 s with --jobs 2, 2.19 s against
+# 2.13 s with --jobs 1 (benchmarks/bench_generate.py, one run, 2026-12-16).  A value
+# the user set is kept.  The decoded values do not depend on it; the stored chunk
+# records the thread count in one header byte.
+os.environ.setdefault("BLOSC_NTHREADS", "1")
+
 FORMAT = "damperwatch-dataset"
 FORMAT_VERSION = 1
 #: Deflate level recorded in the filter pipeline (decoding does not depend on it).
