@@ -15,8 +15,8 @@ best fault and the severity given the true damper are stored per pair and stage 
 right damper at any margin replay offline: ``--report`` at ``POINT_SET_MARGINS`` as it is
 now and the false alarms at the margins of git revision ``--compare`` (default 79a25be:
 eight pairs on 160-record pools).  Stages, scored in this order so that a run cut short
-still has every pair: ``healthy0`` (the first 25 healthy records of each format), ``faulty``, ``extra``
-(B21,B22 only), ``healthy1`` (the other 25 of each format).
+still has every pair: ``healthy0`` (the first 25 healthy records of each format),
+``faulty``, ``extra`` (B21,B22 only), ``healthy1`` (the other 25 of each format).
 
 Usage::
 
