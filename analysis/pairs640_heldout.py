@@ -23,6 +23,7 @@ Usage::
     nice -n 10 python analysis/pairs640_heldout.py --generate --cache /tmp/pairs640-cache
     nice -n 10 python analysis/pairs640_heldout.py --cache /tmp/pairs640-cache
     python analysis/pairs640_heldout.py --report [--compare 79a25be]
+    python analysis/pairs640_heldout.py --figure docs/figures/evaluation/pairs_heldout2700.png
 """
 
 from __future__ import annotations
@@ -200,6 +201,54 @@ def report(compare: str = "79a25be") -> str:
     return "\n".join(rows)
 
 
+def figure(path: Path) -> None:
+    """Right damper per level (with exact 95 % intervals) and false alarms of every pair
+    at ``POINT_SET_MARGINS``, B21,B22 with its extra records: one PNG."""
+    from damperwatch.figures import pyplot, save_png
+
+    plt = pyplot()
+    keys = [k.replace("+", ",") for k in ORDER.split(",")]
+    fig, (ax, ax_fa) = plt.subplots(1, 2, figsize=(12.0, 4.6),
+                                    gridspec_kw={"width_ratios": [3, 1.4]})
+    x = np.arange(len(LEVELS))
+    width = 0.8 / len(keys)
+    fa = []
+    for i, key in enumerate(keys):
+        stages = STAGES if key == "B21,B22" else tuple(s for s in STAGES if s != "extra")
+        r, _ = stored(key, stages)
+        s = summary(r, POINT_SET_MARGINS[tuple(key.split(","))])
+        k = np.array([a for a, _ in s["right"].values()])
+        n = np.array([b for _, b in s["right"].values()])
+        lo = np.where(k > 0, beta.ppf(0.025, k, n - k + 1), 0.0)
+        hi = np.where(k < n, beta.ppf(0.975, k + 1, n - k), 1.0)
+        rate = k / n
+        ax.errorbar(x + (i - len(keys) / 2 + 0.5) * width, 100 * rate,
+                    yerr=100 * np.vstack([rate - lo, hi - rate]), fmt="o", ms=4, capsize=2,
+                    label=key + (" (+ extra records)" if key == "B21,B22" else ""))
+        fa.append((key, *s["false_alarms"], s["upper_bound"]))
+    ax.set_xticks(x, [f"{lv:g}" for lv in LEVELS])
+    ax.set_xlabel("remaining damping of the failed damper [fraction of c_b]")
+    ax.set_ylabel("right damper [%] (exact 95 % interval)")
+    ax.set_ylim(-5, 105)
+    ax.axhline(80, color="0.7", lw=0.8, ls=":")
+    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    ax.set_title(f"Ten pairs, held out on seed {SEED} (16 faulty records per level; "
+                 "B21,B22 112/64/64 at 0/0.2/0.4)", fontsize=9)
+    y = np.arange(len(fa))
+    rates = np.array([100 * k / n for _, k, n, _ in fa])
+    upper = np.array([100 * u for *_, u in fa])
+    ax_fa.barh(y, rates, color="C3", label="false alarms")
+    ax_fa.errorbar(rates, y, xerr=[np.zeros_like(rates), upper - rates], fmt="none",
+                   ecolor="k", capsize=3, label="exact 95 % upper bound")
+    ax_fa.axvline(1.0, color="0.5", ls="--", lw=0.8, label="target 1 %")
+    ax_fa.set_yticks(y, [f"{key} ({k}/{n})" for key, k, n, _ in fa], fontsize=8)
+    ax_fa.invert_yaxis()
+    ax_fa.set_xlabel("false alarms on healthy records [%]")
+    ax_fa.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    save_png(fig, path)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default=ORDER)
@@ -208,9 +257,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generate", action="store_true",
                     help="only simulate the records into --cache (no scoring)")
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--figure", metavar="PNG",
+                    help="write the right damper per level and the false alarms of every "
+                         "pair to this PNG (from the stored statistics)")
     ap.add_argument("--compare", default="79a25be",
                     help="with --report: the git revision of the margins before")
     args = ap.parse_args(argv)
+    if args.figure:
+        figure(Path(args.figure))
+        return 0
     if args.report:
         print(report(args.compare))
         return 0
