@@ -20,6 +20,9 @@ _EXPORTS = {
     "DEFAULT_DETECTOR": "registry", "DETECTORS": "registry",
     "available_detectors": "registry", "detector_class": "registry",
     "make_detector": "registry", "simulated_margin": "point_margins",
+    "HealthyFamily": "detection_bound", "RecordModel": "detection_bound",
+    "least_favourable": "detection_bound", "llr_moments": "detection_bound",
+    "np_power": "detection_bound",
 }
 
 
@@ -44,12 +47,17 @@ __all__ = [
     "LABELS",
     "DamperDetector",
     "Detection",
+    "HealthyFamily",
+    "RecordModel",
     "available_detectors",
     "check_points",
     "check_records",
     "detector_class",
+    "least_favourable",
+    "llr_moments",
     "load_detector",
     "make_detector",
+    "np_power",
     "save_detector",
     "simulated_margin",
 ]
