@@ -2,6 +2,7 @@
 member, each against an independent route (closed forms, the simulator's own closed-form
 RMS, Monte Carlo on the package's records)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -277,3 +278,32 @@ def test_probit_objective_is_the_power():
     m = LlrMoments(1.0, 3.0, 4.0, 5.0, 7.0)
     z = (4.0 - (-3.0 + math.sqrt(5.0) * norm.isf(0.01))) / math.sqrt(7.0)
     assert np_power(m, 0.01, "gaussian") == pytest.approx(norm.cdf(z), rel=1e-12)
+
+
+def test_faulty_member_is_the_generators_faulty_bogie():
+    # The generator: the failed corner's fraction is the level itself, of the perturbed c_b.
+    family = HealthyFamily.from_conditions()
+    x = np.zeros(len(family.names))
+    x[family.names.index("c_b")] = 0.5
+    x[family.names.index("damping_21")] = 1.0
+    x[family.names.index("damping_11")] = -1.0
+    f = family.faulty_member(x, 1.0, 100.0, "21", 0.8)
+    assert f.params.c_b == pytest.approx(BogieParameters().c_b * 1.05)
+    assert f.damper.damping == pytest.approx((0.95, 1.0, 0.8, 1.0))
+    assert f.params.track_factor == 1.0
+
+
+def test_joint_worst_case_is_no_easier_than_the_fixed_faulty_bogie():
+    from damperwatch.detectors.detection_bound import least_favourable_pair
+
+    # One track factor keeps it to one start (the test checks the bookkeeping, not the optimum).
+    family = dataclasses.replace(HealthyFamily.from_conditions(), track_factors=(2.0,))
+    faulty = faulty_model("22", 0.8, 120.0)
+    duration = analysed_duration(500.0, faulty)
+    result, worst = least_favourable_pair(
+        "22", 0.8, 120.0, family, 200.0, duration, ("B21", "B22"), maxiter=2
+    )
+    centres = llr_moments(RecordModel(speed_kmh=120.0), faulty, 200.0, duration, ("B21", "B22"))
+    assert result.moments.j_divergence <= centres.j_divergence
+    assert result.nominal_power == pytest.approx(np_power(centres), abs=1e-12)
+    assert worst.damper.damping[3] == 0.8

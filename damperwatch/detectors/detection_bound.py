@@ -61,6 +61,7 @@ Array convention: frequencies first, then points: ``S[f, i, j]``.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -84,6 +85,7 @@ __all__ = [
     "analysed_duration",
     "faulty_model",
     "least_favourable",
+    "least_favourable_pair",
     "llr_moments",
     "np_power",
     "spectral_matrix",
@@ -164,6 +166,13 @@ class RecordModel:
         return self.speed / self.wavelength_max, self.speed / self.wavelength_min
 
 
+@functools.cache
+def _unit_constant(spectrum: str) -> float:
+    """``A`` [m rad] of a spectrum for sigma = 1 m (``A`` scales with sigma^2); the
+    cross-level's is a quadrature, too slow to repeat at every evaluation."""
+    return {"vertical": VERTICAL, "cross-level": CROSS_LEVEL}[spectrum].constant(1.0)
+
+
 def _track_part(frequency: np.ndarray, model: RecordModel) -> np.ndarray:
     """Two-sided track-driven spectral matrix at all five points, (n, 5, 5) [(m/s^2)^2/Hz]."""
     f = np.abs(np.asarray(frequency, dtype=float))
@@ -177,10 +186,12 @@ def _track_part(frequency: np.ndarray, model: RecordModel) -> np.ndarray:
     hv, hc = track_response(wavenumber, v, model.params, model.damper)
     # Paper normalisation: variance = (1 / 2 pi) int Phi dOmega over Omega > 0, i.e. a
     # two-sided temporal PSD Phi(2 pi |f| / V) / (2 V) [m^2/Hz].
-    s_v = VERTICAL.psd(wavenumber, VERTICAL.constant(model.sigma)) / (2 * v)
+    s_v = VERTICAL.psd(wavenumber, model.sigma**2 * _unit_constant("vertical")) / (2 * v)
     part = s_v[:, None, None] * hv[:, :, None] * hv[:, None, :].conj()
     if model.cross_level > 0:
-        s_c = CROSS_LEVEL.psd(wavenumber, CROSS_LEVEL.constant(model.cross_level)) / (2 * v)
+        s_c = CROSS_LEVEL.psd(wavenumber, model.cross_level**2 * _unit_constant("cross-level")) / (
+            2 * v
+        )
         part = part + s_c[:, None, None] * hc[:, :, None] * hc[:, None, :].conj()
     # S(-f) = conj(S(f)) for a real process.
     negative = np.asarray(frequency, dtype=float)[inside] < 0
@@ -743,6 +754,36 @@ class HealthyFamily:
             noise_rel=self.noise_rel,
         )
 
+    def faulty_member(
+        self, x: np.ndarray, track_factor: float, speed_kmh: float, damper: str, level: float
+    ) -> RecordModel:
+        """A faulty record of the family: :meth:`member` with one damper at ``level``.
+
+        As the dataset generator makes it: the failed corner's damping fraction is
+        ``level`` of the (perturbed) ``c_b``, without tolerance; its spring keeps its
+        tolerance.
+
+        Parameters
+        ----------
+        x : ndarray, shape (len(names),)
+            Position in the box; the failed corner's damping coordinate is ignored.
+        track_factor : float
+            One of :attr:`track_factors`.
+        speed_kmh : float
+            Logged speed [km/h].
+        damper : str
+            Failed corner, ``"11"``, ``"12"``, ``"21"`` or ``"22"``.
+        level : float
+            Its remaining damping fraction.
+        """
+        if damper not in CORNERS:
+            raise ParameterError(f"damper must be one of {list(CORNERS)}, got {damper!r}")
+        model = self.member(x, track_factor, speed_kmh)
+        damping = dict(zip(CORNERS, model.damper.damping))
+        damping[damper] = float(level)
+        stiffness = dict(zip(CORNERS, model.damper.stiffness))
+        return replace(model, damper=DamperState(damping, stiffness, allow_above_one=True))
+
     def centre(self, model: RecordModel) -> np.ndarray:
         """``x`` of the member nearest ``model`` in sigma and cross-level, all else nominal.
 
@@ -807,6 +848,8 @@ def least_favourable(
     panel_hz: float = DEFAULT_PANEL_HZ,
     maxiter: int = 200,
     fixed: Mapping[str, float] | None = None,
+    objective: str = "power",
+    initial: Sequence[np.ndarray] = (),
 ) -> LeastFavourable:
     """The healthy member of ``family`` against which ``faulty`` is hardest to detect.
 
@@ -833,7 +876,7 @@ def least_favourable(
     alpha : float
         False-alarm probability.
     starts : int
-        Starts per track factor (the first at the centre).
+        Starts per track factor: the centre, then ``starts - 1`` random points.
     seed : int
         Seed of the random starts.
     panel_hz : float
@@ -847,6 +890,14 @@ def least_favourable(
         ``V / 3 m``, and the sliver where one record has track and the other
         only noise separates them on its own, so the minimum sits at equal
         speeds, on a kink L-BFGS-B's finite differences do not handle well.
+    objective : {"power", "j"}
+        ``"power"``: ``Phi^-1`` of the saddlepoint NP power (the bound itself).
+        ``"j"``: the J-divergence ``KL(0||1) + KL(1||0)`` per second, a cheaper
+        proxy whose minimiser does not depend on the duration (every moment
+        scales with T); the result's ``power`` is still the NP power at that member.
+    initial : sequence of ndarray
+        More starting points (full ``x``, held coordinates overwritten), e.g. the
+        optimum of a neighbouring case; tried first, for every track factor.
 
     Returns
     -------
@@ -885,13 +936,24 @@ def least_favourable(
         centre,
         nominal_factor if nominal_factor in family.track_factors else family.track_factors[0],
     )
+    if objective not in ("power", "j"):
+        raise ParameterError(f"unknown objective {objective!r}; choose 'power' or 'j'")
+
+    def score(x: np.ndarray, factor: float) -> float:
+        m = moments(x, factor)
+        if objective == "j":
+            return m.j_divergence / m.duration
+        return _saddlepoint_probit(m, alpha)
+
     best = None
     n_free = int((~held).sum())
+    warm = [np.asarray(x, dtype=float)[~held] for x in initial]
     for factor in family.track_factors:
-        for k in range(starts):
-            y0 = centre[~held] if k == 0 else rng.uniform(-1, 1, n_free)
+        firsts = [*warm, centre[~held]]
+        for k in range(len(firsts) + starts - 1):
+            y0 = firsts[k] if k < len(firsts) else rng.uniform(-1, 1, n_free)
             res = minimize(
-                lambda y, f=factor: _saddlepoint_probit(moments(full(y), f), alpha),
+                lambda y, f=factor: score(full(y), f),
                 y0,
                 method="L-BFGS-B",
                 bounds=[(-1.0, 1.0)] * n_free,
@@ -910,6 +972,121 @@ def least_favourable(
         starts=starts,
         evaluations=count,
     )
+
+
+def least_favourable_pair(
+    damper: str,
+    level: float,
+    speed_kmh: float,
+    family: HealthyFamily,
+    fs: float,
+    duration: float,
+    points: Sequence[str] = POINTS,
+    alpha: float = 0.01,
+    seed: int = 0,
+    starts: int = 1,
+    panel_hz: float = DEFAULT_PANEL_HZ,
+    maxiter: int = 100,
+) -> tuple[LeastFavourable, RecordModel]:
+    """The hardest faulty record of the family against its least-favourable healthy member.
+
+    Both the healthy and the faulty bogie move over the box (the faulty one with
+    ``damper`` at ``level`` of its own ``c_b``, :meth:`HealthyFamily.faulty_member`);
+    their true speeds are both the logged one (see :func:`least_favourable`,
+    ``fixed``).  Minimises the J-divergence rate jointly with L-BFGS-B over every
+    pair of track factors, from the centre and ``starts - 1`` random points.  The
+    power found bounds the right-damper rate on the *worst* faulty record of the
+    family, not the family's average.
+
+    Parameters
+    ----------
+    damper : str
+        Failed corner.
+    level : float
+        Its remaining damping fraction.
+    speed_kmh : float
+        Speed [km/h].
+    family : HealthyFamily
+        The box both bogies move over.
+    fs : float
+        Sampling rate [Hz].
+    duration : float
+        Analysed record duration [s].
+    points : sequence of str
+        Reference points used.
+    alpha : float
+        False-alarm probability.
+    seed : int
+        Seed of the random starts.
+    starts : int
+        Starts per pair of track factors.
+    panel_hz : float
+        Quadrature panel width [Hz].
+    maxiter : int
+        L-BFGS-B iteration limit per start.
+
+    Returns
+    -------
+    (LeastFavourable, RecordModel)
+        The result for the healthy member (``nominal_power``: the two box
+        centres), and the faulty record found.
+    """
+    from scipy.optimize import minimize
+
+    points = tuple(points)
+    names = family.names
+    d = len(names)
+    free = np.array([n != "speed" and n != f"damping_{damper}" for n in names])
+    k = int(free.sum())
+    rng = np.random.default_rng(seed)
+    count = 0
+
+    def models(y: np.ndarray, fh: float, ff: float) -> tuple[RecordModel, RecordModel]:
+        xh, xf = np.zeros(d), np.zeros(d)
+        xh[free], xf[free] = y[:k], y[k:]
+        return (
+            family.member(xh, fh, speed_kmh),
+            family.faulty_member(xf, ff, speed_kmh, damper, level),
+        )
+
+    def j_rate(y: np.ndarray, fh: float, ff: float) -> float:
+        nonlocal count
+        count += 1
+        h, f = models(y, fh, ff)
+        return _llr_moments(h, f, fs, duration, points, panel_hz, None).j_divergence / duration
+
+    best = None
+    for fh in family.track_factors:
+        for ff in family.track_factors:
+            for s in range(starts):
+                y0 = np.zeros(2 * k) if s == 0 else rng.uniform(-1, 1, 2 * k)
+                res = minimize(
+                    j_rate,
+                    y0,
+                    args=(fh, ff),
+                    method="L-BFGS-B",
+                    bounds=[(-1.0, 1.0)] * (2 * k),
+                    options={"maxiter": maxiter},
+                )
+                if best is None or res.fun < best[0]:
+                    best = (float(res.fun), np.clip(res.x, -1, 1), fh, ff)
+    _, y, fh, ff = best
+    h, f = models(y, fh, ff)
+    m = _llr_moments(h, f, fs, duration, points, panel_hz, None)
+    centre_h, centre_f = models(np.zeros(2 * k), family.track_factors[-1], family.track_factors[-1])
+    nominal = _llr_moments(centre_h, centre_f, fs, duration, points, panel_hz, None)
+    xh = np.zeros(d)
+    xh[free] = y[:k]
+    result = LeastFavourable(
+        member=h,
+        x=xh,
+        moments=m,
+        power=np_power(m, alpha),
+        nominal_power=np_power(nominal, alpha),
+        starts=starts,
+        evaluations=count,
+    )
+    return result, f
 
 
 def faulty_model(damper: str, level: float, speed_kmh: float, **changes) -> RecordModel:
