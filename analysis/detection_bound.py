@@ -18,11 +18,13 @@ the Neyman-Pearson power at 1 % false alarms of the Whittle log-likelihood ratio
 The least-favourable member is found once per (point set, speed, damper) by
 L-BFGS-B on the J-divergence rate (independent of the duration), from the box
 centre, the previous speed's optimum and ``--starts - 1`` random points, both
-track factors; then polished per format at that format's fs.  ``--extra``
-adds: random-start checks, the low-signal faulty records (sigma 1.0 mm, no
-cross-level) and levels 0.6 / 0.4.  ``--mc`` checks the NP figures by Monte
-Carlo on generated 500 m records (Hann-tapered Whittle LLR, empirical 1 %
-threshold of the healthy records).
+track factors; then polished per format at that format's fs.  ``--joint``: the
+faulty bogie in the family too (joint worst case, and random faulty bogies).
+``--extra``: a per-point noise-variance nuisance, low-signal faulty records
+(sigma 1.0 mm, no cross-level), random starts, the rear pair at 0.6 / 0.4.
+``--verify``: the saddlepoint powers against draws of the exact LLR law.
+``--mc``: Monte Carlo on generated 500 m records (Hann-tapered Whittle LLR,
+empirical 1 % threshold of 400 healthy records, 200 faulty).
 
 Usage::
 
@@ -143,19 +145,6 @@ def _mirror_check(case: dict, family: HealthyFamily) -> dict:
             "j_mirror": b.j_divergence}
 
 
-def _duration_for(m, power: float) -> float:
-    """Shortest duration [s] at which the NP power of these spectra reaches ``power``."""
-    from scipy.optimize import brentq
-
-    def gap(t: float) -> float:
-        return m.scaled(t).power(ALPHA) - power
-
-    hi = m.duration
-    while gap(hi) < 0:
-        hi *= 2
-    return float(brentq(gap, 1e-6 * hi, hi, xtol=1e-4 * hi))
-
-
 def _widened_average(cases: list[dict], key: str) -> float:
     """Mean power over speed uniform in 60-160 km/h (trapezoid) and the formats."""
     speeds = sorted({c["speed_kmh"] for c in cases})
@@ -184,6 +173,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="faulty bogie in the family too: worst case and random draws")
     ap.add_argument("--draws", type=int, default=12, help="random faulty bogies per damper")
     ap.add_argument("--skip-grid", action="store_true")
+    ap.add_argument("--verify", action="store_true",
+                    help="exact-law Monte Carlo power for the rear pair and the speed scans")
     ap.add_argument("--report", action="store_true",
                     help="print the markdown tables of an existing output and stop")
     ap.add_argument("-o", "--output", default="analysis/output/detection_bound.json")
@@ -232,82 +223,69 @@ def main(argv: list[str] | None = None) -> int:
         extra = result.setdefault("extra", {})
         points = POINT_SETS["four corners"]
         fmt500 = ((200.0, 500.0),)
+        # The realised-RMS noise varies per record: a per-point noise-variance factor
+        # within +/-10 % as one more nuisance, at the hardest speed.
+        noisy = replace(family, noise_tolerance=0.10)
+        rows = []
+        for name in ("four corners", "all five"):
+            for damper in DAMPERS:
+                case, _ = _bound_case(POINT_SETS[name], 60.0, damper, 0.8, noisy, 1, args.seed,
+                                      [], FAULTY, fmt500)
+                rows.append({"points": name, "damper": damper, "speed_kmh": 60.0,
+                             **case["formats"][0]["least_favourable"]})
+                print("noise tolerance", name, damper, rows[-1]["power"],
+                      rows[-1]["kl_01"] + rows[-1]["kl_10"], flush=True)
+                extra["noise_tolerance_10pc"] = rows
+                _save(result, path)
+        # Low-signal faulty records: sigma 1.0 mm and no cross-level.
+        cases = []
+        for damper in DAMPERS:
+            for speed in SPEEDS:
+                case, _ = _bound_case(points, speed, damper, 0.8, family, 1, args.seed, [],
+                                      {"sigma": 1.0e-3, "cross_level": 0.0}, fmt500)
+                cases.append(case)
+                print("sigma 1.0 mm, no cross-level", damper, speed,
+                      case["formats"][0]["least_favourable"]["power"], flush=True)
+                extra["sigma 1.0 mm, no cross-level"] = cases
+                _save(result, path)
         # Random starts: does a second basin give a much lower divergence?
         rows = []
         for damper in DAMPERS:
-            for speed in (100.0, 160.0):
-                faulty = faulty_model(damper, 0.8, speed, **FAULTY)
-                duration = analysed_duration(500.0, faulty)
-                r = least_favourable(faulty, family, 200.0, duration, points, ALPHA, starts=4,
-                                     seed=args.seed + 1, panel_hz=PANEL_HZ, maxiter=80,
-                                     fixed={"speed": 0.0}, objective="j")
-                rows.append({"damper": damper, "speed_kmh": speed, "starts": 4,
-                             "j": r.moments.j_divergence, "power": r.power,
-                             "x": r.x.tolist(), "track_factor": r.member.params.track_factor})
-                print("random starts", damper, speed, rows[-1]["j"], rows[-1]["power"],
-                      flush=True)
-                extra["random_starts"] = rows
-                _save(result, path)
-        # Low-signal faulty records: sigma 1.0 mm, and no cross-level at all.
-        for label, changes in (("sigma 1.0 mm", {"sigma": 1.0e-3, "cross_level": 0.5e-3}),
-                               ("no cross-level", {"sigma": 1.6e-3, "cross_level": 0.0}),
-                               ("sigma 1.0 mm, no cross-level",
-                                {"sigma": 1.0e-3, "cross_level": 0.0})):
-            cases = []
-            for damper in DAMPERS:
-                for speed in SPEEDS:
-                    case, _ = _bound_case(points, speed, damper, 0.8, family, 1, args.seed, [],
-                                          changes, fmt500)
-                    cases.append(case)
-                    print(label, damper, speed, case["formats"][0]["least_favourable"]["power"],
-                          flush=True)
-                    extra[label] = cases
-                    _save(result, path)
-        # Record length at which the bound falls to 0.8 (the member's J rate does not
-        # depend on T, so its moments scale), and louder sensors (re-optimised).
-        grid_cases = result.get("grid", {}).get("four corners", {}).get("cases", [])
-        rows = []
-        for case in grid_cases:
-            fmt = next(f for f in case["formats"] if f["length_m"] == 500.0)
-            faulty = faulty_model(case["damper"], 0.8, case["speed_kmh"], **FAULTY)
-            member = family.member(np.array(fmt["x"]), case["track_factor"], case["speed_kmh"])
-            m = llr_moments(member, faulty, 200.0, fmt["duration_s"], points, PANEL_HZ)
-            rows.append({"damper": case["damper"], "speed_kmh": case["speed_kmh"],
-                         "seconds_for_0.8": _duration_for(m, 0.8),
-                         "metres_for_0.8": _duration_for(m, 0.8) * case["speed_kmh"] / 3.6})
-        extra["duration_for_0.8"] = rows
-        _save(result, path)
-        rows = []
-        for noise_abs in (0.1, 0.3, 1.0):
-            loud = replace(family, noise_abs=noise_abs)
-            for damper in DAMPERS:
-                for speed in (100.0,):
-                    changes = {**FAULTY, "noise_abs": noise_abs}
-                    case, _ = _bound_case(points, speed, damper, 0.8, loud, 1, args.seed, [],
-                                          changes, fmt500)
-                    rows.append({"noise_abs": noise_abs, "damper": damper, "speed_kmh": speed,
-                                 **case["formats"][0]["least_favourable"],
-                                 "known_power": case["formats"][0]["known"]["power"]})
-                    print("noise", noise_abs, damper, rows[-1]["power"], flush=True)
-                    extra["noise"] = rows
-                    _save(result, path)
-        # Levels 0.6 and 0.4.
+            speed = 60.0
+            faulty = faulty_model(damper, 0.8, speed, **FAULTY)
+            duration = analysed_duration(500.0, faulty)
+            r = least_favourable(faulty, family, 200.0, duration, points, ALPHA, starts=3,
+                                 seed=args.seed + 1, panel_hz=PANEL_HZ, maxiter=80,
+                                 fixed={"speed": 0.0}, objective="j")
+            rows.append({"damper": damper, "speed_kmh": speed, "starts": 3,
+                         "j": r.moments.j_divergence, "power": r.power, "x": r.x.tolist(),
+                         "track_factor": r.member.params.track_factor})
+            print("random starts", damper, speed, rows[-1]["j"], rows[-1]["power"], flush=True)
+            extra["random_starts"] = rows
+            _save(result, path)
+        # Rear pair at 0.6 and 0.4 of c_b (targets 95 % and 99 %).
         for level in (0.6, 0.4):
             cases = []
             for damper in DAMPERS:
                 for speed in (60.0, 160.0):
-                    case, _ = _bound_case(points, speed, damper, level, family, 1, args.seed,
-                                          [], FAULTY, fmt500)
+                    case, _ = _bound_case(POINT_SETS["rear pair"], speed, damper, level, family,
+                                          1, args.seed, [], FAULTY, fmt500)
                     cases.append(case)
-                    extra[f"level {level}"] = cases
+                    print("rear pair level", level, damper, speed,
+                          case["formats"][0]["least_favourable"]["power"], flush=True)
+                    extra[f"rear pair, level {level}"] = cases
                     _save(result, path)
 
     if args.joint:
         result["joint"] = joint(family, args.seed, args.draws, path, result)
         _save(result, path)
 
+    if args.verify:
+        result["verify"] = verify(family, result)
+        _save(result, path)
+
     if args.mc:
-        result["monte_carlo"] = monte_carlo(family, seed=args.seed)
+        result["monte_carlo"] = monte_carlo(family, result, seed=args.seed)
         _save(result, path)
     print(f"wrote {path}")
     return 0
@@ -378,16 +356,51 @@ def joint(family: HealthyFamily, seed: int, draws: int, path: Path, result: dict
     return out
 
 
+def verify(family: HealthyFamily, result: dict) -> dict:
+    """The saddlepoint powers against 20000 draws of the exact Whittle LLR law.
+
+    For every rear-pair grid entry (the only point set whose bound is not 1), and
+    for the speed scans (where the saddlepoint is unreliable: band-edge slivers).
+    """
+    out = {"grid": [], "speed_scan": {}}
+    for case in result["grid"]["rear pair"]["cases"]:
+        faulty = faulty_model(case["damper"], case["level"], case["speed_kmh"], **case["faulty"])
+        for fmt in case["formats"]:
+            member = family.member(np.array(fmt["x"]), case["track_factor"], case["speed_kmh"])
+            m = llr_moments(member, faulty, fmt["fs"], fmt["duration_s"],
+                            POINT_SETS["rear pair"], PANEL_HZ)
+            out["grid"].append({"damper": case["damper"], "speed_kmh": case["speed_kmh"],
+                                "fs": fmt["fs"], "saddlepoint": m.power(ALPHA),
+                                "monte_carlo": m.power(ALPHA, "monte-carlo")})
+    for name, block in result["grid"].items():
+        case = block["cases"][0]
+        fmt = next(f for f in case["formats"] if f["length_m"] == 500.0)
+        faulty = faulty_model(case["damper"], case["level"], case["speed_kmh"], **case["faulty"])
+        rows = []
+        for u in (-1.0, -0.3, -0.1, -0.03, 0.0, 0.03, 0.1, 0.3, 1.0):
+            x = np.array(fmt["x"])
+            x[family.names.index("speed")] = u
+            m = llr_moments(family.member(x, case["track_factor"], case["speed_kmh"]), faulty,
+                            fmt["fs"], fmt["duration_s"], POINT_SETS[name], PANEL_HZ)
+            rows.append({"speed_factor": 1 + family.speed_error * u, "j": m.j_divergence,
+                         "monte_carlo": m.power(ALPHA, "monte-carlo")})
+        out["speed_scan"][name] = {"damper": case["damper"], "speed_kmh": case["speed_kmh"],
+                                   "rows": rows}
+        print("speed scan", name, [round(r["monte_carlo"], 4) for r in rows], flush=True)
+    return out
+
+
 def report(result: dict) -> str:
     """Markdown tables of the grid: lowest bound over dampers per point set, format, speed."""
     lines = []
     for name, block in result.get("grid", {}).items():
         cases = block["cases"]
         speeds = sorted({c["speed_kmh"] for c in cases})
-        lines += [f"**{name}** (least-favourable healthy member; lowest over dampers "
-                  f"{', '.join(DAMPERS)}; J-divergence [nats] in brackets)", "",
+        lines += [f"**{name}**: NP power at 1 % against the least-favourable healthy member, "
+                  f"lowest over dampers {', '.join(DAMPERS)}, and in brackets the J-divergence "
+                  "[nats] there / with everything known", "",
                   "| format | T at 60 / 160 km/h [s] | "
-                  + " | ".join(f"{v:.0f} km/h" for v in speeds) + " | known (all speeds) |",
+                  + " | ".join(f"{v:.0f} km/h" for v in speeds) + " | known, all speeds |",
                   "| --- | --- | " + " | ".join("---" for _ in speeds) + " | --- |"]
         for i, (fs, length) in enumerate(result["formats"]):
             cells, known = [], []
@@ -396,8 +409,9 @@ def report(result: dict) -> str:
                 worst = min(rows, key=lambda r: r["least_favourable"]["kl_01"]
                             + r["least_favourable"]["kl_10"])
                 lf = worst["least_favourable"]
+                kn = min(r["known"]["kl_01"] + r["known"]["kl_10"] for r in rows)
                 cells.append(f"{min(r['least_favourable']['power'] for r in rows):.4f} "
-                             f"({lf['kl_01'] + lf['kl_10']:.0f})")
+                             f"({lf['kl_01'] + lf['kl_10']:.0f} / {kn:.0f})")
                 known += [r["known"]["power"] for r in rows]
             t = [c["formats"][i]["duration_s"] for c in cases]
             lines.append(f"| {fs:.0f} Hz, {length / 1000:g} km | {max(t):.1f} / {min(t):.1f} | "
@@ -412,24 +426,23 @@ def report(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _tapered_llr(x: np.ndarray, fs: float, s0_of, s1_of) -> tuple[float, float]:
-    """Whittle LLR from the Hann-tapered periodogram, and the taper's variance factor."""
+def _tapered_llr(x: np.ndarray, fs: float, s0: np.ndarray, s1: np.ndarray,
+                 use: np.ndarray) -> float:
+    """Whittle LLR from the Hann-tapered periodogram over the bins ``use``."""
     from scipy.signal.windows import hann
 
     n = x.shape[1]
     w = hann(n, sym=False)
     spec = np.fft.rfft(x * w, axis=1) / np.sqrt(fs * np.sum(w**2))
-    k = np.arange(1, (n - 1) // 2 + 1)
-    freq, X = k * fs / n, spec[:, k].T
-    s0, s1 = s0_of(freq), s1_of(freq)
+    X = spec[:, 1:(n - 1) // 2 + 1].T[use]
     q0 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s0), X).real
     q1 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s1), X).real
     logdet = np.linalg.slogdet(s0)[1] - np.linalg.slogdet(s1)[1]
-    return float(np.sum(logdet - q1 + q0)), float(n * np.sum(w**4) / np.sum(w**2) ** 2)
+    return float(np.sum(logdet - q1 + q0))
 
 
 def _records(model: RecordModel, n: int, seed: int, fs: float, length: float, points):
-    """Records of ``model`` exactly as ``record_for`` makes them (noise from the realised RMS)."""
+    """Records of ``model`` as ``record_for`` makes them (noise from the realised RMS)."""
     from damperwatch.simulators.dofs import POINTS
     from damperwatch.simulators.simulate import simulate
     from damperwatch.simulators.track import TrackSettings
@@ -450,61 +463,75 @@ def _records(model: RecordModel, n: int, seed: int, fs: float, length: float, po
     return out
 
 
-def monte_carlo(family: HealthyFamily, seed: int = 0, n_healthy: int = 400,
+#: FFT bins left out on each side of a band edge: the taper's main lobe carries the
+#: in-band power (30-40 dB above the noise) into the first bins past the edge, where
+#: the models are noise only (22 of a 16-nat mean shift came from 7 such bins).
+GUARD_BINS = 4
+
+
+def monte_carlo(family: HealthyFamily, result: dict, seed: int = 0, n_healthy: int = 400,
                 n_faulty: int = 200) -> list[dict]:
-    """Empirical NP power of the Whittle LLR on generated 500 m records at 200 Hz."""
+    """Empirical NP power of the Whittle LLR on generated 500 m records at 200 Hz.
+
+    The statistic: Hann-tapered periodogram (a rectangular window leaks the track
+    band into the weak directions), bins within :data:`GUARD_BINS` of a band
+    edge left out.  Its predicted law: the Whittle sums over the same bins, the
+    variances times the taper's ``n sum w^4 / (sum w^2)^2`` (35/18), Gaussian.
+    The untapered Whittle NP power of :func:`np_power` is given alongside.
+    """
     from scipy.stats import norm
 
-    from damperwatch.detectors.detection_bound import spectral_matrix
+    from damperwatch.detectors.detection_bound import (
+        _eigenvalues,
+        _moment_densities,
+        spectral_matrix,
+    )
 
-    fs, length, speed = 200.0, 500.0, 100.0
-    points = POINT_SETS["four corners"]
+    fs, length = 200.0, 500.0
     out = []
-    cases = [("everything known, damper 11 at 0.993", None, 0.993),
-             ("least-favourable member, damper 11 at 0.8", "lf", 0.8)]
-    for label, which, level in cases:
+    rear = result["grid"]["rear pair"]["cases"]
+    lf_case = next(c for c in rear if c["damper"] == "11" and c["speed_kmh"] == 100.0)
+    lf_fmt = next(f for f in lf_case["formats"] if f["length_m"] == length)
+    cases = [("rear pair, least-favourable member, damper 11 at 0.8, 100 km/h", "rear pair",
+              100.0, 0.8, lf_fmt["x"], lf_case["track_factor"]),
+             ("four corners, everything known, damper 11 at 0.993, 100 km/h", "four corners",
+              100.0, 0.993, None, 2.0)]
+    for label, point_set, speed, level, x, factor in cases:
+        points = POINT_SETS[point_set]
         faulty = faulty_model("11", level, speed, **FAULTY)
-        healthy_x = None
-        if which == "lf":
-            duration = analysed_duration(length, faulty)
-            lf = least_favourable(faulty, family, fs, duration, points, ALPHA, starts=1,
-                                  panel_hz=PANEL_HZ, maxiter=80, fixed={"speed": 0.0},
-                                  objective="j")
-            healthy, healthy_x = lf.member, lf.x.tolist()
-        else:
-            healthy = RecordModel(speed_kmh=speed, **FAULTY)
+        healthy = (RecordModel(speed_kmh=speed, **FAULTY) if x is None
+                   else family.member(np.array(x), factor, speed))
         t0 = time.time()
         h_rec = _records(healthy, n_healthy, seed * 1000 + 1, fs, length, points)
         f_rec = _records(faulty, n_faulty, seed * 1000 + 2, fs, length, points)
-
-        def llr(x, h=healthy, f=faulty):
-            return _tapered_llr(x, fs, lambda q: spectral_matrix(q, h, fs, points),
-                                lambda q: spectral_matrix(q, f, fs, points))
-
-        l0 = np.array([llr(x)[0] for x in h_rec])
-        l1 = np.array([llr(x)[0] for x in f_rec])
-        inflation = llr(h_rec[0])[1]
-        duration = h_rec[0].shape[1] / fs
-        m = llr_moments(healthy, faulty, fs, duration, points, PANEL_HZ)
-        threshold = np.quantile(l0, 1 - ALPHA)
-        # The tapered statistic: the same means, variances times the taper's factor.
+        n = min(r.shape[1] for r in h_rec + f_rec)
+        freq = np.arange(1, (n - 1) // 2 + 1) * fs / n
+        lo, hi = faulty.band
+        guard = GUARD_BINS * fs / n
+        use = ~((np.abs(freq - lo) < guard) | (np.abs(freq - hi) < guard))
+        s0 = spectral_matrix(freq[use], healthy, fs, points)
+        s1 = spectral_matrix(freq[use], faulty, fs, points)
+        l0 = np.array([_tapered_llr(r[:, :n], fs, s0, s1, use) for r in h_rec])
+        l1 = np.array([_tapered_llr(r[:, :n], fs, s0, s1, use) for r in f_rec])
+        kl01, kl10, v0, v1 = _moment_densities(_eigenvalues(s0, s1)).sum(0)
+        inflation = 35.0 / 18.0
         z = norm.isf(ALPHA)
-        tapered = norm.sf((m.mean_0 + math.sqrt(m.var_0 * inflation) * z - m.mean_1)
-                          / math.sqrt(m.var_1 * inflation))
+        predicted = norm.sf((-kl01 + math.sqrt(v0 * inflation) * z - kl10)
+                            / math.sqrt(v1 * inflation))
+        m = llr_moments(healthy, faulty, fs, n / fs, points, PANEL_HZ)
+        threshold = np.quantile(l0, 1 - ALPHA)
         row = {"case": label, "n_healthy": n_healthy, "n_faulty": n_faulty, "fs": fs,
-               "length_m": length, "speed_kmh": speed, "duration_s": duration,
+               "length_m": length, "speed_kmh": speed, "duration_s": n / fs,
+               "bins_used": int(use.sum()), "bins_left_out": int((~use).sum()),
                "empirical_power": float(np.mean(l1 > threshold)),
-               "empirical_false_alarm_at_threshold": float(np.mean(l0 > threshold)),
-               "predicted_power_whittle": m.power(ALPHA),
-               "predicted_power_whittle_gaussian": m.power(ALPHA, "gaussian"),
-               "predicted_power_tapered_gaussian": float(tapered),
-               "taper_variance_factor": inflation,
+               "empirical_false_alarms_at_threshold": int(np.sum(l0 > threshold)),
+               "predicted_power_tapered_statistic": float(predicted),
+               "whittle_np_power_saddlepoint": m.power(ALPHA),
+               "whittle_np_power_gaussian": m.power(ALPHA, "gaussian"),
                "llr_h0_mean": float(l0.mean()), "llr_h0_sd": float(l0.std(ddof=1)),
                "llr_h1_mean": float(l1.mean()), "llr_h1_sd": float(l1.std(ddof=1)),
-               "theory_mean_0": m.mean_0, "theory_sd_0_tapered": math.sqrt(m.var_0 * inflation),
-               "theory_mean_1": m.mean_1, "theory_sd_1_tapered": math.sqrt(m.var_1 * inflation),
-               "healthy_x": healthy_x,
-               "healthy_track_factor": healthy.params.track_factor,
+               "theory_h0_mean": float(-kl01), "theory_h0_sd": math.sqrt(v0 * inflation),
+               "theory_h1_mean": float(kl10), "theory_h1_sd": math.sqrt(v1 * inflation),
                "seconds": time.time() - t0}
         print(row, flush=True)
         out.append(row)

@@ -145,8 +145,10 @@ def test_saddlepoint_power_against_monte_carlo_of_the_exact_llr_law(lam):
         eigenvalues=lam,
         dof=dof,
     )
-    # 40000 draws: the power's sd is <= 0.0025, the 1 % quantile's adds about as much.
+    # 40000 draws: the power's sd is <= 0.0025, the 1 % quantile's adds about as much;
+    # the module's own Monte Carlo (20000 draws, Gamma sums) has about 1.4 times that.
     assert np_power(m, 0.01) == pytest.approx(empirical, abs=0.015)
+    assert np_power(m, 0.01, "monte-carlo") == pytest.approx(empirical, abs=0.025)
 
 
 def test_gaussian_approximation_fails_where_one_bin_dominates():
@@ -307,3 +309,16 @@ def test_joint_worst_case_is_no_easier_than_the_fixed_faulty_bogie():
     assert result.moments.j_divergence <= centres.j_divergence
     assert result.nominal_power == pytest.approx(np_power(centres), abs=1e-12)
     assert worst.damper.damping[3] == 0.8
+
+
+def test_noise_scale_multiplies_each_points_noise_variance():
+    # Track negligible: KL of white noise whose variance differs by the factor at B11 only.
+    family = dataclasses.replace(HealthyFamily.from_conditions(), noise_tolerance=0.1)
+    assert family.names[-5:] == tuple(f"noise_{p}" for p in ("B", "B11", "B12", "B21", "B22"))
+    quiet = dict(sigma=1e-9, cross_level=0.0, noise_rel=0.0)
+    x = family.centre(RecordModel(**quiet))
+    x[family.names.index("noise_B11")] = 1.0
+    member = dataclasses.replace(family.member(x, 2.0, 100.0), **quiet)
+    assert member.noise_scale == pytest.approx((1.0, 1.1, 1.0, 1.0, 1.0))
+    m = llr_moments(member, RecordModel(speed_kmh=100.0, **quiet), 100.0, 10.0, CORNER_POINTS)
+    assert m.kl_01 == pytest.approx(1000 / 2 * (1.1 - 1 - math.log(1.1)), rel=1e-6)

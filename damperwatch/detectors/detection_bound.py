@@ -128,6 +128,10 @@ class RecordModel:
         Relative sensor noise std, fraction of the channel's clean RMS.
     wavelength_min, wavelength_max : float
         Wavelength band of the synthesis [m] (the generator's 3 m and 120 m).
+    noise_scale : tuple of 5 float
+        Factor on each point's noise variance (``POINTS`` order), 1 by default: the
+        generator's noise follows each record's *realised* RMS, which varies from
+        record to record (about +/-7 % in variance over 500 m at 100 km/h).
     """
 
     params: BogieParameters = field(default_factory=BogieParameters)
@@ -139,6 +143,7 @@ class RecordModel:
     noise_rel: float = 0.02
     wavelength_min: float = 3.0
     wavelength_max: float = 120.0
+    noise_scale: tuple[float, ...] = (1.0,) * len(POINTS)
 
     def __post_init__(self) -> None:
         for name in ("speed_kmh", "sigma", "wavelength_min", "wavelength_max"):
@@ -244,7 +249,7 @@ def _noise_variance(model: RecordModel, panel_hz: float = DEFAULT_PANEL_HZ) -> n
     nodes, weights = _panels(model.band, panel_hz, _wheelbase_frequencies(model))
     track = _track_part(nodes, model)
     mean_square = 2 * np.einsum("f,fii->i", weights, track).real  # both signs of f
-    return model.noise_abs**2 + model.noise_rel**2 * mean_square
+    return (model.noise_abs**2 + model.noise_rel**2 * mean_square) * np.asarray(model.noise_scale)
 
 
 def _point_rows(points: Sequence[str]) -> list[int]:
@@ -370,13 +375,27 @@ class LlrMoments:
         ----------
         alpha : float
             False-alarm probability.
-        method : {"saddlepoint", "gaussian"}
+        method : {"saddlepoint", "gaussian", "monte-carlo"}
             See :func:`np_power`.
         """
         return np_power(self, alpha, method)
 
 
-_METHODS = ("saddlepoint", "gaussian")
+_METHODS = ("saddlepoint", "gaussian", "monte-carlo")
+
+
+def _monte_carlo_power(m: LlrMoments, alpha: float, draws: int = 20000, seed: int = 0) -> float:
+    """NP power by drawing the exact LLR law: ``m_j`` bins of an eigenvalue are a
+    Gamma(``m_j``) sum of unit exponentials."""
+    rng = np.random.default_rng(seed)
+    lam, dof = m.eigenvalues, m.dof
+    l0, l1 = np.zeros(draws), np.zeros(draws)
+    for j in range(0, lam.size, 256):  # blocks keep the arrays small
+        lj, dj = lam[j : j + 256], dof[j : j + 256]
+        const = dj * np.log(lj)
+        l0 += (const - (lj - 1) * rng.gamma(dj, 1.0, (draws, lj.size))).sum(1)
+        l1 += (const - (1 - 1 / lj) * rng.gamma(dj, 1.0, (draws, lj.size))).sum(1)
+    return float(np.mean(l1 > np.quantile(l0, 1 - alpha)))
 
 
 def _gaussian_probit(m: LlrMoments, alpha: float) -> float:
@@ -442,7 +461,7 @@ def np_power(moments: LlrMoments, alpha: float = 0.01, method: str = "saddlepoin
         LLR moments (and, for the saddlepoint, eigenvalues) under both hypotheses.
     alpha : float
         False-alarm probability, in (0, 1).
-    method : {"saddlepoint", "gaussian"}
+    method : {"saddlepoint", "gaussian", "monte-carlo"}
         ``"gaussian"``: the LLR taken as Gaussian, ``P_D = 1 - Phi((mu_0 + sigma_0
         z_{1-alpha} - mu_1) / sigma_1)``.  Good when many comparable bins carry
         the evidence; badly wrong when a few bins with ``lambda >> 1`` dominate
@@ -452,7 +471,11 @@ def np_power(moments: LlrMoments, alpha: float = 0.01, method: str = "saddlepoin
         perfectly).  ``"saddlepoint"`` (default): the exact LLR law (a constant
         plus independent exponentials, :class:`LlrMoments`) through
         Barndorff-Nielsen's ``r*`` saddlepoint formula for both the threshold
-        and the power, accurate in the tails for such sums.
+        and the power, accurate in the tails for such sums -- but not when
+        eigenvalues far above *and* far below 1 both carry weight (two records
+        at speeds 0.1-3 % apart, whose band edges differ: there it gave 0.0000
+        where the exact law gives 0.22).  ``"monte-carlo"``: 20000 draws of that
+        exact law (seeded; the 1 % quantile of 20000 draws), for such cases.
 
     Returns
     -------
@@ -465,6 +488,8 @@ def np_power(moments: LlrMoments, alpha: float = 0.01, method: str = "saddlepoin
         raise ParameterError(f"alpha must be in (0, 1), got {alpha!r}")
     if method not in _METHODS:
         raise ParameterError(f"unknown method {method!r}; choose one of {list(_METHODS)}")
+    if method == "monte-carlo":
+        return _monte_carlo_power(moments, alpha)
     probit = _gaussian_probit if method == "gaussian" else _saddlepoint_probit
     return float(norm.cdf(probit(moments, alpha)))
 
@@ -517,7 +542,8 @@ def _spectra_on(
     """
     track = _track_part(nodes, model)
     mean_square = 2 * np.einsum("f,fii->i", weights, track).real  # both signs of f
-    noise = (model.noise_abs**2 + model.noise_rel**2 * mean_square)[list(rows)]
+    noise = (model.noise_abs**2 + model.noise_rel**2 * mean_square) * np.asarray(model.noise_scale)
+    noise = noise[list(rows)]
     s = track[:, rows][:, :, rows] + np.eye(len(rows))[None] * (noise / fs)[None, :, None]
     return s, noise
 
@@ -660,7 +686,10 @@ class HealthyFamily:
     speed_error : float
         Relative half-width of the true speed around the logged one.
     noise_abs, noise_rel : float
-        Sensor noise of the records (fixed, not a nuisance).
+        Sensor noise of the records.
+    noise_tolerance : float
+        Relative half-width of a per-point factor on the noise variance (0: the
+        expected-RMS noise exactly; then the family has no noise coordinates).
     """
 
     nominal: BogieParameters = field(default_factory=BogieParameters)
@@ -673,6 +702,7 @@ class HealthyFamily:
     speed_error: float = 0.03
     noise_abs: float = 0.02
     noise_rel: float = 0.02
+    noise_tolerance: float = 0.0
 
     @classmethod
     def from_conditions(cls, conditions: Mapping | None = None) -> HealthyFamily:
@@ -714,6 +744,7 @@ class HealthyFamily:
             "speed",
             "sigma",
             "cross_level",
+            *((f"noise_{p}" for p in POINTS) if self.noise_tolerance > 0 else ()),
         )
 
     def member(self, x: np.ndarray, track_factor: float, speed_kmh: float) -> RecordModel:
@@ -743,6 +774,11 @@ class HealthyFamily:
             dict(zip(CORNERS, d.tolist())), dict(zip(CORNERS, s.tolist())), allow_above_one=True
         )
         u_speed, u_sigma, u_cross = x[k + 8 : k + 11]
+        scale = (
+            tuple((1 + self.noise_tolerance * x[k + 11 : k + 16]).tolist())
+            if self.noise_tolerance > 0
+            else (1.0,) * len(POINTS)
+        )
         return RecordModel(
             params=params,
             damper=damper,
@@ -752,6 +788,7 @@ class HealthyFamily:
             + (self.cross_level[1] - self.cross_level[0]) * (u_cross + 1) / 2,
             noise_abs=self.noise_abs,
             noise_rel=self.noise_rel,
+            noise_scale=scale,
         )
 
     def faulty_member(
@@ -793,11 +830,12 @@ class HealthyFamily:
             Usually the faulty record's model.
         """
         x = np.zeros(len(self.names))
-        x[-2] = np.clip(
+        i_sigma, i_cross = self.names.index("sigma"), self.names.index("cross_level")
+        x[i_sigma] = np.clip(
             2 * (model.sigma - self.sigma[0]) / (self.sigma[1] - self.sigma[0]) - 1, -1, 1
         )
         span = self.cross_level[1] - self.cross_level[0]
-        x[-1] = (
+        x[i_cross] = (
             np.clip(2 * (model.cross_level - self.cross_level[0]) / span - 1, -1, 1)
             if span > 0
             else 0.0
