@@ -169,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--point-sets", nargs="+", default=list(POINT_SETS))
     ap.add_argument("--extra", action="store_true")
     ap.add_argument("--mc", action="store_true")
+    ap.add_argument("--mc-case", type=int, default=None, help="only this Monte Carlo case")
     ap.add_argument("--joint", action="store_true",
                     help="faulty bogie in the family too: worst case and random draws")
     ap.add_argument("--draws", type=int, default=12, help="random faulty bogies per damper")
@@ -285,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         _save(result, path)
 
     if args.mc:
-        result["monte_carlo"] = monte_carlo(family, result, seed=args.seed)
+        result["monte_carlo"] = monte_carlo(family, result, seed=args.seed, only=args.mc_case)
         _save(result, path)
     print(f"wrote {path}")
     return 0
@@ -465,12 +466,13 @@ def _records(model: RecordModel, n: int, seed: int, fs: float, length: float, po
 
 #: FFT bins left out on each side of a band edge: the taper's main lobe carries the
 #: in-band power (30-40 dB above the noise) into the first bins past the edge, where
-#: the models are noise only (22 of a 16-nat mean shift came from 7 such bins).
+#: the models are noise only (for a 10-nat fault, 7 such bins gave 21.9 nats of a
+#: 21.6-nat excess in the mean).
 GUARD_BINS = 4
 
 
 def monte_carlo(family: HealthyFamily, result: dict, seed: int = 0, n_healthy: int = 400,
-                n_faulty: int = 200) -> list[dict]:
+                n_faulty: int = 200, only: int | None = None) -> list[dict]:
     """Empirical NP power of the Whittle LLR on generated 500 m records at 200 Hz.
 
     The statistic: Hann-tapered periodogram (a rectangular window leaks the track
@@ -487,16 +489,26 @@ def monte_carlo(family: HealthyFamily, result: dict, seed: int = 0, n_healthy: i
         spectral_matrix,
     )
 
-    fs, length = 200.0, 500.0
     out = []
-    rear = result["grid"]["rear pair"]["cases"]
-    lf_case = next(c for c in rear if c["damper"] == "11" and c["speed_kmh"] == 100.0)
-    lf_fmt = next(f for f in lf_case["formats"] if f["length_m"] == length)
-    cases = [("rear pair, least-favourable member, damper 11 at 0.8, 100 km/h", "rear pair",
-              100.0, 0.8, lf_fmt["x"], lf_case["track_factor"]),
-             ("four corners, everything known, damper 11 at 0.993, 100 km/h", "four corners",
-              100.0, 0.993, None, 2.0)]
-    for label, point_set, speed, level, x, factor in cases:
+
+    def grid_case(name, damper, speed, length):
+        case = next(c for c in result["grid"][name]["cases"]
+                    if c["damper"] == damper and c["speed_kmh"] == speed)
+        fmt = next(f for f in case["formats"] if f["length_m"] == length)
+        return fmt["x"], case["track_factor"], fmt["fs"], length
+
+    cases = [("rear pair, least-favourable member, damper 11 at 0.8, 100 km/h, 500 m",
+              "rear pair", 100.0, 0.8, *grid_case("rear pair", "11", 100.0, 500.0)),
+             ("four corners, least-favourable member, damper 11 at 0.8, 60 km/h, 500 m",
+              "four corners", 60.0, 0.8, *grid_case("four corners", "11", 60.0, 500.0)),
+             ("four corners, everything known, damper 11 at 0.993, 100 km/h, 500 m",
+              "four corners", 100.0, 0.993, None, 2.0, 200.0, 500.0),
+             ("four corners, least-favourable member, damper 11 at 0.8, 100 km/h, 500 m",
+              "four corners", 100.0, 0.8, *grid_case("four corners", "11", 100.0, 500.0)),
+             ("four corners, least-favourable member, damper 11 at 0.8, 60 km/h, 5 km",
+              "four corners", 60.0, 0.8, *grid_case("four corners", "11", 60.0, 5000.0))]
+    for label, point_set, speed, level, x, factor, fs, length in (
+            cases if only is None else [cases[only]]):
         points = POINT_SETS[point_set]
         faulty = faulty_model("11", level, speed, **FAULTY)
         healthy = (RecordModel(speed_kmh=speed, **FAULTY) if x is None
