@@ -1074,14 +1074,17 @@ def least_favourable_pair(
     points = tuple(points)
     names = family.names
     d = len(names)
-    free = np.array([n != "speed" and n != f"damping_{damper}" for n in names])
-    k = int(free.sum())
+    # The healthy bogie keeps every coordinate but the speed; the faulty one also loses
+    # its failed corner's tolerance (that corner is at ``level`` exactly).
+    free_h = np.array([n != "speed" for n in names])
+    free_f = free_h & np.array([n != f"damping_{damper}" for n in names])
+    k = int(free_h.sum())
     rng = np.random.default_rng(seed)
     count = 0
 
     def models(y: np.ndarray, fh: float, ff: float) -> tuple[RecordModel, RecordModel]:
         xh, xf = np.zeros(d), np.zeros(d)
-        xh[free], xf[free] = y[:k], y[k:]
+        xh[free_h], xf[free_f] = y[:k], y[k:]
         return (
             family.member(xh, fh, speed_kmh),
             family.faulty_member(xf, ff, speed_kmh, damper, level),
@@ -1094,16 +1097,17 @@ def least_favourable_pair(
         return _llr_moments(h, f, fs, duration, points, panel_hz, None).j_divergence / duration
 
     best = None
+    n_free = k + int(free_f.sum())
     for fh in family.track_factors:
         for ff in family.track_factors:
             for s in range(starts):
-                y0 = np.zeros(2 * k) if s == 0 else rng.uniform(-1, 1, 2 * k)
+                y0 = np.zeros(n_free) if s == 0 else rng.uniform(-1, 1, n_free)
                 res = minimize(
                     j_rate,
                     y0,
                     args=(fh, ff),
                     method="L-BFGS-B",
-                    bounds=[(-1.0, 1.0)] * (2 * k),
+                    bounds=[(-1.0, 1.0)] * n_free,
                     options={"maxiter": maxiter},
                 )
                 if best is None or res.fun < best[0]:
@@ -1111,10 +1115,12 @@ def least_favourable_pair(
     _, y, fh, ff = best
     h, f = models(y, fh, ff)
     m = _llr_moments(h, f, fs, duration, points, panel_hz, None)
-    centre_h, centre_f = models(np.zeros(2 * k), family.track_factors[-1], family.track_factors[-1])
+    centre_h, centre_f = models(
+        np.zeros(n_free), family.track_factors[-1], family.track_factors[-1]
+    )
     nominal = _llr_moments(centre_h, centre_f, fs, duration, points, panel_hz, None)
     xh = np.zeros(d)
-    xh[free] = y[:k]
+    xh[free_h] = y[:k]
     result = LeastFavourable(
         member=h,
         x=xh,
