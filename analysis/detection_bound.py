@@ -636,15 +636,12 @@ def report(result: dict) -> str:
             cells, known = [], []
             for v in speeds:
                 rows = [c["formats"][i] for c in cases if c["speed_kmh"] == v]
-                worst = min(
-                    rows,
-                    key=lambda r: r["least_favourable"]["kl_01"] + r["least_favourable"]["kl_10"],
-                )
-                lf = worst["least_favourable"]
-                kn = min(r["known"]["kl_01"] + r["known"]["kl_10"] for r in rows)
+                # The damper of the lowest power, with its own J (least-favourable / known).
+                worst = min(rows, key=lambda r: r["least_favourable"]["power"])
+                lf, kn = worst["least_favourable"], worst["known"]
                 cells.append(
-                    f"{min(r['least_favourable']['power'] for r in rows):.4f} "
-                    f"({lf['kl_01'] + lf['kl_10']:.0f} / {kn:.0f})"
+                    f"{lf['power']:.4f} ({lf['kl_01'] + lf['kl_10']:.3g} / "
+                    f"{kn['kl_01'] + kn['kl_10']:.3g})"
                 )
                 known += [r["known"]["power"] for r in rows]
             t = [c["formats"][i]["duration_s"] for c in cases]

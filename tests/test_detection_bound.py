@@ -185,7 +185,7 @@ def test_llr_moments_against_the_packages_own_records():
     # Healthy and faulty records with identical known parameters (no perturbation, exact
     # speed), as the dataset generator writes them; each record's Whittle LLR from its
     # periodogram.  A rectangular window leaks the strong track band into the weak
-    # directions (the mean came out 15 % low, the sd 1.7 times too high), so the
+    # directions (means 12-14 % off, sds 1.7-2.0 times too high on 40 + 40), so the
     # periodogram is Hann-tapered: the mean is unchanged, the variance of a sum of
     # tapered quadratic forms grows by n sum w^4 / (sum w^2)^2 (35/18 for Hann).
     # Relative noise off: the expected and the realised RMS then give the same noise.

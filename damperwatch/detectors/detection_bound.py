@@ -16,8 +16,17 @@ through the generalised eigenvalues ``lambda`` of ``(S_0, S_1)``:
   ``lambda``, variance ``T int_0^{fs/2} sum (1 / lambda - 1)^2 df``.
 
 With the LLR taken as Gaussian, the Neyman-Pearson (NP) test of size ``alpha``
-has power ``P_D = 1 - Phi((mu_0 + sigma_0 z_{1-alpha} - mu_1) / sigma_1)``
-(:func:`np_power`).
+has power ``P_D = 1 - Phi((mu_0 + sigma_0 z_{1-alpha} - mu_1) / sigma_1)``; that
+fails where a few bins dominate ``var_0``, so :func:`np_power` uses by default the
+saddlepoint of the LLR's exact Whittle law (a constant plus weighted exponentials,
+:class:`LlrMoments`).
+
+Finite records.  Whittle's figures are asymptotic.  With the four frame corners
+the evidence lies partly in a direction of frame motion the track hardly drives,
+and on short records a periodogram leaks the strong directions into it: on
+generated 500 m records at 60 km/h a Hann-tapered Whittle statistic reached 0.365
+where the Whittle NP power is 0.99999 (``analysis/detection_bound.py --mc``; on
+5 km records, and at 100 km/h on 500 m, it detected 200/200 as predicted).
 
 Why a bound.  A detector must hold its false-alarm rate at ``alpha`` for every
 healthy bogie of the family, and detect the fault.  Against one faulty process
