@@ -663,22 +663,6 @@ def report(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _tapered_llr(
-    x: np.ndarray, fs: float, s0: np.ndarray, s1: np.ndarray, use: np.ndarray
-) -> float:
-    """Whittle LLR from the Hann-tapered periodogram over the bins ``use``."""
-    from scipy.signal.windows import hann
-
-    n = x.shape[1]
-    w = hann(n, sym=False)
-    spec = np.fft.rfft(x * w, axis=1) / np.sqrt(fs * np.sum(w**2))
-    X = spec[:, 1 : (n - 1) // 2 + 1].T[use]
-    q0 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s0), X).real
-    q1 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s1), X).real
-    logdet = np.linalg.slogdet(s0)[1] - np.linalg.slogdet(s1)[1]
-    return float(np.sum(logdet - q1 + q0))
-
-
 def _records(model: RecordModel, n: int, seed: int, fs: float, length: float, points):
     """Records of ``model`` as ``record_for`` makes them (noise from the realised RMS)."""
     from damperwatch.simulators.dofs import POINTS
@@ -741,6 +725,8 @@ def monte_carlo(
         _eigenvalues,
         _moment_densities,
         spectral_matrix,
+        whittle_frequencies,
+        whittle_llr,
     )
 
     out = []
@@ -808,14 +794,14 @@ def monte_carlo(
         h_rec = _records(healthy, n_healthy, seed * 1000 + 1, fs, length, points)
         f_rec = _records(faulty, n_faulty, seed * 1000 + 2, fs, length, points)
         n = min(r.shape[1] for r in h_rec + f_rec)
-        freq = np.arange(1, (n - 1) // 2 + 1) * fs / n
+        freq = whittle_frequencies(n, fs)
         lo, hi = faulty.band
         guard = GUARD_BINS * fs / n
         use = ~((np.abs(freq - lo) < guard) | (np.abs(freq - hi) < guard))
         s0 = spectral_matrix(freq[use], healthy, fs, points)
         s1 = spectral_matrix(freq[use], faulty, fs, points)
-        l0 = np.array([_tapered_llr(r[:, :n], fs, s0, s1, use) for r in h_rec])
-        l1 = np.array([_tapered_llr(r[:, :n], fs, s0, s1, use) for r in f_rec])
+        l0 = np.array([whittle_llr(r[:, :n], fs, s0, s1, use) for r in h_rec])
+        l1 = np.array([whittle_llr(r[:, :n], fs, s0, s1, use) for r in f_rec])
         kl01, kl10, v0, v1 = _moment_densities(_eigenvalues(s0, s1)).sum(0)
         inflation = 35.0 / 18.0
         z = norm.isf(ALPHA)

@@ -23,6 +23,8 @@ from damperwatch.detectors.detection_bound import (
     llr_moments,
     np_power,
     spectral_matrix,
+    whittle_frequencies,
+    whittle_llr,
 )
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators.parameters import BogieParameters
@@ -167,20 +169,6 @@ def test_gaussian_approximation_fails_where_one_bin_dominates():
     assert np_power(m, 0.01, "gaussian") < 0.6 < 0.99 < np_power(m, 0.01)
 
 
-def _tapered_whittle_llr(x, fs, s0_of, s1_of):
-    """Whittle LLR of a record (points x samples) from its Hann-tapered periodogram."""
-    n = x.shape[1]
-    w = hann(n, sym=False)
-    spec = np.fft.rfft(x * w, axis=1) / np.sqrt(fs * np.sum(w**2))
-    k = np.arange(1, (n - 1) // 2 + 1)
-    freq, X = k * fs / n, spec[:, k].T
-    s0, s1 = s0_of(freq), s1_of(freq)
-    q0 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s0), X).real
-    q1 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s1), X).real
-    logdet = np.linalg.slogdet(s0)[1] - np.linalg.slogdet(s1)[1]
-    return float(np.sum(logdet - q1 + q0)), n * np.sum(w**4) / np.sum(w**2) ** 2, n / fs
-
-
 def test_llr_moments_against_the_packages_own_records():
     # Healthy and faulty records with identical known parameters (no perturbation, exact
     # speed), as the dataset generator writes them; each record's Whittle LLR from its
@@ -209,18 +197,21 @@ def test_llr_moments_against_the_packages_own_records():
     h = RecordModel(speed_kmh=speed, sigma=1.6e-3, cross_level=0.5e-3, noise_rel=0.0)
     f = faulty_model("11", 0.8, speed, sigma=1.6e-3, cross_level=0.5e-3, noise_rel=0.0)
 
-    def llr(spec, i):
-        return _tapered_whittle_llr(
-            record_for(spec, i).analysed(),
-            fs,
-            lambda q: spectral_matrix(q, h, fs, CORNER_POINTS),
-            lambda q: spectral_matrix(q, f, fs, CORNER_POINTS),
-        )
+    spectra = {}  # by record length: the healthy and the faulty lead-ins differ
 
-    l0 = np.array([llr(healthy_spec, i)[0] for i in range(n_rec)])
-    l1 = np.array([llr(faulty_spec, i)[0] for i in range(n_rec)])
-    _, inflation, duration = llr(healthy_spec, 0)
-    m = llr_moments(h, f, fs, duration, CORNER_POINTS)
+    def llr(spec, i):
+        x = record_for(spec, i).analysed()
+        if x.shape[1] not in spectra:
+            freq = whittle_frequencies(x.shape[1], fs)
+            spectra[x.shape[1]] = [spectral_matrix(freq, m, fs, CORNER_POINTS) for m in (h, f)]
+        return whittle_llr(x, fs, *spectra[x.shape[1]])
+
+    l0 = np.array([llr(healthy_spec, i) for i in range(n_rec)])
+    l1 = np.array([llr(faulty_spec, i) for i in range(n_rec)])
+    n = record_for(healthy_spec, 0).analysed().shape[1]
+    w = hann(n, sym=False)
+    inflation = n * np.sum(w**4) / np.sum(w**2) ** 2
+    m = llr_moments(h, f, fs, n / fs, CORNER_POINTS)
     for sample, mean, var in [(l0, m.mean_0, m.var_0), (l1, m.mean_1, m.var_1)]:
         sd = math.sqrt(var * inflation)
         # Four standard errors of the sample mean, of the sample variance (chi-square).

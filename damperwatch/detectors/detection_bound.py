@@ -98,6 +98,8 @@ __all__ = [
     "llr_moments",
     "np_power",
     "spectral_matrix",
+    "whittle_frequencies",
+    "whittle_llr",
 ]
 
 #: Gauss-Legendre nodes per panel of the frequency quadrature.
@@ -253,12 +255,17 @@ def _wheelbase_frequencies(model: RecordModel) -> list[float]:
     return [f for f in step * (2 * np.arange(int(hi / step) + 1) + 1) if lo <= f <= hi]
 
 
+def _noise_from_track(model: RecordModel, track: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Per-sample noise variance at the five points [(m/s^2)^2] from the track part on
+    quadrature nodes covering the model's band (the expected clean mean square)."""
+    mean_square = 2 * np.einsum("f,fii->i", weights, track).real  # both signs of f
+    return (model.noise_abs**2 + model.noise_rel**2 * mean_square) * np.asarray(model.noise_scale)
+
+
 def _noise_variance(model: RecordModel, panel_hz: float = DEFAULT_PANEL_HZ) -> np.ndarray:
     """Per-sample noise variance at the five points [(m/s^2)^2], from the expected RMS."""
     nodes, weights = _panels(model.band, panel_hz, _wheelbase_frequencies(model))
-    track = _track_part(nodes, model)
-    mean_square = 2 * np.einsum("f,fii->i", weights, track).real  # both signs of f
-    return (model.noise_abs**2 + model.noise_rel**2 * mean_square) * np.asarray(model.noise_scale)
+    return _noise_from_track(model, _track_part(nodes, model), weights)
 
 
 def _point_rows(points: Sequence[str]) -> list[int]:
@@ -550,9 +557,7 @@ def _spectra_on(
     so the same quadrature gives the expected clean mean square for the noise.
     """
     track = _track_part(nodes, model)
-    mean_square = 2 * np.einsum("f,fii->i", weights, track).real  # both signs of f
-    noise = (model.noise_abs**2 + model.noise_rel**2 * mean_square) * np.asarray(model.noise_scale)
-    noise = noise[list(rows)]
+    noise = _noise_from_track(model, track, weights)[list(rows)]
     s = track[:, rows][:, :, rows] + np.eye(len(rows))[None] * (noise / fs)[None, :, None]
     return s, noise
 
@@ -644,6 +649,67 @@ def _llr_moments(
         eigenvalues=eig[keep],
         dof=dof[keep],
     )
+
+
+def whittle_frequencies(n_samples: int, fs: float) -> np.ndarray:
+    """Positive Fourier frequencies [Hz] of a record, ``k fs / n`` for ``k = 1 ..
+    (n - 1) // 2``: the bins :func:`whittle_llr` uses.
+
+    Parameters
+    ----------
+    n_samples : int
+        Samples of the record.
+    fs : float
+        Sampling rate [Hz].
+    """
+    return np.arange(1, (n_samples - 1) // 2 + 1) * fs / n_samples
+
+
+def whittle_llr(
+    x: np.ndarray, fs: float, s0: np.ndarray, s1: np.ndarray, use: np.ndarray | None = None
+) -> float:
+    """Whittle log-likelihood ratio ``ln p_1 / p_0`` of one record, Hann-tapered.
+
+    A rectangular window leaks the strong track band into the weak directions of the
+    frame's motion (on 500 m records the LLR's mean came out 12-14 % off, its sd
+    1.7-2.0 times too high), so the periodogram is Hann-tapered: the mean is
+    unchanged and the variance of the sum grows by ``n sum w^4 / (sum w^2)^2``
+    (35/18 for Hann) over the moments of :func:`llr_moments`.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_points, n_samples)
+        The record's accelerations [m/s^2] (analysed part).
+    fs : float
+        Sampling rate [Hz].
+    s0, s1 : ndarray, shape (n_bins, n_points, n_points)
+        Spectral matrices of ``H0`` and ``H1`` (:func:`spectral_matrix`) at
+        ``whittle_frequencies(n_samples, fs)``, or at its bins ``use`` if given.
+    use : ndarray of bool, shape (len(whittle_frequencies(n_samples, fs)),), optional
+        The bins summed (e.g. without those next to a band edge).
+
+    Returns
+    -------
+    float
+        The LLR [nats].
+    """
+    from scipy.signal.windows import hann
+
+    n = x.shape[1]
+    w = hann(n, sym=False)
+    spec = np.fft.rfft(x * w, axis=1) / np.sqrt(fs * np.sum(w**2))
+    X = spec[:, 1 : (n - 1) // 2 + 1].T
+    if use is not None:
+        X = X[use]
+    if s0.shape[0] != X.shape[0] or s1.shape[0] != X.shape[0]:
+        raise ParameterError(
+            f"s0 and s1 must be given at the record's {X.shape[0]} Fourier bins, "
+            f"got {s0.shape[0]} and {s1.shape[0]}"
+        )
+    q0 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s0), X).real
+    q1 = np.einsum("fi,fij,fj->f", X.conj(), np.linalg.inv(s1), X).real
+    logdet = np.linalg.slogdet(s0)[1] - np.linalg.slogdet(s1)[1]
+    return float(np.sum(logdet - q1 + q0))
 
 
 def analysed_duration(length: float, model: RecordModel, smoothing_length: float = 100.0) -> float:
