@@ -32,7 +32,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import beta
+from scipy.stats import binomtest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stress_table import load_records
@@ -59,9 +59,11 @@ def _score(records: list) -> dict:
             "speed_kmh": [float(x) for x in t["speed_kmh"]]}
 
 
-def _existing_low_pool() -> list[float]:
-    """Seeds 800 and 801's stored four-corner statistics of records given < 81 km/h."""
-    out = []
+def calibration_pool_with_speeds() -> tuple[np.ndarray, np.ndarray]:
+    """The four corners' stored healthy statistics of calibration seeds 800 and 801
+    (``analysis/output/point_margins_2pass``) and the speed [km/h] each record was given
+    (its records regenerated into ``/tmp/pool-cache`` to read it), shapes (320,)."""
+    stat, speed = [], []
     for seed, files in ((800, ("seed800_part0.json", "seed800_part1.json")),
                         (801, ("seed801.json",))):
         speeds = truth_table(load_records(widened_specs(160, 0, seed), Path("/tmp/pool-cache"),
@@ -70,8 +72,15 @@ def _existing_low_pool() -> list[float]:
             d = json.loads(Path("analysis/output/point_margins_2pass", f).read_text())
             s = d["sets"].get(",".join(POINTS))
             if s:
-                out += [x for x, v in zip(s["statistic"], speeds) if v < LOW.high]
-    return out
+                stat += s["statistic"]
+                speed += list(speeds)
+    return np.array(stat), np.array(speed, dtype=float)
+
+
+def _existing_low_pool() -> list[float]:
+    """Seeds 800 and 801's four-corner statistics of records given < 81 km/h."""
+    stat, speed = calibration_pool_with_speeds()
+    return stat[speed < LOW.high].tolist()
 
 
 def report(res: dict) -> str:
@@ -86,7 +95,7 @@ def report(res: dict) -> str:
             "| --- | --- | --- |"]
     for name, m in ((f"table {table:.4f}", table), (f"low-speed pool {low:.4f}", low)):
         k, n = int((stat[healthy] > m).sum()), int(healthy.sum())
-        ub = 1.0 if k == n else beta.ppf(0.975, k + 1, n - k)
+        ub = binomtest(k, n).proportion_ci(0.95).high  # exact (Clopper-Pearson)
         r = int(((stat > m) & (best == failed))[~healthy].sum())
         rows.append(f"| {name} | {k}/{n} ({100 * ub:.1f} %) | {r}/{int((~healthy).sum())} |")
     return "\n".join(rows)

@@ -3,56 +3,48 @@
 
 Healthy: the calibration pools of seeds 800 and 801 (``analysis/output/point_margins_2pass``,
 320 records of the widened hard conditions, regenerated into the cache to read their
-speeds).  Faulty: the 48 records at 0.8 of c_b and 60-74 km/h of
-``speed_band_detection.py`` (seed 2730), scored at zero margin.  The table's margin for the
-four corners is 0.0250.  Prints the healthy statistic per speed band and the faulty ones
-against a few margins.
+speeds; :func:`low_speed_margin.calibration_pool_with_speeds`).  Faulty: the 48 records
+at 0.8 of c_b and 60-74 km/h of ``speed_band_detection.py`` (seed 2730), scored at zero
+margin.  Prints the healthy statistic per speed band and the faulty ones against the
+table's margin and a few smaller ones.
 
 Usage: ``nice -n 10 python analysis/low_speed_statistic.py``
 """
-import json
+
+from __future__ import annotations
+
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
-from stress_table import load_records
 
-from damperwatch.datasets.conditions import widened_specs
-from damperwatch.datasets.spec import Range
-from damperwatch.detectors.evaluation import truth_table
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from low_speed_margin import POINTS, calibration_pool_with_speeds
+from speed_band_detection import band_records
+
 from damperwatch.detectors.kalman import KalmanDetector
+from damperwatch.detectors.point_margins import POINT_SET_MARGINS
 
-pts = ("B11", "B12", "B21", "B22")
-m = 0.0250
-# healthy calibration statistics with their speeds (seed 800 parts + 801)
-stat, speed = [], []
-for seed, files in ((800, ["seed800_part0.json", "seed800_part1.json"]),
-                    (801, ["seed801.json"])):
-    for f in files:
-        d = json.loads(Path("analysis/output/point_margins_2pass", f).read_text())
-        if "B11,B12,B21,B22" in d["sets"]:
-            s = d["sets"]["B11,B12,B21,B22"]["statistic"]
-            recs = load_records(widened_specs(160, 0, seed), Path("/tmp/pool-cache"), 2)
-            t = truth_table(recs)
-            stat += s
-            speed += list(t["speed_kmh"])
-stat, speed = np.array(stat), np.array(speed)
-print("healthy calibration records", stat.size)
-for lo, hi in ((60, 74), (74, 100), (100, 161)):
-    sel = (speed >= lo) & (speed < hi)
-    q = np.sort(stat[sel])
-    print(f" healthy {lo}-{hi}: n={sel.sum()} max {q[-1]:.4f} 2nd {q[-2]:.4f} "
-          f"99% {np.quantile(q, .99):.4f} median {np.median(q):.4f}")
-# faulty low-speed records at 0.8 (seed 2730), statistic at zero margin
-recs = load_records(widened_specs(0, 12, 2730, speeds=Range(60.0, 74.0), levels=(0.8,)),
-                    Path("/tmp/sb-cache"), 2)
-det = KalmanDetector(points=pts, margin=0.0).fit(None)
-prof = det._scan(recs)
-s = det._statistic(prof)
-print("faulty 0.8, 60-74 km/h: n", s.size, "above margin", (s > m).sum(),
-      "in (0, margin]", ((s > 0) & (s <= m)).sum(), "<=0", (s <= 0).sum())
-print(" quantiles", np.quantile(s, [0.1, 0.25, 0.5, 0.75, 0.9]).round(4))
-for thr in (0.0, 0.005, 0.01, 0.015, 0.02):
-    print(f"  at margin {thr}: detected {(s > thr).sum()}/{s.size}")
+
+def main() -> int:
+    margin = POINT_SET_MARGINS[POINTS]
+    stat, speed = calibration_pool_with_speeds()
+    print("healthy calibration records", stat.size)
+    for lo, hi in ((60, 74), (74, 100), (100, 161)):
+        q = np.sort(stat[(speed >= lo) & (speed < hi)])
+        print(f" healthy {lo}-{hi}: n={q.size} max {q[-1]:.4f} 2nd {q[-2]:.4f} "
+              f"99% {np.quantile(q, .99):.4f} median {np.median(q):.4f}")
+    records = band_records(60.0, 74.0, 2730, Path("/tmp/sb-cache"))
+    det = KalmanDetector(points=POINTS, margin=0.0).fit(None)
+    s = det._statistic(det._scan(records))
+    print(f"faulty 0.8, 60-74 km/h: n {s.size}, above the margin {margin:.4f}: "
+          f"{(s > margin).sum()}, in (0, margin]: {((s > 0) & (s <= margin)).sum()}, "
+          f"<= 0: {(s <= 0).sum()}")
+    print(" quantiles", np.quantile(s, [0.1, 0.25, 0.5, 0.75, 0.9]).round(4))
+    for thr in (0.0, 0.005, 0.01, 0.015, 0.02):
+        print(f"  at margin {thr}: detected {(s > thr).sum()}/{s.size}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import beta
+from scipy.stats import binomtest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from point_margins import point_sets
@@ -148,7 +148,7 @@ def stored(key: str, stages: tuple[str, ...] = STAGES) -> tuple[dict, list[str]]
 
 def upper_bound(k: int, n: int) -> float:
     """Upper end of the exact (Clopper-Pearson) two-sided 95 % interval of k in n."""
-    return 1.0 if k == n else float(beta.ppf(0.975, k + 1, n - k))
+    return float(binomtest(k, n).proportion_ci(0.95).high)
 
 
 def summary(r: dict, margin: float) -> dict:
@@ -219,8 +219,8 @@ def figure(path: Path) -> None:
         s = summary(r, POINT_SET_MARGINS[tuple(key.split(","))])
         k = np.array([a for a, _ in s["right"].values()])
         n = np.array([b for _, b in s["right"].values()])
-        lo = np.where(k > 0, beta.ppf(0.025, k, n - k + 1), 0.0)
-        hi = np.where(k < n, beta.ppf(0.975, k + 1, n - k), 1.0)
+        ci = [binomtest(int(a), int(b)).proportion_ci(0.95) for a, b in zip(k, n)]
+        lo, hi = np.array([c.low for c in ci]), np.array([c.high for c in ci])
         rate = k / n
         ax.errorbar(x + (i - len(keys) / 2 + 0.5) * width, 100 * rate,
                     yerr=100 * np.vstack([rate - lo, hi - rate]), fmt="o", ms=4, capsize=2,

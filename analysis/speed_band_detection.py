@@ -30,7 +30,7 @@ import sys
 import time
 from pathlib import Path
 
-from scipy.stats import beta
+from scipy.stats import binomtest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stress_table import load_records
@@ -63,12 +63,6 @@ def score(points: tuple[str, ...], records: list) -> list[dict]:
     return out
 
 
-def _interval(k: int, n: int) -> tuple[float, float]:
-    lo = 0.0 if k == 0 else float(beta.ppf(0.025, k, n - k + 1))
-    hi = 1.0 if k == n else float(beta.ppf(0.975, k + 1, n - k))
-    return lo, hi
-
-
 def report(res: dict) -> str:
     rows = ["| points | speeds [km/h] | right damper at 0.8 of c_b | exact 95 % interval |",
             "| --- | --- | --- | --- |"]
@@ -76,7 +70,8 @@ def report(res: dict) -> str:
         for band, recs in bands.items():
             k = sum(r["damper"] == r["failed"] for r in recs)
             n = len(recs)
-            lo, hi = _interval(k, n)
+            ci = binomtest(k, n).proportion_ci(0.95)  # exact (Clopper-Pearson)
+            lo, hi = ci.low, ci.high
             rows.append(f"| {key} | {band} | {k}/{n} ({100 * k / n:.0f} %) | "
                         f"{100 * lo:.0f}-{100 * hi:.0f} % |")
     return "\n".join(rows)
