@@ -82,6 +82,7 @@ from damperwatch.detectors.point_margins import table_margin
 from damperwatch.detectors.point_settings import point_set_settings
 from damperwatch.detectors.riccati import solve_riccati
 from damperwatch.detectors.shaping import track_input_model
+from damperwatch.detectors.speed_margins import SpeedMargin, table_speed_margin
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, POINTS, BogieParameters, DamperState, state_space
@@ -655,6 +656,16 @@ def speed_segments(trace: np.ndarray, spread: float = SEGMENT_SPREAD,
     return [(a, b) for a, b in merged]
 
 
+def _mean_speed(rec: Record) -> float:
+    """The record's speed [km/h]: ``speed_kmh``, or its ``speed_trace``'s mean after the
+    lead-in."""
+    trace = getattr(rec, "speed_trace", None)
+    if trace is None:
+        return float(rec.speed_kmh)
+    start = math.ceil(rec.analysis_start * rec.fs - 1e-9)
+    return float(np.mean(np.asarray(trace, dtype=float)[start:]))
+
+
 def _interval(det, h: int) -> tuple[float, float]:
     """Damping interval of hypothesis ``h`` of a fitted bank."""
     return tuple(det.hypothesis_intervals_[h])
@@ -863,6 +874,13 @@ class KalmanDetector(ModelBasedDetector):
         delay, which the healthy model's delay search blurs.  About twice the
         time.  None (default): the point set's, True for B21,B22 alone
         (:mod:`~damperwatch.detectors.point_settings`), False for every other set.
+    refine_track : bool
+        After each grid of the track profile (cross-level, then sensor noise),
+        one more candidate at the vertex of a parabola in the logarithm of that
+        value through the best grid point and its neighbours (the grids step by
+        a factor 2-4, and a record's ratio of sensor noise to track lies
+        anywhere between).  Two more healthy filters per profile.  Off by
+        default: the margins were set without it (a probe, ``analysis/corner_settings.py``).
 
     Attributes
     ----------
@@ -876,7 +894,12 @@ class KalmanDetector(ModelBasedDetector):
     hypothesis_intervals_ : ndarray, shape (n_hypotheses, 2)
         Damping range each fault hypothesis covers (1, 1 for "none").
     margin_ : float
-        The margin in use: learned from healthy records, else ``margin``.
+        The flat margin: learned from healthy records, else ``margin``, else the
+        point set's ``POINT_SET_MARGINS`` entry.
+    margin_curve_ : SpeedMargin or None
+        With no margin given or learned, the point set's speed margin
+        (:mod:`~damperwatch.detectors.speed_margins`), used instead of
+        ``margin_`` where there is one (:meth:`decision_margin`).
     n_training_records_ : int
         Healthy records the margin was learned from (0: the default).
     """
@@ -897,7 +920,7 @@ class KalmanDetector(ModelBasedDetector):
                  threshold: float = 0.5, delay_range: float | None = None,
                  profile_track: bool = True, gap_sigmas: float = 3.0,
                  relinearise: bool = True, second_pass_delay: str = "search",
-                 fault_tracks: bool | None = None) -> None:
+                 fault_tracks: bool | None = None, refine_track: bool = False) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -922,6 +945,7 @@ class KalmanDetector(ModelBasedDetector):
         self.relinearise = relinearise
         self.second_pass_delay = second_pass_delay
         self.fault_tracks = fault_tracks
+        self.refine_track = refine_track
 
     # fitting ---------------------------------------------------------------------------
 
@@ -949,7 +973,7 @@ class KalmanDetector(ModelBasedDetector):
                                                             (bool, np.bool_)):
             raise ParameterError(f"fault_tracks must be True, False or None, got "
                                  f"{self.fault_tracks!r}")
-        for name in ("profile_track", "relinearise"):
+        for name in ("profile_track", "relinearise", "refine_track"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} must be True or False, got "
                                      f"{getattr(self, name)!r}")
@@ -992,11 +1016,13 @@ class KalmanDetector(ModelBasedDetector):
              (edges[np.searchsorted(lv, h.level)], edges[np.searchsorted(lv, h.level) + 1])
              for h in hyps])
         self.margin_ = self._default_margin()
+        self.margin_curve_ = table_speed_margin(self.points_) if self.margin is None else None
         self.n_training_records_ = 0
         records = self._healthy_records(records, y)
         if not records:
             return self
         self.margin_ = self._margin_quantile(self._statistic(self._scan(records)))
+        self.margin_curve_ = None
         self.n_training_records_ = len(records)
         return self
 
@@ -1147,6 +1173,16 @@ class KalmanDetector(ModelBasedDetector):
                 cache[k] = _profiled_ll(c, run.logdet_sum, n, m)
             return tracks[int(np.argmax([cache[k] for k in keys]))]
 
+        def refined(best, axis, grid):
+            """``best`` or, if it fits better, the vertex of a parabola in the logarithm
+            of the ``axis`` value through the grid's best point and its neighbours."""
+            tracks = [tuple(v if i == axis else x for i, x in enumerate(best)) for v in grid]
+            ll = [cache[tuple(round(x, 12) for x in t)] for t in tracks]
+            v = math.exp(parabola_vertex(np.log(grid), np.array(ll)))
+            if min(abs(v / g - 1.0) for g in grid) < 1e-3:
+                return best
+            return best_of([best, tuple(v if i == axis else x for i, x in enumerate(best))])
+
         best = (1.0 if delay is None else float(delay), float(self.cross_level_sigma),
                 float(self.measurement_noise))
         delay_range = self._setting("delay_range")
@@ -1155,8 +1191,14 @@ class KalmanDetector(ModelBasedDetector):
             d = best_of([(1.0 + k * step, *best[1:]) for k in range(-3, 4)])[0]
             best = best_of([(x, *best[1:]) for x in (d - step / 2, d, d + step / 2)])
         if self.profile_track and family:
-            best = best_of([(best[0], r * self.sigma, best[2]) for r in CROSS_LEVEL_RATIOS])
-            best = best_of([(*best[:2], r * self.measurement_noise) for r in NOISE_RATIOS])
+            grid = [r * self.sigma for r in CROSS_LEVEL_RATIOS]
+            best = best_of([(best[0], g, best[2]) for g in grid])
+            if getattr(self, "refine_track", False):
+                best = refined(best, 1, grid)
+            grid = [r * self.measurement_noise for r in NOISE_RATIOS]
+            best = best_of([(*best[:2], g) for g in grid])
+            if getattr(self, "refine_track", False):
+                best = refined(best, 2, grid)
         # As found (the bank's models are built at these values, not at the rounded
         # ones of the profile's: likelihoods follow rounding-level changes of a
         # model, see _noise_free_model).
@@ -1447,14 +1489,38 @@ class KalmanDetector(ModelBasedDetector):
         """
         return self._scored(records).details.ll
 
-    def _threshold_gap(self, prof: _Profile) -> np.ndarray:
+    def decision_margin(self, records: Sequence[Record]) -> np.ndarray:
+        """The margin each record's :meth:`decision_statistic` must exceed.
+
+        ``margin_``; for a point set with a tabled speed margin and no margin
+        given or learned (``margin_curve_``,
+        :mod:`~damperwatch.detectors.speed_margins`), that margin at the
+        record's speed (the mean of its ``speed_trace`` after the lead-in when
+        it has one).
+
+        Parameters
+        ----------
+        records : sequence of Record
+
+        Returns
+        -------
+        ndarray, shape (n_records,)
+            Log-likelihood per sample.
+        """
+        check_is_fitted(self)
+        curve: SpeedMargin | None = getattr(self, "margin_curve_", None)
+        if curve is None:
+            return np.full(len(records), self.margin_)
+        return curve(np.array([_mean_speed(r) for r in records]))
+
+    def _threshold_gap(self, prof: _Profile, records: Sequence[Record]) -> np.ndarray:
         """Per-sample lead the best fault needs over the healthy bogie, per record.
 
-        ``margin_`` plus ``gap_sigmas`` standard errors of the lead: a record's
-        chance lead falls as 1 / sqrt(n) and grows with how many hypotheses
-        compete, whatever the points, the speed and the record length.
+        :meth:`decision_margin` plus ``gap_sigmas`` standard errors of the lead:
+        a record's chance lead falls as 1 / sqrt(n) and grows with how many
+        hypotheses compete, whatever the points, the speed and the record length.
         """
-        return self.margin_ + self.gap_sigmas * prof.gap_se / prof.n
+        return self.decision_margin(records) + self.gap_sigmas * prof.gap_se / prof.n
 
     def _class_ll(self, ll: np.ndarray) -> np.ndarray:
         """Best log-likelihood of each class, shape (n_records, 5) over ``LABELS``."""
@@ -1472,7 +1538,7 @@ class KalmanDetector(ModelBasedDetector):
         """
         prof = self._scan(records)
         logit = self._class_ll(prof.ll) / (prof.n[:, None] * self.temperature)
-        logit[:, 0] += self._threshold_gap(prof) / self.temperature
+        logit[:, 0] += self._threshold_gap(prof, records) / self.temperature
         logit -= logit.max(axis=1, keepdims=True)
         classes = np.exp(logit)
         classes /= classes.sum(axis=1, keepdims=True)

@@ -1,0 +1,164 @@
+"""Do the rear pair's track settings shrink the healthy tail of the four corners and all five?
+
+Round b2pair gave B21,B22 an order-8 low-pass at 3 m, a delay search within +/-3 % and
+fault tracks (:mod:`damperwatch.detectors.point_settings`); its healthy pool's margin
+fell from 0.0431 to 0.0082.  The four corners and all five points kept order 4, +/-5 %
+and no fault tracks.  Their shortfall at 0.8 of c_b is worst below 81 km/h, where the
+band limit (V / 3 m, 5.6-7.4 Hz at 60-80 km/h) lies between the frame's bounce and
+pitch modes, the place where the order-4 low-pass misplaces most power.
+
+This probe scores, under each step of ``STEPS``, with ``margin=0``:
+
+``pool``    the 320 healthy calibration records of seeds 800 and 801 (the pool of the
+            tabled four-corner and all-five margins), giving each step's
+            :func:`~damperwatch.detectors.point_margins.pool_margin`;
+``tune``    fresh tuning records, seed 2770: the widened hard conditions, every damper
+            at 0.8 of c_b, 60-160 km/h, 12 per damper (48);
+``slow``    the same at 60-81 km/h, seed 2771 (48).
+
+Seeds 2770 and 2771 were never used before; they are tuning seeds from now on.  Each
+record's statistic, lead, standard error and best fault are stored, so any margin is
+applied offline (``--report``).
+
+Usage::
+
+    nice -n 10 python analysis/corner_settings.py --points B11,B12,B21,B22 --step lp8 \
+        --records pool
+    python analysis/corner_settings.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from stress_table import load_records
+
+from damperwatch.datasets.conditions import widened_specs
+from damperwatch.datasets.spec import Range
+from damperwatch.detectors.base import FAULT_LABELS
+from damperwatch.detectors.kalman import KalmanDetector
+from damperwatch.detectors.point_margins import pool_margin
+
+#: KalmanDetector track settings per step (``base``: the defaults of three or more points).
+STEPS: dict[str, dict] = {
+    "base": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False},
+    "lp8": {"lowpass_order": 8, "delay_range": 0.05, "fault_tracks": False},
+    "lp8_dr3": {"lowpass_order": 8, "delay_range": 0.03, "fault_tracks": False},
+    "final": {"lowpass_order": 8, "delay_range": 0.03, "fault_tracks": True},
+    "fine": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
+             "refine_track": True},
+    "profiled": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
+                 "second_pass_delay": "profiled"},
+    "lp8_fine": {"lowpass_order": 8, "delay_range": 0.05, "fault_tracks": False,
+                 "refine_track": True},
+}
+OUT = Path("analysis/output/corner_settings")
+LEVEL = 0.8
+#: The fault classes, in the order of the detector's class scores after "none".
+FAULTS = FAULT_LABELS
+
+
+def records(which: str, cache: Path, part: int, parts: int) -> list:
+    """The records of ``which``, every ``parts``-th from ``part``."""
+    if which == "pool":
+        recs = (load_records(widened_specs(160, 0, 800), cache, 1)
+                + load_records(widened_specs(160, 0, 801), cache, 1))
+    elif which == "pool2":
+        recs = (load_records(widened_specs(160, 0, 810), cache, 1)
+                + load_records(widened_specs(160, 0, 811), cache, 1))
+    elif which == "tune":
+        recs = load_records(widened_specs(0, 12, 2770, levels=(LEVEL,)), cache, 1)
+    else:
+        recs = load_records(widened_specs(0, 12, 2771, speeds=Range(60.0, 81.0),
+                                          levels=(LEVEL,)), cache, 1)
+    return list(enumerate(recs))[part::parts]
+
+
+def run(points: tuple[str, ...], step: str, which: str, out: Path, cache: Path,
+        part: int, parts: int) -> None:
+    det = KalmanDetector(points=points, margin=0.0, **STEPS[step]).fit(None)
+    rows = []
+    start = time.perf_counter()
+    for i, rec in records(which, cache, part, parts):
+        prof = det._scan([rec])
+        lead, se = det._lead_and_se(prof)
+        cls = det._class_ll(prof.ll)
+        lab = rec.metadata["labels"]
+        rows.append({"id": i, "stat": float(lead[0] - det.gap_sigmas * se[0]),
+                     "lead": float(lead[0]), "se": float(se[0]),
+                     "best": FAULTS[int(np.argmax(cls[0, 1:]))],
+                     "failed": lab["failed"], "level": lab["level"],
+                     "speed_kmh": float(rec.speed_kmh), "fs": float(rec.fs),
+                     "n_samples": int(rec.n_samples), "track": prof.track[0].tolist()})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"points": list(points), "step": step,
+                               "settings": STEPS[step], "records_set": which,
+                               "part": part, "parts": parts,
+                               "seconds": time.perf_counter() - start, "records": rows}))
+
+
+def _rows(points: str, step: str, which: str) -> list[dict]:
+    rows = []
+    for path in sorted(OUT.glob(f"{points}_{step}_{which}*.json")):
+        rows += json.loads(path.read_text())["records"]
+    return rows
+
+
+def report() -> str:
+    """Markdown: per point set and step, the pool's margin and largest values, and the
+    right damper at 0.8 of c_b (tuning seeds) at that margin, by speed band."""
+    lines = ["| points | step | pool (records) | margin | largest 3 | right at 0.8, "
+             "60-160 km/h | 60-81 km/h | missed, wrong (60-160; 60-81) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for points in ("B11+B12+B21+B22", "B+B11+B12+B21+B22"):
+        for step in STEPS:
+            pool = _rows(points, step, "pool")
+            if not pool:
+                continue
+            stat = np.array([r["stat"] for r in pool])
+            margin = pool_margin(stat)
+            cells, errs = [], []
+            for which in ("tune", "slow"):
+                rs = _rows(points, step, which)
+                right = sum(r["stat"] > margin and r["best"] == r["failed"] for r in rs)
+                missed = sum(r["stat"] <= margin for r in rs)
+                cells.append(f"{right}/{len(rs)}" if rs else "-")
+                errs.append(f"{missed}, {len(rs) - right - missed}" if rs else "-")
+            top = ", ".join(f"{x:.4f}" for x in np.sort(stat)[-3:][::-1])
+            lines.append(f"| {points.replace('+', ',')} | {step} | {stat.size} | "
+                         f"{margin:.4f} | {top} | {cells[0]} | {cells[1]} | "
+                         f"{errs[0]}; {errs[1]} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", default="B11,B12,B21,B22")
+    ap.add_argument("--step", choices=tuple(STEPS), default="lp8")
+    ap.add_argument("--records", choices=("pool", "pool2", "tune", "slow"), default="pool")
+    ap.add_argument("--part", type=int, default=0)
+    ap.add_argument("--parts", type=int, default=1)
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args(argv)
+    if args.report:
+        print(report())
+        return 0
+    points = tuple(args.points.split(","))
+    name = f"{'+'.join(points)}_{args.step}_{args.records}"
+    if args.parts > 1:
+        name += f"_part{args.part}"
+    run(points, args.step, args.records, OUT / f"{name}.json", Path(args.cache),
+        args.part, args.parts)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
