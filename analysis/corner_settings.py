@@ -14,7 +14,13 @@ This probe scores, under each step of ``STEPS``, with ``margin=0``:
             :func:`~damperwatch.detectors.point_margins.pool_margin`;
 ``tune``    fresh tuning records, seed 2770: the widened hard conditions, every damper
             at 0.8 of c_b, 60-160 km/h, 12 per damper (48);
-``slow``    the same at 60-81 km/h, seed 2771 (48).
+``slow``    the same at 60-81 km/h, seed 2771 (48);
+``pool2``   the 320 healthy calibration records of seeds 810 and 811;
+``heldout`` fresh, seed 2781: 200 healthy records of the widened hard conditions and 12
+            per damper at 0.4 and at 0.8 of c_b (96), scored once the speed margins
+            (``analysis/speed_margins.py``) were fixed;
+``row:NAME`` a row of ``stress_table.py`` (``--seed``, ``--n-healthy``,
+            ``--n-per-cell``): the ``beyond`` rows on seed 2780 for false alarms.
 
 Seeds 2770 and 2771 were never used before; they are tuning seeds from now on.  Each
 record's statistic, lead, standard error and best fault are stored, so any margin is
@@ -38,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stress_table import load_records
+from stress_table import load_records, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
 from damperwatch.datasets.spec import Range
@@ -65,14 +71,22 @@ LEVEL = 0.8
 FAULTS = FAULT_LABELS
 
 
-def records(which: str, cache: Path, part: int, parts: int) -> list:
-    """The records of ``which``, every ``parts``-th from ``part``."""
-    if which == "pool":
+def records(which: str, cache: Path, part: int, parts: int, seed: int = 0,
+            n_healthy: int = 0, n_per_cell: int = 0) -> list:
+    """The records of ``which``, every ``parts``-th from ``part`` (``row:NAME``: that row
+    of ``stress_table.py`` on ``seed``, ``n_healthy`` healthy records and ``n_per_cell``
+    per damper and level)."""
+    if which.startswith("row:"):
+        specs = row_specs(which[4:], n_healthy, n_per_cell, seed)
+        recs = load_records(specs if n_per_cell else specs[:1], cache, 1)
+    elif which == "pool":
         recs = (load_records(widened_specs(160, 0, 800), cache, 1)
                 + load_records(widened_specs(160, 0, 801), cache, 1))
     elif which == "pool2":
         recs = (load_records(widened_specs(160, 0, 810), cache, 1)
                 + load_records(widened_specs(160, 0, 811), cache, 1))
+    elif which == "heldout":
+        recs = load_records(widened_specs(200, 12, 2781, levels=(0.4, LEVEL)), cache, 1)
     elif which == "tune":
         recs = load_records(widened_specs(0, 12, 2770, levels=(LEVEL,)), cache, 1)
     else:
@@ -82,11 +96,11 @@ def records(which: str, cache: Path, part: int, parts: int) -> list:
 
 
 def run(points: tuple[str, ...], step: str, which: str, out: Path, cache: Path,
-        part: int, parts: int) -> None:
+        part: int, parts: int, **row) -> None:
     det = KalmanDetector(points=points, margin=0.0, **STEPS[step]).fit(None)
     rows = []
     start = time.perf_counter()
-    for i, rec in records(which, cache, part, parts):
+    for i, rec in records(which, cache, part, parts, **row):
         prof = det._scan([rec])
         lead, se = det._lead_and_se(prof)
         cls = det._class_ll(prof.ll)
@@ -100,7 +114,7 @@ def run(points: tuple[str, ...], step: str, which: str, out: Path, cache: Path,
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"points": list(points), "step": step,
                                "settings": STEPS[step], "records_set": which,
-                               "part": part, "parts": parts,
+                               "part": part, "parts": parts, **row,
                                "seconds": time.perf_counter() - start, "records": rows}))
 
 
@@ -142,7 +156,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", default="B11,B12,B21,B22")
     ap.add_argument("--step", choices=tuple(STEPS), default="lp8")
-    ap.add_argument("--records", choices=("pool", "pool2", "tune", "slow"), default="pool")
+    ap.add_argument("--records", default="pool",
+                    help="pool, pool2, tune, slow, heldout, or row:NAME (a stress_table.py row)")
+    ap.add_argument("--seed", type=int, default=0, help="with row:NAME")
+    ap.add_argument("--n-healthy", type=int, default=50, help="with row:NAME")
+    ap.add_argument("--n-per-cell", type=int, default=0, help="with row:NAME")
     ap.add_argument("--part", type=int, default=0)
     ap.add_argument("--parts", type=int, default=1)
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
@@ -152,11 +170,17 @@ def main(argv: list[str] | None = None) -> int:
         print(report())
         return 0
     points = tuple(args.points.split(","))
-    name = f"{'+'.join(points)}_{args.step}_{args.records}"
+    which, row = args.records, {}
+    if which.startswith("row:"):
+        row = {"seed": args.seed, "n_healthy": args.n_healthy, "n_per_cell": args.n_per_cell}
+        slug = "".join(c if c.isalnum() else "-" for c in which[4:]).strip("-")
+        name = f"{'+'.join(points)}_{args.step}_row-{slug}-{args.seed}"
+    else:
+        name = f"{'+'.join(points)}_{args.step}_{which}"
     if args.parts > 1:
         name += f"_part{args.part}"
-    run(points, args.step, args.records, OUT / f"{name}.json", Path(args.cache),
-        args.part, args.parts)
+    run(points, args.step, which, OUT / f"{name}.json", Path(args.cache),
+        args.part, args.parts, **row)
     return 0
 
 

@@ -465,7 +465,7 @@ def test_profiled_second_pass_delay_keeps_the_better_healthy_fit():
     def healthy_ll(det):
         return det.log_likelihood([rec])[0][det.hypothesis_labels_ == "none"].max()
 
-    search = healthy_ll(KalmanDetector().fit())
+    search = healthy_ll(KalmanDetector(second_pass_delay="search").fit())
     # Here the search at the new bogie picks 1.017 of the model's delay, the record's is
     # 1.025 (the speed): the first pass's delay (1.025) wins, a strictly better fit.
     assert healthy_ll(KalmanDetector(second_pass_delay="profiled").fit()) > search

@@ -13,6 +13,8 @@ from damperwatch.detectors.kalman import DIAGONAL, KalmanDetector
 from damperwatch.detectors.point_settings import (
     AXLE_PAIR_SETTINGS,
     AXLE_PAIRS,
+    CORNER_SET_SETTINGS,
+    CORNER_SETS,
     DEFAULT_POINT_SETTINGS,
     point_set_settings,
 )
@@ -21,17 +23,21 @@ from damperwatch.simulators import POINTS, DamperState, TrackSettings, simulate
 from damperwatch.simulators.track import quality_constant, vertical_psd
 
 
-def test_only_the_rear_axle_pair_gets_its_own_settings():
+def test_only_the_rear_axle_pair_and_the_corner_sets_get_their_own_settings():
     assert AXLE_PAIRS == (("B21", "B22"),)
+    assert CORNER_SETS == (("B11", "B12", "B21", "B22"), ("B", "B11", "B12", "B21", "B22"))
     for size in range(1, len(POINTS) + 1):
         for points in itertools.combinations(POINTS, size):
-            want = AXLE_PAIR_SETTINGS if tuple(sorted(points)) in AXLE_PAIRS else \
-                DEFAULT_POINT_SETTINGS
+            key = tuple(sorted(points))
+            want = (AXLE_PAIR_SETTINGS if key in AXLE_PAIRS else
+                    CORNER_SET_SETTINGS if key in CORNER_SETS else DEFAULT_POINT_SETTINGS)
             assert point_set_settings(points) == want
             assert point_set_settings(points[::-1]) == want
-    # Every set of three or more points keeps the settings its margin was set with.
+    # Every other set keeps the settings its margin was set with; the corner sets differ
+    # only in the second pass's delay (their speed margins were set with it).
     assert DEFAULT_POINT_SETTINGS == {"lowpass_order": 4, "delay_range": 0.05,
-                                      "fault_tracks": False}
+                                      "fault_tracks": False, "second_pass_delay": "search"}
+    assert CORNER_SET_SETTINGS == {**DEFAULT_POINT_SETTINGS, "second_pass_delay": "profiled"}
 
 
 def test_diagonal_partner_is_the_corner_a_half_turn_away():
@@ -74,18 +80,21 @@ def _short(damper=None, seed=3, speed=120.0):
     return simulate(speed, damper, track=track, fs=100.0, seed=seed)
 
 
-@pytest.mark.parametrize("points", [("B11", "B12", "B21", "B22"),
-                                    ("B", "B11", "B12", "B21", "B22")])
-def test_three_or_more_points_score_exactly_as_before(points):
-    """The default bank on the corners and on all five points is the bank with the
-    settings of main 65b9a2b spelled out: the same log-likelihoods, bit for bit."""
+@pytest.mark.parametrize("points, spelled", [
+    (("B11", "B12", "B21", "B22"), CORNER_SET_SETTINGS),
+    (("B", "B11", "B12", "B21", "B22"), CORNER_SET_SETTINGS),
+    (("B", "B11", "B22"), DEFAULT_POINT_SETTINGS)])
+def test_three_or_more_points_score_exactly_as_their_settings_spelled_out(points, spelled):
+    """The default bank is the bank with its point set's settings spelled out: the same
+    log-likelihoods, bit for bit (for every set but the corner sets, those of main
+    65b9a2b; for the corner sets, with the second pass's delay profiled)."""
     recs = [_short(seed=61), _short(DamperState({"12": 0.4}), seed=62)]
     new = KalmanDetector(points=points).fit(None)
-    old = KalmanDetector(points=points, lowpass_order=4, delay_range=0.05,
-                         fault_tracks=False).fit(None)
+    old = KalmanDetector(points=points, **spelled).fit(None)
     np.testing.assert_array_equal(new.log_likelihood(recs), old.log_likelihood(recs))
     np.testing.assert_array_equal(new.decision_statistic(recs), old.decision_statistic(recs))
     assert new.get_params()["lowpass_order"] is None
+    assert new.get_params()["second_pass_delay"] is None
 
 
 def test_an_axle_pair_runs_its_own_settings():

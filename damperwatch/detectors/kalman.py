@@ -859,13 +859,16 @@ class KalmanDetector(ModelBasedDetector):
         only near the bogie the bank is built at; a bogie 9 % heavier with 9 %
         softer springs was read as a failed damper without it.  About twice
         the time of one pass.
-    second_pass_delay : {"search", "profiled"}
-        The second pass's trailing-wheelset delay: "search" (default, what the
-        margins were set with) searches it again with the plain healthy model
-        at the new bogie; "profiled" also runs the bank at the first pass's
-        delay and keeps whichever gives the better profiled healthy fit (right
-        on the two calibration records where the search alone goes astray or
-        is needed; not yet calibrated: its margins are ``POINT_SET_MARGINS``'s).
+    second_pass_delay : {"search", "profiled"} or None
+        The second pass's trailing-wheelset delay: "search" searches it again
+        with the plain healthy model at the new bogie; "profiled" also runs the
+        bank at the first pass's delay and keeps whichever gives the better
+        profiled healthy fit (the search alone goes astray on a few healthy
+        records, which then set a flat margin: seed 801 record 80).  One more
+        set of 11 models per record.  None (default): the point set's,
+        "profiled" for the four corners and all five points (their margins
+        follow the speed and were set with it), "search" for every other set
+        (:mod:`~damperwatch.detectors.point_settings`).
     fault_tracks : bool or None
         Also run the bank at the track (delay, cross-level, noise) that fits the
         best fault and at the one that fits its diagonal partner, every
@@ -919,7 +922,7 @@ class KalmanDetector(ModelBasedDetector):
                  false_alarm_rate: float = 0.01, temperature: float = 0.005,
                  threshold: float = 0.5, delay_range: float | None = None,
                  profile_track: bool = True, gap_sigmas: float = 3.0,
-                 relinearise: bool = True, second_pass_delay: str = "search",
+                 relinearise: bool = True, second_pass_delay: str | None = None,
                  fault_tracks: bool | None = None, refine_track: bool = False) -> None:
         self.points = points
         self.levels = levels
@@ -966,7 +969,8 @@ class KalmanDetector(ModelBasedDetector):
             raise ParameterError(f"lowpass_order must be an integer or None, got "
                                  f"{self.lowpass_order!r}")
         check_positive("gap_sigmas", self.gap_sigmas, "", allow_zero=True)
-        if self.second_pass_delay not in SECOND_PASS_DELAYS:
+        if self.second_pass_delay is not None and \
+                self.second_pass_delay not in SECOND_PASS_DELAYS:
             raise ParameterError(f"unknown second_pass_delay {self.second_pass_delay!r}; "
                                  f"choose one of {list(SECOND_PASS_DELAYS)}")
         if self.fault_tracks is not None and not isinstance(self.fault_tracks,
@@ -1069,8 +1073,8 @@ class KalmanDetector(ModelBasedDetector):
     # scoring ---------------------------------------------------------------------------
 
     def _setting(self, name: str):
-        """``lowpass_order``, ``delay_range`` or ``fault_tracks`` as given, or (None) the
-        point set's own
+        """``lowpass_order``, ``delay_range``, ``fault_tracks`` or ``second_pass_delay`` as
+        given, or (None) the point set's own
         (:func:`~damperwatch.detectors.point_settings.point_set_settings`)."""
         value = getattr(self, name, None)  # None in a model saved before it existed
         if value is not None:
@@ -1310,7 +1314,7 @@ class KalmanDetector(ModelBasedDetector):
                 second = self._track_profile(y, start, self._speed(speed_kmh), fs, family,
                                              centre)
                 passes.append(self._bank_profile(y, start, speed_kmh, fs, second, centre))
-                if self.second_pass_delay == "profiled" and second[0] != track[0]:
+                if self._setting("second_pass_delay") == "profiled" and second[0] != track[0]:
                     # The plain healthy model's delay search can go astray at the new
                     # bogie (seed 801 record 80); the first pass's delay competes, by the
                     # profiled healthy fit (analysis/kalman_second_pass_delay.py).

@@ -38,23 +38,35 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["AXLE_PAIRS", "AXLE_PAIR_SETTINGS", "DEFAULT_POINT_SETTINGS",
-           "point_set_settings"]
+__all__ = ["AXLE_PAIRS", "AXLE_PAIR_SETTINGS", "CORNER_SETS", "CORNER_SET_SETTINGS",
+           "DEFAULT_POINT_SETTINGS", "point_set_settings"]
 
 #: The two-point sets on one wheelset that take ``AXLE_PAIR_SETTINGS`` (sorted names).  The
 #: front pair B11,B12 is the same case mirrored, but its margin was set with the default
 #: settings and its pool has not been scored again: it keeps them until it is.
 AXLE_PAIRS: tuple[tuple[str, ...], ...] = (("B21", "B22"),)
-#: ``lowpass_order``, ``delay_range``, ``fault_tracks`` of a Kalman bank on every other set.
-DEFAULT_POINT_SETTINGS: dict[str, float] = {"lowpass_order": 4, "delay_range": 0.05,
-                                            "fault_tracks": False}
+#: ``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` of a Kalman
+#: bank on every other set.
+DEFAULT_POINT_SETTINGS: dict[str, float | bool | str] = {
+    "lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
+    "second_pass_delay": "search"}
 #: The same for a pair on one wheelset (``AXLE_PAIRS``).
-AXLE_PAIR_SETTINGS: dict[str, float] = {"lowpass_order": 8, "delay_range": 0.03,
-                                        "fault_tracks": True}
+AXLE_PAIR_SETTINGS: dict[str, float | bool | str] = {
+    "lowpass_order": 8, "delay_range": 0.03, "fault_tracks": True,
+    "second_pass_delay": "search"}
+#: The four corners and all five points, whose margins follow the speed
+#: (:mod:`~damperwatch.detectors.speed_margins`): their pools were scored with the second
+#: pass's delay chosen by the profiled healthy fit.
+CORNER_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"),
+                                            ("B", "B11", "B12", "B21", "B22"))
+#: The settings of ``CORNER_SETS``.
+CORNER_SET_SETTINGS: dict[str, float | bool | str] = {**DEFAULT_POINT_SETTINGS,
+                                                      "second_pass_delay": "profiled"}
 
 
 def point_set_settings(points: Sequence[str]) -> dict[str, float]:
-    """``lowpass_order``, ``delay_range`` and ``fault_tracks`` of the default Kalman bank.
+    """``lowpass_order``, ``delay_range``, ``fault_tracks`` and ``second_pass_delay`` of the
+    default Kalman bank.
 
     Parameters
     ----------
@@ -64,8 +76,10 @@ def point_set_settings(points: Sequence[str]) -> dict[str, float]:
     Returns
     -------
     dict
-        ``AXLE_PAIR_SETTINGS`` for a pair on one wheelset, else
-        ``DEFAULT_POINT_SETTINGS`` (a copy).
+        ``AXLE_PAIR_SETTINGS`` for a pair on one wheelset, ``CORNER_SET_SETTINGS`` for
+        the four corners and all five points, else ``DEFAULT_POINT_SETTINGS`` (a copy).
     """
     key = tuple(sorted(points))
-    return dict(AXLE_PAIR_SETTINGS if key in AXLE_PAIRS else DEFAULT_POINT_SETTINGS)
+    if key in AXLE_PAIRS:
+        return dict(AXLE_PAIR_SETTINGS)
+    return dict(CORNER_SET_SETTINGS if key in CORNER_SETS else DEFAULT_POINT_SETTINGS)

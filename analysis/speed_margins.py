@@ -1,0 +1,204 @@
+"""The speed margins of ``damperwatch.detectors.speed_margins.SPEED_MARGINS``, from the
+calibration pools, and what they buy at 0.8 of c_b on the tuning records.
+
+The pools: the 640 healthy calibration records of seeds 800, 801, 810 and 811 (the
+widened hard conditions), scored by the Kalman bank with ``second_pass_delay=
+"profiled"`` and otherwise default settings, for the four corners and all five
+points.  Seeds 800 and 801 come from ``analysis/output/point_margins_profiled_delay``
+(``point_margins.py --second-pass-delay profiled``, an earlier probe), joined with each
+record's speed from the same records scored by ``corner_settings.py`` (checked: the
+same formats and lengths; the stored statistics are in record order, as the known
+outliers of both show: seed 800 record 37, seed 801 record 80); seeds 810 and 811
+from ``corner_settings.py --step profiled --records pool2``.
+
+The tuning records are those of ``corner_settings.py`` (seeds 2770 and 2771, 96
+records at 0.8 of c_b, ``--step profiled``): right damper at the flat pool margin and
+at the speed margin, by speed band.  Nothing here is an evaluation seed.
+
+Usage::
+
+    python analysis/speed_margins.py            # report
+    python analysis/speed_margins.py --table    # the SPEED_MARGINS literal
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from damperwatch.detectors.point_margins import pool_margin
+from damperwatch.detectors.speed_margins import speed_margin
+
+OUT = Path("analysis/output")
+SETS = {"B11,B12,B21,B22": "B11+B12+B21+B22", "B,B11,B12,B21,B22": "B+B11+B12+B21+B22"}
+BANDS = ((60.0, 74.0), (74.0, 81.0), (81.0, 100.0), (100.0, 130.0), (130.0, 160.0))
+
+
+def _rows(tag: str, step: str, which: str) -> list[dict]:
+    rows = []
+    for path in sorted((OUT / "corner_settings").glob(f"{tag}_{step}_{which}*.json")):
+        rows += json.loads(path.read_text())["records"]
+    return sorted(rows, key=lambda r: r["id"])
+
+
+def pool(points: str) -> tuple[np.ndarray, np.ndarray]:
+    """Statistics and speeds [km/h] of the 640 healthy records, shape (640,) each."""
+    stat: list[float] = []
+    formats: list[str] = []
+    for seed in (800, 801):
+        d = json.loads((OUT / "point_margins_profiled_delay" / f"seed{seed}.json").read_text())
+        stat += d["sets"][points]["statistic"]
+        formats += d["formats"]
+    # Any scoring of the same 320 records gives their speeds (corner_settings' lp8 run).
+    first = _rows("B11+B12+B21+B22", "lp8", "pool")
+    if [r["id"] for r in first] != list(range(320)):
+        raise SystemExit("corner_settings.py --step lp8 --records pool is incomplete")
+    # The stored pools list their records' formats sorted, not in record order.
+    if sorted(formats) != sorted(f"{r['fs']:.0f} Hz, {r['n_samples']} samples"
+                                 for r in first):
+        raise SystemExit("the stored pool and the scored records differ in their formats: "
+                         "not the same records")
+    speeds = [r["speed_kmh"] for r in first]
+    second = _rows(SETS[points], "profiled", "pool2")
+    if [r["id"] for r in second] != list(range(320)):
+        raise SystemExit(f"corner_settings.py --points {points} --step profiled --records "
+                         "pool2 is incomplete")
+    stat += [r["stat"] for r in second]
+    speeds += [r["speed_kmh"] for r in second]
+    return np.array(stat), np.array(speeds)
+
+
+def report() -> str:
+    lines = []
+    for points, tag in SETS.items():
+        try:
+            s, v = pool(points)
+        except SystemExit as exc:
+            lines.append(f"{points}: {exc}")
+            continue
+        curve = speed_margin(s, v)
+        flat = pool_margin(s)
+        lines += [f"### {points}: 640 healthy records, flat pool margin {flat:.4f}, "
+                  f"z = {curve.z:.3f}", "",
+                  "| knot [km/h] | " + " | ".join(f"{k:.0f}" for k in curve.speeds) + " |",
+                  "| --- " * (curve.speeds.size + 1) + "|",
+                  "| location | " + " | ".join(f"{x:.4f}" for x in curve.location) + " |",
+                  "| spread | " + " | ".join(f"{x:.4f}" for x in curve.spread) + " |",
+                  "| margin | " + " | ".join(f"{x:.4f}" for x in curve(curve.speeds)) + " |",
+                  ""]
+        z = curve.standardise(s, v)
+        lines.append(f"largest standardised healthy statistics: "
+                     f"{', '.join(f'{x:.2f}' for x in np.sort(z)[-4:][::-1])}")
+        rows = _rows(tag, "profiled", "tune") + _rows(tag, "profiled", "slow")
+        if not rows:
+            lines.append("(no tuning records scored)")
+            continue
+        fs = np.array([r["stat"] for r in rows])
+        fv = np.array([r["speed_kmh"] for r in rows])
+        ok = np.array([r["best"] == r["failed"] for r in rows])
+        lines += ["", "| speed [km/h] | records at 0.8 | right, flat margin | right, speed "
+                  "margin |", "| --- | --- | --- | --- |"]
+        for lo, hi in (*BANDS, (60.0, 160.0)):
+            m = (fv >= lo) & (fv < hi + (hi == 160.0))
+            lines.append(f"| {lo:.0f}-{hi:.0f} | {m.sum()} | {np.sum((fs > flat) & ok & m)} | "
+                         f"{np.sum((fs > curve(fv)) & ok & m)} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+#: The ``beyond`` rows of ``stress_table.py`` scored for false alarms (seed 2780, 50
+#: healthy records each, four corners).
+BEYOND = ("beyond: hard", "beyond: mismatch 15 %", "beyond: speed 5 % low",
+          "beyond: speed 5 % high", "beyond: speeds 40-200 km/h", "beyond: cross-level 0-2 mm",
+          "beyond: sigma 0.5-3.5 mm", "beyond: tolerances 10 %", "beyond: noise 5 %",
+          "beyond: paper track synthesis")
+
+
+def _upper(k: int, n: int) -> str:
+    """Exact (Clopper-Pearson) 95 % upper bound of a rate, in per cent."""
+    from scipy.stats import binomtest
+
+    return f"{100 * binomtest(k, n).proportion_ci(0.95).high:.1f} %"
+
+
+def heldout() -> str:
+    """Markdown: held-out seed 2781 (false alarms, right damper at 0.4 and 0.8 by speed)
+    and the beyond rows of seed 2780 (false alarms), flat margin against speed margin."""
+    lines = []
+    for points, tag in SETS.items():
+        try:
+            s, v = pool(points)
+        except SystemExit:
+            continue
+        curve, flat = speed_margin(s, v), pool_margin(s)
+        rows = _rows(tag, "profiled", "heldout")
+        if not rows:
+            continue
+        st = np.array([r["stat"] for r in rows])
+        sp = np.array([r["speed_kmh"] for r in rows])
+        ok = np.array([r["best"] == r["failed"] for r in rows])
+        failed = np.array([r["failed"] for r in rows])
+        level = np.array([r["level"] for r in rows])
+        h = failed == "none"
+        fa_flat, fa_curve = int(np.sum(st[h] > flat)), int(np.sum(st[h] > curve(sp[h])))
+        lines += [f"### {points}, held out (seed 2781)", "",
+                  f"false alarms: flat margin {fa_flat}/{h.sum()} (upper bound "
+                  f"{_upper(fa_flat, int(h.sum()))}), speed margin {fa_curve}/{h.sum()} "
+                  f"(upper bound {_upper(fa_curve, int(h.sum()))})", "",
+                  "| level | speed [km/h] | records | right, flat | right, speed margin |",
+                  "| --- | --- | --- | --- | --- |"]
+        for lv in (0.4, 0.8):
+            for lo, hi in (*BANDS, (60.0, 160.0)):
+                m = (level == lv) & ~h & (sp >= lo) & (sp < hi + (hi == 160.0))
+                lines.append(f"| {lv} | {lo:.0f}-{hi:.0f} | {m.sum()} | "
+                             f"{np.sum((st > flat) & ok & m)} | "
+                             f"{np.sum((st > curve(sp)) & ok & m)} |")
+        lines.append("")
+    try:
+        s, v = pool("B11,B12,B21,B22")
+    except SystemExit:
+        return "\n".join(lines)
+    curve, flat = speed_margin(s, v), pool_margin(s)
+    lines += ["### Four corners, beyond the calibration (seed 2780, healthy records)", "",
+              "| row | records | false alarms, flat | false alarms, speed margin |",
+              "| --- | --- | --- | --- |"]
+    for row in BEYOND:
+        slug = "".join(c if c.isalnum() else "-" for c in row).strip("-")
+        rs = _rows("B11+B12+B21+B22", "profiled", f"row-{slug}-2780")
+        if not rs:
+            continue
+        st = np.array([r["stat"] for r in rs])
+        sp = np.array([r["speed_kmh"] for r in rs])
+        lines.append(f"| {row} | {len(rs)} | {np.sum(st > flat)} | {np.sum(st > curve(sp))} |")
+    return "\n".join(lines)
+
+
+def table() -> str:
+    out = []
+    for points in SETS:
+        s, v = pool(points)
+        c = speed_margin(s, v)
+        key = tuple(points.split(","))
+        out.append(f"    {key!r}: SpeedMargin(  # 640 records, seeds 800, 801, 810, 811\n"
+                   f"        speeds=np.array({[float(x) for x in c.speeds]}),\n"
+                   f"        location=np.array({[round(float(x), 6) for x in c.location]}),\n"
+                   f"        spread=np.array({[round(float(x), 6) for x in c.spread]}),\n"
+                   f"        z={c.z:.4f}),")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--table", action="store_true")
+    ap.add_argument("--heldout", action="store_true",
+                    help="the held-out seed 2781 and the beyond rows of seed 2780")
+    args = ap.parse_args(argv)
+    print(table() if args.table else heldout() if args.heldout else report())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
