@@ -33,6 +33,10 @@ from damperwatch.detectors.point_margins import pool_margin
 from damperwatch.detectors.speed_margins import speed_margin
 
 OUT = Path("analysis/output")
+#: The table's pools (``point_margins.py``), where ``--write-pools`` stores these.
+POOL_DIR = OUT / "point_margins_2pass"
+#: Where the corner sets' earlier entries (second_pass_delay "search") were moved to.
+MOVED_DIR = OUT / "point_margins_2pass_search_corners"
 SETS = {"B11,B12,B21,B22": "B11+B12+B21+B22", "B,B11,B12,B21,B22": "B+B11+B12+B21+B22"}
 BANDS = ((60.0, 74.0), (74.0, 81.0), (81.0, 100.0), (100.0, 130.0), (130.0, 160.0))
 
@@ -45,7 +49,13 @@ def _rows(tag: str, step: str, which: str) -> list[dict]:
 
 
 def pool(points: str) -> tuple[np.ndarray, np.ndarray]:
-    """Statistics and speeds [km/h] of the 640 healthy records, shape (640,) each."""
+    """Statistics and speeds [km/h] of the 640 healthy records, shape (640,) each: as
+    stored by :func:`write_pools`, else gathered from the scorings."""
+    stored = sorted(POOL_DIR.glob("corners_profiled_seed*.json"))
+    if stored:
+        sets = [json.loads(p.read_text())["sets"][points] for p in stored]
+        return (np.concatenate([x["statistic"] for x in sets]),
+                np.concatenate([x["speed_kmh"] for x in sets]))
     stat: list[float] = []
     formats: list[str] = []
     for seed in (800, 801):
@@ -176,6 +186,33 @@ def heldout() -> str:
     return "\n".join(lines)
 
 
+def write_pools() -> None:
+    """Store the corner sets' 640-record pools (statistics and speeds) with the table's
+    pools (``point_margins_2pass``, one file per seed, ``corners_profiled_seed*.json``),
+    and move their entries of the earlier statistic out of that folder (to
+    ``point_margins_2pass_search_corners``), so that ``point_margins.py --table`` and the
+    tests replay both tables from one folder."""
+    per_seed: dict[int, dict] = {}
+    for points in SETS:
+        s, v = pool(points)
+        for k, seed in enumerate((800, 801, 810, 811)):
+            part = slice(160 * k, 160 * (k + 1))
+            per_seed.setdefault(seed, {})[points] = {"statistic": s[part].tolist(),
+                                                     "speed_kmh": v[part].tolist()}
+    for seed, sets in per_seed.items():
+        (POOL_DIR / f"corners_profiled_seed{seed}.json").write_text(json.dumps(
+            {"sets": sets, "seed": seed, "n_records": 160,
+             "detector": {"second_pass_delay": "profiled"},
+             "source": "analysis/speed_margins.py --write-pools"}))
+    MOVED_DIR.mkdir(exist_ok=True)
+    for name in ("seed800_part0.json", "seed800_part1.json", "seed801.json"):
+        d = json.loads((POOL_DIR / name).read_text())
+        moved = {k: d["sets"].pop(k) for k in list(d["sets"]) if k in SETS}
+        if moved:
+            (MOVED_DIR / name).write_text(json.dumps({**d, "sets": moved}))
+            (POOL_DIR / name).write_text(json.dumps(d))
+
+
 def table() -> str:
     out = []
     for points in SETS:
@@ -195,7 +232,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--table", action="store_true")
     ap.add_argument("--heldout", action="store_true",
                     help="the held-out seed 2781 and the beyond rows of seed 2780")
+    ap.add_argument("--write-pools", action="store_true",
+                    help="store the pools with the table's (once, before --table)")
     args = ap.parse_args(argv)
+    if args.write_pools:
+        write_pools()
+        return 0
     print(table() if args.table else heldout() if args.heldout else report())
     return 0
 

@@ -2,6 +2,8 @@
 speed, and the Kalman bank's use of it."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,6 +89,26 @@ def test_speed_margin_refuses_thin_knots_and_mismatched_input():
         speed_margin(s, v, knots=(100.0, 60.0))
     with pytest.raises(ParameterError, match="finite"):
         speed_margin(np.append(s, np.nan), np.append(v, 60.0), knots=KNOTS)
+
+
+def test_every_tabled_speed_margin_is_the_rule_on_its_stored_pool():
+    # The table replays speed_margin on the stored calibration statistics and speeds
+    # (analysis/speed_margins.py --write-pools): 640 records, 160 of each seed.
+    pools = sorted((Path(__file__).resolve().parents[1] / "analysis" / "output"
+                    / "point_margins_2pass").glob("corners_profiled_seed*.json"))
+    files = [json.loads(p.read_text()) for p in pools]
+    assert [f["seed"] for f in files] == [800, 801, 810, 811]
+    assert speed_margins.SPEED_MARGINS
+    for key, tabled in speed_margins.SPEED_MARGINS.items():
+        sets = [f["sets"][",".join(key)] for f in files]
+        s = np.concatenate([x["statistic"] for x in sets])
+        v = np.concatenate([x["speed_kmh"] for x in sets])
+        assert s.size == v.size == 640
+        again = speed_margin(s, v)
+        np.testing.assert_array_equal(tabled.speeds, again.speeds)
+        np.testing.assert_allclose(tabled.location, again.location, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(tabled.spread, again.spread, rtol=0, atol=1e-6)
+        assert tabled.z == pytest.approx(again.z, abs=5e-5), key
 
 
 @pytest.fixture(scope="module")

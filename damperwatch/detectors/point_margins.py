@@ -106,8 +106,10 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B', 'B11', 'B12', 'B22'): 0.0319,  # 160 records, seeds 800
     ('B', 'B11', 'B21', 'B22'): 0.0505,  # 160 records, seeds 800
     ('B', 'B12', 'B21', 'B22'): 0.0301,  # 160 records, seeds 800
-    ('B11', 'B12', 'B21', 'B22'): 0.0250,  # 320 records, seeds 800, 801
-    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0519,  # 320 records, seeds 800, 801
+    # The corner sets (second_pass_delay "profiled"): their default decisions use the speed
+    # margins of speed_margins.SPEED_MARGINS; these flat ones are margin_ (for reference).
+    ('B11', 'B12', 'B21', 'B22'): 0.0145,  # 640 records, seeds 800, 801, 810, 811
+    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0190,  # 640 records, seeds 800, 801, 810, 811
 }
 
 

@@ -138,8 +138,26 @@ def speed_margin(statistic: np.ndarray, speed_kmh: np.ndarray,
 
 
 #: Speed margins of the default Kalman bank (Table 1, default settings) by point set:
-#: ``analysis/speed_margins.py --table`` on each set's healthy calibration pool.
-SPEED_MARGINS: dict[tuple[str, ...], SpeedMargin] = {}
+#: ``analysis/speed_margins.py --table`` on each set's healthy calibration pool (stored
+#: with statistics and speeds in ``analysis/output/point_margins_2pass/
+#: corners_profiled_seed*.json``), the widened hard conditions, ``second_pass_delay``
+#: "profiled" (:mod:`~damperwatch.detectors.point_settings`).
+SPEED_MARGINS: dict[tuple[str, ...], SpeedMargin] = {
+    ("B11", "B12", "B21", "B22"): SpeedMargin(  # 640 records, seeds 800, 801, 810, 811
+        speeds=np.array(SPEED_KNOTS_KMH),
+        location=np.array([-0.016648, -0.029164, -0.091192, -0.161717, -0.288199, -0.419906,
+                           -0.511228, -0.595398, -0.569749, -0.535068, -0.545418]),
+        spread=np.array([0.015118, 0.018617, 0.055272, 0.082739, 0.138132, 0.189609,
+                         0.228676, 0.229448, 0.277721, 0.24999, 0.258701]),
+        z=1.7864),
+    ("B", "B11", "B12", "B21", "B22"): SpeedMargin(  # 640 records, seeds 800, 801, 810, 811
+        speeds=np.array(SPEED_KNOTS_KMH),
+        location=np.array([-0.017661, -0.028896, -0.112133, -0.195371, -0.364111, -0.500653,
+                           -0.629089, -0.728022, -0.707304, -0.692559, -0.691134]),
+        spread=np.array([0.016861, 0.019113, 0.069806, 0.106183, 0.189328, 0.215323,
+                         0.272845, 0.307202, 0.328602, 0.33122, 0.30028]),
+        z=1.8424),
+}
 
 
 def table_speed_margin(points: Sequence[str]) -> SpeedMargin | None:
