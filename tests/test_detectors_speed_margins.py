@@ -120,18 +120,20 @@ def record():
     return dataclasses.replace(rec, accelerations=acc + noise)
 
 
-def test_detector_uses_its_sets_speed_margin_unless_a_margin_is_given_or_learned(
+def test_detector_uses_its_sets_speed_margin_if_asked_and_no_margin_is_given(
         monkeypatch, record):
     points = ("B11", "B12", "B21", "B22")
     high = SpeedMargin(speeds=np.array(KNOTS), location=np.array([5.0, 5.0, 5.0]),
                        spread=np.array([1.0, 2.0, 3.0]), z=1.0)
     monkeypatch.setitem(speed_margins.SPEED_MARGINS, point_set_key(points), high)
     assert table_speed_margin(points[::-1]) is high
-    det = KalmanDetector(points=points).fit(None)
+    # Opt-in: the flat margin by default.
+    assert KalmanDetector(points=points).fit(None).margin_curve_ is None
+    det = KalmanDetector(points=points, speed_margin=True).fit(None)
     assert det.margin_curve_ is high
     # 90 km/h: location 5, spread 1.5 (half way from 60 to 100 km/h is 80).
     assert det.decision_margin([record])[0] == pytest.approx(5.0 + 1.75)
-    given = KalmanDetector(points=points, margin=0.01).fit(None)
+    given = KalmanDetector(points=points, margin=0.01, speed_margin=True).fit(None)
     assert given.margin_curve_ is None and given.decision_margin([record])[0] == 0.01
     # The verdict follows the margin in use: none above a margin of 6.75 per sample, a
     # failed damper (whatever it is) with one far below the statistic.
@@ -139,4 +141,5 @@ def test_detector_uses_its_sets_speed_margin_unless_a_margin_is_given_or_learned
     assert det.detect([record])[0].damper == "none"
     low = dataclasses.replace(high, location=np.full(3, stat - 10.0))
     monkeypatch.setitem(speed_margins.SPEED_MARGINS, point_set_key(points), low)
-    assert KalmanDetector(points=points).fit(None).detect([record])[0].damper != "none"
+    assert KalmanDetector(points=points, speed_margin=True).fit(None).detect(
+        [record])[0].damper != "none"

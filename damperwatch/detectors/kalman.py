@@ -877,6 +877,16 @@ class KalmanDetector(ModelBasedDetector):
         delay, which the healthy model's delay search blurs.  About twice the
         time.  None (default): the point set's, True for B21,B22 alone
         (:mod:`~damperwatch.detectors.point_settings`), False for every other set.
+    speed_margin : bool
+        With no ``margin`` given, decide on the point set's margin that follows
+        the running speed (:mod:`~damperwatch.detectors.speed_margins`; the four
+        corners and all five points) instead of its flat one.  Opt-in: on the
+        calibration family it finds a 20 % damper loss far more often, but
+        beyond that family (tolerances of 10 %, parameters 15 % off, a track of
+        0.5-3.5 mm) it raised up to 12 % false alarms where the flat margin
+        raised up to 4 % (``docs/evaluation.md``, "A margin that follows the
+        speed").  Ignored for a set without one and when healthy records are given
+        to :meth:`fit`.
     refine_track : bool
         After each grid of the track profile (cross-level, then sensor noise),
         one more candidate at the vertex of a parabola in the logarithm of that
@@ -900,9 +910,9 @@ class KalmanDetector(ModelBasedDetector):
         The flat margin: learned from healthy records, else ``margin``, else the
         point set's ``POINT_SET_MARGINS`` entry.
     margin_curve_ : SpeedMargin or None
-        With no margin given or learned, the point set's speed margin
-        (:mod:`~damperwatch.detectors.speed_margins`), used instead of
-        ``margin_`` where there is one (:meth:`decision_margin`).
+        With ``speed_margin`` and no margin given or learned, the point set's
+        speed margin (:mod:`~damperwatch.detectors.speed_margins`), used instead
+        of ``margin_`` where there is one (:meth:`decision_margin`).
     n_training_records_ : int
         Healthy records the margin was learned from (0: the default).
     """
@@ -923,7 +933,8 @@ class KalmanDetector(ModelBasedDetector):
                  threshold: float = 0.5, delay_range: float | None = None,
                  profile_track: bool = True, gap_sigmas: float = 3.0,
                  relinearise: bool = True, second_pass_delay: str | None = None,
-                 fault_tracks: bool | None = None, refine_track: bool = False) -> None:
+                 fault_tracks: bool | None = None, refine_track: bool = False,
+                 speed_margin: bool = False) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -949,6 +960,7 @@ class KalmanDetector(ModelBasedDetector):
         self.second_pass_delay = second_pass_delay
         self.fault_tracks = fault_tracks
         self.refine_track = refine_track
+        self.speed_margin = speed_margin
 
     # fitting ---------------------------------------------------------------------------
 
@@ -977,7 +989,7 @@ class KalmanDetector(ModelBasedDetector):
                                                             (bool, np.bool_)):
             raise ParameterError(f"fault_tracks must be True, False or None, got "
                                  f"{self.fault_tracks!r}")
-        for name in ("profile_track", "relinearise", "refine_track"):
+        for name in ("profile_track", "relinearise", "refine_track", "speed_margin"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} must be True or False, got "
                                      f"{getattr(self, name)!r}")
@@ -1020,7 +1032,9 @@ class KalmanDetector(ModelBasedDetector):
              (edges[np.searchsorted(lv, h.level)], edges[np.searchsorted(lv, h.level) + 1])
              for h in hyps])
         self.margin_ = self._default_margin()
-        self.margin_curve_ = table_speed_margin(self.points_) if self.margin is None else None
+        self.margin_curve_ = (table_speed_margin(self.points_)
+                              if self.margin is None and getattr(self, "speed_margin", False)
+                              else None)
         self.n_training_records_ = 0
         records = self._healthy_records(records, y)
         if not records:

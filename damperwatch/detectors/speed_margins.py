@@ -18,6 +18,14 @@ linear in between and held beyond the ends, and ``z``, the pool rule
 (:func:`~damperwatch.detectors.point_margins.pool_margin`) on the standardised
 statistic ``(s - location(V)) / spread(V)``.  A record at speed V is declared
 faulty when its statistic exceeds ``location(V) + z spread(V)``.
+
+Opt-in (``KalmanDetector(speed_margin=True)``).  Held out on the calibration family
+it keeps the false-alarm target and finds far more 20 % losses, but its margins
+sit where the family's healthy records end, well below the flat margin at speed
+and just above the healthy records at 70-90 km/h: beyond the family (per-corner
+tolerances of 10 %, parameters 15 % off, track sigma 0.5-3.5 mm) healthy records
+cross it several times as often as they cross the flat margin
+(``docs/evaluation.md``, "A margin that follows the speed").
 """
 
 from __future__ import annotations
