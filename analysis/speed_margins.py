@@ -120,7 +120,7 @@ def report() -> str:
 
 
 #: The ``beyond`` rows of ``stress_table.py`` scored for false alarms (seed 2780, 50
-#: healthy records each, four corners).
+#: healthy records each).
 BEYOND = ("beyond: hard", "beyond: mismatch 15 %", "beyond: speed 5 % low",
           "beyond: speed 5 % high", "beyond: speeds 40-200 km/h", "beyond: cross-level 0-2 mm",
           "beyond: sigma 0.5-3.5 mm", "beyond: tolerances 10 %", "beyond: noise 5 %",
@@ -167,22 +167,23 @@ def heldout() -> str:
                              f"{np.sum((st > flat) & ok & m)} | "
                              f"{np.sum((st > curve(sp)) & ok & m)} |")
         lines.append("")
-    try:
-        s, v = pool("B11,B12,B21,B22")
-    except SystemExit:
-        return "\n".join(lines)
-    curve, flat = speed_margin(s, v), pool_margin(s)
-    lines += ["### Four corners, beyond the calibration (seed 2780, healthy records)", "",
-              "| row | records | false alarms, flat | false alarms, speed margin |",
-              "| --- | --- | --- | --- |"]
-    for row in BEYOND:
-        slug = "".join(c if c.isalnum() else "-" for c in row).strip("-")
-        rs = _rows("B11+B12+B21+B22", "profiled", f"row-{slug}-2780")
-        if not rs:
-            continue
-        st = np.array([r["stat"] for r in rs])
-        sp = np.array([r["speed_kmh"] for r in rs])
-        lines.append(f"| {row} | {len(rs)} | {np.sum(st > flat)} | {np.sum(st > curve(sp))} |")
+    for points, tag in SETS.items():
+        s, v = pool(points)
+        curve, flat = speed_margin(s, v), pool_margin(s)
+        body = []
+        for row in BEYOND:
+            slug = "".join(c if c.isalnum() else "-" for c in row).strip("-")
+            rs = _rows(tag, "profiled", f"row-{slug}-2780")
+            if not rs:
+                continue
+            st = np.array([r["stat"] for r in rs])
+            sp = np.array([r["speed_kmh"] for r in rs])
+            body.append(f"| {row} | {len(rs)} | {np.sum(st > flat)} | "
+                        f"{np.sum(st > curve(sp))} |")
+        if body:
+            lines += [f"### {points}, beyond the calibration (seed 2780, healthy records)",
+                      "", "| row | records | false alarms, flat | false alarms, speed margin |",
+                      "| --- | --- | --- | --- |", *body, ""]
     return "\n".join(lines)
 
 
