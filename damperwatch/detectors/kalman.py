@@ -361,10 +361,18 @@ def _modal_filter(*model_args) -> _ModalFilter:
 
 
 #: Block length of :func:`modal_innovations`' recursion [samples] and the most modes
-#: it runs at once (two filters of the bank: the working set, 64 modes x 8 k samples,
-#: about 5 MB at 100 Hz for 2 km, stays near the 4 MB cache; 128 modes took 1.4x as long).
+#: it runs at once (two filters of the bank; 128 modes took 1.4x as long).
 _BLOCK = 64
 _MODES_PER_PASS = 64
+#: Bytes of the recursion's states advanced between two output products: each group's
+#: samples go through its products and its recursion a few rows of blocks at a time,
+#: so that they stay in the 512 kB level-2 cache (the whole group, 5 MB for 2 km at
+#: 100 Hz, did not: 1.3x as long on the bank of 31).
+_CHUNK_BYTES = 1 << 18
+#: The blocks padded to a multiple of this, so that every chunk's row count is a
+#: multiple of BLAS's row kernels (4 to 16 rows): each row then goes through the very
+#: kernel it would in one product of all rows, and the sums are the same bits.
+_ROW_MULTIPLE = 16
 
 
 def _interleaved(a: np.ndarray) -> np.ndarray:
@@ -374,6 +382,20 @@ def _interleaved(a: np.ndarray) -> np.ndarray:
     out[:, 0::2] = a.real
     out[:, 1::2] = a.imag
     return out
+
+
+def _mode_groups(filters: Sequence) -> list[Sequence]:
+    """Consecutive filters, at most ``_MODES_PER_PASS`` modes a group (at least one filter)."""
+    groups, start = [], 0
+    while start < len(filters):
+        stop, modes = start, 0
+        while stop < len(filters) and (stop == start or
+                                       modes + filters[stop].mu.size <= _MODES_PER_PASS):
+            modes += filters[stop].mu.size
+            stop += 1
+        groups.append(filters[start:stop])
+        start = stop
+    return groups
 
 
 def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
@@ -410,43 +432,43 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
     nb = max(1, -(-n // L))
     # The input one sample late (the prior at k uses y up to k - 1), zero-padded to
     # nb * L: by block (nb, L m) for the block ends, and with sample k = b L + j at
-    # row j nb + b for the recursion.
+    # row j nbp + b for the recursion (nbp >= nb blocks, the extra ones zero).
     late = np.zeros((nb * L, m))
     late[1:n] = y[:, :n - 1].T
     by_block = late.reshape(nb, L * m)
-    late = late.reshape(nb, L, m).transpose(1, 0, 2).reshape(L * nb, m)
-    out: list[np.ndarray] = []
-    start = 0
-    while start < len(filters):
-        stop, modes = start, 0
-        while stop < len(filters) and (stop == start or
-                                       modes + filters[stop].mu.size <= _MODES_PER_PASS):
-            modes += filters[stop].mu.size
-            stop += 1
-        group = filters[start:stop]
-        mu = np.concatenate([f.mu for f in group])
-        forcing = np.concatenate([f.forcing for f in group])  # (modes, m)
-        # Real inputs times complex coefficients as real products on the interleaved
-        # (re, im) view: numpy's mixed real-complex matmul casts the real operand and
-        # multiplies in complex arithmetic, twice the work (measured 1.3-2x slower).
-        g = (late @ _interleaved(forcing.T)).view(complex).reshape(L, nb, modes)
-        # Block ends from a zero start: e[b] = sum_{j, c} y_late[b L + j, c] forcing[:, c]
-        # mu^(L-1-j), one product with the powers folded into the forcing.
+    nbp = -(-nb // _ROW_MULTIPLE) * _ROW_MULTIPLE
+    by_sample = np.zeros((L, nbp, m))
+    by_sample[:, :nb] = late.reshape(nb, L, m).transpose(1, 0, 2)
+    by_sample = by_sample.reshape(L * nbp, m)
+    groups = _mode_groups(filters)
+    mus = [np.concatenate([f.mu for f in group]) for group in groups]
+    forcings = [np.concatenate([f.forcing for f in group]) for group in groups]  # (modes, m)
+    # Block ends from a zero start: e[b] = sum_{j, c} y_late[b L + j, c] forcing[:, c]
+    # mu^(L-1-j), one product per group with the powers folded into the forcing.
+    ends, steps = [], []
+    for mu, forcing in zip(mus, forcings):
+        modes = mu.size
         power = np.cumprod(np.broadcast_to(mu, (L, modes)), axis=0)  # mu^(j+1)
         fold = np.empty((L, m, modes), dtype=complex)
         fold[-1] = forcing.T
         fold[:-1] = power[L - 2::-1, None, :] * forcing.T[None]
-        ends = (by_block @ _interleaved(fold.reshape(L * m, modes))).view(complex)
-        carry = np.zeros((nb, modes), dtype=complex)  # state entering each block
-        for b in range(1, nb):
-            np.multiply(carry[b - 1], power[-1], out=carry[b])
-            carry[b] += ends[b - 1]
-        # Each block from its entering state: z[j] = mu z[j-1] + g[j], z[-1] = carry.
-        buf = np.multiply(carry, mu, out=carry)
-        g[0] += buf
-        for j in range(1, L):
-            np.multiply(g[j - 1], mu, out=buf)
-            g[j] += buf
+        ends.append((by_block @ _interleaved(fold.reshape(L * m, modes))).view(complex))
+        steps.append(power[-1])
+    # The states entering the blocks, every group at once (the same products and sums
+    # element by element, in fewer calls).
+    ends, step = np.concatenate(ends, axis=1), np.concatenate(steps)
+    carry = np.zeros((nb, step.size), dtype=complex)
+    for b in range(1, nb):
+        np.multiply(carry[b - 1], step, out=carry[b])
+        carry[b] += ends[b - 1]
+    out: list[np.ndarray] = []
+    first = 0
+    for group, mu, forcing in zip(groups, mus, forcings):
+        modes = mu.size
+        # Real inputs times complex coefficients as real products on the interleaved
+        # (re, im) view: numpy's mixed real-complex matmul casts the real operand and
+        # multiplies in complex arithmetic, twice the work (measured 1.3-2x slower).
+        coupling = _interleaved(forcing.T)
         # Re(output @ z) of every filter as one real product on the interleaved
         # (re, im) view of z, with the outputs block-diagonal (one block per filter).
         W = np.zeros((2 * modes, m * len(group)))
@@ -456,10 +478,27 @@ def modal_innovations(filters: Sequence, y: np.ndarray) -> list[np.ndarray]:
             W[2 * col:2 * (col + k):2, m * i:m * (i + 1)] = f.output.real.T
             W[2 * col + 1:2 * (col + k):2, m * i:m * (i + 1)] = -f.output.imag.T
             col += k
-        hx = (g.reshape(L * nb, modes).view(float) @ W).reshape(L, nb, len(group), m)
-        hx = hx.transpose(2, 3, 1, 0).reshape(len(group), m, nb * L)[:, :, :n]
-        out += list(y - hx)
-        start = stop
+        hx = np.empty((L * nbp, m * len(group)))
+        # Each block from its entering state: z[j] = mu z[j-1] + g[j], z[-1] = carry,
+        # a few rows j (all blocks) at a time: g, the recursion and the outputs.
+        z = np.zeros((nbp, modes), dtype=complex)
+        np.multiply(carry[:, first:first + modes], mu, out=z[:nb])  # mu z[-1]
+        first += modes
+        buf = np.empty((nbp, modes), dtype=complex)
+        rows = max(1, _CHUNK_BYTES // (16 * nbp * modes))
+        for j0 in range(0, L, rows):
+            j1 = min(L, j0 + rows)
+            g = (by_sample[j0 * nbp:j1 * nbp] @ coupling).view(complex)
+            g = g.reshape(j1 - j0, nbp, modes)
+            g[0] += z
+            for j in range(1, j1 - j0):
+                np.multiply(g[j - 1], mu, out=buf)
+                g[j] += buf
+            np.matmul(g.reshape((j1 - j0) * nbp, modes).view(float), W,
+                      out=hx[j0 * nbp:j1 * nbp])
+            z = np.multiply(g[-1], mu)
+        hx = hx.reshape(L, nbp, len(group), m)[:, :nb].transpose(2, 3, 1, 0)
+        out += list(y - hx.reshape(len(group), m, nb * L)[:, :, :n])
     return out
 
 
