@@ -44,6 +44,19 @@ Usage::
     python analysis/kalman_rounding_check.py --compare /tmp/kalman_reference.npz
     python analysis/kalman_rounding_check.py --compare /tmp/kalman_reference.npz \
         --perturb-q 1e-15    # the floor: Q changed at its own rounding
+    python analysis/kalman_rounding_check.py --reference 254299c --strict \
+        --json analysis/output/kalman_kspeed2_check.json
+    python analysis/kalman_rounding_check.py --compare /tmp/kalman_reference.npz \
+        --perturb-newton 1e-14    # the floor of any other Riccati iteration
+
+``--strict`` (round kspeed2) holds the decision statistic and the severity
+within 1e-8 instead of 1e-5, the log-likelihoods within 1e-12 relative, and
+also counts the arrays that are equal bit for bit.  ``--seed`` draws the
+records from another seed of the widened conditions (same selection).
+``--perturb-newton EPS`` starts the Riccati solver's final Newton step from
+the doubling's iterate times ``1 + EPS (U + U')``: what a solver that reaches
+the same solution by another route (a warm start, another doubling) leaves of
+the results, however accurate it is.
 
 The floor matters: ``P`` is only defined to about 1e-7 of its largest entry
 by the Riccati equation's conditioning, so a change of ``Q`` at 1e-15 (what
@@ -88,6 +101,10 @@ POINT_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"), ("B21",
 #: of P now over that of the reference's P (as accurate).
 TOL_STATISTIC, TOL_SEVERITY, TOL_LL, TOL_MATRIX = 1e-5, 1e-5, 1e-6, 1e-7
 TOL_RICCATI, TOL_RESIDUAL_RATIO = 1e-5, 1.5
+#: ``--strict``: decision statistic and severity (absolute), log-likelihoods (relative).
+STRICT_STATISTIC, STRICT_LL = 1e-8, 1e-12
+#: The check's own seed of the widened conditions (``--seed``).
+SEED = 2300
 #: Records per format: healthy, faulty (of which ``N_LOW`` below 0.6 of c_b).
 PER_FORMAT, N_LOW = (4, 7), 2
 #: Models checked: (speed [km/h], fs [Hz], (delay factor, cross-level sigma [m],
@@ -99,10 +116,10 @@ MODELS = ((140.0, 100.0, (1.0, 0.7e-3, 0.02), (0, 3, 12, 20, 21, 29)),
 DEFAULT_CACHE = Path("/tmp/kspeed-cache")
 
 
-def _records(cache: Path):
+def _records(cache: Path, seed: int = SEED):
     """Per format ``PER_FORMAT`` healthy and faulty records (faulty: the four corners,
     levels 0.6 and 0.8 first), and a description of each (dict)."""
-    specs = widened_specs(40, 4, 2300)
+    specs = widened_specs(40, 4, seed)
     records = load_records(specs, cache, 1)
     out, about, k = [], [], 0
     n_healthy, n_faulty = PER_FORMAT
@@ -198,7 +215,23 @@ def _perturb_q(eps: float) -> None:
     kalman.discretise = perturbed
 
 
-def _reference(revision: str, path: Path, cache: Path) -> None:
+def _perturb_newton(eps: float) -> None:
+    """Make the Riccati solver's final Newton step solve its Stein equation with the
+    closed loop and the right-hand side perturbed by a relative ``eps`` (seeded): what
+    the step sees when the iterate it starts from comes by another route (a warm start,
+    another doubling) and agrees with the doubling's only to ``eps``."""
+    from damperwatch.detectors import riccati
+
+    stein = riccati.stein
+
+    def perturbed(a, q):
+        U = np.random.default_rng(1).uniform(-1.0, 1.0, a.shape)
+        return stein(a * (1.0 + eps * U), q * (1.0 + eps * (U + U.T)))
+
+    riccati.stein = perturbed
+
+
+def _reference(revision: str, path: Path, cache: Path, seed: int = SEED) -> None:
     """Run ``--save path`` with the package of git ``revision`` in a fresh process."""
     root = Path(__file__).resolve().parent.parent
     archive = subprocess.run(["git", "-C", str(root), "archive", revision, "damperwatch"],
@@ -208,15 +241,21 @@ def _reference(revision: str, path: Path, cache: Path) -> None:
             tar.extractall(tmp, filter="data")
         env = {**os.environ, "PYTHONPATH": tmp}
         subprocess.run([sys.executable, str(Path(__file__).resolve()), "--save", str(path),
-                        "--cache", str(cache)], env=env, cwd=tmp, check=True)
+                        "--cache", str(cache), "--seed", str(seed)], env=env, cwd=tmp,
+                       check=True)
 
 
-def _compare(ref: dict, now: dict) -> tuple[dict, bool]:
+def _compare(ref: dict, now: dict, strict: bool = False) -> tuple[dict, bool]:
     worst: dict[str, tuple[float, str]] = {}
+    identical: dict[str, list[int]] = {}  # kind -> [arrays equal bit for bit, arrays]
     for key, b in ref.items():
         if key.startswith("seconds_"):
             continue
         a = now[key]
+        group = key.split("_")[0] if not key[0].isdigit() else key.rsplit("_", 1)[1]
+        count = identical.setdefault(group, [0, 0])
+        count[0] += int(np.array_equal(a, b))
+        count[1] += 1
         if key.startswith("stat_"):
             kind, d = "decision statistic (abs)", float(np.max(np.abs(a - b)))
         elif key.startswith("severity_"):
@@ -240,9 +279,13 @@ def _compare(ref: dict, now: dict) -> tuple[dict, bool]:
               f"{max(ref_res):.1e} of |P|; now {min(now_res):.1e} to {max(now_res):.1e}")
     limits = {"P (rel)": TOL_RICCATI, "K (rel)": TOL_RICCATI,
               "Riccati residual (now / ref)": TOL_RESIDUAL_RATIO,
-              "decision statistic (abs)": TOL_STATISTIC, "severity (abs)": TOL_SEVERITY,
-              "log-likelihood (rel)": TOL_LL, "best (records differing)": 0.0,
+              "decision statistic (abs)": STRICT_STATISTIC if strict else TOL_STATISTIC,
+              "severity (abs)": STRICT_STATISTIC if strict else TOL_SEVERITY,
+              "log-likelihood (rel)": STRICT_LL if strict else TOL_LL,
+              "best (records differing)": 0.0,
               "declared (records differing)": 0.0, "fault (records differing)": 0.0}
+    print("  equal bit for bit: " + ", ".join(f"{kind} {k}/{n}" for kind, (k, n)
+                                              in sorted(identical.items())))
     ok, summary = True, {}
     for kind, (d, key) in sorted(worst.items()):
         limit = limits.get(kind, TOL_MATRIX)
@@ -250,6 +293,8 @@ def _compare(ref: dict, now: dict) -> tuple[dict, bool]:
         summary[kind] = {"max_difference": d, "limit": limit, "at": key}
         print(f"  {kind:30s} max diff {d:9.2e}  (limit {limit:.2g}, at {key})"
               f"{'' if d <= limit else '  EXCEEDED'}")
+    summary["bit_identical"] = {kind: {"equal": k, "arrays": n}
+                                for kind, (k, n) in identical.items()}
     return summary, ok
 
 
@@ -268,19 +313,31 @@ def main(argv: list[str] | None = None) -> int:
                         help="multiply every model's Q by 1 + EPS (U + U') with U uniform "
                              "in [-1, 1] (seeded): how far a rounding-level change of the "
                              "model moves the figures (the floor of any comparison)")
+    parser.add_argument("--perturb-newton", type=float, default=0.0, metavar="EPS",
+                        help="perturb the Riccati solver's final Newton step (its closed "
+                             "loop and right-hand side) by a relative EPS, seeded: the floor "
+                             "of any other route to the same Riccati solution")
+    parser.add_argument("--strict", action="store_true",
+                        help=f"decision statistic and severity within {STRICT_STATISTIC:g}, "
+                             f"log-likelihoods within {STRICT_LL:g} relative")
+    parser.add_argument("--seed", type=int, default=SEED,
+                        help=f"seed of the widened conditions the records come from "
+                             f"(default {SEED}, the check's own)")
     args = parser.parse_args(argv)
     if args.perturb_q:
         _perturb_q(args.perturb_q)
+    if args.perturb_newton:
+        _perturb_newton(args.perturb_newton)
     ref_path = args.compare
     if args.reference:
         tmp = tempfile.NamedTemporaryFile(suffix=".npz", delete=False)
         tmp.close()
         ref_path = tmp.name
         start = time.perf_counter()
-        _reference(args.reference, Path(ref_path), args.cache)
+        _reference(args.reference, Path(ref_path), args.cache, args.seed)
         print(f"reference ({args.reference}) in {time.perf_counter() - start:.1f} s")
     start = time.perf_counter()
-    records, about = _records(args.cache)
+    records, about = _records(args.cache, args.seed)
     now = {**_matrices(), **_scores(records)}
     print(f"{len(records)} records x {len(POINT_SETS)} point sets, "
           f"{sum(k.endswith('_F') for k in now)} models in {time.perf_counter() - start:.1f} s")
@@ -291,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
     ref = dict(np.load(ref_path))
     if args.reference:
         os.unlink(ref_path)
-    summary, ok = _compare(ref, now)
+    summary, ok = _compare(ref, now, args.strict)
     print("all within the tolerances" if ok else "SOME DIFFERENCES EXCEED THE TOLERANCES")
     if args.json:
         per_set = {}
@@ -311,7 +368,8 @@ def main(argv: list[str] | None = None) -> int:
                             for i in range(len(records))]}
         out = {"reference": args.reference or args.compare, "n_records": len(records),
                "point_sets": per_set, "worst": summary, "within_tolerances": bool(ok),
-               "perturb_q": args.perturb_q}
+               "perturb_q": args.perturb_q, "perturb_newton": args.perturb_newton,
+               "strict": args.strict, "seed": args.seed}
         Path(args.json).write_text(json.dumps(out, indent=1))
         print(f"written to {args.json}")
     return 0 if ok else 1

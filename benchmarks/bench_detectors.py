@@ -14,12 +14,15 @@ baseline a researcher would write.
    default steady-state path: the same detector on its filterpy baseline
    (``method="filterpy"``, filterpy's ``KalmanFilter`` predict/update loop;
    see ``bench_kalman.py``), in the same run, with the ratio.  And the
-   Kalman detector before its speed work ("kalman, before": the detector of
-   commit ``BEFORE_REVISION``, taken from git into a temporary directory) and
-   now, each in a fresh process on the same records, alternately twice
-   (before, now, before, now; warm: the median over both rounds), with the
-   speed-up; the in-process "kalman" row empties the Kalman caches first, so
-   that its cold call builds its own models.  Also timed:
+   Kalman detector before ("kalman, before": the detector of commit
+   ``BEFORE_REVISION``, main before round kspeed2, taken from git into a
+   temporary directory; ``--before REV`` for another) and now, each in a
+   fresh process on the same records, alternately twice (before, now,
+   before, now; warm: the median over both rounds), with the speed-up in
+   wall and CPU time; these rows run whenever the "kalman" row does
+   (``--only kalman``) or with ``--only before``.  The in-process "kalman"
+   row empties the Kalman caches first, so that its cold call builds its own
+   models.  Also timed:
    :func:`~damperwatch.detectors.speed.estimate_speed` (the speed from the
    front-rear delay) on the same records.
 2. Features: :class:`~damperwatch.detectors.features.RecordFeatures` takes one
@@ -90,8 +93,10 @@ def _timed(fn, repeats: int) -> tuple[float, float, object]:
     return cold, statistics.median(warm), first
 
 
-#: The commit before the Kalman speed work of issue 8 ("kalman, before").
-BEFORE_REVISION = "57cd691"
+#: The "kalman, before" revision: main as round kspeed2 found it (254299c), so that the
+#: Kalman rows compare this checkout's detector with main's, side by side in one run.
+#: (The commit before all the Kalman speed work of issue 8 was 57cd691.)
+BEFORE_REVISION = "254299c"
 
 #: Times the Kalman detector of whatever damperwatch is importable, on the records of
 #: ``_records(speed, n, seed)``; prints one JSON line.
@@ -315,7 +320,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--json", help="also write the figures to this JSON file")
     parser.add_argument("--only", help="time only these rows, comma-separated detector "
                                        "names, 'filterpy' (the Kalman baseline) and "
-                                       "'before' (the Kalman detector before and now)")
+                                       "'before' (the Kalman detector before and now; also run "
+                                       "with 'kalman')")
     parser.add_argument("--rounds", type=int, default=2,
                         help="alternate rounds of the fresh-process before/now timings "
                              "(default 2)")
@@ -372,7 +378,8 @@ def main(argv=None) -> dict:
                                   "remaining_fraction": verdict.remaining_fraction}
 
     fast, base = out["detectors"].get("kalman"), out["detectors"].get("kalman (filterpy baseline)")
-    if not args.only or "before" in args.only.split(","):
+    only = args.only.split(",") if args.only else []
+    if not only or "before" in only or "kalman" in only:  # kalman: always beside main's
         runs: dict = {"before": [], "now": []}
         try:
             for _ in range(args.rounds):
@@ -404,7 +411,7 @@ def main(argv=None) -> dict:
                   f"{b['cold_s'] / n['cold_s']:.2f}x cold"
                   + (f", {b['warm_cpu_s'] / n['warm_cpu_s']:.2f}x warm CPU time"
                      if "warm_cpu_s" in b and "warm_cpu_s" in n else ""))
-    if not args.only or "fleet" in args.only.split(","):
+    if not only or "fleet" in only:
         out["kalman_fleet"] = _fleet(args)
     if fast and base:
         out["kalman_filterpy_ratio"] = {"cold": base["cold_s"] / fast["cold_s"],

@@ -72,6 +72,7 @@ from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.discretise import discretise
 from damperwatch.detectors.filter_store import filter_store
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
+from damperwatch.detectors.lyapunov import continuous_lyapunov
 from damperwatch.detectors.model_based import (
     Evidence,
     ModelBasedDetector,
@@ -223,7 +224,7 @@ def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: f
     rows = [POINTS.index(p) for p in points]
     H = np.hstack([ss.C[rows], ss.D[rows] @ track.E])
     W = G @ track.Qc @ G.T
-    P = scipy.linalg.solve_continuous_lyapunov(A, -W)
+    P = continuous_lyapunov(A, -W)  # scipy's solver, bit for bit (lyapunov.py)
     P = 0.5 * (P + P.T)
     scale = np.sqrt(np.clip(np.diag(P), 0.0, None))
     scale[scale < 1e-12 * scale.max()] = 1.0  # unexcited states (no cross-level)

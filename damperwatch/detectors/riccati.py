@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from damperwatch.detectors.lyapunov import stein
+
 __all__ = ["solve_riccati"]
 
 
@@ -65,9 +67,10 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
             # One Newton (Kleinman) step, a Stein equation with the closed loop: the
             # doubling's residual falls about fivefold (checked in extended precision).
             # By Schur's method: a squared Smith sum, three times cheaper, loses that
-            # gain to the rounding in the closed loop's powers.
+            # gain to the rounding in the closed loop's powers.  scipy's solver, bit for
+            # bit, without its per-call checks (lyapunov.py).
             L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
-            X = scipy.linalg.solve_discrete_lyapunov(F - L @ H, L @ R @ L.T + Q)
+            X = stein(F - L @ H, L @ R @ L.T + Q)
             return 0.5 * (X + X.T)
     X = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
     return 0.5 * (X + X.T)
