@@ -57,20 +57,23 @@ def solve_riccati(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
         Wi, info_i = getri(lu, piv) if info == 0 else (None, 1)
         if info_i != 0:
             break
-        WA, WG = Wi @ A, Wi @ G
+        WA = Wi @ A
         X_new = X + A.T @ X @ WA
-        G = G + A @ WG @ A.T
-        A = A @ WA
         done = np.abs(X_new - X).max() <= tol * np.abs(X_new).max()
+        if not (done and np.all(np.isfinite(X_new))):
+            # The next step's G and A (not needed once X has converged).
+            G = G + A @ (Wi @ G) @ A.T
+            A = A @ WA
+            X = X_new
+            continue
+        # One Newton (Kleinman) step, a Stein equation with the closed loop: the
+        # doubling's residual falls about fivefold (checked in extended precision).
+        # By Schur's method: a squared Smith sum, three times cheaper, loses that
+        # gain to the rounding in the closed loop's powers.  scipy's solver, bit for
+        # bit, without its per-call checks (lyapunov.py).
         X = X_new
-        if done and np.all(np.isfinite(X)):
-            # One Newton (Kleinman) step, a Stein equation with the closed loop: the
-            # doubling's residual falls about fivefold (checked in extended precision).
-            # By Schur's method: a squared Smith sum, three times cheaper, loses that
-            # gain to the rounding in the closed loop's powers.  scipy's solver, bit for
-            # bit, without its per-call checks (lyapunov.py).
-            L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
-            X = stein(F - L @ H, L @ R @ L.T + Q)
-            return 0.5 * (X + X.T)
+        L = F @ X @ H.T @ np.linalg.inv(H @ X @ H.T + R)
+        X = stein(F - L @ H, L @ R @ L.T + Q)
+        return 0.5 * (X + X.T)
     X = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
     return 0.5 * (X + X.T)
