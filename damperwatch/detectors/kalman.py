@@ -372,7 +372,9 @@ _MODES_PER_PASS = 64
 _CHUNK_BYTES = 1 << 18
 #: The blocks padded to a multiple of this, so that every chunk's row count is a
 #: multiple of BLAS's row kernels (4 to 16 rows): each row then goes through the very
-#: kernel it would in one product of all rows, and the sums are the same bits.
+#: kernel it would in one product of all rows, and the sums are the same bits (checked
+#: with OpenBLAS's Haswell kernels: a chunk of 193 rows gave other bits, its remainder
+#: rows going through other kernels; tests/test_detectors_kalman_kspeed2.py).
 _ROW_MULTIPLE = 16
 
 
