@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from axle_pair_settings import STEPS as AXLE_PAIR_STEPS
 from stress_table import load_records, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
@@ -52,12 +53,10 @@ from damperwatch.detectors.base import FAULT_LABELS
 from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.point_margins import pool_margin
 
-#: KalmanDetector track settings per step (``base``: the defaults of three or more points).
+#: KalmanDetector track settings per step: the rear pair's steps (``base``: the defaults of
+#: three or more points before this round), then this probe's own.
 STEPS: dict[str, dict] = {
-    "base": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False},
-    "lp8": {"lowpass_order": 8, "delay_range": 0.05, "fault_tracks": False},
-    "lp8_dr3": {"lowpass_order": 8, "delay_range": 0.03, "fault_tracks": False},
-    "final": {"lowpass_order": 8, "delay_range": 0.03, "fault_tracks": True},
+    **AXLE_PAIR_STEPS,
     "fine": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
              "refine_track": True},
     "profiled": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
@@ -78,7 +77,7 @@ def records(which: str, cache: Path, part: int, parts: int, seed: int = 0,
     per damper and level)."""
     if which.startswith("row:"):
         specs = row_specs(which[4:], n_healthy, n_per_cell, seed)
-        recs = load_records(specs if n_per_cell else specs[:1], cache, 1)
+        recs = load_records([sp for sp in specs if sp.n_records > 0], cache, 1)
     elif which == "pool":
         recs = (load_records(widened_specs(160, 0, 800), cache, 1)
                 + load_records(widened_specs(160, 0, 801), cache, 1))
@@ -118,9 +117,11 @@ def run(points: tuple[str, ...], step: str, which: str, out: Path, cache: Path,
                                "seconds": time.perf_counter() - start, "records": rows}))
 
 
-def _rows(points: str, step: str, which: str) -> list[dict]:
+def scored_rows(points: str, step: str, which: str) -> list[dict]:
+    """The stored rows of one scoring (``points`` joined by "+"), all its parts."""
     rows = []
-    for path in sorted(OUT.glob(f"{points}_{step}_{which}*.json")):
+    name = f"{points}_{step}_{which}"
+    for path in sorted([*OUT.glob(f"{name}.json"), *OUT.glob(f"{name}_part*.json")]):
         rows += json.loads(path.read_text())["records"]
     return rows
 
@@ -133,14 +134,14 @@ def report() -> str:
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for points in ("B11+B12+B21+B22", "B+B11+B12+B21+B22"):
         for step in STEPS:
-            pool = _rows(points, step, "pool")
+            pool = scored_rows(points, step, "pool")
             if not pool:
                 continue
             stat = np.array([r["stat"] for r in pool])
             margin = pool_margin(stat)
             cells, errs = [], []
             for which in ("tune", "slow"):
-                rs = _rows(points, step, which)
+                rs = scored_rows(points, step, which)
                 right = sum(r["stat"] > margin and r["best"] == r["failed"] for r in rs)
                 missed = sum(r["stat"] <= margin for r in rs)
                 cells.append(f"{right}/{len(rs)}" if rs else "-")

@@ -25,9 +25,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from corner_settings import scored_rows
 
 from damperwatch.detectors.point_margins import pool_margin
 from damperwatch.detectors.speed_margins import speed_margin
@@ -42,10 +46,7 @@ BANDS = ((60.0, 74.0), (74.0, 81.0), (81.0, 100.0), (100.0, 130.0), (130.0, 160.
 
 
 def _rows(tag: str, step: str, which: str) -> list[dict]:
-    rows = []
-    for path in sorted((OUT / "corner_settings").glob(f"{tag}_{step}_{which}*.json")):
-        rows += json.loads(path.read_text())["records"]
-    return sorted(rows, key=lambda r: r["id"])
+    return sorted(scored_rows(tag, step, which), key=lambda r: r["id"])
 
 
 def pool(points: str) -> tuple[np.ndarray, np.ndarray]:
@@ -135,8 +136,10 @@ def _upper(k: int, n: int) -> str:
 
 
 def heldout() -> str:
-    """Markdown: held-out seed 2781 (false alarms, right damper at 0.4 and 0.8 by speed)
-    and the beyond rows of seed 2780 (false alarms), flat margin against speed margin."""
+    """Markdown: held-out seed 2781 (false alarms, right damper at 0.4 and 0.8 by speed),
+    the 500 healthy widened records of seed 2713 (held out for these margins: it was
+    used only to evaluate the earlier default) and the beyond rows of seed 2780 (false
+    alarms), flat margin against speed margin."""
     lines = []
     for points, tag in SETS.items():
         try:
@@ -154,6 +157,17 @@ def heldout() -> str:
         level = np.array([r["level"] for r in rows])
         h = failed == "none"
         fa_flat, fa_curve = int(np.sum(st[h] > flat)), int(np.sum(st[h] > curve(sp[h])))
+        more = _rows(tag, "profiled", "row-widened-2713")
+        if more:
+            ms = np.array([r["stat"] for r in more])
+            mv = np.array([r["speed_kmh"] for r in more])
+            k_flat, k_curve = int(np.sum(ms > flat)), int(np.sum(ms > curve(mv)))
+            lines += [f"### {points}, healthy records of seed 2713 (widened row)", "",
+                      f"false alarms: flat margin {k_flat}/{len(more)} (upper bound "
+                      f"{_upper(k_flat, len(more))}), speed margin {k_curve}/{len(more)} "
+                      f"(upper bound {_upper(k_curve, len(more))}); with seed 2781: flat "
+                      f"{k_flat + fa_flat}/{len(more) + h.sum()} (upper bound "
+                      f"{_upper(k_flat + fa_flat, len(more) + int(h.sum()))})", ""]
         lines += [f"### {points}, held out (seed 2781)", "",
                   f"false alarms: flat margin {fa_flat}/{h.sum()} (upper bound "
                   f"{_upper(fa_flat, int(h.sum()))}), speed margin {fa_curve}/{h.sum()} "
