@@ -71,7 +71,20 @@ class SpeedMargin:
     z: float
 
     def standardise(self, statistic: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
-        """``(statistic - location(V)) / spread(V)``, each shape (n,)."""
+        """The standardised statistic ``(statistic - location(V)) / spread(V)``.
+
+        Parameters
+        ----------
+        statistic : ndarray, shape (n,)
+            Decision statistics [log-likelihood per sample].
+        speed_kmh : ndarray, shape (n,)
+            The speed each was scored at [km/h].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Dimensionless.
+        """
         v = np.asarray(speed_kmh, dtype=float)
         return ((np.asarray(statistic, dtype=float) - np.interp(v, self.speeds, self.location))
                 / np.interp(v, self.speeds, self.spread))
