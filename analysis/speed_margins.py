@@ -182,6 +182,28 @@ def heldout() -> str:
                              f"{np.sum((st > curve(sp)) & ok & m)} |")
         lines.append("")
     for points, tag in SETS.items():
+        rows = (_rows(tag, "profiled", "levels2790") + _rows(tag, "profiled", "heldout")
+                + _rows(tag, "profiled", "level08_2791"))
+        rows = [r for r in rows if r["failed"] != "none"]
+        if not rows:
+            continue
+        s, v = pool(points)
+        curve, flat = speed_margin(s, v), pool_margin(s)
+        lines += [f"### {points}, every level held out (seeds 2790, 2781, 2791)", "",
+                  "| level | records | right, flat | right, speed margin | severity MAE "
+                  "(records) |", "| --- | --- | --- | --- | --- |"]
+        for lv in (0.0, 0.2, 0.4, 0.6, 0.8):
+            rs = [r for r in rows if r["level"] == lv]
+            st = np.array([r["stat"] for r in rs], dtype=float)
+            sp = np.array([r["speed_kmh"] for r in rs], dtype=float)
+            ok = np.array([r["best"] == r["failed"] for r in rs], dtype=bool)
+            sev = [abs(r["remaining_true_damper"] - lv) for r in rs
+                   if "remaining_true_damper" in r]
+            mae = f"{np.mean(sev):.3f} ({len(sev)})" if sev else "-"
+            lines.append(f"| {lv} | {len(rs)} | {np.sum((st > flat) & ok)} | "
+                         f"{np.sum((st > curve(sp)) & ok)} | {mae} |")
+        lines.append("")
+    for points, tag in SETS.items():
         s, v = pool(points)
         curve, flat = speed_margin(s, v), pool_margin(s)
         body = []
