@@ -24,6 +24,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -128,6 +129,12 @@ BEYOND = ("beyond: hard", "beyond: mismatch 15 %", "beyond: speed 5 % low",
           "beyond: paper track synthesis")
 
 
+#: The reference rows of ``stress_table.py`` scored for false alarms (seed 2793, 40
+#: healthy records each).
+REFERENCE = ("mismatch 0 %", "mismatch 5 %", "mismatch 10 %", "no cross-level",
+             "speed error 3 %", "speed error 5 %", "100 Hz", "500 m", "5 km")
+
+
 def _upper(k: int, n: int) -> str:
     """Exact (Clopper-Pearson) 95 % upper bound of a rate, in per cent."""
     from scipy.stats import binomtest
@@ -183,13 +190,14 @@ def heldout() -> str:
         lines.append("")
     for points, tag in SETS.items():
         rows = (_rows(tag, "profiled", "levels2790") + _rows(tag, "profiled", "heldout")
-                + _rows(tag, "profiled", "level08_2791"))
+                + _rows(tag, "profiled", "level08_2791")
+                + _rows(tag, "profiled", "level08_2792"))
         rows = [r for r in rows if r["failed"] != "none"]
         if not rows:
             continue
         s, v = pool(points)
         curve, flat = speed_margin(s, v), pool_margin(s)
-        lines += [f"### {points}, every level held out (seeds 2790, 2781, 2791)", "",
+        lines += [f"### {points}, every level held out (seeds 2790, 2781, 2791, 2792)", "",
                   "| level | records | right, flat | right, speed margin | severity MAE "
                   "(records) |", "| --- | --- | --- | --- | --- |"]
         for lv in (0.0, 0.2, 0.4, 0.6, 0.8):
@@ -203,13 +211,15 @@ def heldout() -> str:
             lines.append(f"| {lv} | {len(rs)} | {np.sum((st > flat) & ok)} | "
                          f"{np.sum((st > curve(sp)) & ok)} | {mae} |")
         lines.append("")
-    for points, tag in SETS.items():
+    for (points, tag), (rows_of, seed, what) in itertools.product(
+            SETS.items(), ((REFERENCE, 2793, "the reference rows"),
+                           (BEYOND, 2780, "beyond the calibration"))):
         s, v = pool(points)
         curve, flat = speed_margin(s, v), pool_margin(s)
         body = []
-        for row in BEYOND:
+        for row in rows_of:
             slug = "".join(c if c.isalnum() else "-" for c in row).strip("-")
-            rs = _rows(tag, "profiled", f"row-{slug}-2780")
+            rs = _rows(tag, "profiled", f"row-{slug}-{seed}")
             if not rs:
                 continue
             st = np.array([r["stat"] for r in rs])
@@ -217,7 +227,7 @@ def heldout() -> str:
             body.append(f"| {row} | {len(rs)} | {np.sum(st > flat)} | "
                         f"{np.sum(st > curve(sp))} |")
         if body:
-            lines += [f"### {points}, beyond the calibration (seed 2780, healthy records)",
+            lines += [f"### {points}, {what} (seed {seed}, healthy records)",
                       "", "| row | records | false alarms, flat | false alarms, speed margin |",
                       "| --- | --- | --- | --- |", *body, ""]
     return "\n".join(lines)
