@@ -19,6 +19,7 @@ Usage::
 
     python analysis/speed_margins.py            # report
     python analysis/speed_margins.py --table    # the SPEED_MARGINS literal
+    python analysis/speed_margins.py --figure docs/figures/evaluation/speed_margin.png
 """
 
 from __future__ import annotations
@@ -260,6 +261,39 @@ def write_pools() -> None:
             (POOL_DIR / name).write_text(json.dumps(d))
 
 
+def figure(path: Path) -> None:
+    """The four corners' decision statistic against speed: the healthy calibration pool,
+    the held-out records at 0.8 of c_b (seeds 2781, 2791, 2792), the flat margin and the
+    speed margin (symmetric log scale: the statistic spans -2 to +1 per sample)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    points, tag = "B11,B12,B21,B22", SETS["B11,B12,B21,B22"]
+    s, v = pool(points)
+    curve, flat = speed_margin(s, v), pool_margin(s)
+    faulty = [r for which in ("heldout", "level08_2791", "level08_2792")
+              for r in _rows(tag, "profiled", which) if r["level"] == 0.8]
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    ax.scatter(v, s, s=8, c="0.55", label=f"healthy, calibration ({s.size})")
+    ax.scatter([r["speed_kmh"] for r in faulty], [r["stat"] for r in faulty], s=10,
+               c="tab:red", label=f"one damper at 0.8 of c_b, held out ({len(faulty)})")
+    grid = np.linspace(60.0, 160.0, 201)
+    ax.axhline(flat, color="k", lw=1.2, label=f"flat margin {flat:.4f} (default)")
+    ax.plot(grid, curve(grid), color="tab:blue", lw=1.5,
+            label="speed margin (speed_margin=True)")
+    ax.set_yscale("symlog", linthresh=0.02)
+    ax.set_xlabel("speed given to the detector [km/h]")
+    ax.set_ylabel("decision statistic [log-likelihood per sample]")
+    ax.set_title("Kalman bank, four corners: a fault at 0.8 of c_b against healthy bogies")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def table() -> str:
     out = []
     for points in SETS:
@@ -281,7 +315,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="the held-out seed 2781 and the beyond rows of seed 2780")
     ap.add_argument("--write-pools", action="store_true",
                     help="store the pools with the table's (once, before --table)")
+    ap.add_argument("--figure", metavar="PNG", help="write the statistic-against-speed figure")
     args = ap.parse_args(argv)
+    if args.figure:
+        figure(Path(args.figure))
+        return 0
     if args.write_pools:
         write_pools()
         return 0
