@@ -60,12 +60,8 @@ from damperwatch.detectors.point_margins import pool_margin
 #: three or more points before this round), then this probe's own.
 STEPS: dict[str, dict] = {
     **AXLE_PAIR_STEPS,
-    "fine": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
-             "refine_track": True},
     "profiled": {"lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
                  "second_pass_delay": "profiled"},
-    "lp8_fine": {"lowpass_order": 8, "delay_range": 0.05, "fault_tracks": False,
-                 "refine_track": True},
 }
 OUT = Path("analysis/output/corner_settings")
 LEVEL = 0.8

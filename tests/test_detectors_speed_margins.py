@@ -131,7 +131,7 @@ def test_detector_uses_its_sets_speed_margin_if_asked_and_no_margin_is_given(
     assert KalmanDetector(points=points).fit(None).margin_curve_ is None
     det = KalmanDetector(points=points, speed_margin=True).fit(None)
     assert det.margin_curve_ is high
-    # 90 km/h: location 5, spread 1.5 (half way from 60 to 100 km/h is 80).
+    # 90 km/h, three quarters of the way from 60 to 100 km/h: location 5, spread 1.75.
     assert det.decision_margin([record])[0] == pytest.approx(5.0 + 1.75)
     given = KalmanDetector(points=points, margin=0.01, speed_margin=True).fit(None)
     assert given.margin_curve_ is None and given.decision_margin([record])[0] == 0.01

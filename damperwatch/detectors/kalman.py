@@ -909,7 +909,7 @@ class KalmanDetector(ModelBasedDetector):
         records, which then set a flat margin: seed 801 record 80).  One more
         set of 11 models per record.  None (default): the point set's,
         "profiled" for the four corners and all five points (their margins
-        follow the speed and were set with it), "search" for every other set
+        were set with it), "search" for every other set
         (:mod:`~damperwatch.detectors.point_settings`).
     fault_tracks : bool or None
         Also run the bank at the track (delay, cross-level, noise) that fits the
@@ -924,18 +924,11 @@ class KalmanDetector(ModelBasedDetector):
         the running speed (:mod:`~damperwatch.detectors.speed_margins`; the four
         corners and all five points) instead of its flat one.  Opt-in: on the
         calibration family it finds a 20 % damper loss far more often, but
-        beyond that family (tolerances of 10 %, parameters 15 % off, a track of
-        0.5-3.5 mm) it raised up to 12 % false alarms where the flat margin
-        raised up to 4 % (``docs/evaluation.md``, "A margin that follows the
-        speed").  Ignored for a set without one and when healthy records are given
-        to :meth:`fit`.
-    refine_track : bool
-        After each grid of the track profile (cross-level, then sensor noise),
-        one more candidate at the vertex of a parabola in the logarithm of that
-        value through the best grid point and its neighbours (the grids step by
-        a factor 2-4, and a record's ratio of sensor noise to track lies
-        anywhere between).  Two more healthy filters per profile.  Off by
-        default: the margins were set without it (a probe, ``analysis/corner_settings.py``).
+        beyond that family (5 % sensor noise, tolerances of 10 %, parameters
+        15 % off, a track of 0.5-3.5 mm) it raised up to 20 % false alarms in a
+        row where the flat margin raised up to 4 % (``docs/evaluation.md``,
+        "Four corners and all five").  Ignored for a set without one and when
+        healthy records are given to :meth:`fit`.
 
     Attributes
     ----------
@@ -975,8 +968,7 @@ class KalmanDetector(ModelBasedDetector):
                  threshold: float = 0.5, delay_range: float | None = None,
                  profile_track: bool = True, gap_sigmas: float = 3.0,
                  relinearise: bool = True, second_pass_delay: str | None = None,
-                 fault_tracks: bool | None = None, refine_track: bool = False,
-                 speed_margin: bool = False) -> None:
+                 fault_tracks: bool | None = None, speed_margin: bool = False) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -1001,7 +993,6 @@ class KalmanDetector(ModelBasedDetector):
         self.relinearise = relinearise
         self.second_pass_delay = second_pass_delay
         self.fault_tracks = fault_tracks
-        self.refine_track = refine_track
         self.speed_margin = speed_margin
 
     # fitting ---------------------------------------------------------------------------
@@ -1031,7 +1022,7 @@ class KalmanDetector(ModelBasedDetector):
                                                             (bool, np.bool_)):
             raise ParameterError(f"fault_tracks must be True, False or None, got "
                                  f"{self.fault_tracks!r}")
-        for name in ("profile_track", "relinearise", "refine_track", "speed_margin"):
+        for name in ("profile_track", "relinearise", "speed_margin"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} must be True or False, got "
                                      f"{getattr(self, name)!r}")
@@ -1075,7 +1066,7 @@ class KalmanDetector(ModelBasedDetector):
              for h in hyps])
         self.margin_ = self._default_margin()
         self.margin_curve_ = (table_speed_margin(self.points_)
-                              if self.margin is None and getattr(self, "speed_margin", False)
+                              if self.margin is None and self.speed_margin
                               else None)
         self.n_training_records_ = 0
         records = self._healthy_records(records, y)
@@ -1233,16 +1224,6 @@ class KalmanDetector(ModelBasedDetector):
                 cache[k] = _profiled_ll(c, run.logdet_sum, n, m)
             return tracks[int(np.argmax([cache[k] for k in keys]))]
 
-        def refined(best, axis, grid):
-            """``best`` or, if it fits better, the vertex of a parabola in the logarithm
-            of the ``axis`` value through the grid's best point and its neighbours."""
-            tracks = [tuple(v if i == axis else x for i, x in enumerate(best)) for v in grid]
-            ll = [cache[tuple(round(x, 12) for x in t)] for t in tracks]
-            v = math.exp(parabola_vertex(np.log(grid), np.array(ll)))
-            if min(abs(v / g - 1.0) for g in grid) < 1e-3:
-                return best
-            return best_of([best, tuple(v if i == axis else x for i, x in enumerate(best))])
-
         best = (1.0 if delay is None else float(delay), float(self.cross_level_sigma),
                 float(self.measurement_noise))
         delay_range = self._setting("delay_range")
@@ -1251,14 +1232,8 @@ class KalmanDetector(ModelBasedDetector):
             d = best_of([(1.0 + k * step, *best[1:]) for k in range(-3, 4)])[0]
             best = best_of([(x, *best[1:]) for x in (d - step / 2, d, d + step / 2)])
         if self.profile_track and family:
-            grid = [r * self.sigma for r in CROSS_LEVEL_RATIOS]
-            best = best_of([(best[0], g, best[2]) for g in grid])
-            if getattr(self, "refine_track", False):
-                best = refined(best, 1, grid)
-            grid = [r * self.measurement_noise for r in NOISE_RATIOS]
-            best = best_of([(*best[:2], g) for g in grid])
-            if getattr(self, "refine_track", False):
-                best = refined(best, 2, grid)
+            best = best_of([(best[0], r * self.sigma, best[2]) for r in CROSS_LEVEL_RATIOS])
+            best = best_of([(*best[:2], r * self.measurement_noise) for r in NOISE_RATIOS])
         # As found (the bank's models are built at these values, not at the rounded
         # ones of the profile's: likelihoods follow rounding-level changes of a
         # model, see _noise_free_model).
@@ -1552,8 +1527,8 @@ class KalmanDetector(ModelBasedDetector):
     def decision_margin(self, records: Sequence[Record]) -> np.ndarray:
         """The margin each record's :meth:`decision_statistic` must exceed.
 
-        ``margin_``; for a point set with a tabled speed margin and no margin
-        given or learned (``margin_curve_``,
+        ``margin_``; with ``speed_margin``, for a point set with a tabled speed
+        margin and no margin given or learned (``margin_curve_``,
         :mod:`~damperwatch.detectors.speed_margins`), that margin at the
         record's speed (the mean of its ``speed_trace`` after the lead-in when
         it has one).

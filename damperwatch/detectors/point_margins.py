@@ -106,8 +106,8 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B', 'B11', 'B12', 'B22'): 0.0319,  # 160 records, seeds 800
     ('B', 'B11', 'B21', 'B22'): 0.0505,  # 160 records, seeds 800
     ('B', 'B12', 'B21', 'B22'): 0.0301,  # 160 records, seeds 800
-    # The corner sets (second_pass_delay "profiled"): their default decisions use the speed
-    # margins of speed_margins.SPEED_MARGINS; these flat ones are margin_ (for reference).
+    # The corner sets (second_pass_delay "profiled"); KalmanDetector(speed_margin=True)
+    # decides on their speed margins (speed_margins.SPEED_MARGINS) instead.
     ('B11', 'B12', 'B21', 'B22'): 0.0145,  # 640 records, seeds 800, 801, 810, 811
     ('B', 'B11', 'B12', 'B21', 'B22'): 0.0190,  # 640 records, seeds 800, 801, 810, 811
 }

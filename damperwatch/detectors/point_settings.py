@@ -29,9 +29,11 @@ from one axle, only in the phase of the front/rear delay).
 
 Only B21,B22 takes these settings (``AXLE_PAIRS``), with its margin set again
 on them.  B11,B12 is the same case mirrored but keeps the defaults until its
-pool is scored with them.  Every other point set keeps the settings the current
-margins and stress table were computed with (``DEFAULT_POINT_SETTINGS``):
-nothing changes for three or more points.
+pool is scored with them.  The four corners and all five points
+(``CORNER_SETS``) differ from the defaults only in the second pass's delay,
+profiled, with their margins set again on it (``docs/evaluation.md``, "Four
+corners and all five").  Every other point set keeps the settings its margin
+was computed with (``DEFAULT_POINT_SETTINGS``).
 """
 
 from __future__ import annotations
@@ -54,9 +56,9 @@ DEFAULT_POINT_SETTINGS: dict[str, float | bool | str] = {
 AXLE_PAIR_SETTINGS: dict[str, float | bool | str] = {
     "lowpass_order": 8, "delay_range": 0.03, "fault_tracks": True,
     "second_pass_delay": "search"}
-#: The four corners and all five points, whose margins follow the speed
-#: (:mod:`~damperwatch.detectors.speed_margins`): their pools were scored with the second
-#: pass's delay chosen by the profiled healthy fit.
+#: The four corners and all five points: their pools were scored with the second pass's
+#: delay chosen by the profiled healthy fit (seed 801 record 80, where the search alone
+#: goes astray, set both their margins before).
 CORNER_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"),
                                             ("B", "B11", "B12", "B21", "B22"))
 #: The settings of ``CORNER_SETS``.
@@ -64,7 +66,7 @@ CORNER_SET_SETTINGS: dict[str, float | bool | str] = {**DEFAULT_POINT_SETTINGS,
                                                       "second_pass_delay": "profiled"}
 
 
-def point_set_settings(points: Sequence[str]) -> dict[str, float]:
+def point_set_settings(points: Sequence[str]) -> dict[str, float | bool | str]:
     """``lowpass_order``, ``delay_range``, ``fault_tracks`` and ``second_pass_delay`` of the
     default Kalman bank.
 

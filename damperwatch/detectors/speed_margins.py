@@ -4,7 +4,7 @@ A healthy record's decision statistic (the best fault's lead over the healthy
 bogie, per sample, less three standard errors) is not one distribution: on the
 four corners' calibration pool its median is about -0.02 at 60 km/h and -0.5
 at 130-160 km/h, and its spread grows with it (``docs/evaluation.md``,
-"A margin that follows the speed").  Below about 80 km/h the track excites
+"Four corners and all five").  Below about 80 km/h the track excites
 nothing above V / 3 m, not the frame's roll and pitch, and a fault's lead and a
 healthy record's misfit are both small; at speed both are large.  One flat
 margin is then set by the slow records and wastes the fast ones, where a
@@ -22,10 +22,11 @@ faulty when its statistic exceeds ``location(V) + z spread(V)``.
 Opt-in (``KalmanDetector(speed_margin=True)``).  Held out on the calibration family
 it keeps the false-alarm target and finds far more 20 % losses, but its margins
 sit where the family's healthy records end, well below the flat margin at speed
-and just above the healthy records at 70-90 km/h: beyond the family (per-corner
-tolerances of 10 %, parameters 15 % off, track sigma 0.5-3.5 mm) healthy records
-cross it several times as often as they cross the flat margin
-(``docs/evaluation.md``, "A margin that follows the speed").
+and just above the healthy records at 70-90 km/h: beyond the family (5 % sensor
+noise, per-corner tolerances of 10 %, parameters 15 % off, track sigma 0.5-3.5 mm)
+healthy records cross it several times as often as they cross the flat margin:
+26 against 4 of 500 on the four corners (``docs/evaluation.md``, "Four corners and
+all five").
 """
 
 from __future__ import annotations
