@@ -19,9 +19,10 @@ This probe scores, under each step of ``STEPS``, with ``margin=0``:
 ``heldout`` fresh, seed 2781: 200 healthy records of the widened hard conditions and 12
             per damper at 0.4 and at 0.8 of c_b (96), scored once the speed margins
             (``analysis/speed_margins.py``) were fixed;
-``levels2790``, ``level08_2791``, ``level08_2792`` fresh too: 12 per damper at 0, 0.2
-            and 0.6 of c_b (seed 2790) and 24 per damper at 0.8 (seeds 2791, 2792), the
+``levels2790``, ``level08_SEED`` fresh too: 12 per damper at 0, 0.2 and 0.6 of c_b
+            (seed 2790) and 24 per damper at 0.8 (seeds 2791, 2792, 2796, 2797), the
             widened conditions;
+``healthyN_SEED`` N healthy records of the widened conditions on SEED (fresh: 2798);
 ``row:NAME`` a row of ``stress_table.py`` (``--seed``, ``--n-healthy``,
             ``--n-per-cell``): the ``beyond`` rows on seed 2780 for false alarms.
 
@@ -85,8 +86,11 @@ def records(which: str, cache: Path, part: int, parts: int, seed: int = 0,
                 + load_records(widened_specs(160, 0, 811), cache, 1))
     elif which == "levels2790":
         recs = load_records(widened_specs(0, 12, 2790, levels=(0.0, 0.2, 0.6)), cache, 1)
-    elif which in ("level08_2791", "level08_2792"):
-        recs = load_records(widened_specs(0, 24, int(which[-4:]), levels=(LEVEL,)), cache, 1)
+    elif which.startswith("level08_"):  # 24 per damper at 0.8 of c_b on that seed
+        recs = load_records(widened_specs(0, 24, int(which[8:]), levels=(LEVEL,)), cache, 1)
+    elif which.startswith("healthy"):  # healthyN_SEED: N healthy records on SEED
+        n, seed = which[7:].split("_")
+        recs = load_records(widened_specs(int(n), 0, int(seed)), cache, 1)
     elif which == "heldout":
         recs = load_records(widened_specs(200, 12, 2781, levels=(0.4, LEVEL)), cache, 1)
     elif which == "tune":
@@ -108,9 +112,10 @@ def run(points: tuple[str, ...], step: str, which: str, out: Path, cache: Path,
         cls = det._class_ll(prof.ll)
         lab = rec.metadata["labels"]
         remaining = float(det._severity(prof, [lab["failed"]])[0])
+        best = FAULTS[int(np.argmax(cls[0, 1:]))]
         rows.append({"id": i, "stat": float(lead[0] - det.gap_sigmas * se[0]),
                      "lead": float(lead[0]), "se": float(se[0]),
-                     "best": FAULTS[int(np.argmax(cls[0, 1:]))],
+                     "best": best, "remaining_best": float(det._severity(prof, [best])[0]),
                      "failed": lab["failed"], "level": lab["level"],
                      "speed_kmh": float(rec.speed_kmh), "fs": float(rec.fs),
                      "n_samples": int(rec.n_samples), "track": prof.track[0].tolist(),
@@ -163,8 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--points", default="B11,B12,B21,B22")
     ap.add_argument("--step", choices=tuple(STEPS), default="lp8")
     ap.add_argument("--records", default="pool",
-                    help="pool, pool2, tune, slow, heldout, levels2790, level08_2791, "
-                         "level08_2792, or row:NAME (a stress_table.py row)")
+                    help="pool, pool2, tune, slow, heldout, levels2790, level08_SEED, "
+                         "healthyN_SEED, or row:NAME (a stress_table.py row)")
     ap.add_argument("--seed", type=int, default=0, help="with row:NAME")
     ap.add_argument("--n-healthy", type=int, default=50, help="with row:NAME")
     ap.add_argument("--n-per-cell", type=int, default=0, help="with row:NAME")
