@@ -1,0 +1,84 @@
+"""Does a global search of the healthy bogie's common terms remove the in-box false alarms
+without absorbing 20 % damper losses?  A probe on a few records, not an evaluation.
+
+``box_corner_false_alarms.py`` found that the four in-box false alarms of the four corners
+(seeds 2795 and 2798) are clearly healthy at the bogie's true c_b, k_b, m_b and J_btheta,
+and that the bank's one linear profile about Table 1 finds those terms far from the truth.
+Here the bank runs at every centre of a grid over the box (c_b, k_b and m_b each at
+-7.5, 0, +7.5 %; J_btheta at Table 1: 27 centres, each with its own track profile), every
+hypothesis keeping its best fit over all of them (the faults as much as the healthy
+bogie).  Scored: those four records, two healthy controls, and 12 records of seed 2796
+with one damper at 0.8 of c_b that the default finds with a statistic of 0.015-0.1 (the
+ones a wider healthy search would absorb first).  Margin 0.0145 throughout; no margin is
+set here, so the counts say only which way each record moves.
+
+Usage::
+
+    nice -n 10 python analysis/grid_centred_probe.py
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from stress_table import load_records, row_specs
+
+from damperwatch.datasets.conditions import widened_specs
+from damperwatch.detectors.kalman import KalmanDetector, _batch_se, _best_fits
+
+CACHE = Path("/tmp/damperwatch-stress-cache")
+STEP = 0.075
+#: Centres (c_b, k_b, m_b, J_btheta), relative to Table 1.
+CENTRES = [np.array([a, b, c, 0.0]) for a, b, c in itertools.product((-STEP, 0.0, STEP),
+                                                                      repeat=3)]
+FAULTY_2796 = (54, 69, 95, 16, 64, 4, 94, 85, 7, 53, 75, 12)
+
+
+class GridCentred(KalmanDetector):
+    """The default bank run at every centre of ``CENTRES`` (a probe, not a detector)."""
+
+    def _segment_profile(self, y, start, speed_kmh, fs, family=True):
+        passes = []
+        for centre in CENTRES:
+            c = None if not np.any(centre) else centre
+            track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, c)
+            passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
+        out, source = _best_fits([p for p, _ in passes])
+        faults = np.flatnonzero(self.hypothesis_corners_ != "")
+        best = int(faults[np.argmax(out.ll[faults])])
+        d = (self._sample_ll(passes[source[best]][1], best)
+             - self._sample_ll(passes[source[0]][1], 0))
+        out.gap_se[...] = _batch_se(d)
+        return out
+
+
+def main() -> int:
+    m10 = load_records([sp for sp in row_specs("mismatch 10 %", 60, 2, 2795) if sp.n_records],
+                       CACHE, 1)
+    wid = load_records(widened_specs(300, 0, 2798), CACHE, 1)
+    lv8 = load_records(widened_specs(0, 24, 2796, levels=(0.8,)), CACHE, 1)
+    targets = ([("2795 mismatch 10 %", i, m10[i]) for i in (21, 47, 3)]
+               + [("2798 widened", i, wid[i]) for i in (19, 231, 0)]
+               + [("2796 at 0.8", i, lv8[i]) for i in FAULTY_2796])
+    default, grid = KalmanDetector().fit(None), GridCentred().fit(None)
+    out = []
+    for name, i, rec in targets:
+        row = {"records": name, "id": i, "failed": rec.metadata["labels"]["failed"],
+               "speed_kmh": float(rec.speed_kmh)}
+        for tag, det in (("default", default), ("grid", grid)):
+            row[tag] = float(det.decision_statistic([rec])[0])
+            row[f"{tag}_damper"] = str(det.predict([rec])[0])
+        out.append(row)
+        print(json.dumps(row), flush=True)
+    Path("analysis/output/grid_centred_probe.json").write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
