@@ -1,0 +1,120 @@
+"""What would the grid-centred healthy fit buy at 0.8 of c_b once the margin is set again?
+A probe on the four corners, on records already seen; not an evaluation.
+
+``grid_centred_probe.py`` ran the bank at 27 centres of c_b, k_b and m_b
+(:class:`grid_centred_probe.GridCentred`) on 18 records.  Run only where it matters,
+on records whose default statistic is above ``LOW`` (the grid moved the probed faults by
+at most 0.04 and the healthy records down, except one far below the margin), it needs
+scoring only near the margin:
+
+``pool``/``pool2``  the 640 healthy calibration records (seeds 800, 801, 810, 811): those
+                    above ``LOW`` by the default (38), from which ``--report`` sets the
+                    margin again (``pool_margin``; the others keep their default values,
+                    which the grid would lower: a conservative margin);
+``level08_2796``    the 96 records at 0.8 of c_b of seed 2796: those with a default
+                    statistic in (``LOW``, ``HIGH``]; above ``HIGH`` a record counts as
+                    found with its default verdict, below ``LOW`` as missed.
+
+The grid costs about 40 s a record here (27 bank passes), so only seed 2796 was run.
+
+Usage::
+
+    nice -n 10 python analysis/grid_centred_pool.py --records pool
+    python analysis/grid_centred_pool.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from corner_settings import FAULTS, records, scored_rows
+from grid_centred_probe import GridCentred
+
+from damperwatch.detectors.point_margins import pool_margin
+
+OUT = Path("analysis/output/grid_centred_pool")
+LOW, HIGH = -0.02, 0.1
+TAG = "B11+B12+B21+B22"
+POOL = Path("analysis/output/point_margins_profiled_delay")
+
+
+def default_rows(which: str) -> dict[int, dict]:
+    """The default's stored rows of a record set by record id (lead, se, stat, best)."""
+    if which == "pool":
+        rows = []
+        for seed in (800, 801):
+            d = json.loads((POOL / f"seed{seed}.json").read_text())["sets"]["B11,B12,B21,B22"]
+            rows += [{"lead": a, "se": b, "stat": a - 3 * b, "failed": "none", "best": None}
+                     for a, b in zip(d["lead"], d["se"])]
+        return dict(enumerate(rows))
+    return {r["id"]: r for r in scored_rows(TAG, "profiled", which)}
+
+
+def run(which: str, cache: Path) -> None:
+    base = default_rows(which)
+    want = {i for i, r in base.items()
+            if r["stat"] > LOW and (r["failed"] == "none" or r["stat"] <= HIGH)}
+    det = GridCentred(margin=0.0).fit(None)
+    out = []
+    for i, rec in records(which, cache, 0, 1):
+        if i not in want:
+            continue
+        prof = det._scan([rec])
+        lead, se = det._lead_and_se(prof)
+        cls = det._class_ll(prof.ll)
+        out.append({"id": i, "lead": float(lead[0]), "se": float(se[0]),
+                    "stat": float(lead[0] - 3 * se[0]),
+                    "best": FAULTS[int(np.argmax(cls[0, 1:]))],
+                    "failed": rec.metadata["labels"]["failed"]})
+        print(json.dumps(out[-1]), flush=True)
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / f"{which}.json").write_text(json.dumps({"records_set": which, "low": LOW,
+                                                   "high": HIGH, "records": out}))
+
+
+def report() -> str:
+    stats = []
+    for which in ("pool", "pool2"):
+        base = default_rows(which)
+        grid = {r["id"]: r for r in json.loads((OUT / f"{which}.json").read_text())["records"]}
+        stats += [grid[i]["stat"] if i in grid else r["stat"] for i, r in base.items()]
+    stats = np.array(stats)
+    old = np.array([r["stat"] for w in ("pool", "pool2") for r in default_rows(w).values()])
+    m_old, m_new = pool_margin(old), pool_margin(stats)
+    lines = [f"pool of {stats.size}: margin {m_old:.4f} (default) -> {m_new:.4f} (grid where "
+             f"the default is above {LOW}); largest {np.sort(old)[-3:][::-1].round(4)} -> "
+             f"{np.sort(stats)[-3:][::-1].round(4)}"]
+    for which in ("level08_2796",):
+        base = default_rows(which)
+        grid = {r["id"]: r for r in json.loads((OUT / f"{which}.json").read_text())["records"]}
+        right_old = sum(r["stat"] > m_old and r["best"] == r["failed"] for r in base.values())
+        right_new = 0
+        for i, r in base.items():
+            g = grid.get(i, r)
+            right_new += g["stat"] > m_new and g["best"] == g["failed"]
+        lines.append(f"{which}: right at 0.8 {right_old}/{len(base)} (default) -> "
+                     f"{right_new}/{len(base)} (grid, margin {m_new:.4f}; {len(grid)} rescored)")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--records", default="pool")
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args(argv)
+    if args.report:
+        print(report())
+        return 0
+    run(args.records, Path(args.cache))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
