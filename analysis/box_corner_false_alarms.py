@@ -40,8 +40,6 @@ from damperwatch.detectors.kalman import (
     _COMMON,
     RECENTRE_STEP,
     KalmanDetector,
-    _batch_se,
-    _best_fits,
 )
 from damperwatch.simulators.parameters import BogieParameters
 
@@ -76,13 +74,7 @@ class Recentred(KalmanDetector):
                 alt = self._bank_profile(y, start, speed_kmh, fs, held, centre)
                 if alt[0].ll[0] > passes[-1][0].ll[0]:
                     passes[-1] = alt
-        out, source = _best_fits([p for p, _ in passes])
-        faults = np.flatnonzero(self.hypothesis_corners_ != "")
-        best = int(faults[np.argmax(out.ll[faults])])
-        d = (self._sample_ll(passes[source[best]][1], best)
-             - self._sample_ll(passes[source[0]][1], 0))
-        out.gap_se[...] = _batch_se(d)
-        return out
+        return self._combined(passes)
 
 
 def _true_params(labels: dict) -> dict[str, float]:

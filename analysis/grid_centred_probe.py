@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stress_table import load_records, row_specs
 
 from damperwatch.datasets.conditions import widened_specs
-from damperwatch.detectors.kalman import KalmanDetector, _batch_se, _best_fits
+from damperwatch.detectors.kalman import KalmanDetector
 
 CACHE = Path("/tmp/damperwatch-stress-cache")
 STEP = 0.075
@@ -49,13 +49,7 @@ class GridCentred(KalmanDetector):
             c = None if not np.any(centre) else centre
             track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, c)
             passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
-        out, source = _best_fits([p for p, _ in passes])
-        faults = np.flatnonzero(self.hypothesis_corners_ != "")
-        best = int(faults[np.argmax(out.ll[faults])])
-        d = (self._sample_ll(passes[source[best]][1], best)
-             - self._sample_ll(passes[source[0]][1], 0))
-        out.gap_se[...] = _batch_se(d)
-        return out
+        return self._combined(passes)
 
 
 def main() -> int:

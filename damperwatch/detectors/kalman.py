@@ -1356,6 +1356,11 @@ class KalmanDetector(ModelBasedDetector):
                         passes[-1] = alt
         if self._setting("fault_tracks") and self._profiled():
             passes += self._fault_track_passes(y, start, speed_kmh, fs, family, passes)
+        return self._combined(passes)
+
+    def _combined(self, passes: list) -> _Profile:
+        """Each hypothesis's best fit over the bank's passes, with the standard error of
+        the best fault's lead over the healthy bogie."""
         out, source = _best_fits([p for p, _ in passes])
         # How much of the best fault's lead over the healthy bogie is chance: the
         # standard error of the summed per-sample log-likelihood differences (Vuong's
