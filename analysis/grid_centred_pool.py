@@ -42,6 +42,9 @@ OUT = Path("analysis/output/grid_centred_pool")
 LOW, HIGH = -0.02, 0.1
 TAG = "B11+B12+B21+B22"
 POOL = Path("analysis/output/point_margins_profiled_delay")
+#: Healthy record sets whose false alarms ``--report`` counts at both margins, where scored.
+HEALTHY = ("healthy300_2798", "row-mismatch-10-2795", "row-beyond--mismatch-15-2799",
+           "row-beyond--tolerances-10-2799")
 
 
 def default_rows(which: str) -> dict[int, dict]:
@@ -56,13 +59,19 @@ def default_rows(which: str) -> dict[int, dict]:
     return {r["id"]: r for r in scored_rows(TAG, "profiled", which)}
 
 
-def run(which: str, cache: Path) -> None:
-    base = default_rows(which)
+def run(which: str, cache: Path, **row) -> None:
+    """Grid-score the records of ``which`` (``row:NAME`` with ``seed``, ``n_healthy`` and
+    ``n_per_cell``: a ``stress_table.py`` row) that the default puts near the margin."""
+    name = which
+    if which.startswith("row:"):
+        slug = "".join(c if c.isalnum() else "-" for c in which[4:]).strip("-")
+        name = f"row-{slug}-{row['seed']}"
+    base = default_rows(name)
     want = {i for i, r in base.items()
             if r["stat"] > LOW and (r["failed"] == "none" or r["stat"] <= HIGH)}
     det = GridCentred(margin=0.0).fit(None)
     out = []
-    for i, rec in records(which, cache, 0, 1):
+    for i, rec in records(which, cache, 0, 1, **row):
         if i not in want:
             continue
         prof = det._scan([rec])
@@ -74,7 +83,7 @@ def run(which: str, cache: Path) -> None:
                     "failed": rec.metadata["labels"]["failed"]})
         print(json.dumps(out[-1]), flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / f"{which}.json").write_text(json.dumps({"records_set": which, "low": LOW,
+    (OUT / f"{name}.json").write_text(json.dumps({"records_set": which, "low": LOW,
                                                    "high": HIGH, "records": out}))
 
 
@@ -100,6 +109,17 @@ def report() -> str:
             right_new += g["stat"] > m_new and g["best"] == g["failed"]
         lines.append(f"{which}: right at 0.8 {right_old}/{len(base)} (default) -> "
                      f"{right_new}/{len(base)} (grid, margin {m_new:.4f}; {len(grid)} rescored)")
+    for name in HEALTHY:
+        path = OUT / f"{name}.json"
+        if not path.exists():
+            continue
+        base = default_rows(name)
+        grid = {r["id"]: r for r in json.loads(path.read_text())["records"]}
+        h = {i: r for i, r in base.items() if r["failed"] == "none"}
+        fa_old = sum(r["stat"] > m_old for r in h.values())
+        fa_new = sum(grid.get(i, r)["stat"] > m_new for i, r in h.items())
+        lines.append(f"{name}: false alarms {fa_old}/{len(h)} (default, {m_old:.4f}) -> "
+                     f"{fa_new}/{len(h)} (grid, {m_new:.4f}; {len(grid)} rescored)")
     return "\n".join(lines)
 
 
@@ -107,12 +127,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--records", default="pool")
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--seed", type=int, default=0, help="with row:NAME")
+    ap.add_argument("--n-healthy", type=int, default=50, help="with row:NAME")
+    ap.add_argument("--n-per-cell", type=int, default=0, help="with row:NAME")
     ap.add_argument("--report", action="store_true")
     args = ap.parse_args(argv)
     if args.report:
         print(report())
         return 0
-    run(args.records, Path(args.cache))
+    row = {}
+    if args.records.startswith("row:"):
+        row = {"seed": args.seed, "n_healthy": args.n_healthy, "n_per_cell": args.n_per_cell}
+    run(args.records, Path(args.cache), **row)
     return 0
 
 
