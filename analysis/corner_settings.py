@@ -136,6 +136,26 @@ def scored_rows(points: str, step: str, which: str) -> list[dict]:
     return rows
 
 
+def pool_rows(points: str) -> list[dict]:
+    """The 640 healthy calibration records of a corner set (``points`` comma-separated),
+    in record order, as rows with ``lead``, ``se``, ``stat`` (at three standard errors),
+    ``speed_kmh`` and ``failed``: seeds 800 and 801 from the earlier probe that scored
+    them with the profiled second-pass delay (``point_margins_profiled_delay``, speeds
+    from the table's pools in ``point_margins_2pass``), seeds 810 and 811 from this
+    script's ``pool2`` scoring."""
+    rows = []
+    for seed in (800, 801):
+        d = json.loads((OUT.parent / "point_margins_profiled_delay" / f"seed{seed}.json")
+                       .read_text())["sets"][points]
+        speeds = json.loads((OUT.parent / "point_margins_2pass" /
+                             f"corners_profiled_seed{seed}.json").read_text()
+                            )["sets"][points]["speed_kmh"]
+        rows += [{"lead": a, "se": b, "stat": a - 3 * b, "speed_kmh": v, "failed": "none"}
+                 for a, b, v in zip(d["lead"], d["se"], speeds)]
+    tag = points.replace(",", "+")
+    return rows + sorted(scored_rows(tag, "profiled", "pool2"), key=lambda r: r["id"])
+
+
 def report() -> str:
     """Markdown: per point set and step, the pool's margin and largest values, and the
     right damper at 0.8 of c_b (tuning seeds) at that margin, by speed band."""

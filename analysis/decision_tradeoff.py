@@ -29,12 +29,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import OUT as SCORED
-from corner_settings import scored_rows
+from corner_settings import pool_rows, scored_rows
 
 from damperwatch.detectors.point_margins import pool_margin
 from damperwatch.detectors.speed_margins import speed_margin
 
-OUT = Path("analysis/output")
 SETS = {"B11,B12,B21,B22": "B11+B12+B21+B22", "B,B11,B12,B21,B22": "B+B11+B12+B21+B22"}
 KS = (0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0)
 AT_08 = {"tuning (2770, 2771)": ("tune", "slow"),
@@ -45,22 +44,9 @@ BEYOND = {"seed 2780": 2780, "fresh seed 2799": 2799}
 
 def pool(points: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lead and standard error per sample and speed [km/h] of the 640 healthy calibration
-    records, shape (640,) each (seeds 800 and 801 from ``point_margins_profiled_delay``
-    with their speeds from ``point_margins_2pass``; 810 and 811 from corner_settings)."""
-    lead, se, speed = [], [], []
-    for seed in (800, 801):
-        d = json.loads((OUT / "point_margins_profiled_delay" / f"seed{seed}.json")
-                       .read_text())["sets"][points]
-        v = json.loads((OUT / "point_margins_2pass" / f"corners_profiled_seed{seed}.json")
-                       .read_text())["sets"][points]["speed_kmh"]
-        lead += d["lead"]
-        se += d["se"]
-        speed += v
-    second = sorted(scored_rows(SETS[points], "profiled", "pool2"), key=lambda r: r["id"])
-    lead += [r["lead"] for r in second]
-    se += [r["se"] for r in second]
-    speed += [r["speed_kmh"] for r in second]
-    return np.array(lead), np.array(se), np.array(speed)
+    records, shape (640,) each (:func:`corner_settings.pool_rows`)."""
+    rows = pool_rows(points)
+    return tuple(np.array([r[k] for r in rows]) for k in ("lead", "se", "speed_kmh"))
 
 
 def _beyond(points: str, seed: int) -> list[dict]:

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from corner_settings import FAULTS, records, scored_rows
+from corner_settings import FAULTS, pool_rows, records, scored_rows
 from grid_centred_probe import GridCentred
 
 from damperwatch.detectors.point_margins import pool_margin
@@ -41,7 +41,6 @@ from damperwatch.detectors.point_margins import pool_margin
 OUT = Path("analysis/output/grid_centred_pool")
 LOW, HIGH = -0.02, 0.1
 TAG = "B11+B12+B21+B22"
-POOL = Path("analysis/output/point_margins_profiled_delay")
 #: Healthy record sets whose false alarms ``--report`` counts at both margins, where scored.
 HEALTHY = ("healthy300_2798", "row-mismatch-10-2795", "row-beyond--mismatch-15-2799",
            "row-beyond--tolerances-10-2799")
@@ -50,13 +49,14 @@ HEALTHY = ("healthy300_2798", "row-mismatch-10-2795", "row-beyond--mismatch-15-2
 def default_rows(which: str) -> dict[int, dict]:
     """The default's stored rows of a record set by record id (lead, se, stat, best)."""
     if which == "pool":
-        rows = []
-        for seed in (800, 801):
-            d = json.loads((POOL / f"seed{seed}.json").read_text())["sets"]["B11,B12,B21,B22"]
-            rows += [{"lead": a, "se": b, "stat": a - 3 * b, "failed": "none", "best": None}
-                     for a, b in zip(d["lead"], d["se"])]
-        return dict(enumerate(rows))
+        return dict(enumerate(pool_rows("B11,B12,B21,B22")[:320]))
     return {r["id"]: r for r in scored_rows(TAG, "profiled", which)}
+
+
+def _both(name: str) -> tuple[dict[int, dict], dict[int, dict]]:
+    """A record set's default rows and its grid-scored rows, by record id."""
+    grid = json.loads((OUT / f"{name}.json").read_text())["records"]
+    return default_rows(name), {r["id"]: r for r in grid}
 
 
 def run(which: str, cache: Path, **row) -> None:
@@ -88,33 +88,26 @@ def run(which: str, cache: Path, **row) -> None:
 
 
 def report() -> str:
-    stats = []
+    old, new = [], []
     for which in ("pool", "pool2"):
-        base = default_rows(which)
-        grid = {r["id"]: r for r in json.loads((OUT / f"{which}.json").read_text())["records"]}
-        stats += [grid[i]["stat"] if i in grid else r["stat"] for i, r in base.items()]
-    stats = np.array(stats)
-    old = np.array([r["stat"] for w in ("pool", "pool2") for r in default_rows(w).values()])
-    m_old, m_new = pool_margin(old), pool_margin(stats)
-    lines = [f"pool of {stats.size}: margin {m_old:.4f} (default) -> {m_new:.4f} (grid where "
+        base, grid = _both(which)
+        old += [r["stat"] for r in base.values()]
+        new += [grid.get(i, r)["stat"] for i, r in base.items()]
+    old, new = np.array(old), np.array(new)
+    m_old, m_new = pool_margin(old), pool_margin(new)
+    lines = [f"pool of {new.size}: margin {m_old:.4f} (default) -> {m_new:.4f} (grid where "
              f"the default is above {LOW}); largest {np.sort(old)[-3:][::-1].round(4)} -> "
-             f"{np.sort(stats)[-3:][::-1].round(4)}"]
-    for which in ("level08_2796",):
-        base = default_rows(which)
-        grid = {r["id"]: r for r in json.loads((OUT / f"{which}.json").read_text())["records"]}
-        right_old = sum(r["stat"] > m_old and r["best"] == r["failed"] for r in base.values())
-        right_new = 0
-        for i, r in base.items():
-            g = grid.get(i, r)
-            right_new += g["stat"] > m_new and g["best"] == g["failed"]
-        lines.append(f"{which}: right at 0.8 {right_old}/{len(base)} (default) -> "
-                     f"{right_new}/{len(base)} (grid, margin {m_new:.4f}; {len(grid)} rescored)")
+             f"{np.sort(new)[-3:][::-1].round(4)}"]
+    base, grid = _both("level08_2796")
+    right_old = sum(r["stat"] > m_old and r["best"] == r["failed"] for r in base.values())
+    right_new = sum(g["stat"] > m_new and g["best"] == g["failed"]
+                    for g in (grid.get(i, r) for i, r in base.items()))
+    lines.append(f"level08_2796: right at 0.8 {right_old}/{len(base)} (default) -> "
+                 f"{right_new}/{len(base)} (grid, margin {m_new:.4f}; {len(grid)} rescored)")
     for name in HEALTHY:
-        path = OUT / f"{name}.json"
-        if not path.exists():
+        if not (OUT / f"{name}.json").exists():
             continue
-        base = default_rows(name)
-        grid = {r["id"]: r for r in json.loads(path.read_text())["records"]}
+        base, grid = _both(name)
         h = {i: r for i, r in base.items() if r["failed"] == "none"}
         fa_old = sum(r["stat"] > m_old for r in h.values())
         fa_new = sum(grid.get(i, r)["stat"] > m_new for i, r in h.items())

@@ -34,7 +34,7 @@ def test_only_the_rear_axle_pair_and_the_corner_sets_get_their_own_settings():
             assert point_set_settings(points) == want
             assert point_set_settings(points[::-1]) == want
     # Every other set keeps the settings its margin was set with; the corner sets differ
-    # only in the second pass's delay (their speed margins were set with it).
+    # only in the second pass's delay (their flat and speed margins were set with it).
     assert DEFAULT_POINT_SETTINGS == {"lowpass_order": 4, "delay_range": 0.05,
                                       "fault_tracks": False, "second_pass_delay": "search"}
     assert CORNER_SET_SETTINGS == {**DEFAULT_POINT_SETTINGS, "second_pass_delay": "profiled"}

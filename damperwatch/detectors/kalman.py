@@ -700,12 +700,11 @@ def speed_segments(trace: np.ndarray, spread: float = SEGMENT_SPREAD,
 
 def _mean_speed(rec: Record) -> float:
     """The record's speed [km/h]: ``speed_kmh``, or its ``speed_trace``'s mean after the
-    lead-in."""
+    lead-in (the record's own rule for ``speed_kmh`` when none is given)."""
     trace = getattr(rec, "speed_trace", None)
     if trace is None:
         return float(rec.speed_kmh)
-    start = math.ceil(rec.analysis_start * rec.fs - 1e-9)
-    return float(np.mean(np.asarray(trace, dtype=float)[start:]))
+    return float(np.mean(trace[min(rec._first_analysed(), trace.size - 1):]))
 
 
 def _interval(det, h: int) -> tuple[float, float]:
@@ -926,9 +925,9 @@ class KalmanDetector(ModelBasedDetector):
         calibration family it finds a 20 % damper loss far more often, but
         beyond that family (5 % sensor noise, tolerances of 10 %, parameters
         15 % off, a track of 0.5-3.5 mm) it raised up to 20 % false alarms in a
-        row where the flat margin raised up to 4 % (``docs/evaluation.md``,
-        "Four corners and all five").  Ignored for a set without one and when
-        healthy records are given to :meth:`fit`.
+        row where the flat margin raised up to 4 % (seed 2780; 6 % on seed 2799:
+        ``docs/evaluation.md``, "Four corners and all five").  Ignored for a set
+        without one and when healthy records are given to :meth:`fit`.
 
     Attributes
     ----------
