@@ -16,6 +16,7 @@ from damperwatch.detectors.point_settings import (
     CORNER_SET_SETTINGS,
     CORNER_SETS,
     DEFAULT_POINT_SETTINGS,
+    GRID_SETS,
     point_set_settings,
 )
 from damperwatch.exceptions import ParameterError
@@ -29,14 +30,16 @@ def test_only_the_rear_axle_pair_and_the_corner_sets_get_their_own_settings():
     for size in range(1, len(POINTS) + 1):
         for points in itertools.combinations(POINTS, size):
             key = tuple(sorted(points))
-            want = (AXLE_PAIR_SETTINGS if key in AXLE_PAIRS else
-                    CORNER_SET_SETTINGS if key in CORNER_SETS else DEFAULT_POINT_SETTINGS)
+            want = {**(AXLE_PAIR_SETTINGS if key in AXLE_PAIRS else
+                       CORNER_SET_SETTINGS if key in CORNER_SETS else DEFAULT_POINT_SETTINGS),
+                    "healthy_grid": key in GRID_SETS}
             assert point_set_settings(points) == want
             assert point_set_settings(points[::-1]) == want
     # Every other set keeps the settings its margin was set with; the corner sets differ
     # only in the second pass's delay (their flat and speed margins were set with it).
     assert DEFAULT_POINT_SETTINGS == {"lowpass_order": 4, "delay_range": 0.05,
-                                      "fault_tracks": False, "second_pass_delay": "search"}
+                                      "fault_tracks": False, "second_pass_delay": "search",
+                                      "healthy_grid": False}
     assert CORNER_SET_SETTINGS == {**DEFAULT_POINT_SETTINGS, "second_pass_delay": "profiled"}
 
 

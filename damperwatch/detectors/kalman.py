@@ -71,6 +71,7 @@ from damperwatch.detectors.base import LABELS, check_records
 from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.discretise import discretise
 from damperwatch.detectors.filter_store import filter_store
+from damperwatch.detectors.healthy_grid import GRID_CENTRES, in_grid_gate
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
 from damperwatch.detectors.lyapunov import continuous_lyapunov
 from damperwatch.detectors.model_based import (
@@ -927,7 +928,19 @@ class KalmanDetector(ModelBasedDetector):
         15 % off, a track of 0.5-3.5 mm) it raised up to 20 % false alarms in a
         row where the flat margin raised up to 4 % (seed 2780; 6 % on seed 2799:
         ``docs/evaluation.md``, "Four corners and all five").  Ignored for a set
-        without one and when healthy records are given to :meth:`fit`.
+        without one and when healthy records are given to :meth:`fit`; the speed
+        margins were set without the healthy grid, so not with ``healthy_grid``.
+    healthy_grid : bool or None
+        Score a record whose default decision statistic lies in ``GRID_GATE``
+        again with the bank at the 27 centres of the bogie's c_b, k_b and m_b
+        (:mod:`~damperwatch.detectors.healthy_grid`), every hypothesis keeping its
+        best fit: one linearisation about the model's bogie misreads a bogie
+        several per cent off in several common terms at once.  About 27 times the
+        time of a pass on the records it runs for.  With no ``margin`` given, the
+        point set's ``GRID_POINT_SET_MARGINS`` entry (the flat one for a set
+        without it).  None (default): the point set's
+        (:mod:`~damperwatch.detectors.point_settings`, ``GRID_SETS``).  Not used by
+        :meth:`nuisance_estimates`.
 
     Attributes
     ----------
@@ -967,7 +980,8 @@ class KalmanDetector(ModelBasedDetector):
                  threshold: float = 0.5, delay_range: float | None = None,
                  profile_track: bool = True, gap_sigmas: float = 3.0,
                  relinearise: bool = True, second_pass_delay: str | None = None,
-                 fault_tracks: bool | None = None, speed_margin: bool = False) -> None:
+                 fault_tracks: bool | None = None, speed_margin: bool = False,
+                 healthy_grid: bool | None = None) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -993,6 +1007,7 @@ class KalmanDetector(ModelBasedDetector):
         self.second_pass_delay = second_pass_delay
         self.fault_tracks = fault_tracks
         self.speed_margin = speed_margin
+        self.healthy_grid = healthy_grid
 
     # fitting ---------------------------------------------------------------------------
 
@@ -1017,10 +1032,10 @@ class KalmanDetector(ModelBasedDetector):
                 self.second_pass_delay not in SECOND_PASS_DELAYS:
             raise ParameterError(f"unknown second_pass_delay {self.second_pass_delay!r}; "
                                  f"choose one of {list(SECOND_PASS_DELAYS)}")
-        if self.fault_tracks is not None and not isinstance(self.fault_tracks,
-                                                            (bool, np.bool_)):
-            raise ParameterError(f"fault_tracks must be True, False or None, got "
-                                 f"{self.fault_tracks!r}")
+        for name in ("fault_tracks", "healthy_grid"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, (bool, np.bool_)):
+                raise ParameterError(f"{name} must be True, False or None, got {value!r}")
         for name in ("profile_track", "relinearise", "speed_margin"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} must be True or False, got "
@@ -1067,6 +1082,10 @@ class KalmanDetector(ModelBasedDetector):
         self.margin_curve_ = (table_speed_margin(self.points_)
                               if self.margin is None and self.speed_margin
                               else None)
+        if self.margin_curve_ is not None and self._grid():
+            raise ParameterError(
+                "speed_margin=True with the healthy grid: the speed margins were set without "
+                "it; pass healthy_grid=False to decide on them, or speed_margin=False")
         self.n_training_records_ = 0
         records = self._healthy_records(records, y)
         if not records:
@@ -1102,6 +1121,12 @@ class KalmanDetector(ModelBasedDetector):
         lead, se = self._lead_and_se(prof)
         return lead - self.gap_sigmas * se
 
+    def _profile_statistic(self, prof: _Profile) -> float:
+        """:meth:`_statistic` of one record's profile (not stacked)."""
+        cls = self._class_ll(prof.ll[None])
+        lead = (cls[0, 1:].max() - cls[0, 0]) / prof.n
+        return float(lead - self.gap_sigmas * prof.gap_se / prof.n)
+
     def _lead_and_se(self, prof: _Profile) -> tuple[np.ndarray, np.ndarray]:
         """Best fault's log-likelihood lead over healthy per sample, and its standard
         error per sample, each shape (n_records,)."""
@@ -1113,14 +1138,16 @@ class KalmanDetector(ModelBasedDetector):
         not in the table) ``DEFAULT_MARGINS`` by the number of points."""
         if self.margin is not None:
             return float(self.margin)
-        tabled = table_margin(self.points_)
+        tabled = table_margin(self.points_, healthy_grid=True) if self._grid() else None
+        if tabled is None:
+            tabled = table_margin(self.points_)
         return DEFAULT_MARGINS[min(len(self.points_), 4)] if tabled is None else tabled
 
     # scoring ---------------------------------------------------------------------------
 
     def _setting(self, name: str):
-        """``lowpass_order``, ``delay_range``, ``fault_tracks`` or ``second_pass_delay`` as
-        given, or (None) the point set's own
+        """``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` or
+        ``healthy_grid`` as given, or (None) the point set's own
         (:func:`~damperwatch.detectors.point_settings.point_set_settings`)."""
         value = getattr(self, name, None)  # None in a model saved before it existed
         if value is not None:
@@ -1130,6 +1157,10 @@ class KalmanDetector(ModelBasedDetector):
 
     def _profiled(self) -> bool:
         return self.tolerance > 0 or self.mismatch > 0
+
+    def _grid(self) -> bool:
+        """Whether records near the margin are scored again by the healthy grid."""
+        return bool(self._setting("healthy_grid")) and self._profiled()
 
     def _model(self, params: BogieParameters, damper: DamperState, speed: float,
                fs: float, track: tuple[float, float, float] | None = None) -> FilterModel:
@@ -1268,14 +1299,15 @@ class KalmanDetector(ModelBasedDetector):
                               - m * math.log(2 * math.pi)))
         return _Innovations(run.innovations[start:].T, run.S, logdet)
 
-    def _record_profile(self, rec: Record, family: bool = True) -> _Profile:
+    def _record_profile(self, rec: Record, family: bool = True, grid: bool = False) -> _Profile:
         """Profile every hypothesis of the bank over the nuisance, for one record.
 
         A record with a ``speed_trace`` that varies by more than
         ``SEGMENT_SPREAD`` is cut into near-constant-speed segments, each
         scored by its own bank at its mean speed (filters started
         ``rec.analysis_start`` before the segment, that much run-in discarded);
-        the segments' log-likelihoods add up.
+        the segments' log-likelihoods add up.  ``grid``: each segment by the
+        healthy grid (:meth:`_grid_profile`).
         """
         step = max(1, math.floor(rec.fs / self.max_fs + 1e-9))
         y = rec.select(self.points_).accelerations[:, ::step]
@@ -1295,7 +1327,7 @@ class KalmanDetector(ModelBasedDetector):
             )
         trace = getattr(rec, "speed_trace", None)
         if trace is None:
-            return self._segment_profile(y, start, float(rec.speed_kmh), fs, family)
+            return self._segment_profile(y, start, float(rec.speed_kmh), fs, family, grid)
         trace = np.asarray(trace, dtype=float)[::step]
         if trace.shape != (y.shape[1],) or not np.all(np.isfinite(trace) & (trace > 0)):
             raise InputDataError(f"speed_trace must hold {rec.n_samples} positive speeds in "
@@ -1306,7 +1338,7 @@ class KalmanDetector(ModelBasedDetector):
             a, b = a + start, b + start
             run_in = min(a, start)
             parts.append(self._segment_profile(y[:, a - run_in:b], run_in,
-                                               float(np.mean(trace[a:b])), fs, family))
+                                               float(np.mean(trace[a:b])), fs, family, grid))
         n = np.array([p.n for p in parts])
         w = n / n.sum()
         return _Profile(
@@ -1319,7 +1351,7 @@ class KalmanDetector(ModelBasedDetector):
             gap_se=np.sqrt(sum(p.gap_se**2 for p in parts)))
 
     def _segment_profile(self, y: np.ndarray, start: int, speed_kmh: float,
-                         fs: float, family: bool = True) -> _Profile:
+                         fs: float, family: bool = True, grid: bool = False) -> _Profile:
         """The bank over ``y[:, start:]`` at one speed [km/h] (``y`` shape (m, n_samples)).
 
         With ``relinearise``, the track profile and the bank run a second time
@@ -1330,8 +1362,10 @@ class KalmanDetector(ModelBasedDetector):
         in two terms at once (m_b up and k_b down) was fitted worse as healthy
         than as a failed damper.  A failed damper's own fit stays at the
         model's bogie when that is better (the healthy fit moves the bogie to
-        take up the fault).
+        take up the fault).  ``grid``: :meth:`_grid_profile` instead.
         """
+        if grid:
+            return self._grid_profile(y, start, speed_kmh, fs, family)
         track = self._track_profile(y, start, self._speed(speed_kmh), fs, family)
         passes = [self._bank_profile(y, start, speed_kmh, fs, track, None)]
         if self.relinearise and self._profiled():
@@ -1355,6 +1389,17 @@ class KalmanDetector(ModelBasedDetector):
                         passes[-1] = alt
         if self._setting("fault_tracks") and self._profiled():
             passes += self._fault_track_passes(y, start, speed_kmh, fs, family, passes)
+        return self._combined(passes)
+
+    def _grid_profile(self, y: np.ndarray, start: int, speed_kmh: float, fs: float,
+                      family: bool = True) -> _Profile:
+        """The bank at every centre of ``GRID_CENTRES``, each with its own track profile,
+        every hypothesis keeping its best fit (:mod:`~damperwatch.detectors.healthy_grid`)."""
+        passes = []
+        for centre in GRID_CENTRES:
+            c = centre if np.any(centre) else None
+            track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, c)
+            passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
         return self._combined(passes)
 
     def _combined(self, passes: list) -> _Profile:
@@ -1484,6 +1529,10 @@ class KalmanDetector(ModelBasedDetector):
         # Small matrices: threaded BLAS only adds overhead (4x slower on 2 busy cores).
         with threadpool_limits(limits=1, user_api="blas"):
             out = [self._record_profile(r, family) for r in records]
+            if family and self._grid():
+                out = [self._record_profile(r, family, grid=True)
+                       if in_grid_gate(self._profile_statistic(o)) else o
+                       for r, o in zip(records, out)]
         return _Profile(*(np.stack([getattr(o, f) for o in out]) for f in _Profile.__annotations__))
 
     def nuisance_estimates(self, records: Sequence[Record]) -> np.ndarray:

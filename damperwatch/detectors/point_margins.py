@@ -69,9 +69,9 @@ import numpy as np
 
 from damperwatch.exceptions import ParameterError
 
-__all__ = ["MIN_EXCEEDANCES", "POINT_SET_MARGINS", "TAIL_FRACTION", "SimulatedMargin",
-           "margin_rule", "point_set_key", "pool_margin", "simulated_margin", "table_margin",
-           "tail_margin"]
+__all__ = ["GRID_POINT_SET_MARGINS", "MIN_EXCEEDANCES", "POINT_SET_MARGINS", "TAIL_FRACTION",
+           "SimulatedMargin", "margin_rule", "point_set_key", "pool_margin", "simulated_margin",
+           "table_margin", "tail_margin"]
 
 #: Per-sample margin of the default Kalman bank (Table 1, default settings) by point set
 #: (sorted point names): ``analysis/point_margins.py --table``, :func:`pool_margin` at 1 %
@@ -110,6 +110,12 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     # decides on their speed margins (speed_margins.SPEED_MARGINS) instead.
     ('B11', 'B12', 'B21', 'B22'): 0.0145,  # 640 records, seeds 800, 801, 810, 811
     ('B', 'B11', 'B12', 'B21', 'B22'): 0.0190,  # 640 records, seeds 800, 801, 810, 811
+}
+#: The same for a bank deciding with the healthy grid
+#: (:mod:`~damperwatch.detectors.healthy_grid`): :func:`pool_margin` of the pool with each
+#: record inside ``GRID_GATE`` scored by the grid (``analysis/grid_centred_pool.py``).
+GRID_POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
+    ('B11', 'B12', 'B21', 'B22'): 0.0101,  # 640 records, seeds 800, 801, 810, 811
 }
 
 
@@ -255,15 +261,19 @@ def pool_margin(statistic: np.ndarray, false_alarm_rate: float = 0.01) -> float:
         return empirical
 
 
-def table_margin(points: Sequence[str]) -> float | None:
+def table_margin(points: Sequence[str], healthy_grid: bool = False) -> float | None:
     """``POINT_SET_MARGINS`` of a point set, None when it is not in the table.
 
     Parameters
     ----------
     points : sequence of str
         Point names, in any order.
+    healthy_grid : bool
+        The margin for a bank deciding with the healthy grid: the set's
+        ``GRID_POINT_SET_MARGINS`` entry, None when it has none.
     """
-    return POINT_SET_MARGINS.get(point_set_key(points))
+    table = GRID_POINT_SET_MARGINS if healthy_grid else POINT_SET_MARGINS
+    return table.get(point_set_key(points))
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,11 @@ pool is scored with them.  The four corners and all five points
 profiled, with their margins set again on it (``docs/evaluation.md``, "Four
 corners and all five").  Every other point set keeps the settings its margin
 was computed with (``DEFAULT_POINT_SETTINGS``).
+
+A set in ``GRID_SETS`` also decides with the healthy grid
+(:mod:`~damperwatch.detectors.healthy_grid`): a record near the margin is scored again
+with the bank at 27 centres of the bogie's common terms, on the margin
+``point_margins.GRID_POINT_SET_MARGINS`` set with it.
 """
 
 from __future__ import annotations
@@ -41,21 +46,21 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 __all__ = ["AXLE_PAIRS", "AXLE_PAIR_SETTINGS", "CORNER_SETS", "CORNER_SET_SETTINGS",
-           "DEFAULT_POINT_SETTINGS", "point_set_settings"]
+           "DEFAULT_POINT_SETTINGS", "GRID_SETS", "point_set_settings"]
 
 #: The two-point sets on one wheelset that take ``AXLE_PAIR_SETTINGS`` (sorted names).  The
 #: front pair B11,B12 is the same case mirrored, but its margin was set with the default
 #: settings and its pool has not been scored again: it keeps them until it is.
 AXLE_PAIRS: tuple[tuple[str, ...], ...] = (("B21", "B22"),)
-#: ``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` of a Kalman
-#: bank on every other set.
+#: ``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` and
+#: ``healthy_grid`` of a Kalman bank on every other set.
 DEFAULT_POINT_SETTINGS: dict[str, float | bool | str] = {
     "lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
-    "second_pass_delay": "search"}
+    "second_pass_delay": "search", "healthy_grid": False}
 #: The same for a pair on one wheelset (``AXLE_PAIRS``).
 AXLE_PAIR_SETTINGS: dict[str, float | bool | str] = {
     "lowpass_order": 8, "delay_range": 0.03, "fault_tracks": True,
-    "second_pass_delay": "search"}
+    "second_pass_delay": "search", "healthy_grid": False}
 #: The four corners and all five points: their pools were scored with the second pass's
 #: delay chosen by the profiled healthy fit (seed 801 record 80, where the search alone
 #: goes astray, set both their margins before).
@@ -64,11 +69,13 @@ CORNER_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"),
 #: The settings of ``CORNER_SETS``.
 CORNER_SET_SETTINGS: dict[str, float | bool | str] = {**DEFAULT_POINT_SETTINGS,
                                                       "second_pass_delay": "profiled"}
+#: The sets that decide with the healthy grid by default (sorted names): none yet.
+GRID_SETS: tuple[tuple[str, ...], ...] = ()
 
 
 def point_set_settings(points: Sequence[str]) -> dict[str, float | bool | str]:
-    """``lowpass_order``, ``delay_range``, ``fault_tracks`` and ``second_pass_delay`` of the
-    default Kalman bank.
+    """``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` and
+    ``healthy_grid`` of the default Kalman bank.
 
     Parameters
     ----------
@@ -79,9 +86,13 @@ def point_set_settings(points: Sequence[str]) -> dict[str, float | bool | str]:
     -------
     dict
         ``AXLE_PAIR_SETTINGS`` for a pair on one wheelset, ``CORNER_SET_SETTINGS`` for
-        the four corners and all five points, else ``DEFAULT_POINT_SETTINGS`` (a copy).
+        the four corners and all five points, else ``DEFAULT_POINT_SETTINGS`` (a copy),
+        with ``healthy_grid`` True for a set in ``GRID_SETS``.
     """
     key = tuple(sorted(points))
     if key in AXLE_PAIRS:
-        return dict(AXLE_PAIR_SETTINGS)
-    return dict(CORNER_SET_SETTINGS if key in CORNER_SETS else DEFAULT_POINT_SETTINGS)
+        out = dict(AXLE_PAIR_SETTINGS)
+    else:
+        out = dict(CORNER_SET_SETTINGS if key in CORNER_SETS else DEFAULT_POINT_SETTINGS)
+    out["healthy_grid"] = key in GRID_SETS
+    return out
