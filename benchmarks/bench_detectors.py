@@ -41,6 +41,9 @@ baseline a researcher would write.
    :mod:`~damperwatch.detectors.filter_store`): one process fills it, a second
    scores other records of the bogie with and without it.
 
+4. The healthy grid (``--only grid``): the four corners' bank with and without
+   ``healthy_grid`` on records it rescores (the gate opened for the run), cold and warm.
+
 Usage: ``python benchmarks/bench_detectors.py [--repeats N] [--json FILE]``.
 The figures depend on the machine's load: run it on an otherwise idle machine,
 and compare ratios measured in one run rather than absolute times.
@@ -51,6 +54,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -285,6 +289,38 @@ def _fleet_store(args) -> dict | None:
     return {**figures, "speedup": ratios, "models_filled": sum(fill["builds"])}
 
 
+def _healthy_grid(records, repeats: int) -> dict:
+    """The four corners' bank with and without the healthy grid on records it rescores.
+
+    Every record is put in the gate (``GRID_GATE`` opened for the run), so the figure is
+    the time of a record near the margin; a record outside the gate costs the default's.
+    """
+    import damperwatch.detectors.healthy_grid as healthy_grid
+    from damperwatch.detectors.kalman import KalmanDetector
+
+    gate = healthy_grid.GRID_GATE
+    healthy_grid.GRID_GATE = (-math.inf, math.inf)
+    try:
+        figures = {}
+        for key, grid in (("default", False), ("grid", True)):
+            det = KalmanDetector(healthy_grid=grid).fit(None)
+            _clear_kalman_caches()
+            cold, warm, _ = _timed(lambda k, d=det: d.decision_statistic([records[k]]),
+                                   repeats)
+            figures[key] = {"cold_s": cold, "warm_s": warm}
+    finally:
+        healthy_grid.GRID_GATE = gate
+    d, g = figures["default"], figures["grid"]
+    print(f"\nkalman, four corners, a record inside the healthy grid's gate (warm: median of "
+          f"{repeats}):")
+    for key in ("default", "grid"):
+        print(f"  {key:24s} {figures[key]['cold_s']:10.3f} {figures[key]['warm_s']:10.3f}")
+    print(f"  the grid costs {g['warm_s'] / d['warm_s']:.1f}x the default warm, "
+          f"{g['cold_s'] / d['cold_s']:.1f}x cold")
+    return {**figures, "ratio_warm": g["warm_s"] / d["warm_s"],
+            "ratio_cold": g["cold_s"] / d["cold_s"]}
+
+
 def _clear_kalman_caches() -> None:
     for cached in (kalman.filter_model, kalman.steady_state_filter, kalman._modal_filter,
                    kalman._noise_free_model, kalman._state_space, kalman._track_input_model):
@@ -319,14 +355,16 @@ def main(argv=None) -> dict:
                              "load; default 1)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     parser.add_argument("--only", help="time only these rows, comma-separated detector "
-                                       "names, 'filterpy' (the Kalman baseline) and "
+                                       "names, 'filterpy' (the Kalman baseline), "
                                        "'before' (the Kalman detector before and now; also run "
-                                       "with 'kalman')")
+                                       "with 'kalman'), 'fleet' and 'grid' (the healthy grid)")
     parser.add_argument("--rounds", type=int, default=2,
                         help="alternate rounds of the fresh-process before/now timings "
                              "(default 2)")
     parser.add_argument("--fleet-records", type=int, default=12,
                         help="records of the repeated-bogie case (default 12)")
+    parser.add_argument("--grid-repeats", type=int, default=2,
+                        help="warm calls of the healthy-grid row (about 20 s each; default 2)")
     parser.add_argument("--before", default=BEFORE_REVISION,
                         help=f"git revision of the 'before' Kalman detector "
                              f"(default {BEFORE_REVISION})")
@@ -413,6 +451,8 @@ def main(argv=None) -> dict:
                      if "warm_cpu_s" in b and "warm_cpu_s" in n else ""))
     if not only or "fleet" in only:
         out["kalman_fleet"] = _fleet(args)
+    if not only or "grid" in only:
+        out["kalman_healthy_grid"] = _healthy_grid(records, args.grid_repeats)
     if fast and base:
         out["kalman_filterpy_ratio"] = {"cold": base["cold_s"] / fast["cold_s"],
                                         "warm": base["warm_s"] / fast["warm_s"]}

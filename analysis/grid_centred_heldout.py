@@ -1,0 +1,116 @@
+"""The pre-declared held-out test of the healthy grid for the four corners (seeds 2800-2803).
+
+Protocol: ``analysis/output/grid_centred_protocol.md``, committed (f387461) before any
+record of these seeds was generated.  Every record is scored by the default bank
+(``corner_settings.py``, step ``profiled``); those near the margin by the grid too
+(``grid_centred_pool.py``).  The candidate's verdict is the grid's where the default
+statistic lies in ``GRID_GATE`` (label-blind, as
+:class:`~damperwatch.detectors.kalman.KalmanDetector` with ``healthy_grid`` decides), the
+default's elsewhere; its margin is ``GRID_POINT_SET_MARGINS``, the default's
+``POINT_SET_MARGINS``.
+
+Usage::
+
+    python analysis/grid_centred_heldout.py     # writes analysis/output/grid_centred_heldout.md
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from corner_settings import scored_rows
+from grid_centred_pool import OUT as GRID_OUT
+
+from damperwatch.detectors.healthy_grid import in_grid_gate
+from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, POINT_SET_MARGINS
+
+POINTS = ("B11", "B12", "B21", "B22")
+TAG = "+".join(POINTS)
+M_DEFAULT, M_GRID = POINT_SET_MARGINS[POINTS], GRID_POINT_SET_MARGINS[POINTS]
+BEYOND = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
+          "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
+          "beyond: cross-level 0-2 mm", "beyond: sigma 0.5-3.5 mm", "beyond: noise 5 %",
+          "beyond: paper track synthesis", "beyond: hard")
+#: (label, stored name) of the protocol's sets, in its order.
+SETS = ([("(a) widened, 300 healthy", "healthy300_2800"),
+         ("(b) widened, 96 at 0.8 of c_b", "level08_2801"),
+         ("(c) mismatch 10 %, 60 healthy", "row-mismatch-10-2802")]
+        + [(f"(d) {r[8:]}, 50 healthy",
+            "row-" + "".join(c if c.isalnum() else "-" for c in r).strip("-") + "-2803")
+           for r in BEYOND])
+
+
+def verdicts(name: str) -> list[dict]:
+    """Each record's default and candidate statistic and best fault."""
+    default = scored_rows(TAG, "profiled", name)
+    path = GRID_OUT / f"{name}.json"
+    grid = {r["id"]: r for r in json.loads(path.read_text())["records"]} if path.exists() \
+        else None
+    out = []
+    for r in default:
+        g = r
+        if in_grid_gate(r["stat"]):
+            if grid is None or r["id"] not in grid:
+                raise SystemExit(f"{name}: record {r['id']} is in the gate but not grid-scored")
+            g = grid[r["id"]]
+        out.append({"failed": r["failed"], "default": (r["stat"], r["best"]),
+                    "grid": (g["stat"], g["best"]), "rescored": g is not r})
+    return out
+
+
+def counts(rows: list[dict]) -> dict:
+    h = [r for r in rows if r["failed"] == "none"]
+    f = [r for r in rows if r["failed"] != "none"]
+    out = {"n_healthy": len(h), "n_faulty": len(f), "rescored": sum(r["rescored"] for r in rows)}
+    for tag, m in (("default", M_DEFAULT), ("grid", M_GRID)):
+        out[f"fa_{tag}"] = sum(r[tag][0] > m for r in h)
+        out[f"right_{tag}"] = sum(r[tag][0] > m and r[tag][1] == r["failed"] for r in f)
+    return out
+
+
+def main() -> int:
+    lines = [f"# Healthy grid, four corners: held-out test (margins {M_DEFAULT} default, "
+             f"{M_GRID} grid)", "",
+             "| set | records | grid-scored | default | grid |", "| --- | --- | --- | --- | --- |"]
+    res = {}
+    for label, name in SETS:
+        try:
+            c = counts(verdicts(name))
+        except FileNotFoundError:
+            lines.append(f"| {label} | not scored | | | |")
+            continue
+        res[name] = c
+        if c["n_faulty"]:
+            cells = (f"right {c['right_default']}/{c['n_faulty']}",
+                     f"right {c['right_grid']}/{c['n_faulty']}")
+        else:
+            cells = (f"FA {c['fa_default']}/{c['n_healthy']}",
+                     f"FA {c['fa_grid']}/{c['n_healthy']}")
+        lines.append(f"| {label} | {c['n_healthy'] + c['n_faulty']} | {c['rescored']} | "
+                     f"{cells[0]} | {cells[1]} |")
+    rows = [n for _, n in SETS[2:] if n in res]
+    fa_d = sum(res[n]["fa_default"] for n in rows)
+    fa_g = sum(res[n]["fa_grid"] for n in rows)
+    n_h = sum(res[n]["n_healthy"] for n in rows)
+    lines += ["", f"(c) + (d): false alarms {fa_d}/{n_h} default, {fa_g}/{n_h} grid "
+              f"({len(rows)} of {len(SETS) - 2} rows scored)", ""]
+    a, b = res.get("healthy300_2800"), res.get("level08_2801")
+    checks = [("1. (a) grid FA <= 3/300 and <= default's",
+               a is not None and a["fa_grid"] <= 3 and a["fa_grid"] <= a["fa_default"]),
+              ("2. (b) grid right >= default's",
+               b is not None and b["right_grid"] >= b["right_default"]),
+              ("3. (c)+(d) grid FA <= default's",
+               len(rows) == len(SETS) - 2 and fa_g <= fa_d)]
+    lines += [f"- {text}: {'met' if ok else 'NOT met'}" for text, ok in checks]
+    lines.append(f"\nAdopted: {'yes' if all(ok for _, ok in checks) else 'no'}")
+    text = "\n".join(lines) + "\n"
+    Path("analysis/output/grid_centred_heldout.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
