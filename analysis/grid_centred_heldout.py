@@ -11,25 +11,26 @@ default's elsewhere; its margin is ``GRID_POINT_SET_MARGINS``, the default's
 
 Usage::
 
-    python analysis/grid_centred_heldout.py     # writes analysis/output/grid_centred_heldout.md
+    python analysis/grid_centred_heldout.py [--points B,B11,B12,B21,B22]
+
+writes ``analysis/output/grid_centred_heldout.md`` (all five: ``..._B+B11+B12+B21+B22.md``).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import scored_rows
-from grid_centred_pool import OUT as GRID_OUT
+from grid_centred_pool import TAG as CORNERS
+from grid_centred_pool import grid_path
 
 from damperwatch.detectors.healthy_grid import in_grid_gate
 from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, POINT_SET_MARGINS
 
-POINTS = ("B11", "B12", "B21", "B22")
-TAG = "+".join(POINTS)
-M_DEFAULT, M_GRID = POINT_SET_MARGINS[POINTS], GRID_POINT_SET_MARGINS[POINTS]
 BEYOND = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
           "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
           "beyond: cross-level 0-2 mm", "beyond: sigma 0.5-3.5 mm", "beyond: noise 5 %",
@@ -43,10 +44,10 @@ SETS = ([("(a) widened, 300 healthy", "healthy300_2800"),
            for r in BEYOND])
 
 
-def verdicts(name: str) -> list[dict]:
-    """Each record's default and candidate statistic and best fault."""
-    default = scored_rows(TAG, "profiled", name)
-    path = GRID_OUT / f"{name}.json"
+def verdicts(name: str, tag: str) -> list[dict]:
+    """Each record's default and candidate statistic and best fault (points ``tag``)."""
+    default = scored_rows(tag, "profiled", name)
+    path = grid_path(name, tag)
     grid = {r["id"]: r for r in json.loads(path.read_text())["records"]} if path.exists() \
         else None
     out = []
@@ -61,24 +62,29 @@ def verdicts(name: str) -> list[dict]:
     return out
 
 
-def counts(rows: list[dict]) -> dict:
+def counts(rows: list[dict], m_default: float, m_grid: float) -> dict:
     h = [r for r in rows if r["failed"] == "none"]
     f = [r for r in rows if r["failed"] != "none"]
     out = {"n_healthy": len(h), "n_faulty": len(f), "rescored": sum(r["rescored"] for r in rows)}
-    for tag, m in (("default", M_DEFAULT), ("grid", M_GRID)):
+    for tag, m in (("default", m_default), ("grid", m_grid)):
         out[f"fa_{tag}"] = sum(r[tag][0] > m for r in h)
         out[f"right_{tag}"] = sum(r[tag][0] > m and r[tag][1] == r["failed"] for r in f)
     return out
 
 
-def main() -> int:
-    lines = [f"# Healthy grid, four corners: held-out test (margins {M_DEFAULT} default, "
-             f"{M_GRID} grid)", "",
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", default=CORNERS.replace("+", ","))
+    points = tuple(sorted(ap.parse_args(argv).points.split(",")))
+    tag = "+".join(points)
+    m_default, m_grid = POINT_SET_MARGINS[points], GRID_POINT_SET_MARGINS[points]
+    lines = [f"# Healthy grid, {','.join(points)}: held-out test (margins {m_default} "
+             f"default, {m_grid} grid)", "",
              "| set | records | grid-scored | default | grid |", "| --- | --- | --- | --- | --- |"]
     res = {}
     for label, name in SETS:
         try:
-            c = counts(verdicts(name))
+            c = counts(verdicts(name, tag), m_default, m_grid)
         except FileNotFoundError:
             lines.append(f"| {label} | not scored | | | |")
             continue
@@ -107,7 +113,8 @@ def main() -> int:
     lines += [f"- {text}: {'met' if ok else 'NOT met'}" for text, ok in checks]
     lines.append(f"\nAdopted: {'yes' if all(ok for _, ok in checks) else 'no'}")
     text = "\n".join(lines) + "\n"
-    Path("analysis/output/grid_centred_heldout.md").write_text(text)
+    suffix = "" if tag == CORNERS else f"_{tag}"
+    Path(f"analysis/output/grid_centred_heldout{suffix}.md").write_text(text)
     print(text)
     return 0
 

@@ -16,6 +16,7 @@ scoring only near the margin:
                     found with its default verdict, below ``LOW`` as missed.
 
 The grid costs about 40 s a record here (27 bank passes), so only seed 2796 was run.
+``--points`` scores another corner set (all five: outputs prefixed with its points).
 
 Usage::
 
@@ -46,30 +47,38 @@ HEALTHY = ("healthy300_2798", "row-mismatch-10-2795", "row-beyond--mismatch-15-2
            "row-beyond--tolerances-10-2799")
 
 
-def default_rows(which: str) -> dict[int, dict]:
-    """The default's stored rows of a record set by record id (lead, se, stat, best)."""
+def default_rows(which: str, tag: str = TAG) -> dict[int, dict]:
+    """The default's stored rows of a record set by record id (lead, se, stat, best), for
+    the point set ``tag`` (names joined by "+")."""
     if which == "pool":
-        return dict(enumerate(pool_rows("B11,B12,B21,B22")[:320]))
-    return {r["id"]: r for r in scored_rows(TAG, "profiled", which)}
+        return dict(enumerate(pool_rows(tag.replace("+", ","))[:320]))
+    return {r["id"]: r for r in scored_rows(tag, "profiled", which)}
+
+
+def grid_path(name: str, tag: str = TAG) -> Path:
+    """Where the grid's rows of a record set are stored (the four corners unprefixed)."""
+    return OUT / (f"{name}.json" if tag == TAG else f"{tag}_{name}.json")
 
 
 def _both(name: str) -> tuple[dict[int, dict], dict[int, dict]]:
     """A record set's default rows and its grid-scored rows, by record id."""
-    grid = json.loads((OUT / f"{name}.json").read_text())["records"]
+    grid = json.loads(grid_path(name).read_text())["records"]
     return default_rows(name), {r["id"]: r for r in grid}
 
 
-def run(which: str, cache: Path, **row) -> None:
+def run(which: str, cache: Path, points: tuple[str, ...] = tuple(TAG.split("+")),
+        **row) -> None:
     """Grid-score the records of ``which`` (``row:NAME`` with ``seed``, ``n_healthy`` and
     ``n_per_cell``: a ``stress_table.py`` row) that the default puts near the margin."""
     name = which
     if which.startswith("row:"):
         slug = "".join(c if c.isalnum() else "-" for c in which[4:]).strip("-")
         name = f"row-{slug}-{row['seed']}"
-    base = default_rows(name)
+    tag = "+".join(points)
+    base = default_rows(name, tag)
     want = {i for i, r in base.items()
             if r["stat"] > LOW and (r["failed"] == "none" or r["stat"] <= HIGH)}
-    det = GridCentred(margin=0.0).fit(None)
+    det = GridCentred(points=points, margin=0.0).fit(None)
     out = []
     for i, rec in records(which, cache, 0, 1, **row):
         if i not in want:
@@ -83,7 +92,7 @@ def run(which: str, cache: Path, **row) -> None:
                     "failed": rec.metadata["labels"]["failed"]})
         print(json.dumps(out[-1]), flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / f"{name}.json").write_text(json.dumps({"records_set": which, "low": LOW,
+    grid_path(name, tag).write_text(json.dumps({"records_set": which, "low": LOW,
                                                    "high": HIGH, "records": out}))
 
 
@@ -119,6 +128,7 @@ def report() -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--records", default="pool")
+    ap.add_argument("--points", default=TAG.replace("+", ","))
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--seed", type=int, default=0, help="with row:NAME")
     ap.add_argument("--n-healthy", type=int, default=50, help="with row:NAME")
@@ -131,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     row = {}
     if args.records.startswith("row:"):
         row = {"seed": args.seed, "n_healthy": args.n_healthy, "n_per_cell": args.n_per_cell}
-    run(args.records, Path(args.cache), **row)
+    run(args.records, Path(args.cache), tuple(args.points.split(",")), **row)
     return 0
 
 

@@ -19,12 +19,9 @@ Usage::
 
 from __future__ import annotations
 
-import itertools
 import json
 import sys
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stress_table import load_records, row_specs
@@ -33,23 +30,16 @@ from damperwatch.datasets.conditions import widened_specs
 from damperwatch.detectors.kalman import KalmanDetector
 
 CACHE = Path("/tmp/damperwatch-stress-cache")
-STEP = 0.075
-#: Centres (c_b, k_b, m_b, J_btheta), relative to Table 1.
-CENTRES = [np.array([a, b, c, 0.0]) for a, b, c in itertools.product((-STEP, 0.0, STEP),
-                                                                      repeat=3)]
 FAULTY_2796 = (54, 69, 95, 16, 64, 4, 94, 85, 7, 53, 75, 12)
 
 
 class GridCentred(KalmanDetector):
-    """The default bank run at every centre of ``CENTRES`` (a probe, not a detector)."""
+    """Every record scored by the healthy grid (``KalmanDetector._grid_profile``, which
+    this probe's own loop over the 27 centres became, bit for bit), whatever its default
+    statistic: a probe, not a detector."""
 
-    def _segment_profile(self, y, start, speed_kmh, fs, family=True):
-        passes = []
-        for centre in CENTRES:
-            c = None if not np.any(centre) else centre
-            track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, c)
-            passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
-        return self._combined(passes)
+    def _segment_profile(self, y, start, speed_kmh, fs, family=True, grid=False):
+        return self._grid_profile(y, start, speed_kmh, fs, family)
 
 
 def main() -> int:
