@@ -47,6 +47,8 @@ SETS = ([("(a) widened, 300 healthy", "healthy300_2800"),
 def verdicts(name: str, tag: str) -> list[dict]:
     """Each record's default and candidate statistic and best fault (points ``tag``)."""
     default = scored_rows(tag, "profiled", name)
+    if not default:
+        raise FileNotFoundError(name)
     path = grid_path(name, tag)
     grid = {r["id"]: r for r in json.loads(path.read_text())["records"]} if path.exists() \
         else None

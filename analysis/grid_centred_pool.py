@@ -60,10 +60,22 @@ def grid_path(name: str, tag: str = TAG) -> Path:
     return OUT / (f"{name}.json" if tag == TAG else f"{tag}_{name}.json")
 
 
-def _both(name: str) -> tuple[dict[int, dict], dict[int, dict]]:
+def _both(name: str, tag: str = TAG) -> tuple[dict[int, dict], dict[int, dict]]:
     """A record set's default rows and its grid-scored rows, by record id."""
-    grid = json.loads(grid_path(name).read_text())["records"]
-    return default_rows(name), {r["id"]: r for r in grid}
+    grid = json.loads(grid_path(name, tag).read_text())["records"]
+    return default_rows(name, tag), {r["id"]: r for r in grid}
+
+
+def pool_margins(tag: str = TAG) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """The pool's margin by default and under the grid's rule (grid-scored above ``LOW``,
+    the default elsewhere), and both statistics, shape (640,)."""
+    old, new = [], []
+    for which in ("pool", "pool2"):
+        base, grid = _both(which, tag)
+        old += [r["stat"] for r in base.values()]
+        new += [grid.get(i, r)["stat"] for i, r in base.items()]
+    old, new = np.array(old), np.array(new)
+    return pool_margin(old), pool_margin(new), old, new
 
 
 def run(which: str, cache: Path, points: tuple[str, ...] = tuple(TAG.split("+")),
@@ -97,16 +109,15 @@ def run(which: str, cache: Path, points: tuple[str, ...] = tuple(TAG.split("+"))
 
 
 def report() -> str:
-    old, new = [], []
-    for which in ("pool", "pool2"):
-        base, grid = _both(which)
-        old += [r["stat"] for r in base.values()]
-        new += [grid.get(i, r)["stat"] for i, r in base.items()]
-    old, new = np.array(old), np.array(new)
-    m_old, m_new = pool_margin(old), pool_margin(new)
-    lines = [f"pool of {new.size}: margin {m_old:.4f} (default) -> {m_new:.4f} (grid where "
-             f"the default is above {LOW}); largest {np.sort(old)[-3:][::-1].round(4)} -> "
-             f"{np.sort(new)[-3:][::-1].round(4)}"]
+    lines = []
+    for tag in (TAG, "B+" + TAG):
+        if not grid_path("pool2", tag).exists():
+            continue
+        m_old, m_new, old, new = pool_margins(tag)
+        lines.append(f"{tag} pool of {new.size}: margin {m_old:.4f} (default) -> {m_new:.4f} "
+                     f"(grid where the default is above {LOW}); largest "
+                     f"{np.sort(old)[-3:][::-1].round(4)} -> {np.sort(new)[-3:][::-1].round(4)}")
+    m_old, m_new, _, _ = pool_margins(TAG)
     base, grid = _both("level08_2796")
     right_old = sum(r["stat"] > m_old and r["best"] == r["failed"] for r in base.values())
     right_new = sum(g["stat"] > m_new and g["best"] == g["failed"]

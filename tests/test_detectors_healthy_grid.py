@@ -83,9 +83,10 @@ def test_margin_follows_the_grid_table_and_refuses_the_speed_margins():
     assert KalmanDetector(healthy_grid=False).fit(None).margin_ == \
         POINT_SET_MARGINS[tuple(sorted(CORNERS4))]
     # A set with no grid margin keeps its flat one; a given margin wins.
-    five = ("B", *CORNERS4)
-    assert KalmanDetector(points=five, healthy_grid=True).fit(None).margin_ == \
-        POINT_SET_MARGINS[tuple(sorted(five))]
+    three = ("B", "B11", "B22")
+    assert three not in GRID_POINT_SET_MARGINS
+    assert KalmanDetector(points=three, healthy_grid=True).fit(None).margin_ == \
+        POINT_SET_MARGINS[three]
     assert KalmanDetector(healthy_grid=True, margin=0.03).fit(None).margin_ == 0.03
     with pytest.raises(ParameterError, match="healthy_grid=False"):
         KalmanDetector(healthy_grid=True, speed_margin=True).fit(None)

@@ -116,6 +116,7 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
 #: record inside ``GRID_GATE`` scored by the grid (``analysis/grid_centred_pool.py``).
 GRID_POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B11', 'B12', 'B21', 'B22'): 0.0101,  # 640 records, seeds 800, 801, 810, 811
+    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0134,  # 640 records, seeds 800, 801, 810, 811
 }
 
 
