@@ -50,13 +50,12 @@ def verdicts(name: str, tag: str) -> list[dict]:
     if not default:
         raise FileNotFoundError(name)
     path = grid_path(name, tag)
-    grid = {r["id"]: r for r in json.loads(path.read_text())["records"]} if path.exists() \
-        else None
+    grid = {r["id"]: r for r in json.loads(path.read_text())["records"]}  # may be missing
     out = []
     for r in default:
         g = r
         if in_grid_gate(r["stat"]):
-            if grid is None or r["id"] not in grid:
+            if r["id"] not in grid:
                 raise SystemExit(f"{name}: record {r['id']} is in the gate but not grid-scored")
             g = grid[r["id"]]
         out.append({"failed": r["failed"], "default": (r["stat"], r["best"]),

@@ -12,6 +12,7 @@ import pytest
 
 from damperwatch.detectors.kalman import DEFAULT_MARGINS, KalmanDetector
 from damperwatch.detectors.point_margins import (
+    GRID_POINT_SET_MARGINS,
     MIN_EXCEEDANCES,
     POINT_SET_MARGINS,
     TAIL_FRACTION,
@@ -128,8 +129,10 @@ def test_detector_takes_the_table_for_its_points_and_the_count_rule_otherwise(mo
     pair = ("B21", "B")
     det = KalmanDetector(points=pair).fit(None)
     assert det.margin_ == POINT_SET_MARGINS[point_set_key(pair)]
-    corners = KalmanDetector().fit(None)
+    corners = KalmanDetector(healthy_grid=False).fit(None)
     assert corners.margin_ == POINT_SET_MARGINS[point_set_key(corners.points_)]
+    grid = KalmanDetector().fit(None)  # the four corners decide with the healthy grid
+    assert grid.margin_ == GRID_POINT_SET_MARGINS[point_set_key(grid.points_)]
     assert KalmanDetector(points=pair, margin=0.1).fit(None).margin_ == 0.1
     # A set the table lacks falls back on the number of points.
     monkeypatch.delitem(POINT_SET_MARGINS, point_set_key(pair))

@@ -129,11 +129,13 @@ def test_detector_uses_its_sets_speed_margin_if_asked_and_no_margin_is_given(
     assert table_speed_margin(points[::-1]) is high
     # Opt-in: the flat margin by default.
     assert KalmanDetector(points=points).fit(None).margin_curve_ is None
-    det = KalmanDetector(points=points, speed_margin=True).fit(None)
+    # (The speed margins were set without the healthy grid.)
+    det = KalmanDetector(points=points, speed_margin=True, healthy_grid=False).fit(None)
     assert det.margin_curve_ is high
     # 90 km/h, three quarters of the way from 60 to 100 km/h: location 5, spread 1.75.
     assert det.decision_margin([record])[0] == pytest.approx(5.0 + 1.75)
-    given = KalmanDetector(points=points, margin=0.01, speed_margin=True).fit(None)
+    given = KalmanDetector(points=points, margin=0.01, speed_margin=True,
+                           healthy_grid=False).fit(None)
     assert given.margin_curve_ is None and given.decision_margin([record])[0] == 0.01
     # The verdict follows the margin in use: none above a margin of 6.75 per sample, a
     # failed damper (whatever it is) with one far below the statistic.
@@ -141,5 +143,5 @@ def test_detector_uses_its_sets_speed_margin_if_asked_and_no_margin_is_given(
     assert det.detect([record])[0].damper == "none"
     low = dataclasses.replace(high, location=np.full(3, stat - 10.0))
     monkeypatch.setitem(speed_margins.SPEED_MARGINS, point_set_key(points), low)
-    assert KalmanDetector(points=points, speed_margin=True).fit(None).detect(
-        [record])[0].damper != "none"
+    assert KalmanDetector(points=points, speed_margin=True, healthy_grid=False).fit(
+        None).detect([record])[0].damper != "none"
