@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import scored_rows
 from grid_centred_pool import TAG as CORNERS
 from grid_centred_pool import grid_path
+from scipy.stats import beta
 
 from damperwatch.detectors.healthy_grid import in_grid_gate
 from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, POINT_SET_MARGINS
@@ -42,6 +43,11 @@ SETS = ([("(a) widened, 300 healthy", "healthy300_2800"),
         + [(f"(d) {r[8:]}, 50 healthy",
             "row-" + "".join(c if c.isalnum() else "-" for c in r).strip("-") + "-2803")
            for r in BEYOND])
+
+
+#: Held out for the grid too, but not part of the protocol: seed 2797 at 0.8 of c_b, scored
+#: without the grid the stop before (never used to set or choose it).
+EXTRA = [("(extra) widened, 96 at 0.8 of c_b, seed 2797", "level08_2797")]
 
 
 def verdicts(name: str, tag: str) -> list[dict]:
@@ -83,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
              f"default, {m_grid} grid)", "",
              "| set | records | grid-scored | default | grid |", "| --- | --- | --- | --- | --- |"]
     res = {}
-    for label, name in SETS:
+    for label, name in SETS + EXTRA:
         try:
             c = counts(verdicts(name, tag), m_default, m_grid)
         except FileNotFoundError:
@@ -99,12 +105,19 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f"| {label} | {c['n_healthy'] + c['n_faulty']} | {c['rescored']} | "
                      f"{cells[0]} | {cells[1]} |")
     rows = [n for _, n in SETS[2:] if n in res]
+    a, b, b2 = (res.get(n) for n in ("healthy300_2800", "level08_2801", "level08_2797"))
+    if b and b2:
+        k = b["right_grid"] + b2["right_grid"]
+        n = b["n_faulty"] + b2["n_faulty"]
+        lo, hi = beta.ppf(0.025, k, n - k + 1), beta.ppf(0.975, k + 1, n - k)
+        k0 = b["right_default"] + b2["right_default"]
+        lines += ["", f"At 0.8 of c_b, seeds 2801 + 2797: grid {k}/{n} = {k / n:.1%} (exact 95 % "
+                  f"interval {lo:.1%}-{hi:.1%}); default {k0}/{n}"]
     fa_d = sum(res[n]["fa_default"] for n in rows)
     fa_g = sum(res[n]["fa_grid"] for n in rows)
     n_h = sum(res[n]["n_healthy"] for n in rows)
     lines += ["", f"(c) + (d): false alarms {fa_d}/{n_h} default, {fa_g}/{n_h} grid "
               f"({len(rows)} of {len(SETS) - 2} rows scored)", ""]
-    a, b = res.get("healthy300_2800"), res.get("level08_2801")
     checks = [("1. (a) grid FA <= 3/300 and <= default's",
                a is not None and a["fa_grid"] <= 3 and a["fa_grid"] <= a["fa_default"]),
               ("2. (b) grid right >= default's",
