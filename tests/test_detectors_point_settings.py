@@ -85,7 +85,7 @@ def _short(damper=None, seed=3, speed=120.0):
 
 @pytest.mark.parametrize("points, spelled", [
     (("B11", "B12", "B21", "B22"), {**CORNER_SET_SETTINGS, "healthy_grid": True}),
-    (("B", "B11", "B12", "B21", "B22"), CORNER_SET_SETTINGS),
+    (("B", "B11", "B12", "B21", "B22"), {**CORNER_SET_SETTINGS, "healthy_grid": True}),
     (("B", "B11", "B22"), DEFAULT_POINT_SETTINGS)])
 def test_three_or_more_points_score_exactly_as_their_settings_spelled_out(points, spelled):
     """The default bank is the bank with its point set's settings spelled out: the same

@@ -69,10 +69,11 @@ CORNER_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"),
 #: The settings of ``CORNER_SETS``.
 CORNER_SET_SETTINGS: dict[str, float | bool | str] = {**DEFAULT_POINT_SETTINGS,
                                                       "second_pass_delay": "profiled"}
-#: The sets that decide with the healthy grid by default (sorted names): the four corners,
-#: adopted on fresh seeds 2800-2803 by a protocol written before they were scored
-#: (``analysis/output/grid_centred_protocol.md``, ``docs/evaluation.md``).
-GRID_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"),)
+#: The sets that decide with the healthy grid by default (sorted names): the four corners
+#: and all five points, each adopted on fresh seeds 2800-2803 by a protocol written before
+#: they were scored (``analysis/output/grid_centred_protocol.md``, ``docs/evaluation.md``).
+GRID_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"),
+                                          ("B", "B11", "B12", "B21", "B22"))
 
 
 def point_set_settings(points: Sequence[str]) -> dict[str, float | bool | str]:
