@@ -18,13 +18,18 @@ at the bogie the last pass's healthy profile found (its common terms relative to
 rounded to ``RECENTRE_STEP``), up to ``MAX_PASSES`` passes, until the centre stops moving;
 the centres are printed.  A diagnosis, not a tuning: nothing here sets a default.
 
+``--targets beyond2803`` scores instead the one healthy bogie behind every false alarm of
+the ``beyond`` rows of seed 2803 under the healthy grid (record 11, in its ``hard`` row),
+the bank without the grid throughout.
+
 Usage::
 
-    nice -n 10 python analysis/box_corner_false_alarms.py
+    nice -n 10 python analysis/box_corner_false_alarms.py [--targets beyond2803]
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import sys
@@ -54,7 +59,7 @@ class Recentred(KalmanDetector):
 
     centres: ClassVar[list] = []
 
-    def _segment_profile(self, y, start, speed_kmh, fs, family=True):
+    def _segment_profile(self, y, start, speed_kmh, fs, family=True, grid=False):
         track = self._track_profile(y, start, self._speed(speed_kmh), fs, family)
         passes = [self._bank_profile(y, start, speed_kmh, fs, track, None)]
         centre = np.zeros(len(_COMMON))
@@ -83,12 +88,28 @@ def _true_params(labels: dict) -> dict[str, float]:
             if k.startswith("param_") and k[6:] in nominal}
 
 
-def main() -> int:
-    targets = [("mismatch 10 %, seed 2795", lambda: load_records(
-                    [sp for sp in row_specs("mismatch 10 %", 60, 2, 2795) if sp.n_records],
-                    CACHE, 1), (21, 47, 3)),
-               ("widened, seed 2798", lambda: load_records(widened_specs(300, 0, 2798),
-                                                           CACHE, 1), (19, 231, 0))]
+def _row(name: str, n_healthy: int, seed: int):
+    return lambda: load_records([sp for sp in row_specs(name, n_healthy, 0, seed)
+                                 if sp.n_records], CACHE, 1)
+
+
+#: (name, records, ids) per ``--targets`` choice, and its output file.
+TARGETS = {
+    "box": ([("mismatch 10 %, seed 2795", lambda: load_records(
+                [sp for sp in row_specs("mismatch 10 %", 60, 2, 2795) if sp.n_records],
+                CACHE, 1), (21, 47, 3)),
+             ("widened, seed 2798", lambda: load_records(widened_specs(300, 0, 2798),
+                                                         CACHE, 1), (19, 231, 0))],
+            "box_corner_false_alarms.json"),
+    "beyond2803": ([("beyond: hard, seed 2803", _row("beyond: hard", 50, 2803), (11, 0))],
+                   "box_corner_false_alarms_beyond2803.json"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--targets", choices=tuple(TARGETS), default="box")
+    targets, filename = TARGETS[ap.parse_args(argv).targets]
     out = []
     for name, load, ids in targets:
         recs = load()
@@ -100,17 +121,18 @@ def main() -> int:
             row = {"records": name, "id": i, "speed_kmh": float(rec.speed_kmh)}
             for case, names in cases.items():
                 params = BogieParameters(**{k: true[k] for k in names}) if names else None
-                det = KalmanDetector(params=params).fit(None)
+                det = KalmanDetector(params=params, healthy_grid=False).fit(None)
                 stat = float(det.decision_statistic([rec])[0])
                 row[case] = stat
                 row["margin"] = det.margin_
             Recentred.centres = []
-            row["recentred"] = float(Recentred().fit(None).decision_statistic([rec])[0])
+            row["recentred"] = float(Recentred(healthy_grid=False).fit(None)
+                                     .decision_statistic([rec])[0])
             row["centres"] = Recentred.centres
             row["true_profiled"] = [true[k] / getattr(BogieParameters(), k) - 1 for k in PROFILED]
             out.append(row)
             print(json.dumps(row), flush=True)
-    Path("analysis/output/box_corner_false_alarms.json").write_text(json.dumps(out, indent=1))
+    Path("analysis/output", filename).write_text(json.dumps(out, indent=1))
     return 0
 
 

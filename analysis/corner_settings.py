@@ -103,7 +103,10 @@ def records(which: str, cache: Path, part: int, parts: int, seed: int = 0,
 
 def run(points: tuple[str, ...], step: str, which: str, out: Path, cache: Path,
         part: int, parts: int, **row) -> None:
-    det = KalmanDetector(points=points, margin=0.0, **STEPS[step]).fit(None)
+    # Every step is the bank without the healthy grid (which grid_centred_pool.py runs on
+    # the records these rows put in its gate).
+    det = KalmanDetector(points=points, margin=0.0, healthy_grid=False,
+                         **STEPS[step]).fit(None)
     rows = []
     start = time.perf_counter()
     for i, rec in records(which, cache, part, parts, **row):

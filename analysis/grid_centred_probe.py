@@ -50,7 +50,7 @@ def main() -> int:
     targets = ([("2795 mismatch 10 %", i, m10[i]) for i in (21, 47, 3)]
                + [("2798 widened", i, wid[i]) for i in (19, 231, 0)]
                + [("2796 at 0.8", i, lv8[i]) for i in FAULTY_2796])
-    default, grid = KalmanDetector().fit(None), GridCentred().fit(None)
+    default, grid = KalmanDetector(healthy_grid=False).fit(None), GridCentred().fit(None)
     out = []
     for name, i, rec in targets:
         row = {"records": name, "id": i, "failed": rec.metadata["labels"]["failed"],

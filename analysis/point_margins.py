@@ -188,7 +188,10 @@ def main(argv: list[str] | None = None) -> int:
             continue
         key = ",".join(points)
         start = time.perf_counter()
-        det = KalmanDetector(points=points, margin=0.0, **settings).fit(None)
+        # POINT_SET_MARGINS is the bank without the healthy grid (its pools under the
+        # grid's rule: grid_centred_pool.py).
+        det = KalmanDetector(points=points, margin=0.0, healthy_grid=False,
+                             **settings).fit(None)
         prof = det._scan(records)  # lead and its standard error kept apart, to replay rules
         lead, se = det._lead_and_se(prof)
         stat = lead - det.gap_sigmas * se
