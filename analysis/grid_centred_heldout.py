@@ -64,7 +64,8 @@ def verdicts(name: str, tag: str) -> list[dict]:
             if r["id"] not in grid:
                 raise SystemExit(f"{name}: record {r['id']} is in the gate but not grid-scored")
             g = grid[r["id"]]
-        out.append({"failed": r["failed"], "default": (r["stat"], r["best"]),
+        out.append({"failed": r["failed"], "level": r.get("level"),
+                    "default": (r["stat"], r["best"]),
                     "grid": (g["stat"], g["best"]), "rescored": g is not r})
     return out
 
@@ -77,6 +78,39 @@ def counts(rows: list[dict], m_default: float, m_grid: float) -> dict:
         out[f"fa_{tag}"] = sum(r[tag][0] > m for r in h)
         out[f"right_{tag}"] = sum(r[tag][0] > m and r[tag][1] == r["failed"] for r in f)
     return out
+
+
+#: The nine reference rows of seed 2795 (60 healthy and 2 per damper and level each),
+#: scored without the grid the stop before; the mismatch-10 % row's healthy records were
+#: probed for the grid (seen), the rest never used to set or choose it.
+REFERENCE = ("mismatch 0 %", "mismatch 5 %", "mismatch 10 %", "no cross-level",
+             "speed error 3 %", "speed error 5 %", "100 Hz", "500 m", "5 km")
+
+
+def reference_table(tag: str, m_default: float, m_grid: float) -> list[str]:
+    """Markdown rows: per reference row, right damper per level and false alarms, default
+    against grid."""
+    lines = ["| row (seed 2795) | grid-scored | right at 0 / 0.2 / 0.4 / 0.6 / 0.8, default | "
+             "grid | false alarms, default | grid |", "| --- | --- | --- | --- | --- | --- |"]
+    for row in REFERENCE:
+        name = "row-" + "".join(c if c.isalnum() else "-" for c in row).strip("-") + "-2795"
+        try:
+            v = verdicts(name, tag)
+        except FileNotFoundError:
+            lines.append(f"| {row} | not scored | | | | |")
+            continue
+        cells = []
+        for key, m in (("default", m_default), ("grid", m_grid)):
+            right = []
+            for lv in (0.0, 0.2, 0.4, 0.6, 0.8):
+                f = [r for r in v if r["failed"] != "none" and abs(r["level"] - lv) < 1e-9]
+                right.append(f"{sum(r[key][0] > m and r[key][1] == r['failed'] for r in f)}")
+            h = [r for r in v if r["failed"] == "none"]
+            cells.append((" / ".join(right) + f" of {len(f)}",
+                          f"{sum(r[key][0] > m for r in h)}/{len(h)}"))
+        lines.append(f"| {row} | {sum(r['rescored'] for r in v)} | {cells[0][0]} | "
+                     f"{cells[1][0]} | {cells[0][1]} | {cells[1][1]} |")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
                len(rows) == len(SETS) - 2 and fa_g <= fa_d)]
     lines += [f"- {text}: {'met' if ok else 'NOT met'}" for text, ok in checks]
     lines.append(f"\nAdopted: {'yes' if all(ok for _, ok in checks) else 'no'}")
+    lines += ["", "Reference rows, held out for the grid (outside the protocol):", "",
+              *reference_table(tag, m_default, m_grid)]
     text = "\n".join(lines) + "\n"
     suffix = "" if tag == CORNERS else f"_{tag}"
     Path(f"analysis/output/grid_centred_heldout{suffix}.md").write_text(text)
