@@ -13,9 +13,8 @@ its best fit over the 27, the failed dampers as much as the healthy bogie.
 
 It runs 27 banks: 10.6 s against 0.92 s warm for a 2 km record at 140 km/h and 500 Hz
 (``benchmarks/bench_detectors.py --only grid``, 11.6x: one grid centre is one bank pass,
-the default runs several), so
-it runs only where it can change the decision: on a record whose default statistic lies in
-``GRID_GATE``.  Below it the record is healthy by a wide margin; above it a damper has
+the default runs several), so it runs only where it can change the decision: on a
+record whose default statistic lies in ``GRID_GATE``.  Below it the record is healthy by a wide margin; above it a damper has
 failed by a wide margin (the grid moved the 0.8 faults probed by at most 0.04).  The
 margin of a point set decided this way is set on its pool under the same rule
 (``point_margins.GRID_POINT_SET_MARGINS``; ``analysis/grid_centred_pool.py``).
