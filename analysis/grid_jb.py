@@ -1,0 +1,211 @@
+"""The healthy grid with J_btheta refined at its best centre: scored near the margin.
+
+The candidate (``GridJb``): the bank at the grid's 27 centres, then two more passes at
+the healthy bogie's best centre with J_btheta at -7.5 % and +7.5 % of Table 1; every
+hypothesis keeps its best fit over the 29 passes (the failed dampers as much as the
+healthy bogie).  Lead: ``grid_refine_probe.py`` (seen records: the beyond rows' one
+false-alarm bogie 0.087 -> -0.008; the probed 0.8 faults unmoved).
+
+Each record whose default statistic lies in the grid's gate (``GRID_GATE``) is scored
+once; the grid's own statistic falls out of the same passes and is stored beside the
+candidate's (a check against ``grid_centred_pool.py`` where both exist).  Record sets
+as in ``corner_settings.py`` (``pool``, ``pool2``, ``level08_SEED``, ``healthyN_SEED``,
+``row:NAME`` with ``--seed``, ``--n-healthy``, ``--n-per-cell``); ``--report`` gives the
+candidate's pool margin under the grid's rule and the pre-declared test
+(``analysis/output/grid_jb_protocol.md``).
+
+Usage::
+
+    nice -n 10 python analysis/grid_jb.py --points B11,B12,B21,B22 --records pool
+    python analysis/grid_jb.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import beta
+from threadpoolctl import threadpool_limits
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from corner_settings import FAULTS, records
+from grid_centred_pool import default_rows
+
+from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_STEP, in_grid_gate
+from damperwatch.detectors.kalman import KalmanDetector, _best_fits, _Profile
+from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, pool_margin
+
+OUT = Path("analysis/output/grid_jb")
+CORNERS, FIVE = "B11+B12+B21+B22", "B+B11+B12+B21+B22"
+#: J_btheta steps (relative to Table 1) of the refinement at the best grid centre.
+JB_STEPS = (-GRID_STEP, GRID_STEP)
+
+
+class GridJb(KalmanDetector):
+    """Every record scored by the grid and by the candidate; ``last`` holds both
+    profiles of the last segment scored (a probe class, not a detector)."""
+
+    last: dict
+
+    def _segment_profile(self, y, start, speed_kmh, fs, family=True, grid=False):
+        v = self._speed(speed_kmh)
+        passes = []
+        for centre in GRID_CENTRES:
+            c = centre if np.any(centre) else None
+            track = self._track_profile(y, start, v, fs, family, c)
+            passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
+        _, source = _best_fits([p for p, _ in passes])
+        best = passes[source[0]][1].centre  # the healthy bogie's best centre
+        best = np.zeros(4) if best is None else np.asarray(best)
+        extra = []
+        for step in JB_STEPS:
+            c = best + np.array([0.0, 0.0, 0.0, step])
+            track = self._track_profile(y, start, v, fs, family, c)
+            extra.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
+        self.last = {"grid": self._combined(passes), "jb": self._combined(passes + extra)}
+        return self.last["jb"]
+
+
+def _stat(det: KalmanDetector, prof: _Profile) -> tuple[float, str]:
+    p = _Profile(*(np.stack([getattr(prof, f)]) for f in _Profile.__annotations__))
+    lead, se = det._lead_and_se(p)
+    return float(lead[0] - 3 * se[0]), FAULTS[int(np.argmax(det._class_ll(p.ll)[0, 1:]))]
+
+
+def set_name(which: str, seed: int = 0) -> str:
+    if which.startswith("row:"):
+        slug = "".join(c if c.isalnum() else "-" for c in which[4:]).strip("-")
+        return f"row-{slug}-{seed}"
+    return which
+
+
+def path(name: str, tag: str) -> Path:
+    return OUT / f"{tag}_{name}.json"
+
+
+def run(which: str, cache: Path, points: tuple[str, ...], **row) -> None:
+    """Score the gated records of ``which`` by the grid and the candidate."""
+    tag = "+".join(points)
+    name = set_name(which, row.get("seed", 0))
+    base = default_rows(name, tag)
+    want = {i for i, r in base.items() if in_grid_gate(r["stat"])}
+    det = GridJb(points=points, margin=0.0).fit(None)
+    out = []
+    for i, rec in records(which, cache, 0, 1, **row):
+        if i not in want:
+            continue
+        if rec.speed_trace is not None:
+            raise SystemExit(f"{name}: record {i} has a speed trace; this probe scores one "
+                             "constant-speed segment")
+        with threadpool_limits(limits=1, user_api="blas"):
+            det._record_profile(rec, True)
+        g, j = _stat(det, det.last["grid"]), _stat(det, det.last["jb"])
+        out.append({"id": i, "failed": rec.metadata["labels"]["failed"],
+                    "grid": g[0], "grid_best": g[1], "jb": j[0], "jb_best": j[1]})
+        print(json.dumps(out[-1]), flush=True)
+    OUT.mkdir(parents=True, exist_ok=True)
+    path(name, tag).write_text(json.dumps({"records_set": which, "records": out}))
+
+
+def rows(name: str, tag: str) -> list[dict]:
+    """Per record of a set: the default's, the grid's and the candidate's statistic and
+    best fault (the default's outside the gate)."""
+    base = default_rows(name, tag)
+    scored = {r["id"]: r for r in json.loads(path(name, tag).read_text())["records"]}
+    out = []
+    for i, r in base.items():
+        s = scored.get(i)
+        if in_grid_gate(r["stat"]) and s is None:
+            raise SystemExit(f"{name}: record {i} is in the gate but not scored")
+        d = (r["stat"], r["best"])
+        out.append({"failed": r["failed"], "default": d,
+                    "grid": (s["grid"], s["grid_best"]) if s else d,
+                    "jb": (s["jb"], s["jb_best"]) if s else d})
+    return out
+
+
+def pool_margins(tag: str) -> dict[str, float]:
+    """The pool's margin under each rule (scored in the gate, the default elsewhere)."""
+    stats = {"grid": [], "jb": []}
+    for which in ("pool", "pool2"):
+        for r in rows(which, tag):
+            for k in stats:
+                stats[k].append(r[k][0])
+    return {k: pool_margin(np.array(v)) for k, v in stats.items()}
+
+
+def report() -> str:
+    lines = []
+    for tag in (CORNERS, FIVE):
+        if not path("pool2", tag).exists():
+            continue
+        m = pool_margins(tag)
+        lines.append(f"{tag}: pool of 640 margin grid {m['grid']:.4f} (tabled "
+                     f"{GRID_POINT_SET_MARGINS[tuple(tag.split('+'))]:.4f}), candidate "
+                     f"{m['jb']:.4f}")
+        for label, names in PROTOCOL:
+            present = [n for n in names if path(n, tag).exists()]
+            if not present:
+                continue
+            count = {"grid": [0, 0], "jb": [0, 0]}
+            for n in present:
+                for r in rows(n, tag):
+                    for k in count:
+                        s, b = r[k]
+                        if r["failed"] == "none":
+                            count[k][0] += s > m[k]
+                        else:
+                            count[k][0] += s > m[k] and b == r["failed"]
+                        count[k][1] += 1
+            what = "right" if label.startswith("(b)") else "false alarms"
+            lo = ""
+            if label.startswith("(b)"):
+                k, n = count["jb"]
+                lo = f" (candidate interval {beta.ppf(0.025, k, n - k + 1):.1%}-" \
+                     f"{beta.ppf(0.975, k + 1, n - k):.1%})"
+            lines.append(f"  {label}: {what} grid {count['grid'][0]}/{count['grid'][1]}, "
+                         f"candidate {count['jb'][0]}/{count['jb'][1]}{lo}"
+                         f" [{len(present)} of {len(names)} sets scored]")
+    return "\n".join(lines)
+
+
+BEYOND = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
+          "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
+          "beyond: cross-level 0-2 mm", "beyond: sigma 0.5-3.5 mm", "beyond: noise 5 %",
+          "beyond: paper track synthesis", "beyond: hard")
+#: The pre-declared test's sets (``analysis/output/grid_jb_protocol.md``).
+PROTOCOL = [("(a) widened, 300 healthy, seed 2806", ["healthy300_2806"]),
+            ("(b) widened, 96 at 0.8 of c_b, seed 2807", ["level08_2807"]),
+            ("(c) mismatch 10 %, 60 healthy, seed 2808", ["row-mismatch-10-2808"]),
+            ("(d) ten beyond rows, 50 healthy each, seed 2809",
+             [set_name("row:" + r, 2809) for r in BEYOND])]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--records", default="pool")
+    ap.add_argument("--points", default=CORNERS.replace("+", ","))
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--seed", type=int, default=0, help="with row:NAME")
+    ap.add_argument("--n-healthy", type=int, default=50, help="with row:NAME")
+    ap.add_argument("--n-per-cell", type=int, default=0, help="with row:NAME")
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args(argv)
+    if args.report:
+        text = report()
+        print(text)
+        (OUT / "report.txt").write_text(text + "\n")
+        return 0
+    row = {}
+    if args.records.startswith("row:"):
+        row = {"seed": args.seed, "n_healthy": args.n_healthy, "n_per_cell": args.n_per_cell}
+    run(args.records, Path(args.cache), tuple(args.points.split(",")), **row)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
