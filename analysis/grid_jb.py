@@ -50,8 +50,10 @@ class GridJb(KalmanDetector):
     profiles of the last segment scored (a probe class, not a detector)."""
 
     last: dict
+    segments: int = 0
 
     def _segment_profile(self, y, start, speed_kmh, fs, family=True, grid=False):
+        self.segments += 1
         v = self._speed(speed_kmh)
         passes = []
         for centre in GRID_CENTRES:
@@ -98,11 +100,12 @@ def run(which: str, cache: Path, points: tuple[str, ...], **row) -> None:
     for i, rec in records(which, cache, 0, 1, **row):
         if i not in want:
             continue
-        if rec.speed_trace is not None:
-            raise SystemExit(f"{name}: record {i} has a speed trace; this probe scores one "
-                             "constant-speed segment")
+        det.segments = 0
         with threadpool_limits(limits=1, user_api="blas"):
             det._record_profile(rec, True)
+        if det.segments != 1:
+            raise SystemExit(f"{name}: record {i} was cut into {det.segments} segments; this "
+                             "probe keeps one constant-speed segment's profiles")
         g, j = _stat(det, det.last["grid"]), _stat(det, det.last["jb"])
         out.append({"id": i, "failed": rec.metadata["labels"]["failed"],
                     "grid": g[0], "grid_best": g[1], "jb": j[0], "jb_best": j[1]})
