@@ -47,7 +47,9 @@ SETS = ([("(a) widened, 300 healthy", "healthy300_2800"),
 
 #: Held out for the grid too, but not part of the protocol: seed 2797 at 0.8 of c_b, scored
 #: without the grid the stop before (never used to set or choose it).
-EXTRA = [("(extra) widened, 96 at 0.8 of c_b, seed 2797", "level08_2797")]
+EXTRA = [("(extra) widened, 96 at 0.8 of c_b, seed 2797", "level08_2797"),
+         ("(addendum 2) widened, 96 at 0.8 of c_b, seed 2804", "level08_2804"),
+         ("(addendum 2) widened, 300 healthy, seed 2805", "healthy300_2805")]
 
 
 def verdicts(name: str, tag: str) -> list[dict]:
@@ -113,6 +115,23 @@ def reference_table(tag: str, m_default: float, m_grid: float) -> list[str]:
     return lines
 
 
+def pooled(res: dict, kind: str, names: tuple[str, ...]) -> list[str]:
+    """One line: the grid's and the default's pooled count over ``names`` (right damper at
+    0.8 of c_b, or false alarms), with the grid's exact (Clopper-Pearson) 95 % interval;
+    nothing if a set is not scored."""
+    if any(n not in res for n in names):
+        return []
+    n = sum(res[x]["n_faulty" if kind == "right" else "n_healthy"] for x in names)
+    k = sum(res[x][f"{kind}_grid"] for x in names)
+    k0 = sum(res[x][f"{kind}_default"] for x in names)
+    lo = beta.ppf(0.025, k, n - k + 1) if k else 0.0
+    hi = beta.ppf(0.975, k + 1, n - k) if k < n else 1.0
+    seeds = " + ".join(x.rsplit("_", 1)[1] for x in names)
+    what = "right damper at 0.8 of c_b" if kind == "right" else "false alarms"
+    return [f"{what}, seeds {seeds}: grid {k}/{n} = {k / n:.1%} (exact 95 % interval "
+            f"{lo:.1%}-{hi:.1%}); default {k0}/{n}", ""]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", default=CORNERS.replace("+", ","))
@@ -141,16 +160,15 @@ def main(argv: list[str] | None = None) -> int:
     rows = [n for _, n in SETS[2:] if n in res]
     a, b, b2 = (res.get(n) for n in ("healthy300_2800", "level08_2801", "level08_2797"))
     if b and b2:
-        k = b["right_grid"] + b2["right_grid"]
-        n = b["n_faulty"] + b2["n_faulty"]
-        lo, hi = beta.ppf(0.025, k, n - k + 1), beta.ppf(0.975, k + 1, n - k)
-        k0 = b["right_default"] + b2["right_default"]
-        lines += ["", f"At 0.8 of c_b, seeds 2801 + 2797: grid {k}/{n} = {k / n:.1%} (exact 95 % "
-                  f"interval {lo:.1%}-{hi:.1%}); default {k0}/{n}"]
+        lines += ["", *pooled(res, "right", ("level08_2801", "level08_2797")),
+                  *pooled(res, "right", ("level08_2801", "level08_2797", "level08_2804")),
+                  *pooled(res, "fa", ("healthy300_2800", "healthy300_2805"))]
     fa_d = sum(res[n]["fa_default"] for n in rows)
     fa_g = sum(res[n]["fa_grid"] for n in rows)
     n_h = sum(res[n]["n_healthy"] for n in rows)
-    lines += ["", f"(c) + (d): false alarms {fa_d}/{n_h} default, {fa_g}/{n_h} grid "
+    if lines[-1]:
+        lines.append("")
+    lines += [f"(c) + (d): false alarms {fa_d}/{n_h} default, {fa_g}/{n_h} grid "
               f"({len(rows)} of {len(SETS) - 2} rows scored)", ""]
     checks = [("1. (a) grid FA <= 3/300 and <= default's",
                a is not None and a["fa_grid"] <= 3 and a["fa_grid"] <= a["fa_default"]),
