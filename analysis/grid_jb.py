@@ -124,7 +124,7 @@ def rows(name: str, tag: str) -> list[dict]:
         s = scored.get(i)
         if in_grid_gate(r["stat"]) and s is None:
             raise SystemExit(f"{name}: record {i} is in the gate but not scored")
-        d = (r["stat"], r["best"])
+        d = (r["stat"], r.get("best"))  # the pool's stored rows carry no best fault
         out.append({"failed": r["failed"], "default": d,
                     "grid": (s["grid"], s["grid_best"]) if s else d,
                     "jb": (s["jb"], s["jb_best"]) if s else d})
