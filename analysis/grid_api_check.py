@@ -9,6 +9,11 @@ set's own margin), on the same records, and reports per record set: right damper
 alarms, how many verdicts differ from the offline replay (there should be none), and the
 severity error |estimated - true remaining fraction| where the damper is named right.
 
+Its outputs (``analysis/output/grid_api_check/``) were made at c6ae35f, when the default
+was the 27-centre grid on margins ``GRID27_MARGINS``; since the refining passes were
+adopted the installed detector adds them, and the replay here is still the 27 centres', so
+a verdict the refinement moves would show as a difference.
+
 Usage::
 
     nice -n 10 python analysis/grid_api_check.py --points B11,B12,B21,B22 \
@@ -27,10 +32,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import records
 from grid_centred_heldout import verdicts
+from grid_centred_pool import GRID27_MARGINS
 
 from damperwatch.detectors.evaluation import _remaining, record_labels
 from damperwatch.detectors.kalman import KalmanDetector
-from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, point_set_key
+from damperwatch.detectors.point_margins import point_set_key
 
 OUT = Path("analysis/output/grid_api_check")
 
@@ -39,7 +45,7 @@ def check(which: str, points: tuple[str, ...], cache: Path) -> dict:
     """Score the record set ``which`` with the default detector on ``points``."""
     tag = "+".join(points)
     offline = verdicts(which, tag)
-    margin = GRID_POINT_SET_MARGINS[point_set_key(points)]
+    margin = GRID27_MARGINS[point_set_key(points)]
     det = KalmanDetector(points=points).fit(None)
     rows = []
     for i, rec in records(which, cache, 0, 1):

@@ -6,7 +6,7 @@ record of these seeds was generated.  Every record is scored by the default bank
 (``grid_centred_pool.py``).  The candidate's verdict is the grid's where the default
 statistic lies in ``GRID_GATE`` (label-blind, as
 :class:`~damperwatch.detectors.kalman.KalmanDetector` with ``healthy_grid`` decides), the
-default's elsewhere; its margin is ``GRID_POINT_SET_MARGINS``, the default's
+default's elsewhere; its margin is ``GRID27_MARGINS`` (the 27-centre grid's), the default's
 ``POINT_SET_MARGINS``.
 
 Usage::
@@ -25,12 +25,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import scored_rows
+from grid_centred_pool import GRID27_MARGINS, grid_path
 from grid_centred_pool import TAG as CORNERS
-from grid_centred_pool import grid_path
 from scipy.stats import beta
 
 from damperwatch.detectors.healthy_grid import in_grid_gate
-from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, POINT_SET_MARGINS
+from damperwatch.detectors.point_margins import POINT_SET_MARGINS
 
 BEYOND = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
           "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--points", default=CORNERS.replace("+", ","))
     points = tuple(sorted(ap.parse_args(argv).points.split(",")))
     tag = "+".join(points)
-    m_default, m_grid = POINT_SET_MARGINS[points], GRID_POINT_SET_MARGINS[points]
+    m_default, m_grid = POINT_SET_MARGINS[points], GRID27_MARGINS[points]
     lines = [f"# Healthy grid, {','.join(points)}: held-out test (margins {m_default} "
              f"default, {m_grid} grid)", "",
              "| set | records | grid-scored | default | grid |", "| --- | --- | --- | --- | --- |"]

@@ -42,6 +42,11 @@ from damperwatch.detectors.point_margins import pool_margin
 OUT = Path("analysis/output/grid_centred_pool")
 LOW, HIGH = -0.02, 0.1
 TAG = "B11+B12+B21+B22"
+#: The 27-centre grid's margins (its pool under the rule), which the tables of this and
+#: the held-out scripts replay; the default since the refining passes were adopted
+#: decides on ``point_margins.GRID_POINT_SET_MARGINS`` (``grid_jb.py``).
+GRID27_MARGINS: dict[tuple[str, ...], float] = {
+    ("B11", "B12", "B21", "B22"): 0.0101, ("B", "B11", "B12", "B21", "B22"): 0.0134}
 #: Healthy record sets whose false alarms ``--report`` counts at both margins, where scored.
 HEALTHY = ("healthy300_2798", "row-mismatch-10-2795", "row-beyond--mismatch-15-2799",
            "row-beyond--tolerances-10-2799")

@@ -33,7 +33,7 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import FAULTS, records
-from grid_centred_pool import default_rows
+from grid_centred_pool import GRID27_MARGINS, default_rows
 
 from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_STEP, in_grid_gate
 from damperwatch.detectors.kalman import KalmanDetector, _best_fits, _Profile
@@ -147,9 +147,10 @@ def report() -> str:
         if not path("pool2", tag).exists():
             continue
         m = pool_margins(tag)
+        key = tuple(tag.split("+"))
         lines.append(f"{tag}: pool of 640 margin grid {m['grid']:.4f} (tabled "
-                     f"{GRID_POINT_SET_MARGINS[tuple(tag.split('+'))]:.4f}), candidate "
-                     f"{m['jb']:.4f}")
+                     f"{GRID27_MARGINS[key]:.4f}), candidate {m['jb']:.4f} (tabled since "
+                     f"adopted {GRID_POINT_SET_MARGINS[key]:.4f})")
         for label, names in PROTOCOL:
             present = [n for n in names if path(n, tag).exists()]
             if not present:

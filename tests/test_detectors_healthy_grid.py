@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import damperwatch.detectors.healthy_grid as healthy_grid
+import damperwatch.detectors.kalman as kalman
 from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_STEP, in_grid_gate
 from damperwatch.detectors.kalman import _COMMON, COMMON_NUISANCE, KalmanDetector
 from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, POINT_SET_MARGINS
@@ -92,3 +93,47 @@ def test_margin_follows_the_grid_table_and_refuses_the_speed_margins():
         KalmanDetector(healthy_grid=True, speed_margin=True).fit(None)
     with pytest.raises(ParameterError, match="healthy_grid must be True, False or None"):
         KalmanDetector(healthy_grid="yes").fit(None)
+
+
+def test_refining_passes_are_j_btheta_steps_of_one_grid_step():
+    assert [tuple(s) for s in healthy_grid.GRID_REFINE] == [
+        (0.0, 0.0, 0.0, -GRID_STEP), (0.0, 0.0, 0.0, GRID_STEP)]
+
+
+def test_refining_passes_fit_every_hypothesis_at_least_as_well_as_the_27_centres(
+        monkeypatch):
+    """The 29 passes include the 27: no hypothesis fits worse with the refinement, and on
+    a bogie with J_btheta 10 % below Table 1 (which no centre has) some fit better."""
+    monkeypatch.setattr(healthy_grid, "GRID_GATE", (-np.inf, np.inf))
+    p = BogieParameters()
+    rec = _short(params=p.with_changes(J_btheta=p.J_btheta * 0.9), seed=20, length=1000.0)
+    ll_refined = KalmanDetector(healthy_grid=True).fit(None).log_likelihood([rec])
+    monkeypatch.setattr(kalman, "GRID_REFINE", ())
+    ll_27 = KalmanDetector(healthy_grid=True).fit(None).log_likelihood([rec])
+    assert np.all(ll_refined >= ll_27)
+    assert np.any(ll_refined > ll_27 + 1.0)
+
+
+def test_refining_passes_sit_at_the_healthy_bogies_best_centre(monkeypatch):
+    """The two last passes are the centre where the healthy bogie fits best among the 27,
+    with J_btheta one grid step down and up."""
+    monkeypatch.setattr(healthy_grid, "GRID_GATE", (-np.inf, np.inf))
+    calls = []
+    original = KalmanDetector._bank_profile
+
+    def spy(self, y, start, speed_kmh, fs, track, centre):
+        out = original(self, y, start, speed_kmh, fs, track, centre)
+        calls.append((np.zeros(4) if centre is None else np.asarray(centre), out[0].ll[0]))
+        return out
+
+    monkeypatch.setattr(KalmanDetector, "_bank_profile", spy)
+    p = BogieParameters()
+    rec = _short(params=p.with_changes(J_btheta=p.J_btheta * 1.09, c_b=p.c_b * 0.93),
+                 seed=17, length=1000.0)
+    KalmanDetector(healthy_grid=True).fit(None).decision_statistic([rec])
+    grid, refine = calls[-29:-2], calls[-2:]
+    assert [tuple(c) for c, _ in grid] == [tuple(c) for c in GRID_CENTRES]
+    best = grid[int(np.argmax([ll for _, ll in grid]))][0]
+    assert len(refine) == 2
+    for (c, _), step in zip(refine, (-GRID_STEP, GRID_STEP)):
+        np.testing.assert_array_equal(c, best + np.array([0.0, 0.0, 0.0, step]))

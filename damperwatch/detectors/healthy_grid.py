@@ -9,14 +9,19 @@ recentring diverged; at the bogie's true terms the same records were clearly hea
 A global search of the box does what a local one cannot: the bank is run at every
 centre of ``GRID_CENTRES`` (c_b, k_b and m_b each at -7.5 %, 0 and +7.5 % of Table 1,
 J_btheta at Table 1), each centre with its own track profile, and every hypothesis keeps
-its best fit over the 27, the failed dampers as much as the healthy bogie.
+its best fit over the 27, the failed dampers as much as the healthy bogie.  Two more
+passes then refine J_btheta at the healthy bogie's best centre (``GRID_REFINE``: J_btheta
+at -7.5 % and +7.5 % of Table 1 there): the beyond rows' false alarms were bogies with
+J_btheta 8-9 % off, which every centre has at Table 1 (``analysis/grid_jb.py``; adopted by
+the pre-declared test of ``analysis/output/grid_jb_protocol.md``, seeds 2806-2809).
 
-It runs 27 banks: 10.6 s against 0.92 s warm for a 2 km record at 140 km/h and 500 Hz
-(``benchmarks/bench_detectors.py --only grid``, 11.6x: one grid centre is one bank pass,
-the default runs several), so it runs only where it can change the decision: on a
-record whose default statistic lies in ``GRID_GATE``.  Below it the record is healthy by a wide margin; above it a damper has
-failed by a wide margin (the grid moved the 0.8 faults probed by at most 0.04).  The
-margin of a point set decided this way is set on its pool under the same rule
+It runs 29 banks (27 before the refining passes): 10.6 s against 0.92 s warm for a 2 km
+record at 140 km/h and 500 Hz (``benchmarks/bench_detectors.py --only grid``, 11.6x: one
+grid centre is one bank pass, the default runs several), so it runs only where it can
+change the decision: on a record whose default statistic lies in ``GRID_GATE``. Below it
+the record is healthy by a wide margin; above it a damper has failed by a wide margin
+(the grid moved the 0.8 faults probed by at most 0.04). The margin of a point set
+decided this way is set on its pool under the same rule
 (``point_margins.GRID_POINT_SET_MARGINS``; ``analysis/grid_centred_pool.py``).
 """
 
@@ -26,7 +31,7 @@ import itertools
 
 import numpy as np
 
-__all__ = ["GRID_CENTRES", "GRID_GATE", "GRID_STEP", "in_grid_gate"]
+__all__ = ["GRID_CENTRES", "GRID_GATE", "GRID_REFINE", "GRID_STEP", "in_grid_gate"]
 
 #: Spacing of the grid's centres (relative change of c_b, k_b and m_b).
 GRID_STEP = 0.075
@@ -35,6 +40,10 @@ GRID_STEP = 0.075
 GRID_CENTRES: tuple[np.ndarray, ...] = tuple(
     np.array([a, b, c, 0.0]) for a, b, c in itertools.product((-GRID_STEP, 0.0, GRID_STEP),
                                                              repeat=3))
+#: Steps added to the healthy bogie's best centre for the refining passes: relative
+#: changes of (c_b, k_b, m_b, J_btheta), shape (4,) each (J_btheta only).
+GRID_REFINE: tuple[np.ndarray, ...] = tuple(np.array([0.0, 0.0, 0.0, s])
+                                            for s in (-GRID_STEP, GRID_STEP))
 #: Default decision statistics (log-likelihood per sample) for which the grid runs:
 #: (low, high], open below.
 GRID_GATE: tuple[float, float] = (-0.02, 0.1)

@@ -71,7 +71,7 @@ from damperwatch.detectors.base import LABELS, check_records
 from damperwatch.detectors.boxqp import box_qp
 from damperwatch.detectors.discretise import discretise
 from damperwatch.detectors.filter_store import filter_store
-from damperwatch.detectors.healthy_grid import GRID_CENTRES, in_grid_gate
+from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_REFINE, in_grid_gate
 from damperwatch.detectors.hypotheses import Hypothesis, check_levels, parabola_vertex
 from damperwatch.detectors.lyapunov import continuous_lyapunov
 from damperwatch.detectors.model_based import (
@@ -1394,11 +1394,21 @@ class KalmanDetector(ModelBasedDetector):
     def _grid_profile(self, y: np.ndarray, start: int, speed_kmh: float, fs: float,
                       family: bool = True) -> _Profile:
         """The bank at every centre of ``GRID_CENTRES``, each with its own track profile,
-        every hypothesis keeping its best fit (:mod:`~damperwatch.detectors.healthy_grid`)."""
+        then at the healthy bogie's best centre moved by each step of ``GRID_REFINE``;
+        every hypothesis keeps its best fit over all passes
+        (:mod:`~damperwatch.detectors.healthy_grid`)."""
+        v = self._speed(speed_kmh)
         passes = []
         for centre in GRID_CENTRES:
             c = centre if np.any(centre) else None
-            track = self._track_profile(y, start, self._speed(speed_kmh), fs, family, c)
+            track = self._track_profile(y, start, v, fs, family, c)
+            passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
+        _, source = _best_fits([p for p, _ in passes])
+        best = passes[source[0]][1].centre  # the healthy bogie's (hypothesis 0) best
+        best = np.zeros(4) if best is None else np.asarray(best)
+        for step in GRID_REFINE:
+            c = best + step
+            track = self._track_profile(y, start, v, fs, family, c)
             passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
         return self._combined(passes)
 

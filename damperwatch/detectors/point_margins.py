@@ -113,10 +113,12 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
 }
 #: The same for a bank deciding with the healthy grid
 #: (:mod:`~damperwatch.detectors.healthy_grid`): :func:`pool_margin` of the pool with each
-#: record inside ``GRID_GATE`` scored by the grid (``analysis/grid_centred_pool.py``).
+#: record inside ``GRID_GATE`` scored by the grid with its refining passes
+#: (``analysis/grid_jb.py --report``; the 27 centres alone gave 0.0101 and 0.0134,
+#: ``analysis/grid_centred_pool.py``).
 GRID_POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
-    ('B11', 'B12', 'B21', 'B22'): 0.0101,  # 640 records, seeds 800, 801, 810, 811
-    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0134,  # 640 records, seeds 800, 801, 810, 811
+    ('B11', 'B12', 'B21', 'B22'): 0.0099,  # 640 records, seeds 800, 801, 810, 811
+    ('B', 'B11', 'B12', 'B21', 'B22'): 0.0129,  # 640 records, seeds 800, 801, 810, 811
 }
 
 
