@@ -15,14 +15,14 @@ at -7.5 % and +7.5 % of Table 1 there): the beyond rows' false alarms were bogie
 J_btheta 8-9 % off, which every centre has at Table 1 (``analysis/grid_jb.py``; adopted by
 the pre-declared test of ``analysis/output/grid_jb_protocol.md``, seeds 2806-2809).
 
-It runs 29 banks (27 before the refining passes): 10.6 s against 0.92 s warm for a 2 km
-record at 140 km/h and 500 Hz (``benchmarks/bench_detectors.py --only grid``, 11.6x: one
+It runs 29 bank passes: 6.3 s against 0.58 s warm for a 2 km record at 140 km/h and 500
+Hz (``benchmarks/bench_detectors.py --only grid``, 10.9x; 9.4 against 0.85 s cold; one
 grid centre is one bank pass, the default runs several), so it runs only where it can
 change the decision: on a record whose default statistic lies in ``GRID_GATE``. Below it
 the record is healthy by a wide margin; above it a damper has failed by a wide margin
 (the grid moved the 0.8 faults probed by at most 0.04). The margin of a point set
 decided this way is set on its pool under the same rule
-(``point_margins.GRID_POINT_SET_MARGINS``; ``analysis/grid_centred_pool.py``).
+(``point_margins.GRID_POINT_SET_MARGINS``; ``analysis/grid_jb.py``).
 """
 
 from __future__ import annotations

@@ -932,11 +932,12 @@ class KalmanDetector(ModelBasedDetector):
         margins were set without the healthy grid, so not with ``healthy_grid``.
     healthy_grid : bool or None
         Score a record whose default decision statistic lies in ``GRID_GATE``
-        again with the bank at the 27 centres of the bogie's c_b, k_b and m_b
+        again with the bank at the 27 centres of the bogie's c_b, k_b and m_b, then
+        at the healthy bogie's best centre with J_btheta one step down and up
         (:mod:`~damperwatch.detectors.healthy_grid`), every hypothesis keeping its
         best fit: one linearisation about the model's bogie misreads a bogie
-        several per cent off in several common terms at once.  About 27 times the
-        time of a pass on the records it runs for.  With no ``margin`` given, the
+        several per cent off in several common terms at once.  About 11 times the
+        default's time on the records it runs for (29 bank passes).  With no ``margin`` given, the
         point set's ``GRID_POINT_SET_MARGINS`` entry (the flat one for a set
         without it).  None (default): the point set's
         (:mod:`~damperwatch.detectors.point_settings`, ``GRID_SETS``).  Not used by
