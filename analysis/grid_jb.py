@@ -12,7 +12,9 @@ candidate's (a check against ``grid_centred_pool.py`` where both exist).  Record
 as in ``corner_settings.py`` (``pool``, ``pool2``, ``level08_SEED``, ``healthyN_SEED``,
 ``row:NAME`` with ``--seed``, ``--n-healthy``, ``--n-per-cell``); ``--report`` gives the
 candidate's pool margin under the grid's rule and the pre-declared test
-(``analysis/output/grid_jb_protocol.md``).
+(``analysis/output/grid_jb_protocol.md``).  Adopted (5420c5b): ``GridJb`` now runs the
+detector's own ``_grid_profile``; the outputs were made by the class's earlier copy of the
+same passes (5ddbb87), which the detector reproduces bit for bit.
 
 Usage::
 
@@ -35,14 +37,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import FAULTS, records
 from grid_centred_pool import GRID27_MARGINS, default_rows
 
-from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_STEP, in_grid_gate
-from damperwatch.detectors.kalman import KalmanDetector, _best_fits, _Profile
+from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_REFINE, in_grid_gate
+from damperwatch.detectors.kalman import KalmanDetector, _Profile
 from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, pool_margin
 
 OUT = Path("analysis/output/grid_jb")
 CORNERS, FIVE = "B11+B12+B21+B22", "B+B11+B12+B21+B22"
-#: J_btheta steps (relative to Table 1) of the refinement at the best grid centre.
-JB_STEPS = (-GRID_STEP, GRID_STEP)
 
 
 class GridJb(KalmanDetector):
@@ -54,22 +54,15 @@ class GridJb(KalmanDetector):
 
     def _segment_profile(self, y, start, speed_kmh, fs, family=True, grid=False):
         self.segments += 1
-        v = self._speed(speed_kmh)
-        passes = []
-        for centre in GRID_CENTRES:
-            c = centre if np.any(centre) else None
-            track = self._track_profile(y, start, v, fs, family, c)
-            passes.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
-        _, source = _best_fits([p for p, _ in passes])
-        best = passes[source[0]][1].centre  # the healthy bogie's best centre
-        best = np.zeros(4) if best is None else np.asarray(best)
-        extra = []
-        for step in JB_STEPS:
-            c = best + np.array([0.0, 0.0, 0.0, step])
-            track = self._track_profile(y, start, v, fs, family, c)
-            extra.append(self._bank_profile(y, start, speed_kmh, fs, track, c))
-        self.last = {"grid": self._combined(passes), "jb": self._combined(passes + extra)}
-        return self.last["jb"]
+        return self._grid_profile(y, start, speed_kmh, fs, family)
+
+    def _combined(self, passes):
+        # The detector's own grid (adopted): the 27 centres' combination is kept beside
+        # the 29 passes' from the same passes.
+        out = super()._combined(passes)
+        if len(passes) == len(GRID_CENTRES) + len(GRID_REFINE):
+            self.last = {"grid": super()._combined(passes[:len(GRID_CENTRES)]), "jb": out}
+        return out
 
 
 def _stat(det: KalmanDetector, prof: _Profile) -> tuple[float, str]:
