@@ -141,8 +141,10 @@ def report() -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def record_set_cli(doc: str, argv: list[str] | None) -> tuple[argparse.Namespace, dict]:
+    """The command line of the gated-record scripts (this one, ``grid_jb.py``): the parsed
+    arguments and, for ``row:NAME``, that row's ``records`` keywords."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--records", default="pool")
     ap.add_argument("--points", default=TAG.replace("+", ","))
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
@@ -151,12 +153,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-per-cell", type=int, default=0, help="with row:NAME")
     ap.add_argument("--report", action="store_true")
     args = ap.parse_args(argv)
-    if args.report:
-        print(report())
-        return 0
     row = {}
     if args.records.startswith("row:"):
         row = {"seed": args.seed, "n_healthy": args.n_healthy, "n_per_cell": args.n_per_cell}
+    return args, row
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, row = record_set_cli(__doc__, argv)
+    if args.report:
+        print(report())
+        return 0
     run(args.records, Path(args.cache), tuple(args.points.split(",")), **row)
     return 0
 

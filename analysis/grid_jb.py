@@ -24,7 +24,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -35,7 +34,7 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import FAULTS, records
-from grid_centred_pool import GRID27_MARGINS, default_rows
+from grid_centred_pool import GRID27_MARGINS, default_rows, record_set_cli
 
 from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_REFINE, in_grid_gate
 from damperwatch.detectors.kalman import KalmanDetector, _Profile
@@ -183,23 +182,12 @@ PROTOCOL = [("(a) widened, 300 healthy, seed 2806", ["healthy300_2806"]),
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--records", default="pool")
-    ap.add_argument("--points", default=CORNERS.replace("+", ","))
-    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
-    ap.add_argument("--seed", type=int, default=0, help="with row:NAME")
-    ap.add_argument("--n-healthy", type=int, default=50, help="with row:NAME")
-    ap.add_argument("--n-per-cell", type=int, default=0, help="with row:NAME")
-    ap.add_argument("--report", action="store_true")
-    args = ap.parse_args(argv)
+    args, row = record_set_cli(__doc__, argv)
     if args.report:
         text = report()
         print(text)
         (OUT / "report.txt").write_text(text + "\n")
         return 0
-    row = {}
-    if args.records.startswith("row:"):
-        row = {"seed": args.seed, "n_healthy": args.n_healthy, "n_per_cell": args.n_per_cell}
     run(args.records, Path(args.cache), tuple(args.points.split(",")), **row)
     return 0
 
