@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import scored_rows
 from grid_centred_pool import GRID27_MARGINS, grid_path
 from grid_centred_pool import TAG as CORNERS
-from scipy.stats import beta
+from scipy.stats import binomtest
 
 from damperwatch.detectors.healthy_grid import in_grid_gate
 from damperwatch.detectors.point_margins import POINT_SET_MARGINS
@@ -124,8 +124,7 @@ def pooled(res: dict, kind: str, names: tuple[str, ...]) -> list[str]:
     n = sum(res[x]["n_faulty" if kind == "right" else "n_healthy"] for x in names)
     k = sum(res[x][f"{kind}_grid"] for x in names)
     k0 = sum(res[x][f"{kind}_default"] for x in names)
-    lo = beta.ppf(0.025, k, n - k + 1) if k else 0.0
-    hi = beta.ppf(0.975, k + 1, n - k) if k < n else 1.0
+    lo, hi = binomtest(k, n).proportion_ci(method="exact")
     seeds = " + ".join(x.rsplit("_", 1)[1] for x in names)
     what = "right damper at 0.8 of c_b" if kind == "right" else "false alarms"
     return [f"{what}, seeds {seeds}: grid {k}/{n} = {k / n:.1%} (exact 95 % interval "

@@ -29,7 +29,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import beta
+from scipy.stats import binomtest
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -161,8 +161,8 @@ def report() -> str:
             lo = ""
             if label.startswith("(b)"):
                 k, n = count["jb"]
-                lo = f" (candidate interval {beta.ppf(0.025, k, n - k + 1):.1%}-" \
-                     f"{beta.ppf(0.975, k + 1, n - k):.1%})"
+                ci = binomtest(k, n).proportion_ci(method="exact")
+                lo = f" (candidate interval {ci.low:.1%}-{ci.high:.1%})"
             lines.append(f"  {label}: {what} grid {count['grid'][0]}/{count['grid'][1]}, "
                          f"candidate {count['jb'][0]}/{count['jb'][1]}{lo}"
                          f" [{len(present)} of {len(names)} sets scored]")

@@ -26,12 +26,13 @@ import time
 from pathlib import Path
 
 from joblib import Parallel, delayed
-from scipy.stats import beta
+from scipy.stats import binomtest
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import records
 
+from damperwatch.atomic import atomic_output
 from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.point_margins import POINT_SET_MARGINS
 from damperwatch.detectors.point_settings import GRID_SETS
@@ -64,7 +65,7 @@ def table(results: list[dict]) -> str:
              "| --- | --- | --- | --- | --- | --- |"]
     for r in results:
         k, n = r["false_alarms"], r["n"]
-        hi = beta.ppf(0.975, k + 1, n - k) if k < n else 1.0
+        hi = binomtest(k, n).proportion_ci(method="exact").high
         lines.append(f"| {','.join(r['points'])} | {r['margin']} | "
                      f"{'yes' if r['grid'] else 'no'} | {k}/{n} | {hi:.1%} | "
                      f"{', '.join(map(str, r['alarm_ids'])) or '-'} |")
@@ -95,9 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     for res in Parallel(n_jobs=args.jobs, return_as="generator")(
             delayed(score_set)(s, which, cache) for s in SETS):
         results.append(res)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"records_set": which, "sets": results}))
-        tmp.replace(path)
+        with atomic_output(path) as tmp:
+            tmp.write_text(json.dumps({"records_set": which, "sets": results}))
         print(f"{','.join(res['points'])}: {res['false_alarms']}/{res['n']} "
               f"({res['seconds']:.0f} s)", flush=True)
     print(table(results))

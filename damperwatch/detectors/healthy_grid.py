@@ -11,12 +11,13 @@ centre of ``GRID_CENTRES`` (c_b, k_b and m_b each at -7.5 %, 0 and +7.5 % of Tab
 J_btheta at Table 1), each centre with its own track profile, and every hypothesis keeps
 its best fit over the 27, the failed dampers as much as the healthy bogie.  Two more
 passes then refine J_btheta at the healthy bogie's best centre (``GRID_REFINE``: J_btheta
-at -7.5 % and +7.5 % of Table 1 there): the beyond rows' false alarms were bogies with
-J_btheta 8-9 % off, which every centre has at Table 1 (``analysis/grid_jb.py``; adopted by
-the pre-declared test of ``analysis/output/grid_jb_protocol.md``, seeds 2806-2809).
+at -7.5 % and +7.5 % of Table 1 there): the beyond rows' false alarms on seed 2803 were
+one bogie with J_btheta +9 %, where every centre has it at Table 1 (``analysis/grid_jb.py``;
+adopted by the pre-declared test of ``analysis/output/grid_jb_protocol.md``, seeds
+2806-2809).
 
-It runs 29 bank passes: 6.3 s against 0.58 s warm for a 2 km record at 140 km/h and 500
-Hz (``benchmarks/bench_detectors.py --only grid``, 10.9x; 9.4 against 0.85 s cold; one
+It runs 29 bank passes: 6.3 s against 0.58 s warm for a 2 km record at 140 km/h and
+500 Hz (``benchmarks/bench_detectors.py --only grid``, 10.9x; 9.4 against 0.85 s cold; one
 grid centre is one bank pass, the default runs several), so it runs only where it can
 change the decision: on a record whose default statistic lies in ``GRID_GATE``. Below it
 the record is healthy by a wide margin; above it a damper has failed by a wide margin

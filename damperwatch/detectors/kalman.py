@@ -937,9 +937,9 @@ class KalmanDetector(ModelBasedDetector):
         (:mod:`~damperwatch.detectors.healthy_grid`), every hypothesis keeping its
         best fit: one linearisation about the model's bogie misreads a bogie
         several per cent off in several common terms at once.  About 11 times the
-        default's time on the records it runs for (29 bank passes).  With no ``margin`` given, the
-        point set's ``GRID_POINT_SET_MARGINS`` entry (the flat one for a set
-        without it).  None (default): the point set's
+        default's time on the records it runs for (29 bank passes).  With no
+        ``margin`` given, the point set's ``GRID_POINT_SET_MARGINS`` entry (the flat
+        one for a set without it).  None (default): the point set's
         (:mod:`~damperwatch.detectors.point_settings`, ``GRID_SETS``).  Not used by
         :meth:`nuisance_estimates`.
 
