@@ -1,0 +1,187 @@
+"""B11,B12 alone: its false alarms, and whether the axle-pair settings or a wider pool fix them.
+
+The front pair kept the default settings and a margin of 0.0121 from its pool of 640
+healthy records (seeds 800, 801, 810, 811), and then raised 2/200 false alarms held out on
+seed 2600 and 5/300 on seed 2810 (``point_sets_fa.py``): 7/500, above the 1 % target.
+The axle-pair settings of B21,B22 (order-8 low-pass, +/-3 % delay search, fault tracks;
+``point_settings.AXLE_PAIR_SETTINGS``) isolate the front pair's dampers better but raised
+3/200 on seed 2600 at their pool's margin (0.0032).  Both pools under-read the tail that
+held-out records then showed.
+
+Each record's statistic at zero margin and best fault are stored per settings
+(``default`` or ``axle``), so any margin can be applied offline.  Records:
+
+``pool``       the 640 calibration records (seeds 800, 801, 810, 811; 160 each);
+``h2600``      the 200 healthy records of the widened row of seed 2600 (``row_specs``);
+``h2810``      the 300 widened healthy records of seed 2810 (``point_sets_fa.py``);
+``h2811``      300 fresh widened healthy records of seed 2811 (held out);
+``f2812``      fresh, 8 per damper and level on seed 2812 (160 records, held out).
+
+The protocol (``analysis/output/b11b12/protocol.md``) was written before ``h2811`` and
+``f2812`` existed.
+
+Usage::
+
+    nice python analysis/b11b12_settings.py --settings axle --records pool --part 0/2
+    python analysis/b11b12_settings.py --check
+    python analysis/b11b12_settings.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import binomtest
+from threadpoolctl import threadpool_limits
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from point_margins import round_pool
+from stress_table import LEVELS, load_records, row_specs
+
+from damperwatch.atomic import atomic_output
+from damperwatch.datasets.conditions import widened_specs
+from damperwatch.detectors.kalman import KalmanDetector
+from damperwatch.detectors.point_margins import pool_margin
+from damperwatch.detectors.point_settings import AXLE_PAIR_SETTINGS, DEFAULT_POINT_SETTINGS
+
+OUT = Path("analysis/output/b11b12")
+POINTS = ("B11", "B12")
+FAULTS = np.array(["11", "12", "21", "22"])
+SETTINGS = {"default": DEFAULT_POINT_SETTINGS, "axle": AXLE_PAIR_SETTINGS}
+#: The pool a candidate's margin is set on: calibration records and the two seeds held
+#: out before this round (they showed the tail; they are tuning records from now on).
+POOL = ("pool", "h2600", "h2810")
+
+
+def records(which: str, cache: Path) -> list:
+    """The records of ``which`` (module docstring)."""
+    if which == "pool":
+        return [r for s in (800, 801, 810, 811)
+                for r in load_records(widened_specs(160, 0, s), cache, 1)]
+    if which == "h2600":  # the widened row's records are drawn with seed + 1
+        recs = load_records(row_specs("widened", 200, 16, 2599), cache, 1)
+        return [r for r in recs if r.metadata["labels"]["failed"] == "none"]
+    if which in ("h2810", "h2811"):
+        return load_records(widened_specs(300, 0, int(which[1:])), cache, 1)
+    if which == "f2812":
+        return load_records(widened_specs(0, 8, 2812, levels=LEVELS), cache, 1)
+    raise SystemExit(f"unknown records {which!r}")
+
+
+def detector(settings: str) -> KalmanDetector:
+    return KalmanDetector(points=POINTS, margin=0.0, **SETTINGS[settings]).fit(None)
+
+
+def score(det: KalmanDetector, rec) -> dict:
+    prof = det._scan([rec])
+    cls = det._class_ll(prof.ll)
+    lab = rec.metadata["labels"]
+    return {"stat": float(det._statistic(prof)[0]), "best": str(FAULTS[np.argmax(cls[0, 1:])]),
+            "failed": lab["failed"], "level": lab["level"]}
+
+
+def run(settings: str, which: str, part: str, cache: Path) -> None:
+    k, n = (int(x) for x in part.split("/"))
+    recs = records(which, cache)
+    det = detector(settings)
+    path = OUT / f"{settings}_{which}_part{k}of{n}.json"
+    rows = []
+    start = time.perf_counter()
+    with threadpool_limits(limits=1, user_api="blas"):
+        for i in range(k, len(recs), n):
+            rows.append({"id": i, **score(det, recs[i])})
+            if len(rows) % 20 == 0:  # a stopped run keeps what it scored
+                with atomic_output(path) as tmp:
+                    tmp.write_text(json.dumps({"rows": rows, "done": False}))
+    with atomic_output(path) as tmp:
+        tmp.write_text(json.dumps({"rows": rows, "done": True,
+                                   "seconds": time.perf_counter() - start}))
+    print(f"{path}: {len(rows)} records, {time.perf_counter() - start:.0f} s", flush=True)
+
+
+STORED = Path("analysis/output/b2pair/b11b12")
+STORED_2600 = {"default": "heldout_2600_default_settings.json",
+               "axle": "heldout_2600_axle_pair_settings.json"}
+
+
+def load(settings: str, which: str) -> list[dict]:
+    """Stored rows of ``settings`` on ``which``; the pool and seed 2600 as earlier rounds
+    stored them (``--check``: the current code gives the same statistics)."""
+    if which == "pool":
+        stat = (round_pool("B11,B12")[0].tolist() if settings == "default" else
+                [x for s in (800, 801, 810, 811) for x in json.loads(
+                    (STORED / f"pool_seed{s}.json").read_text())["sets"]["B11,B12"]["statistic"]])
+        return [{"id": i, "stat": x} for i, x in enumerate(stat)]
+    if which == "h2600":
+        stat = json.loads((STORED / STORED_2600[settings]).read_text())["heldout_healthy"]
+        return [{"id": i, "stat": x} for i, x in enumerate(stat)]
+    rows = []
+    for path in sorted(OUT.glob(f"{settings}_{which}_part*.json")):
+        rows += json.loads(path.read_text())["rows"]
+    return sorted(rows, key=lambda r: r["id"])
+
+
+def check(cache: Path) -> None:
+    """The current code against the stored statistics of the pool's and seed 2600's first
+    two records."""
+    for which in ("pool", "h2600"):
+        recs = records(which, cache)[:2]
+        for settings in SETTINGS:
+            det = detector(settings)
+            now = [score(det, r)["stat"] for r in recs]
+            was = [r["stat"] for r in load(settings, which)[:2]]
+            print(which, settings, [f"{a:.6f} / {b:.6f}" for a, b in zip(now, was)])
+
+
+def _bound(k: int, n: int) -> str:
+    return f"{binomtest(k, n).proportion_ci(method='exact').high:.1%}"
+
+
+def report() -> str:
+    lines = ["| settings | pool | margin | h2811 false alarms (bound) | "
+             "right damper at 0 / 0.2 / 0.4 / 0.6 / 0.8 on f2812 (of 32 each) |",
+             "| --- | --- | --- | --- | --- |"]
+    for settings in SETTINGS:
+        pool = np.array([r["stat"] for w in POOL for r in load(settings, w)])
+        if not pool.size:
+            continue
+        margin = pool_margin(pool)
+        held = np.array([r["stat"] for r in load(settings, "h2811")])
+        fa = int((held > margin).sum())
+        faulty = load(settings, "f2812")
+        cells = []
+        for level in LEVELS:
+            rs = [r for r in faulty if r["level"] == level]
+            cells.append(f"{sum(r['stat'] > margin and r['best'] == r['failed'] for r in rs)}"
+                         f"/{len(rs)}")
+        lines.append(f"| {settings} | {pool.size} | {margin:.4f} | {fa}/{held.size} "
+                     f"({_bound(fa, max(held.size, 1))}) | {' / '.join(cells)} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--settings", choices=tuple(SETTINGS))
+    ap.add_argument("--records", choices=("pool", "h2600", "h2810", "h2811", "f2812"))
+    ap.add_argument("--part", default="0/1")
+    ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
+    ap.add_argument("--check", action="store_true")
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args(argv)
+    OUT.mkdir(parents=True, exist_ok=True)
+    if args.check:
+        check(Path(args.cache))
+    elif args.report:
+        print(report())
+    else:
+        run(args.settings, args.records, args.part, Path(args.cache))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
