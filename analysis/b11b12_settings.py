@@ -25,6 +25,7 @@ Usage::
     nice python analysis/b11b12_settings.py --settings axle --records pool --part 0/2
     python analysis/b11b12_settings.py --check
     python analysis/b11b12_settings.py --report
+    python analysis/b11b12_settings.py --install   # done: the adopted pool in POOL_DIR
 """
 
 from __future__ import annotations
@@ -142,26 +143,60 @@ def _bound(k: int, n: int) -> str:
     return f"{binomtest(k, n).proportion_ci(method='exact').high:.1%}"
 
 
+def _figures(settings: str, margin: float) -> tuple[str, str]:
+    """False alarms on ``h2811`` (with the exact 95 % upper bound) and right damper per
+    level on ``f2812`` at ``margin``."""
+    held = np.array([r["stat"] for r in load(settings, "h2811")])
+    faulty = load(settings, "f2812")
+    fa = int((held > margin).sum())
+    right = [sum(r["stat"] > margin and r["best"] == r["failed"] for r in faulty
+                 if r["level"] == level) for level in LEVELS]
+    n = [sum(r["level"] == level for r in faulty) for level in LEVELS]
+    return (f"{fa}/{held.size} ({_bound(fa, max(held.size, 1))})",
+            " / ".join(map(str, right)) + f" of {max(n)}")
+
+
 def report() -> str:
-    lines = ["| settings | pool | margin | h2811 false alarms (bound) | "
-             "right damper at 0 / 0.2 / 0.4 / 0.6 / 0.8 on f2812 (of 32 each) |",
-             "| --- | --- | --- | --- | --- |"]
+    """Markdown: each candidate at its 1140-record margin (the protocol) and, for
+    comparison, at the margin of the 640 calibration records alone."""
+    lines = ["| settings | pool | margin | false alarms, h2811 (bound) | right damper at "
+             "0 / 0.2 / 0.4 / 0.6 / 0.8, f2812 |", "| --- | --- | --- | --- | --- |"]
     for settings in SETTINGS:
-        pool = np.array([r["stat"] for w in POOL for r in load(settings, w)])
-        if not pool.size:
-            continue
-        margin = pool_margin(pool)
-        held = np.array([r["stat"] for r in load(settings, "h2811")])
-        fa = int((held > margin).sum())
-        faulty = load(settings, "f2812")
-        cells = []
-        for level in LEVELS:
-            rs = [r for r in faulty if r["level"] == level]
-            cells.append(f"{sum(r['stat'] > margin and r['best'] == r['failed'] for r in rs)}"
-                         f"/{len(rs)}")
-        lines.append(f"| {settings} | {pool.size} | {margin:.4f} | {fa}/{held.size} "
-                     f"({_bound(fa, max(held.size, 1))}) | {' / '.join(cells)} |")
+        pools = {"1140": [r["stat"] for w in POOL for r in load(settings, w)],
+                 "640": [r["stat"] for r in load(settings, "pool")]}
+        for name, pool in pools.items():
+            margin = pool_margin(np.array(pool))
+            fa, right = _figures(settings, margin)
+            lines.append(f"| {settings} | {name} | {margin:.4f} | {fa} | {right} |")
     return "\n".join(lines)
+
+
+def install() -> None:
+    """Adopted (``protocol.md``): B11,B12's entries of the pool files in use
+    (``point_margins.POOL_DIR``) become the axle-pair statistics of the 640 records, with
+    seeds 2600 and 2810 added as two more files; the default-settings entries they replace
+    are kept in ``OUT / "default_pool_640.json"``."""
+    from point_margins import POOL_DIR
+
+    kept = {}
+    for seed in (800, 801, 810, 811):
+        axle = json.loads((STORED / f"pool_seed{seed}.json").read_text())["sets"]["B11,B12"]
+        for path in sorted(POOL_DIR.glob(f"seed{seed}*.json")):
+            d = json.loads(path.read_text())
+            if "B11,B12" in d["sets"]:
+                kept[path.name] = d["sets"]["B11,B12"]
+                d["sets"]["B11,B12"] = axle
+                with atomic_output(path) as tmp:
+                    tmp.write_text(json.dumps(d))
+    if kept:  # a second run finds the axle entries in place and keeps the first copy
+        if not (OUT / "default_pool_640.json").exists():
+            with atomic_output(OUT / "default_pool_640.json") as tmp:
+                tmp.write_text(json.dumps(kept))
+    for which, seed in (("h2600", 2600), ("h2810", 2810)):
+        stat = [r["stat"] for r in load("axle", which)]
+        with atomic_output(POOL_DIR / f"seed{seed}_b11b12.json") as tmp:
+            tmp.write_text(json.dumps({"sets": {"B11,B12": {"statistic": stat}}, "seed": seed,
+                                       "n_records": len(stat), "detector": SETTINGS["axle"]}))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -172,12 +207,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--check", action="store_true")
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--install", action="store_true")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.check:
         check(Path(args.cache))
     elif args.report:
         print(report())
+    elif args.install:
+        install()
     else:
         run(args.settings, args.records, args.part, Path(args.cache))
     return 0

@@ -24,8 +24,8 @@ from damperwatch.simulators import POINTS, DamperState, TrackSettings, simulate
 from damperwatch.simulators.track import quality_constant, vertical_psd
 
 
-def test_only_the_rear_axle_pair_and_the_corner_sets_get_their_own_settings():
-    assert AXLE_PAIRS == (("B21", "B22"),)
+def test_only_the_axle_pairs_and_the_corner_sets_get_their_own_settings():
+    assert AXLE_PAIRS == (("B11", "B12"), ("B21", "B22"))
     assert CORNER_SETS == (("B11", "B12", "B21", "B22"), ("B", "B11", "B12", "B21", "B22"))
     for size in range(1, len(POINTS) + 1):
         for points in itertools.combinations(POINTS, size):
@@ -100,12 +100,13 @@ def test_three_or_more_points_score_exactly_as_their_settings_spelled_out(points
     assert new.get_params()["second_pass_delay"] is None
 
 
-def test_an_axle_pair_runs_its_own_settings():
+@pytest.mark.parametrize("pair", [("B22", "B21"), ("B12", "B11")])
+def test_an_axle_pair_runs_its_own_settings(pair):
     rec = _short(seed=63)
-    new = KalmanDetector(points=("B22", "B21")).fit(None)
-    spelled = KalmanDetector(points=("B22", "B21"), **AXLE_PAIR_SETTINGS).fit(None)
+    new = KalmanDetector(points=pair).fit(None)
+    spelled = KalmanDetector(points=pair, **AXLE_PAIR_SETTINGS).fit(None)
     np.testing.assert_array_equal(new.log_likelihood([rec]), spelled.log_likelihood([rec]))
-    old = KalmanDetector(points=("B22", "B21"), **DEFAULT_POINT_SETTINGS).fit(None)
+    old = KalmanDetector(points=pair, **DEFAULT_POINT_SETTINGS).fit(None)
     assert not np.array_equal(new.log_likelihood([rec]), old.log_likelihood([rec]))
 
 
@@ -121,6 +122,20 @@ def test_a_fully_failed_rear_damper_is_not_absorbed_by_the_healthy_family():
     det = KalmanDetector(points=("B21", "B22")).fit(None)
     assert det.decision_statistic([failed])[0] > det.margin_
     assert det.predict([failed])[0] == "21"
+
+
+def test_a_fully_failed_front_damper_is_found_by_the_front_pair():
+    """The mirror case: damper 12 at 0 of c_b seen by B11,B12 only (the axle-pair
+    settings since 25 Dec) takes half the front axle's damping and must be named 12, not
+    its side partner 11 nor a rear damper; a healthy bogie on the same track is not
+    failed."""
+    track = TrackSettings(length=1000.0, synthesis="gaussian", cross_level_sigma=0.3e-3)
+    failed = simulate(120.0, DamperState({"12": 0.0}), track=track, fs=100.0, seed=42)
+    healthy = simulate(120.0, DamperState(), track=track, fs=100.0, seed=42)
+    det = KalmanDetector(points=("B11", "B12")).fit(None)
+    stat = det.decision_statistic([failed, healthy])
+    assert stat[0] > det.margin_ >= stat[1]
+    assert det.predict([failed])[0] == "12"
 
 
 def test_a_bad_setting_is_refused():

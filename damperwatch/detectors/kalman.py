@@ -837,9 +837,9 @@ class KalmanDetector(ModelBasedDetector):
         record better.  None keeps the ORE B176 spectrum at all wavelengths.
     lowpass_order : int or None
         Order of that Butterworth low-pass.  None (default): the point set's
-        (:mod:`~damperwatch.detectors.point_settings`): 8 for the rear-axle pair
-        B21,B22 alone, closer to the records' sharp cut at 3 m, 4 for every other
-        set (what their margins were set with).
+        (:mod:`~damperwatch.detectors.point_settings`): 8 for an axle pair alone
+        (B11,B12 or B21,B22), closer to the records' sharp cut at 3 m, 4 for every
+        other set (what their margins were set with).
     pade_order : int
         Order of the Pade approximant of the trailing wheelset's delay.
     max_fs : float
@@ -878,7 +878,7 @@ class KalmanDetector(ModelBasedDetector):
         ``1 +/- delay_range`` (then half a step either side of the best) with
         the healthy model.  A given speed off by a few per cent, or a wheelbase
         that is not the model's, moves the delay; 0 uses the model's.  None
-        (default): the point set's, 0.03 for B21,B22 alone (one axle fixes the
+        (default): the point set's, 0.03 for an axle pair alone (one axle fixes the
         front wheelset's delay weakly, and a wider search takes up misfit),
         0.05 for every other set.
     profile_track : bool
@@ -917,7 +917,7 @@ class KalmanDetector(ModelBasedDetector):
         hypothesis keeping its best fit: seen from one axle, a failed damper and
         the diagonally opposite one differ only in the phase of the front/rear
         delay, which the healthy model's delay search blurs.  About twice the
-        time.  None (default): the point set's, True for B21,B22 alone
+        time.  None (default): the point set's, True for an axle pair alone
         (:mod:`~damperwatch.detectors.point_settings`), False for every other set.
     speed_margin : bool
         With no ``margin`` given, decide on the point set's margin that follows

@@ -44,7 +44,13 @@ B21,B22 alone runs its own track settings since round b2pair
 (:mod:`~damperwatch.detectors.point_settings`: order-8 low-pass, +/-3 % delay search,
 fault tracks); its pools of seeds 800 and 801 were scored again with them (0.0431 with
 the settings of every other set, 0.0082 on those 320), and grown with seeds 810 and
-811 (0.0151 on 640, held out on seed 2600: 0 of 200).  No other entry changed.
+811 (0.0151 on 640, held out on seed 2600: 0 of 200).  B11,B12, the mirror case, takes
+them since 25 Dec (``analysis/b11b12_settings.py``, protocol
+``analysis/output/b11b12/protocol.md``): with the default settings and 0.0121 from its 640
+it had held out 2/200 (seed 2600) and 5/300 (seed 2810), so those 500 records joined its
+pool (1140: 0.0159 with the default settings, 0.0064 with the axle pair's), and on fresh
+seeds 2811 and 2812 both held 0/300 while the axle pair's settings found the right damper
+in 133 of 160 faulty records against 100.  No other entry changed.
 
 Every other pair, with the default settings, has a pool of 640 too since round pairs640
 (seeds 801, 810 and 811 added, 160 healthy records each, to seed 800's 160): held out on
@@ -86,7 +92,7 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B', 'B12'): 0.0799,  # 640 records, seeds 800, 801, 810, 811
     ('B', 'B21'): 0.0767,  # 640 records, seeds 800, 801, 810, 811
     ('B', 'B22'): 0.0831,  # 640 records, seeds 800, 801, 810, 811
-    ('B11', 'B12'): 0.0121,  # 640 records, seeds 800, 801, 810, 811
+    ('B11', 'B12'): 0.0064,  # 1140 records, seeds 800, 801, 810, 811, 2600, 2810 (axle pair)
     ('B11', 'B21'): 0.0503,  # 640 records, seeds 800, 801, 810, 811
     ('B11', 'B22'): 0.0858,  # 640 records, seeds 800, 801, 810, 811
     ('B12', 'B21'): 0.0800,  # 640 records, seeds 800, 801, 810, 811

@@ -27,9 +27,11 @@ track that fits the best fault and at the one that fits its diagonal partner
 (``fault_tracks``; a failed damper and the diagonally opposite one differ, seen
 from one axle, only in the phase of the front/rear delay).
 
-Only B21,B22 takes these settings (``AXLE_PAIRS``), with its margin set again
-on them.  B11,B12 is the same case mirrored but keeps the defaults until its
-pool is scored with them.  The four corners and all five points
+Both axle pairs take these settings (``AXLE_PAIRS``), each with its margin set again
+on them: B21,B22 since round b2pair, B11,B12 (the same case mirrored) since 25 Dec,
+adopted on fresh seeds 2811 and 2812 by a protocol written before they existed
+(``analysis/output/b11b12/protocol.md``: 0/300 false alarms either way, right damper 133
+of 160 against 100 with the defaults).  The four corners and all five points
 (``CORNER_SETS``) differ from the defaults only in the second pass's delay,
 profiled, with their margins set again on it (``docs/evaluation.md``, "Four
 corners and all five").  Every other point set keeps the settings its margin
@@ -48,10 +50,8 @@ from collections.abc import Sequence
 __all__ = ["AXLE_PAIRS", "AXLE_PAIR_SETTINGS", "CORNER_SETS", "CORNER_SET_SETTINGS",
            "DEFAULT_POINT_SETTINGS", "GRID_SETS", "point_set_settings"]
 
-#: The two-point sets on one wheelset that take ``AXLE_PAIR_SETTINGS`` (sorted names).  The
-#: front pair B11,B12 is the same case mirrored, but its margin was set with the default
-#: settings and its pool has not been scored again: it keeps them until it is.
-AXLE_PAIRS: tuple[tuple[str, ...], ...] = (("B21", "B22"),)
+#: The two-point sets on one wheelset that take ``AXLE_PAIR_SETTINGS`` (sorted names).
+AXLE_PAIRS: tuple[tuple[str, ...], ...] = (("B11", "B12"), ("B21", "B22"))
 #: ``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` and
 #: ``healthy_grid`` of a Kalman bank on every other set.
 DEFAULT_POINT_SETTINGS: dict[str, float | bool | str] = {
