@@ -26,6 +26,9 @@ Usage::
     python analysis/b11b12_settings.py --check
     python analysis/b11b12_settings.py --report
     python analysis/b11b12_settings.py --install   # done: the adopted pool in POOL_DIR
+    python analysis/b11b12_settings.py --api-check > analysis/output/b11b12/api_check.txt
+    nice python analysis/b11b12_settings.py --settings axle --records "row:500 m@2795"
+    python analysis/b11b12_settings.py --rows-report   # every stress row scored
 """
 
 from __future__ import annotations
@@ -71,7 +74,29 @@ def records(which: str, cache: Path) -> list:
         return load_records(widened_specs(300, 0, int(which[1:])), cache, 1)
     if which == "f2812":
         return load_records(widened_specs(0, 8, 2812, levels=LEVELS), cache, 1)
+    if which.startswith("row:"):  # row:NAME@SEED, the stress rows' records of that seed
+        name, seed = which[4:].rsplit("@", 1)
+        n_healthy, n_per_cell = ROW_COUNTS[int(seed)]
+        specs = row_specs(name, n_healthy, n_per_cell, int(seed))
+        return load_records([sp for sp in specs if sp.n_records > 0], cache, 1)
     raise SystemExit(f"unknown records {which!r}")
+
+
+#: Stress rows scored after the adoption, to report (nothing is set on them): healthy
+#: records and records per damper and level per row, by seed (2795: the nine reference
+#: rows; 2809: the ten beyond rows).  Both seeds were held out for the corner sets before.
+ROW_COUNTS = {2795: (60, 2), 2809: (50, 0)}
+REFERENCE_ROWS = ("mismatch 0 %", "mismatch 5 %", "mismatch 10 %", "no cross-level",
+                  "speed error 3 %", "speed error 5 %", "100 Hz", "500 m", "5 km")
+BEYOND_ROWS = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
+               "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
+               "beyond: cross-level 0-2 mm", "beyond: sigma 0.5-3.5 mm", "beyond: noise 5 %",
+               "beyond: paper track synthesis", "beyond: hard")
+
+
+def slug(which: str) -> str:
+    """``which`` as a file-name part (``row:mismatch 10 %@2795`` -> ``row-mismatch-10-2795``)."""
+    return "-".join("".join(c if c.isalnum() else " " for c in which).split())
 
 
 def detector(settings: str) -> KalmanDetector:
@@ -90,7 +115,7 @@ def run(settings: str, which: str, part: str, cache: Path) -> None:
     k, n = (int(x) for x in part.split("/"))
     recs = records(which, cache)
     det = detector(settings)
-    path = OUT / f"{settings}_{which}_part{k}of{n}.json"
+    path = OUT / f"{settings}_{slug(which)}_part{k}of{n}.json"
     rows = []
     start = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
@@ -114,7 +139,10 @@ def load(settings: str, which: str) -> list[dict]:
     """Stored rows of ``settings`` on ``which``; the pool and seed 2600 as earlier rounds
     stored them (``--check``: the current code gives the same statistics)."""
     if which == "pool":
-        stat = (round_pool("B11,B12")[0].tolist() if settings == "default" else
+        kept = OUT / "default_pool_640.json"  # since --install the pool files hold "axle"
+        stat = ([x for v in json.loads(kept.read_text()).values() for x in v["statistic"]]
+                if settings == "default" and kept.exists() else
+                round_pool("B11,B12")[0].tolist() if settings == "default" else
                 [x for s in (800, 801, 810, 811) for x in json.loads(
                     (STORED / f"pool_seed{s}.json").read_text())["sets"]["B11,B12"]["statistic"]])
         return [{"id": i, "stat": x} for i, x in enumerate(stat)]
@@ -122,7 +150,7 @@ def load(settings: str, which: str) -> list[dict]:
         stat = json.loads((STORED / STORED_2600[settings]).read_text())["heldout_healthy"]
         return [{"id": i, "stat": x} for i, x in enumerate(stat)]
     rows = []
-    for path in sorted(OUT.glob(f"{settings}_{which}_part*.json")):
+    for path in sorted(OUT.glob(f"{settings}_{slug(which)}_part*.json")):
         rows += json.loads(path.read_text())["rows"]
     return sorted(rows, key=lambda r: r["id"])
 
@@ -171,6 +199,56 @@ def report() -> str:
     return "\n".join(lines)
 
 
+def rows_report() -> str:
+    """Markdown: the stress rows (``ROW_COUNTS``) under both settings, each at its
+    1140-record margin (and the default settings at their old 0.0121 too)."""
+    margins = {s: pool_margin(np.array([r["stat"] for w in POOL for r in load(s, w)]))
+               for s in SETTINGS}
+    cols = [("axle", margins["axle"]), ("default", margins["default"]), ("default", 0.0121)]
+    lines = ["| row (seed) | " + " | ".join(f"{s} at {m:.4f}: false alarms; right at 0 / 0.2 / "
+                                           "0.4 / 0.6 / 0.8" for s, m in cols) + " |",
+             "| --- |" + " --- |" * len(cols)]
+    total = {k: [0, 0] for k in range(len(cols))}
+    for seed, names in ((2795, REFERENCE_ROWS), (2809, BEYOND_ROWS)):
+        for name in names:
+            which = f"row:{name}@{seed}"
+            cells = []
+            for k, (settings, margin) in enumerate(cols):
+                rows = load(settings, which)
+                if not rows:
+                    cells.append("not scored")
+                    continue
+                h = [r for r in rows if r["failed"] == "none"]
+                fa = sum(r["stat"] > margin for r in h)
+                total[k][0] += fa
+                total[k][1] += len(h)
+                f = [r for r in rows if r["failed"] != "none"]
+                right = [sum(r["stat"] > margin and r["best"] == r["failed"] for r in f
+                             if r["level"] == lv) for lv in LEVELS]
+                cells.append(f"{fa}/{len(h)}" + (f"; {' / '.join(map(str, right))} of "
+                                                 f"{len(f) // len(LEVELS)}" if f else ""))
+            lines.append(f"| {name} ({seed}) | " + " | ".join(cells) + " |")
+    lines.append("| all rows, false alarms | " + " | ".join(
+        f"{a}/{b}" for a, b in total.values()) + " |")
+    return "\n".join(lines)
+
+
+def api_check(cache: Path, every: int = 8) -> None:
+    """The installed default (``KalmanDetector(points=POINTS)``, no settings given) against
+    the offline verdict of ``axle`` at 0.0064 on every ``every``-th record of ``f2812``."""
+    det = KalmanDetector(points=POINTS).fit(None)
+    recs = records("f2812", cache)
+    rows = {r["id"]: r for r in load("axle", "f2812")}
+    differ = 0
+    for i in range(0, len(recs), every):
+        verdict = det.detect([recs[i]])[0].damper
+        r = rows[i]
+        offline = r["best"] if r["stat"] > det.margin_ else "none"
+        differ += verdict != offline
+        print(i, r["failed"], r["level"], verdict, offline, flush=True)
+    print(f"margin {det.margin_}; {differ} of {len(range(0, len(recs), every))} verdicts differ")
+
+
 def install() -> None:
     """Adopted (``protocol.md``): B11,B12's entries of the pool files in use
     (``point_margins.POOL_DIR``) become the axle-pair statistics of the 640 records, with
@@ -202,12 +280,14 @@ def install() -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--settings", choices=tuple(SETTINGS))
-    ap.add_argument("--records", choices=("pool", "h2600", "h2810", "h2811", "f2812"))
+    ap.add_argument("--records", help="pool, h2600, h2810, h2811, f2812 or row:NAME@SEED")
     ap.add_argument("--part", default="0/1")
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--check", action="store_true")
     ap.add_argument("--report", action="store_true")
     ap.add_argument("--install", action="store_true")
+    ap.add_argument("--api-check", action="store_true")
+    ap.add_argument("--rows-report", action="store_true")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.check:
@@ -216,6 +296,10 @@ def main(argv: list[str] | None = None) -> int:
         print(report())
     elif args.install:
         install()
+    elif args.rows_report:
+        print(rows_report())
+    elif args.api_check:
+        api_check(Path(args.cache))
     else:
         run(args.settings, args.records, args.part, Path(args.cache))
     return 0
