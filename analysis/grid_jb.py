@@ -20,6 +20,9 @@ Usage::
 
     nice -n 10 python analysis/grid_jb.py --points B11,B12,B21,B22 --records pool
     python analysis/grid_jb.py --report
+    nice -n 10 python analysis/grid_jb.py --points B11,B12,B21,B22 --records "row:500 m" \
+        --seed 2795 --n-healthy 60 --n-per-cell 2      # each reference row, each set
+    python analysis/grid_jb.py --reference
 """
 
 from __future__ import annotations
@@ -38,7 +41,11 @@ from grid_centred_pool import GRID27_MARGINS, default_rows, record_set_cli
 
 from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_REFINE, in_grid_gate
 from damperwatch.detectors.kalman import KalmanDetector, _Profile
-from damperwatch.detectors.point_margins import GRID_POINT_SET_MARGINS, pool_margin
+from damperwatch.detectors.point_margins import (
+    GRID_POINT_SET_MARGINS,
+    POINT_SET_MARGINS,
+    pool_margin,
+)
 
 OUT = Path("analysis/output/grid_jb")
 CORNERS, FIVE = "B11+B12+B21+B22", "B+B11+B12+B21+B22"
@@ -117,7 +124,7 @@ def rows(name: str, tag: str) -> list[dict]:
         if in_grid_gate(r["stat"]) and s is None:
             raise SystemExit(f"{name}: record {i} is in the gate but not scored")
         d = (r["stat"], r.get("best"))  # the pool's stored rows carry no best fault
-        out.append({"failed": r["failed"], "default": d,
+        out.append({"failed": r["failed"], "level": r.get("level"), "default": d,
                     "grid": (s["grid"], s["grid_best"]) if s else d,
                     "jb": (s["jb"], s["jb_best"]) if s else d})
     return out
@@ -169,6 +176,54 @@ def report() -> str:
     return "\n".join(lines)
 
 
+#: The nine reference rows of seed 2795 (60 healthy and 2 per damper and level each): held
+#: out for the grid and for the refinement (scored by the refined grid on 25 Dec, after
+#: its adoption; nothing was set on them), the mismatch-10 % row's healthy records seen by
+#: the grid's probe.
+REFERENCE = ("mismatch 0 %", "mismatch 5 %", "mismatch 10 %", "no cross-level",
+             "speed error 3 %", "speed error 5 %", "100 Hz", "500 m", "5 km")
+
+
+def reference_report() -> str:
+    """Markdown: the reference rows of seed 2795, default (no grid), grid and refined grid
+    (the installed default), each at its own margin: right damper per level, false alarms."""
+    lines = []
+    for tag in (CORNERS, FIVE):
+        key = tuple(tag.split("+"))
+        margins = {"default": POINT_SET_MARGINS[key], "grid": GRID27_MARGINS[key],
+                   "jb": GRID_POINT_SET_MARGINS[key]}
+        lines += [f"{tag.replace('+', ',')}: margins " + ", ".join(
+                      f"{k} {m:.4f}" for k, m in margins.items()), "",
+                  "| row (seed 2795) | gated | right at 0 / 0.2 / 0.4 / 0.6 / 0.8: default | grid "
+                  "| refined grid | false alarms: default | grid | refined grid |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        total = {k: [0, 0, 0] for k in margins}  # right at 0.8, false alarms, healthy
+        for row in REFERENCE:
+            name = set_name("row:" + row, 2795)
+            if not path(name, tag).exists():
+                lines.append(f"| {row} | not scored | | | | | | |")
+                continue
+            rs = rows(name, tag)
+            gated = sum(in_grid_gate(r["default"][0]) for r in rs)
+            right, fa = [], []
+            for k, m in margins.items():
+                f = [r for r in rs if r["failed"] != "none"]
+                per = [sum(r[k][0] > m and r[k][1] == r["failed"] for r in f
+                           if abs(r["level"] - lv) < 1e-9) for lv in (0.0, 0.2, 0.4, 0.6, 0.8)]
+                h = [r for r in rs if r["failed"] == "none"]
+                n_fa = sum(r[k][0] > m for r in h)
+                total[k][0] += per[-1]
+                total[k][1] += n_fa
+                total[k][2] += len(h)
+                right.append(" / ".join(map(str, per)) + f" of {len(f) // 5}")
+                fa.append(f"{n_fa}/{len(h)}")
+            lines.append(f"| {row} | {gated} | {' | '.join(right)} | {' | '.join(fa)} |")
+        lines.append("| all rows | | " + " | ".join(f"{t[0]} at 0.8" for t in total.values())
+                     + " | " + " | ".join(f"{t[1]}/{t[2]}" for t in total.values()) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 BEYOND = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
           "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
           "beyond: cross-level 0-2 mm", "beyond: sigma 0.5-3.5 mm", "beyond: noise 5 %",
@@ -182,6 +237,13 @@ PROTOCOL = [("(a) widened, 300 healthy, seed 2806", ["healthy300_2806"]),
 
 
 def main(argv: list[str] | None = None) -> int:
+    if argv is None:
+        argv = sys.argv[1:]
+    if "--reference" in argv:  # the reference rows of seed 2795 under all three rules
+        text = reference_report()
+        print(text)
+        (OUT / "reference_2795.md").write_text(text + "\n")
+        return 0
     args, row = record_set_cli(__doc__, argv)
     if args.report:
         text = report()
