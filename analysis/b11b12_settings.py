@@ -29,6 +29,7 @@ Usage::
     python analysis/b11b12_settings.py --api-check > analysis/output/b11b12/api_check.txt
     nice python analysis/b11b12_settings.py --settings axle --records "row:500 m@2795"
     python analysis/b11b12_settings.py --rows-report   # every stress row scored
+    python analysis/b11b12_settings.py --report2       # protocol2.md's test
 """
 
 from __future__ import annotations
@@ -70,10 +71,10 @@ def records(which: str, cache: Path) -> list:
     if which == "h2600":  # the widened row's records are drawn with seed + 1
         recs = load_records(row_specs("widened", 200, 16, 2599), cache, 1)
         return [r for r in recs if r.metadata["labels"]["failed"] == "none"]
-    if which in ("h2810", "h2811"):
+    if which in ("h2810", "h2811", "h2814"):
         return load_records(widened_specs(300, 0, int(which[1:])), cache, 1)
-    if which == "f2812":
-        return load_records(widened_specs(0, 8, 2812, levels=LEVELS), cache, 1)
+    if which in ("f2812", "f2815"):
+        return load_records(widened_specs(0, 8, int(which[1:]), levels=LEVELS), cache, 1)
     if which.startswith("row:"):  # row:NAME@SEED, the stress rows' records of that seed
         name, seed = which[4:].rsplit("@", 1)
         n_healthy, n_per_cell = ROW_COUNTS[int(seed)]
@@ -82,10 +83,11 @@ def records(which: str, cache: Path) -> list:
     raise SystemExit(f"unknown records {which!r}")
 
 
-#: Stress rows scored after the adoption, to report (nothing is set on them): healthy
-#: records and records per damper and level per row, by seed (2795: the nine reference
-#: rows; 2809: the ten beyond rows).  Both seeds were held out for the corner sets before.
-ROW_COUNTS = {2795: (60, 2), 2809: (50, 0)}
+#: Stress rows: healthy records and records per damper and level per row, by seed (2795:
+#: the nine reference rows, scored after the first adoption and then, their healthy
+#: records, pooled by ``protocol2.md``; 2809: the ten beyond rows, to report; 2813: the
+#: reference rows held out by ``protocol2.md``).
+ROW_COUNTS = {2795: (60, 2), 2809: (50, 0), 2813: (60, 0)}
 REFERENCE_ROWS = ("mismatch 0 %", "mismatch 5 %", "mismatch 10 %", "no cross-level",
                   "speed error 3 %", "speed error 5 %", "100 Hz", "500 m", "5 km")
 BEYOND_ROWS = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
@@ -233,6 +235,35 @@ def rows_report() -> str:
     return "\n".join(lines)
 
 
+def pool2(settings: str) -> np.ndarray:
+    """``protocol2.md``'s pool: the 1140 of ``POOL`` and the healthy records of seed 2795's
+    reference rows (shape (1680,))."""
+    ref = [r["stat"] for name in REFERENCE_ROWS for r in load(settings, f"row:{name}@2795")
+           if r["failed"] == "none"]
+    return np.array([r["stat"] for w in POOL for r in load(settings, w)] + ref)
+
+
+def report2() -> str:
+    """Markdown: ``protocol2.md``'s candidates at their 1680-record margins on R, W and F."""
+    lines = ["| settings | margin (1680) | false alarms R, 9 reference rows of 2813 (bound) | "
+             "per row | false alarms W, 2814 (bound) | right at 0 / 0.2 / 0.4 / 0.6 / 0.8, "
+             "F 2815 |", "| --- | --- | --- | --- | --- | --- |"]
+    for settings in SETTINGS:
+        margin = pool_margin(pool2(settings))
+        per = [[r["stat"] > margin for r in load(settings, f"row:{name}@2813")]
+               for name in REFERENCE_ROWS]
+        fa_r, n_r = sum(map(sum, per)), sum(map(len, per))
+        w = [r["stat"] > margin for r in load(settings, "h2814")]
+        f = load(settings, "f2815")
+        right = [sum(r["stat"] > margin and r["best"] == r["failed"] for r in f
+                     if r["level"] == lv) for lv in LEVELS]
+        lines.append(f"| {settings} | {margin:.4f} | {fa_r}/{n_r} ({_bound(fa_r, max(n_r, 1))}) | "
+                     f"{' '.join(str(sum(p)) for p in per)} | {sum(w)}/{len(w)} "
+                     f"({_bound(sum(w), max(len(w), 1))}) | {' / '.join(map(str, right))} "
+                     f"({sum(right)}/{len(f)}) |")
+    return "\n".join(lines)
+
+
 def api_check(cache: Path, every: int = 8) -> None:
     """The installed default (``KalmanDetector(points=POINTS)``, no settings given) against
     the offline verdict of ``axle`` at 0.0064 on every ``every``-th record of ``f2812``."""
@@ -288,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--install", action="store_true")
     ap.add_argument("--api-check", action="store_true")
     ap.add_argument("--rows-report", action="store_true")
+    ap.add_argument("--report2", action="store_true")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.check:
@@ -296,6 +328,8 @@ def main(argv: list[str] | None = None) -> int:
         print(report())
     elif args.install:
         install()
+    elif args.report2:
+        print(report2())
     elif args.rows_report:
         print(rows_report())
     elif args.api_check:
