@@ -264,6 +264,21 @@ def report2() -> str:
     return "\n".join(lines)
 
 
+def rear_reference(cache: Path) -> None:
+    """B21,B22 at its installed defaults on the healthy records of seed 2795's reference
+    rows, for comparison (``OUT / "rear_reference_2795.json"``)."""
+    det = KalmanDetector(points=("B21", "B22")).fit(None)
+    out = {}
+    with threadpool_limits(limits=1, user_api="blas"):
+        for name in REFERENCE_ROWS:
+            recs = [r for r in records(f"row:{name}@2795", cache)
+                    if r.metadata["labels"]["failed"] == "none"]
+            out[name] = det.decision_statistic(recs).tolist()
+            print(name, sum(x > det.margin_ for x in out[name]), len(recs), flush=True)
+    with atomic_output(OUT / "rear_reference_2795.json") as tmp:
+        tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
+
+
 def api_check(cache: Path, every: int = 8) -> None:
     """The installed default (``KalmanDetector(points=POINTS)``, no settings given) against
     the offline verdict of ``axle`` at 0.0064 on every ``every``-th record of ``f2812``."""
@@ -280,32 +295,43 @@ def api_check(cache: Path, every: int = 8) -> None:
     print(f"margin {det.margin_}; {differ} of {len(range(0, len(recs), every))} verdicts differ")
 
 
-def install() -> None:
-    """Adopted (``protocol.md``): B11,B12's entries of the pool files in use
-    (``point_margins.POOL_DIR``) become the axle-pair statistics of the 640 records, with
-    seeds 2600 and 2810 added as two more files; the default-settings entries they replace
-    are kept in ``OUT / "default_pool_640.json"``."""
+def install(settings: str = "axle", with_reference: bool = False) -> None:
+    """Write B11,B12's pool in use (``point_margins.POOL_DIR``) for ``settings``: its
+    entries of the four calibration seeds' files, and one file per added seed (2600, 2810,
+    and with ``with_reference`` the healthy records of seed 2795's reference rows, seed
+    2795).  The default-settings entries first replaced are kept in
+    ``OUT / "default_pool_640.json"``.  ``protocol.md`` installed ``axle``;
+    ``protocol2.md`` decides again with the reference rows."""
     from point_margins import POOL_DIR
 
-    kept = {}
+    kept_path = OUT / "default_pool_640.json"
+    kept = json.loads(kept_path.read_text()) if kept_path.exists() else {}
     for seed in (800, 801, 810, 811):
         axle = json.loads((STORED / f"pool_seed{seed}.json").read_text())["sets"]["B11,B12"]
         for path in sorted(POOL_DIR.glob(f"seed{seed}*.json")):
             d = json.loads(path.read_text())
-            if "B11,B12" in d["sets"]:
-                kept[path.name] = d["sets"]["B11,B12"]
-                d["sets"]["B11,B12"] = axle
-                with atomic_output(path) as tmp:
-                    tmp.write_text(json.dumps(d))
-    if kept:  # a second run finds the axle entries in place and keeps the first copy
-        if not (OUT / "default_pool_640.json").exists():
-            with atomic_output(OUT / "default_pool_640.json") as tmp:
-                tmp.write_text(json.dumps(kept))
-    for which, seed in (("h2600", 2600), ("h2810", 2810)):
-        stat = [r["stat"] for r in load("axle", which)]
+            if "B11,B12" not in d["sets"]:
+                continue
+            kept.setdefault(path.name, d["sets"]["B11,B12"])
+            d["sets"]["B11,B12"] = axle if settings == "axle" else kept[path.name]
+            with atomic_output(path) as tmp:
+                tmp.write_text(json.dumps(d))
+    if not kept_path.exists():
+        with atomic_output(kept_path) as tmp:
+            tmp.write_text(json.dumps(kept))
+    added = [("h2600", 2600), ("h2810", 2810)]
+    for which, seed in added:
+        stat = [r["stat"] for r in load(settings, which)]
         with atomic_output(POOL_DIR / f"seed{seed}_b11b12.json") as tmp:
             tmp.write_text(json.dumps({"sets": {"B11,B12": {"statistic": stat}}, "seed": seed,
-                                       "n_records": len(stat), "detector": SETTINGS["axle"]}))
+                                       "n_records": len(stat), "detector": SETTINGS[settings]}))
+    if with_reference:
+        stat = [r["stat"] for name in REFERENCE_ROWS for r in load(settings, f"row:{name}@2795")
+                if r["failed"] == "none"]
+        with atomic_output(POOL_DIR / "seed2795_b11b12.json") as tmp:
+            tmp.write_text(json.dumps({"sets": {"B11,B12": {"statistic": stat}}, "seed": 2795,
+                                       "n_records": len(stat), "rows": list(REFERENCE_ROWS),
+                                       "detector": SETTINGS[settings]}))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -317,9 +343,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--check", action="store_true")
     ap.add_argument("--report", action="store_true")
     ap.add_argument("--install", action="store_true")
+    ap.add_argument("--with-reference", action="store_true",
+                    help="with --install: seed 2795's reference rows join the pool")
     ap.add_argument("--api-check", action="store_true")
     ap.add_argument("--rows-report", action="store_true")
     ap.add_argument("--report2", action="store_true")
+    ap.add_argument("--rear-reference", action="store_true")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.check:
@@ -327,7 +356,9 @@ def main(argv: list[str] | None = None) -> int:
     elif args.report:
         print(report())
     elif args.install:
-        install()
+        install(args.settings or "axle", args.with_reference)
+    elif args.rear_reference:
+        rear_reference(Path(args.cache))
     elif args.report2:
         print(report2())
     elif args.rows_report:
