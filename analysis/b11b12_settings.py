@@ -26,7 +26,7 @@ Usage::
     python analysis/b11b12_settings.py --check
     python analysis/b11b12_settings.py --report
     python analysis/b11b12_settings.py --install   # done: the adopted pool in POOL_DIR
-    python analysis/b11b12_settings.py --api-check > analysis/output/b11b12/api_check.txt
+    python analysis/b11b12_settings.py --api-check > analysis/output/b11b12/api_check2.txt
     nice python analysis/b11b12_settings.py --settings axle --records "row:500 m@2795"
     python analysis/b11b12_settings.py --rows-report   # every stress row scored
     python analysis/b11b12_settings.py --report2       # protocol2.md's test
@@ -279,12 +279,13 @@ def rear_reference(cache: Path) -> None:
         tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
 
 
-def api_check(cache: Path, every: int = 8) -> None:
+def api_check(cache: Path, which: str = "f2815", every: int = 8) -> None:
     """The installed default (``KalmanDetector(points=POINTS)``, no settings given) against
-    the offline verdict of ``axle`` at 0.0064 on every ``every``-th record of ``f2812``."""
+    the offline verdict of ``axle`` at the installed margin on every ``every``-th record of
+    ``which`` (``f2812`` after ``protocol.md``, ``f2815`` after ``protocol2.md``)."""
     det = KalmanDetector(points=POINTS).fit(None)
-    recs = records("f2812", cache)
-    rows = {r["id"]: r for r in load("axle", "f2812")}
+    recs = records(which, cache)
+    rows = {r["id"]: r for r in load("axle", which)}
     differ = 0
     for i in range(0, len(recs), every):
         verdict = det.detect([recs[i]])[0].damper

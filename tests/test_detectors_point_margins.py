@@ -99,10 +99,10 @@ def test_every_tabled_margin_is_the_pool_rule_on_its_stored_pool():
         assert value == pytest.approx(pool_margin(stat, 0.01), abs=5e-5), key
 
 
-#: Pools beyond the four calibration seeds: B11,B12 took in the 500 healthy records it
-#: had been held out on (seeds 2600, 2810) when they showed its tail (analysis/output/
-#: b11b12/protocol.md).
-WIDER_POOLS = {("B11", "B12"): {2600: 200, 2810: 300}}
+#: Pools beyond the four calibration seeds: B11,B12 took in the healthy records it had
+#: been held out on when they showed its tail: seeds 2600 and 2810 (widened) and seed
+#: 2795's nine reference rows (analysis/output/b11b12/protocol.md, protocol2.md).
+WIDER_POOLS = {("B11", "B12"): {2600: 200, 2795: 540, 2810: 300}}
 
 
 def test_every_pair_has_a_pool_of_640_from_four_calibration_seeds():

@@ -50,7 +50,10 @@ them since 25 Dec (``analysis/b11b12_settings.py``, protocol
 it had held out 2/200 (seed 2600) and 5/300 (seed 2810), so those 500 records joined its
 pool (1140: 0.0159 with the default settings, 0.0064 with the axle pair's), and on fresh
 seeds 2811 and 2812 both held 0/300 while the axle pair's settings found the right damper
-in 133 of 160 faulty records against 100.  No other entry changed.
+in 133 of 160 faulty records against 100.  On seed 2795's reference rows (the paper's
+300-line track) that margin then raised 10/540, so their 540 healthy records joined the
+pool too (1680: 0.0080; ``protocol2.md``), held out on fresh seeds 2813-2815: 1/540 on nine
+reference rows, 0/300 widened, right damper 132 of 160.  No other entry changed.
 
 Every other pair, with the default settings, has a pool of 640 too since round pairs640
 (seeds 801, 810 and 811 added, 160 healthy records each, to seed 800's 160): held out on
@@ -92,7 +95,7 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B', 'B12'): 0.0799,  # 640 records, seeds 800, 801, 810, 811
     ('B', 'B21'): 0.0767,  # 640 records, seeds 800, 801, 810, 811
     ('B', 'B22'): 0.0831,  # 640 records, seeds 800, 801, 810, 811
-    ('B11', 'B12'): 0.0064,  # 1140 records, seeds 800, 801, 810, 811, 2600, 2810 (axle pair)
+    ('B11', 'B12'): 0.0080,  # 1680 records, seeds 800, 801, 810, 811, 2600, 2795, 2810 (axle pair)
     ('B11', 'B21'): 0.0503,  # 640 records, seeds 800, 801, 810, 811
     ('B11', 'B22'): 0.0858,  # 640 records, seeds 800, 801, 810, 811
     ('B12', 'B21'): 0.0800,  # 640 records, seeds 800, 801, 810, 811

@@ -31,10 +31,12 @@ Both axle pairs take these settings (``AXLE_PAIRS``), each with its margin set a
 on them: B21,B22 since round b2pair, B11,B12 (the same case mirrored) since 25 Dec,
 adopted on fresh seeds 2811 and 2812 by a protocol written before they existed
 (``analysis/output/b11b12/protocol.md``: 0/300 false alarms either way, right damper 133
-of 160 against 100 with the defaults).  The four corners and all five points
-(``CORNER_SETS``) differ from the defaults only in the second pass's delay,
-profiled, with their margins set again on it (``docs/evaluation.md``, "Four
-corners and all five").  Every other point set keeps the settings its margin
+of 160 against 100 with the defaults) and again, its margin set with the reference rows
+in its pool, on fresh seeds 2813-2815 (``protocol2.md``: 1/540 and 0/300 false alarms,
+132 of 160 right, against 2/540, 0/300 and 93 with the defaults).  The four corners
+and all five points (``CORNER_SETS``) differ from the defaults only in the second
+pass's delay, profiled, with their margins set again on it (``docs/evaluation.md``,
+"Four corners and all five").  Every other point set keeps the settings its margin
 was computed with (``DEFAULT_POINT_SETTINGS``).
 
 A set in ``GRID_SETS`` also decides with the healthy grid
