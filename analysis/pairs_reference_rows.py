@@ -13,6 +13,8 @@ Usage::
 
     nice python analysis/pairs_reference_rows.py --part 0/2
     python analysis/pairs_reference_rows.py --report
+    nice python analysis/pairs_reference_rows.py --heldout B+B12,B+B21   # protocol3.md
+    python analysis/pairs_reference_rows.py --report3 [--install]
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 from scipy.stats import binomtest
 from threadpoolctl import threadpool_limits
 
@@ -31,6 +34,7 @@ from b11b12_settings import REFERENCE_ROWS, records
 
 from damperwatch.atomic import atomic_output
 from damperwatch.detectors.kalman import KalmanDetector
+from damperwatch.detectors.point_margins import POINT_SET_MARGINS, pool_margin
 
 OUT = Path("analysis/output/pairs_reference_rows")
 PAIRS = [p for p in itertools.combinations(("B", "B11", "B12", "B21", "B22"), 2)
@@ -50,6 +54,70 @@ def run(pairs: list[tuple[str, ...]], cache: Path) -> None:
         with atomic_output(OUT / f"{','.join(points)}.json") as tmp:
             tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
         print(",".join(points), sum(x > det.margin_ for v in out.values() for x in v), flush=True)
+
+
+def heldout(pairs: list[tuple[str, ...]], cache: Path) -> None:
+    """``protocol3.md``: each pair's statistic on the healthy records of seed 2813's rows."""
+    healthy = {name: [r for r in records(f"row:{name}@2813", cache)
+                      if r.metadata["labels"]["failed"] == "none"] for name in REFERENCE_ROWS}
+    for points in pairs:
+        det = KalmanDetector(points=points).fit(None)
+        with threadpool_limits(limits=1, user_api="blas"):
+            out = {name: det.decision_statistic(recs).tolist() for name, recs in healthy.items()}
+        with atomic_output(OUT / f"{','.join(points)}_2813.json") as tmp:
+            tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
+        print(",".join(points), flush=True)
+
+
+def _stats(path: Path) -> np.ndarray:
+    d = json.loads(path.read_text())["statistic"]
+    return np.array([x for name in REFERENCE_ROWS for x in d[name]])
+
+
+def new_margins() -> dict[str, tuple[float, float]]:
+    """``protocol3.md``: (installed, new) margin of every pair above 5/540 on seed 2795."""
+    from point_margins import round_pool
+
+    out = {}
+    for points in PAIRS:
+        key = ",".join(points)
+        path = OUT / f"{key}.json"
+        if not path.exists():
+            continue
+        ref = _stats(path)
+        old = POINT_SET_MARGINS[points]
+        if (ref > old).sum() <= 5:
+            continue
+        out[key] = (old, max(old, pool_margin(np.concatenate([round_pool(key)[0], ref]))))
+    return out
+
+
+def report3() -> str:
+    """Markdown: ``protocol3.md``'s pairs on seed 2813 at the installed and the new margin."""
+    lines = ["| points | margin installed -> new | false alarms on 2795's rows | on 2813's rows "
+             "(exact 95 % upper bound), installed / new |", "| --- | --- | --- | --- |"]
+    for key, (old, new) in new_margins().items():
+        ref = _stats(OUT / f"{key}.json")
+        path = OUT / f"{key}_2813.json"
+        held = _stats(path) if path.exists() else np.array([])
+        k_old, k_new, n = int((held > old).sum()), int((held > new).sum()), held.size
+        bound = binomtest(k_new, n).proportion_ci(method="exact").high if n else float("nan")
+        lines.append(f"| {key} | {old:.4f} -> {new:.4f} | {(ref > old).sum()}/{ref.size} -> "
+                     f"{(ref > new).sum()}/{ref.size} | {k_old}/{n} / **{k_new}/{n}** "
+                     f"({bound:.1%}) |")
+    return "\n".join(lines)
+
+
+def install() -> None:
+    """``protocol3.md``: the 540 records of seed 2795 join the pool in use of every pair
+    whose margin rises (``point_margins.POOL_DIR / "seed2795_pairs.json"``)."""
+    from point_margins import POOL_DIR
+
+    sets = {key: {"statistic": _stats(OUT / f"{key}.json").tolist()}
+            for key, (old, new) in new_margins().items() if new > old}
+    with atomic_output(POOL_DIR / "seed2795_pairs.json") as tmp:
+        tmp.write_text(json.dumps({"sets": sets, "seed": 2795, "rows": list(REFERENCE_ROWS),
+                                   "n_records": 540}))
 
 
 def report() -> str:
@@ -76,9 +144,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--part", default="0/1")
     ap.add_argument("--cache", default="/tmp/damperwatch-stress-cache")
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--heldout", default="", help="protocol3: pairs to score on seed 2813, "
+                    "e.g. B+B12,B+B21")
+    ap.add_argument("--report3", action="store_true")
+    ap.add_argument("--install", action="store_true")
     args = ap.parse_args(argv)
     if args.report:
         print(report())
+        return 0
+    if args.report3:
+        print(report3())
+        return 0
+    if args.install:
+        install()
+        return 0
+    if args.heldout:
+        heldout([tuple(p.split("+")) for p in args.heldout.split(",")], Path(args.cache))
         return 0
     k, n = (int(x) for x in args.part.split("/"))
     run(PAIRS[k::n], Path(args.cache))
