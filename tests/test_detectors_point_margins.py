@@ -101,8 +101,12 @@ def test_every_tabled_margin_is_the_pool_rule_on_its_stored_pool():
 
 #: Pools beyond the four calibration seeds: B11,B12 took in the healthy records it had
 #: been held out on when they showed its tail: seeds 2600 and 2810 (widened) and seed
-#: 2795's nine reference rows (analysis/output/b11b12/protocol.md, protocol2.md).
-WIDER_POOLS = {("B11", "B12"): {2600: 200, 2795: 540, 2810: 300}}
+#: 2795's nine reference rows (analysis/output/b11b12/protocol.md, protocol2.md); four
+#: more pairs took in those 540 reference-row records (analysis/output/
+#: pairs_reference_rows/protocol3.md).
+WIDER_POOLS = {("B11", "B12"): {2600: 200, 2795: 540, 2810: 300},
+               **{pair: {2795: 540} for pair in (("B", "B12"), ("B", "B21"), ("B", "B22"),
+                                                 ("B12", "B22"))}}
 
 
 def test_every_pair_has_a_pool_of_640_from_four_calibration_seeds():

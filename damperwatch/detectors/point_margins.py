@@ -53,7 +53,11 @@ seeds 2811 and 2812 both held 0/300 while the axle pair's settings found the rig
 in 133 of 160 faulty records against 100.  On seed 2795's reference rows (the paper's
 300-line track) that margin then raised 10/540, so their 540 healthy records joined the
 pool too (1680: 0.0080; ``protocol2.md``), held out on fresh seeds 2813-2815: 1/540 on nine
-reference rows, 0/300 widened, right damper 132 of 160.  No other entry changed.
+reference rows, 0/300 widened, right damper 132 of 160.  The other pairs were then scored
+on the same 540 records (``analysis/pairs_reference_rows.py``): B,B12, B,B21, B,B22 and
+B12,B22 raised 6-11 of them, so those 540 joined their pools as well (never lowering a
+margin; ``analysis/output/pairs_reference_rows/protocol3.md``); held out on seed 2813's
+rows they raise 0-1 of 540 each.
 
 Every other pair, with the default settings, has a pool of 640 too since round pairs640
 (seeds 801, 810 and 811 added, 160 healthy records each, to seed 800's 160): held out on
@@ -92,14 +96,14 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B21',): 0.0400,  # 160 records, seeds 800
     ('B22',): 0.0387,  # 160 records, seeds 800
     ('B', 'B11'): 0.0883,  # 640 records, seeds 800, 801, 810, 811
-    ('B', 'B12'): 0.0799,  # 640 records, seeds 800, 801, 810, 811
-    ('B', 'B21'): 0.0767,  # 640 records, seeds 800, 801, 810, 811
-    ('B', 'B22'): 0.0831,  # 640 records, seeds 800, 801, 810, 811
+    ('B', 'B12'): 0.0856,  # 1180 records, seeds 800, 801, 810, 811, 2795
+    ('B', 'B21'): 0.0868,  # 1180 records, seeds 800, 801, 810, 811, 2795
+    ('B', 'B22'): 0.0905,  # 1180 records, seeds 800, 801, 810, 811, 2795
     ('B11', 'B12'): 0.0080,  # 1680 records, seeds 800, 801, 810, 811, 2600, 2795, 2810 (axle pair)
     ('B11', 'B21'): 0.0503,  # 640 records, seeds 800, 801, 810, 811
     ('B11', 'B22'): 0.0858,  # 640 records, seeds 800, 801, 810, 811
     ('B12', 'B21'): 0.0800,  # 640 records, seeds 800, 801, 810, 811
-    ('B12', 'B22'): 0.0441,  # 640 records, seeds 800, 801, 810, 811
+    ('B12', 'B22'): 0.0553,  # 1180 records, seeds 800, 801, 810, 811, 2795
     ('B21', 'B22'): 0.0151,  # 640 records, seeds 800, 801, 810, 811 (round b2pair: point_settings)
     ('B', 'B11', 'B12'): 0.0075,  # 160 records, seeds 800
     ('B', 'B11', 'B21'): 0.0234,  # 160 records, seeds 800
