@@ -34,7 +34,7 @@ from b11b12_settings import REFERENCE_ROWS, records
 
 from damperwatch.atomic import atomic_output
 from damperwatch.detectors.kalman import KalmanDetector
-from damperwatch.detectors.point_margins import POINT_SET_MARGINS, pool_margin
+from damperwatch.detectors.point_margins import pool_margin
 
 OUT = Path("analysis/output/pairs_reference_rows")
 PAIRS = [p for p in itertools.combinations(("B", "B11", "B12", "B21", "B22"), 2)
@@ -85,10 +85,12 @@ def new_margins() -> dict[str, tuple[float, float]]:
         if not path.exists():
             continue
         ref = _stats(path)
-        old = POINT_SET_MARGINS[points]
+        old = json.loads(path.read_text())["margin"]  # installed when scored, before this
         if (ref > old).sum() <= 5:
             continue
-        out[key] = (old, max(old, pool_margin(np.concatenate([round_pool(key)[0], ref]))))
+        stat, seeds = round_pool(key)  # after --install it holds seed 2795 itself
+        pool = stat[np.array(seeds) != 2795] if len(seeds) else stat
+        out[key] = (old, max(old, pool_margin(np.concatenate([pool, ref]))))
     return out
 
 
@@ -105,6 +107,26 @@ def report3() -> str:
         lines.append(f"| {key} | {old:.4f} -> {new:.4f} | {(ref > old).sum()}/{ref.size} -> "
                      f"{(ref > new).sum()}/{ref.size} | {k_old}/{n} / **{k_new}/{n}** "
                      f"({bound:.1%}) |")
+    return "\n".join(lines)
+
+
+def replay2700() -> str:
+    """Markdown: protocol3's pairs at the installed and the new margin on the stored
+    statistics of seed 2700 (round pairs640: 16 per level, 200 healthy; used records)."""
+    base = Path("analysis/output/pairs640_heldout2700")
+    lines = ["| points | margin | right at 0 / 0.2 / 0.4 / 0.6 / 0.8 (16 each), seed 2700 | "
+             "false alarms, 200 healthy |", "| --- | --- | --- | --- |"]
+    for key, margins in new_margins().items():
+        d = {k: v for k, v in json.loads((base / f"{key}_faulty.json").read_text())[
+            "records"].items() if isinstance(v, list)}
+        faulty = [dict(zip(d, t)) for t in zip(*d.values())]
+        healthy = [x for part in ("healthy0", "healthy1") for x in json.loads(
+            (base / f"{key}_{part}.json").read_text())["records"]["statistic"]]
+        for m in margins:
+            right = [sum(r["statistic"] > m and r["best"] == r["failed"] for r in faulty
+                         if r["remaining"] == lv) for lv in (0.0, 0.2, 0.4, 0.6, 0.8)]
+            lines.append(f"| {key} | {m:.4f} | {' / '.join(map(str, right))} | "
+                         f"{sum(x > m for x in healthy)}/{len(healthy)} |")
     return "\n".join(lines)
 
 
@@ -148,12 +170,16 @@ def main(argv: list[str] | None = None) -> int:
                     "e.g. B+B12,B+B21")
     ap.add_argument("--report3", action="store_true")
     ap.add_argument("--install", action="store_true")
+    ap.add_argument("--replay2700", action="store_true")
     args = ap.parse_args(argv)
     if args.report:
         print(report())
         return 0
     if args.report3:
         print(report3())
+        return 0
+    if args.replay2700:
+        print(replay2700())
         return 0
     if args.install:
         install()
