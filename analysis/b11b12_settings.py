@@ -45,7 +45,9 @@ from scipy.stats import binomtest
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from point_margins import round_pool
+from grid_centred_heldout import BEYOND as BEYOND_ROWS
+from grid_centred_heldout import REFERENCE as REFERENCE_ROWS
+from point_margins_heldout import _stats
 from stress_table import LEVELS, load_records, row_specs
 
 from damperwatch.atomic import atomic_output
@@ -56,7 +58,6 @@ from damperwatch.detectors.point_settings import AXLE_PAIR_SETTINGS, DEFAULT_POI
 
 OUT = Path("analysis/output/b11b12")
 POINTS = ("B11", "B12")
-FAULTS = np.array(["11", "12", "21", "22"])
 SETTINGS = {"default": DEFAULT_POINT_SETTINGS, "axle": AXLE_PAIR_SETTINGS}
 #: The pool a candidate's margin is set on: calibration records and the two seeds held
 #: out before this round (they showed the tail; they are tuning records from now on).
@@ -88,12 +89,6 @@ def records(which: str, cache: Path) -> list:
 #: records, pooled by ``protocol2.md``; 2809: the ten beyond rows, to report; 2813: the
 #: reference rows held out by ``protocol2.md``).
 ROW_COUNTS = {2795: (60, 2), 2809: (50, 0), 2813: (60, 0)}
-REFERENCE_ROWS = ("mismatch 0 %", "mismatch 5 %", "mismatch 10 %", "no cross-level",
-                  "speed error 3 %", "speed error 5 %", "100 Hz", "500 m", "5 km")
-BEYOND_ROWS = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
-               "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
-               "beyond: cross-level 0-2 mm", "beyond: sigma 0.5-3.5 mm", "beyond: noise 5 %",
-               "beyond: paper track synthesis", "beyond: hard")
 
 
 def slug(which: str) -> str:
@@ -106,11 +101,10 @@ def detector(settings: str) -> KalmanDetector:
 
 
 def score(det: KalmanDetector, rec) -> dict:
-    prof = det._scan([rec])
-    cls = det._class_ll(prof.ll)
+    stat, best = _stats(det, [rec])
     lab = rec.metadata["labels"]
-    return {"stat": float(det._statistic(prof)[0]), "best": str(FAULTS[np.argmax(cls[0, 1:])]),
-            "failed": lab["failed"], "level": lab["level"]}
+    return {"stat": float(stat[0]), "best": str(best[0]), "failed": lab["failed"],
+            "level": lab["level"]}
 
 
 def run(settings: str, which: str, part: str, cache: Path) -> None:
@@ -140,13 +134,13 @@ STORED_2600 = {"default": "heldout_2600_default_settings.json",
 def load(settings: str, which: str) -> list[dict]:
     """Stored rows of ``settings`` on ``which``; the pool and seed 2600 as earlier rounds
     stored them (``--check``: the current code gives the same statistics)."""
-    if which == "pool":
-        kept = OUT / "default_pool_640.json"  # since --install the pool files hold "axle"
-        stat = ([x for v in json.loads(kept.read_text()).values() for x in v["statistic"]]
-                if settings == "default" and kept.exists() else
-                round_pool("B11,B12")[0].tolist() if settings == "default" else
-                [x for s in (800, 801, 810, 811) for x in json.loads(
-                    (STORED / f"pool_seed{s}.json").read_text())["sets"]["B11,B12"]["statistic"]])
+    if which == "pool":  # the pool files in use hold "axle" since --install
+        if settings == "default":
+            kept = json.loads((OUT / "default_pool_640.json").read_text())
+            stat = [x for v in kept.values() for x in v["statistic"]]
+        else:
+            stat = [x for s in (800, 801, 810, 811) for x in json.loads(
+                (STORED / f"pool_seed{s}.json").read_text())["sets"]["B11,B12"]["statistic"]]
         return [{"id": i, "stat": x} for i, x in enumerate(stat)]
     if which == "h2600":
         stat = json.loads((STORED / STORED_2600[settings]).read_text())["heldout_healthy"]
@@ -264,21 +258,6 @@ def report2() -> str:
     return "\n".join(lines)
 
 
-def rear_reference(cache: Path) -> None:
-    """B21,B22 at its installed defaults on the healthy records of seed 2795's reference
-    rows, for comparison (``OUT / "rear_reference_2795.json"``)."""
-    det = KalmanDetector(points=("B21", "B22")).fit(None)
-    out = {}
-    with threadpool_limits(limits=1, user_api="blas"):
-        for name in REFERENCE_ROWS:
-            recs = [r for r in records(f"row:{name}@2795", cache)
-                    if r.metadata["labels"]["failed"] == "none"]
-            out[name] = det.decision_statistic(recs).tolist()
-            print(name, sum(x > det.margin_ for x in out[name]), len(recs), flush=True)
-    with atomic_output(OUT / "rear_reference_2795.json") as tmp:
-        tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
-
-
 def api_check(cache: Path, which: str = "f2815", every: int = 8) -> None:
     """The installed default (``KalmanDetector(points=POINTS)``, no settings given) against
     the offline verdict of ``axle`` at the installed margin on every ``every``-th record of
@@ -349,7 +328,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--api-check", action="store_true")
     ap.add_argument("--rows-report", action="store_true")
     ap.add_argument("--report2", action="store_true")
-    ap.add_argument("--rear-reference", action="store_true")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.check:
@@ -358,8 +336,6 @@ def main(argv: list[str] | None = None) -> int:
         print(report())
     elif args.install:
         install(args.settings or "axle", args.with_reference)
-    elif args.rear_reference:
-        rear_reference(Path(args.cache))
     elif args.report2:
         print(report2())
     elif args.rows_report:

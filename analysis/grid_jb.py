@@ -37,6 +37,7 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corner_settings import FAULTS, records
+from grid_centred_heldout import BEYOND, REFERENCE  # the reference rows of seed 2795
 from grid_centred_pool import GRID27_MARGINS, default_rows, record_set_cli
 
 from damperwatch.detectors.healthy_grid import GRID_CENTRES, GRID_REFINE, in_grid_gate
@@ -176,17 +177,11 @@ def report() -> str:
     return "\n".join(lines)
 
 
-#: The nine reference rows of seed 2795 (60 healthy and 2 per damper and level each): held
-#: out for the grid and for the refinement (scored by the refined grid on 25 Dec, after
-#: its adoption; nothing was set on them), the mismatch-10 % row's healthy records seen by
-#: the grid's probe.
-REFERENCE = ("mismatch 0 %", "mismatch 5 %", "mismatch 10 %", "no cross-level",
-             "speed error 3 %", "speed error 5 %", "100 Hz", "500 m", "5 km")
-
-
 def reference_report() -> str:
     """Markdown: the reference rows of seed 2795, default (no grid), grid and refined grid
-    (the installed default), each at its own margin: right damper per level, false alarms."""
+    (the installed default), each at its own margin: right damper per level, false alarms.
+    Held out for the grid and the refinement (scored by the refined grid on 25 Dec, after
+    its adoption), but the mismatch-10 % row's healthy records, which the grid's probe saw."""
     lines = []
     for tag in (CORNERS, FIVE):
         key = tuple(tag.split("+"))
@@ -224,10 +219,6 @@ def reference_report() -> str:
     return "\n".join(lines)
 
 
-BEYOND = ("beyond: mismatch 15 %", "beyond: tolerances 10 %", "beyond: speed 5 % low",
-          "beyond: speed 5 % high", "beyond: speeds 40-200 km/h",
-          "beyond: cross-level 0-2 mm", "beyond: sigma 0.5-3.5 mm", "beyond: noise 5 %",
-          "beyond: paper track synthesis", "beyond: hard")
 #: The pre-declared test's sets (``analysis/output/grid_jb_protocol.md``).
 PROTOCOL = [("(a) widened, 300 healthy, seed 2806", ["healthy300_2806"]),
             ("(b) widened, 96 at 0.8 of c_b, seed 2807", ["level08_2807"]),

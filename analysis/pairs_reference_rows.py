@@ -3,8 +3,8 @@ seed 2795's nine reference stress rows.
 
 The per-set false alarms of ``point_sets_fa.py`` are on widened records only; B11,B12,
 scored on these rows after its first adoption, raised 10/540 there where it had held 0/300
-widened (``analysis/output/b11b12/rows_report.md``).  This scores the other eight pairs the
-same way (B11,B12 and B21,B22 are in ``analysis/output/b11b12``): ``KalmanDetector(points)``
+widened (``analysis/output/b11b12/rows_report.md``).  This scores the other nine pairs the
+same way (B11,B12 is in ``analysis/output/b11b12``): ``KalmanDetector(points)``
 at its defaults, the set's own margin and settings, on the 60 healthy records of each row
 (mismatch 0 / 5 / 10 %, no cross-level, speed error 3 / 5 %, 100 Hz, 500 m, 5 km).
 Nothing is set on these records.
@@ -37,36 +37,25 @@ from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.point_margins import pool_margin
 
 OUT = Path("analysis/output/pairs_reference_rows")
+#: Every pair but B11,B12 (scored by ``b11b12_settings.py`` under both its settings).
 PAIRS = [p for p in itertools.combinations(("B", "B11", "B12", "B21", "B22"), 2)
-         if p not in (("B11", "B12"), ("B21", "B22"))]
+         if p != ("B11", "B12")]
 
 
-def run(pairs: list[tuple[str, ...]], cache: Path) -> None:
-    healthy = {name: [r for r in records(f"row:{name}@2795", cache)
+def run(pairs: list[tuple[str, ...]], cache: Path, seed: int = 2795) -> None:
+    """Each pair's installed default on the healthy records of ``seed``'s reference rows:
+    ``OUT / "P.json"`` for seed 2795, ``OUT / "P_SEED.json"`` (``protocol3.md``) otherwise."""
+    healthy = {name: [r for r in records(f"row:{name}@{seed}", cache)
                       if r.metadata["labels"]["failed"] == "none"] for name in REFERENCE_ROWS}
     OUT.mkdir(parents=True, exist_ok=True)
     for points in pairs:
         det = KalmanDetector(points=points).fit(None)
-        out = {}
-        with threadpool_limits(limits=1, user_api="blas"):
-            for name, recs in healthy.items():
-                out[name] = det.decision_statistic(recs).tolist()
-        with atomic_output(OUT / f"{','.join(points)}.json") as tmp:
-            tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
-        print(",".join(points), sum(x > det.margin_ for v in out.values() for x in v), flush=True)
-
-
-def heldout(pairs: list[tuple[str, ...]], cache: Path) -> None:
-    """``protocol3.md``: each pair's statistic on the healthy records of seed 2813's rows."""
-    healthy = {name: [r for r in records(f"row:{name}@2813", cache)
-                      if r.metadata["labels"]["failed"] == "none"] for name in REFERENCE_ROWS}
-    for points in pairs:
-        det = KalmanDetector(points=points).fit(None)
         with threadpool_limits(limits=1, user_api="blas"):
             out = {name: det.decision_statistic(recs).tolist() for name, recs in healthy.items()}
-        with atomic_output(OUT / f"{','.join(points)}_2813.json") as tmp:
+        key = ",".join(points)
+        with atomic_output(OUT / (f"{key}.json" if seed == 2795 else f"{key}_{seed}.json")) as tmp:
             tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
-        print(",".join(points), flush=True)
+        print(key, sum(x > det.margin_ for v in out.values() for x in v), flush=True)
 
 
 def _stats(path: Path) -> np.ndarray:
@@ -145,17 +134,14 @@ def install() -> None:
 def report() -> str:
     lines = ["| points | margin | false alarms, 9 rows x 60 (exact 95 % upper bound) | per row |",
              "| --- | --- | --- | --- |"]
-    files = [OUT / f"{','.join(p)}.json" for p in PAIRS]
-    files += [Path("analysis/output/b11b12/rear_reference_2795.json")]
-    for path in files:
+    for path in (OUT / f"{','.join(p)}.json" for p in PAIRS):
         if not path.exists():
             continue
         d = json.loads(path.read_text())
         per = [sum(x > d["margin"] for x in d["statistic"][n]) for n in REFERENCE_ROWS]
         n = sum(len(d["statistic"][r]) for r in REFERENCE_ROWS)
         k = sum(per)
-        name = "B21,B22" if path.name.startswith("rear") else path.stem
-        lines.append(f"| {name} | {d['margin']:.4f} | {k}/{n} "
+        lines.append(f"| {path.stem} | {d['margin']:.4f} | {k}/{n} "
                      f"({binomtest(k, n).proportion_ci(method='exact').high:.1%}) | "
                      f"{' '.join(map(str, per))} |")
     return "\n".join(lines)
@@ -185,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         install()
         return 0
     if args.heldout:
-        heldout([tuple(p.split("+")) for p in args.heldout.split(",")], Path(args.cache))
+        run([tuple(p.split("+")) for p in args.heldout.split(",")], Path(args.cache), 2813)
         return 0
     k, n = (int(x) for x in args.part.split("/"))
     run(PAIRS[k::n], Path(args.cache))
