@@ -42,18 +42,20 @@ PAIRS = [p for p in itertools.combinations(("B", "B11", "B12", "B21", "B22"), 2)
          if p != ("B11", "B12")]
 
 
-def run(pairs: list[tuple[str, ...]], cache: Path, seed: int = 2795) -> None:
-    """Each pair's installed default on the healthy records of ``seed``'s reference rows:
-    ``OUT / "P.json"`` for seed 2795, ``OUT / "P_SEED.json"`` (``protocol3.md``) otherwise."""
+def run(pairs: list[tuple[str, ...]], cache: Path, seed: int = 2795, out_dir: Path = OUT) -> None:
+    """Each set's installed default on the healthy records of ``seed``'s reference rows:
+    ``out_dir / "P.json"`` for seed 2795, ``out_dir / "P_SEED.json"`` (``protocol3.md``)
+    otherwise."""
     healthy = {name: [r for r in records(f"row:{name}@{seed}", cache)
                       if r.metadata["labels"]["failed"] == "none"] for name in REFERENCE_ROWS}
-    OUT.mkdir(parents=True, exist_ok=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
     for points in pairs:
         det = KalmanDetector(points=points).fit(None)
         with threadpool_limits(limits=1, user_api="blas"):
             out = {name: det.decision_statistic(recs).tolist() for name, recs in healthy.items()}
         key = ",".join(points)
-        with atomic_output(OUT / (f"{key}.json" if seed == 2795 else f"{key}_{seed}.json")) as tmp:
+        name = f"{key}.json" if seed == 2795 else f"{key}_{seed}.json"
+        with atomic_output(out_dir / name) as tmp:
             tmp.write_text(json.dumps({"margin": det.margin_, "statistic": out}))
         print(key, sum(x > det.margin_ for v in out.values() for x in v), flush=True)
 
