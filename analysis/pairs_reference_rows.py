@@ -15,6 +15,8 @@ Usage::
     python analysis/pairs_reference_rows.py --report
     nice python analysis/pairs_reference_rows.py --heldout B+B12,B+B21   # protocol3.md
     python analysis/pairs_reference_rows.py --report3 [--install]
+    nice python analysis/pairs_reference_rows.py --beyond        # seed 2809, report only
+    python analysis/pairs_reference_rows.py --beyond-report
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from scipy.stats import binomtest
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from b11b12_settings import REFERENCE_ROWS, records
+from b11b12_settings import BEYOND_ROWS, REFERENCE_ROWS, records
 
 from damperwatch.atomic import atomic_output
 from damperwatch.detectors.kalman import KalmanDetector
@@ -42,12 +44,13 @@ PAIRS = [p for p in itertools.combinations(("B", "B11", "B12", "B21", "B22"), 2)
          if p != ("B11", "B12")]
 
 
-def run(pairs: list[tuple[str, ...]], cache: Path, seed: int = 2795, out_dir: Path = OUT) -> None:
-    """Each set's installed default on the healthy records of ``seed``'s reference rows:
-    ``out_dir / "P.json"`` for seed 2795, ``out_dir / "P_SEED.json"`` (``protocol3.md``)
-    otherwise."""
+def run(pairs: list[tuple[str, ...]], cache: Path, seed: int = 2795, out_dir: Path = OUT,
+        rows: tuple[str, ...] = REFERENCE_ROWS) -> None:
+    """Each set's installed default on the healthy records of ``seed``'s ``rows``:
+    ``out_dir / "P.json"`` for seed 2795, ``out_dir / "P_SEED.json"`` (``protocol3.md``;
+    seed 2809: the beyond rows) otherwise."""
     healthy = {name: [r for r in records(f"row:{name}@{seed}", cache)
-                      if r.metadata["labels"]["failed"] == "none"] for name in REFERENCE_ROWS}
+                      if r.metadata["labels"]["failed"] == "none"] for name in rows}
     out_dir.mkdir(parents=True, exist_ok=True)
     for points in pairs:
         det = KalmanDetector(points=points).fit(None)
@@ -133,6 +136,23 @@ def install() -> None:
                                    "n_records": 540}))
 
 
+def beyond_report() -> str:
+    """Markdown: every pair on the healthy records of seed 2809's ten beyond rows (report
+    only; B11,B12 from ``analysis/output/b11b12``)."""
+    lines = ["| points | margin | false alarms, 10 rows x 50 | per row (" +
+             ", ".join(n.removeprefix("beyond: ") for n in BEYOND_ROWS) + ") |",
+             "| --- | --- | --- | --- |"]
+    for path in (OUT / f"{','.join(p)}_2809.json" for p in PAIRS):
+        if not path.exists():
+            continue
+        d = json.loads(path.read_text())
+        per = [sum(x > d["margin"] for x in d["statistic"][n]) for n in BEYOND_ROWS]
+        n = sum(len(d["statistic"][r]) for r in BEYOND_ROWS)
+        lines.append(f"| {path.stem.removesuffix('_2809')} | {d['margin']:.4f} | "
+                     f"{sum(per)}/{n} | {' '.join(map(str, per))} |")
+    return "\n".join(lines)
+
+
 def report() -> str:
     lines = ["| points | margin | false alarms, 9 rows x 60 (exact 95 % upper bound) | per row |",
              "| --- | --- | --- | --- |"]
@@ -159,6 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--report3", action="store_true")
     ap.add_argument("--install", action="store_true")
     ap.add_argument("--replay2700", action="store_true")
+    ap.add_argument("--beyond", action="store_true", help="score every pair on seed 2809's "
+                    "beyond rows (report only)")
+    ap.add_argument("--beyond-report", action="store_true")
     args = ap.parse_args(argv)
     if args.report:
         print(report())
@@ -171,6 +194,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.install:
         install()
+        return 0
+    if args.beyond_report:
+        print(beyond_report())
+        return 0
+    if args.beyond:
+        k, n = (int(x) for x in args.part.split("/"))
+        run(PAIRS[k::n], Path(args.cache), 2809, OUT, BEYOND_ROWS)
         return 0
     if args.heldout:
         run([tuple(p.split("+")) for p in args.heldout.split(",")], Path(args.cache), 2813)
