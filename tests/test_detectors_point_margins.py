@@ -125,6 +125,28 @@ def test_every_pair_has_a_pool_of_640_from_four_calibration_seeds():
                 f"{', '.join(map(str, sorted(want)))}") in source, pair
 
 
+#: Singles, triples and quads with B: seed 800's 160, and seed 2795's 540 reference-row
+#: records where they raised more than 5 of them (analysis/output/sets_reference_rows/
+#: protocol4.md: B,B11,B22 alone, 11/540).
+OTHER_WIDER_POOLS = {("B", "B11", "B22"): {2795: 540}}
+
+
+def test_singles_triples_and_quads_keep_seed_800s_pool_but_where_protocol4_widened_it():
+    pm = _analysis_module("point_margins")
+    source = (Path(__file__).resolve().parents[1] / "damperwatch" / "detectors"
+              / "point_margins.py").read_text()
+    corners = ("B11", "B12", "B21", "B22")
+    for n in (1, 3, 4):
+        for key in itertools.combinations(sorted(POINTS), n):
+            if key == corners:
+                continue
+            stat, seeds = pm.round_pool(",".join(key))
+            want = {800: 160, **OTHER_WIDER_POOLS.get(key, {})}
+            assert {s: seeds.count(s) for s in set(seeds)} == want, key
+            assert (f"{key!r}: {POINT_SET_MARGINS[key]:.4f},  # {stat.size} records, seeds "
+                    f"{', '.join(map(str, sorted(want)))}") in source, key
+
+
 def test_table_is_keyed_by_sorted_sets_of_known_points():
     assert POINT_SET_MARGINS, "the point-set table is empty"
     for key, value in POINT_SET_MARGINS.items():

@@ -62,7 +62,10 @@ rows they raise 0-1 of 540 each.
 Every other pair, with the default settings, has a pool of 640 too since round pairs640
 (seeds 801, 810 and 811 added, 160 healthy records each, to seed 800's 160): held out on
 seed 2100, four of them raised 1-2 false alarms in 100 with pools of 160.  The
-singles and the sets of three or more points keep their pools and entries.
+singles and the sets of three or more points keep their pools of 160 (seed 800) but
+for B,B11,B22: of the 19 sets scored on seed 2795's reference rows it alone raised more
+than 5 of the 540 (11), so those records joined its pool (700: 0.1177, never lowering a
+margin; ``analysis/output/sets_reference_rows/protocol4.md``).
 
 Held out on seed 2100 (never used to set or choose anything, ``docs/evaluation.md``):
 0 of 300 healthy records raised a false alarm with the four corners, with all five
@@ -107,7 +110,7 @@ POINT_SET_MARGINS: dict[tuple[str, ...], float] = {
     ('B21', 'B22'): 0.0151,  # 640 records, seeds 800, 801, 810, 811 (round b2pair: point_settings)
     ('B', 'B11', 'B12'): 0.0075,  # 160 records, seeds 800
     ('B', 'B11', 'B21'): 0.0234,  # 160 records, seeds 800
-    ('B', 'B11', 'B22'): 0.0966,  # 160 records, seeds 800
+    ('B', 'B11', 'B22'): 0.1177,  # 700 records, seeds 800, 2795
     ('B', 'B12', 'B21'): 0.1078,  # 160 records, seeds 800
     ('B', 'B12', 'B22'): 0.0233,  # 160 records, seeds 800
     ('B', 'B21', 'B22'): 0.0118,  # 160 records, seeds 800
