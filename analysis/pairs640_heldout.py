@@ -23,6 +23,7 @@ Usage::
     nice -n 10 python analysis/pairs640_heldout.py --generate --cache /tmp/pairs640-cache
     nice -n 10 python analysis/pairs640_heldout.py --cache /tmp/pairs640-cache
     python analysis/pairs640_heldout.py --report [--compare 79a25be]
+    python analysis/pairs640_heldout.py --gap-replay
     python analysis/pairs640_heldout.py --figure docs/figures/evaluation/pairs_heldout2700.png
 """
 
@@ -249,6 +250,31 @@ def figure(path: Path) -> None:
     save_png(fig, path)
 
 
+def gap_replay(key: str = "B21,B22", gaps=(0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0)) -> str:
+    """Markdown: a probe of the stored statistics (seed 2700 is used; nothing set from it).
+
+    The statistic is the best fault's lead per sample less ``gap_sigmas`` standard errors
+    of it; with each ``gaps`` value the margin is the second largest of the 200 held-out
+    healthy statistics (a 1 % point's stand-in) and the right damper is counted at 0, 0.2
+    and 0.4 of c_b.
+    """
+    r, _ = stored(key)
+    lead, se = np.array(r["lead"]), np.array(r["se"])
+    healthy = np.array(r["failed"]) == "none"
+    right = np.array(r["best"]) == np.array(r["failed"])
+    level = np.array(r["remaining"])
+    lines = [f"| gap_sigmas | margin (2nd of {healthy.sum()} healthy) | right at 0 / 0.2 / 0.4 "
+             "(records) |", "| --- | --- | --- |"]
+    for g in gaps:
+        stat = lead - g * se
+        m = np.sort(stat[healthy])[-2]
+        got = [int((right & (stat > m) & (level == lv) & ~healthy).sum()) for lv in LEVELS[:3]]
+        n = [int(((level == lv) & ~healthy).sum()) for lv in LEVELS[:3]]
+        lines.append(f"| {g:g} | {m:.4f} | {' / '.join(map(str, got))} "
+                     f"(of {' / '.join(map(str, n))}) |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default=ORDER)
@@ -257,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generate", action="store_true",
                     help="only simulate the records into --cache (no scoring)")
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--gap-replay", action="store_true",
+                    help="B21,B22: right damper at 0-0.4 with gap_sigmas 0-3 (a probe)")
     ap.add_argument("--figure", metavar="PNG",
                     help="write the right damper per level and the false alarms of every "
                          "pair to this PNG (from the stored statistics)")
@@ -268,6 +296,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.report:
         print(report(args.compare))
+        return 0
+    if args.gap_replay:
+        print(gap_replay())
         return 0
     if args.generate:
         specs = row_specs("widened", 200, 4, SEED - 1) + extra_specs()
