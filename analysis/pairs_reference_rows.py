@@ -68,24 +68,35 @@ def _stats(path: Path) -> np.ndarray:
     return np.array([x for name in REFERENCE_ROWS for x in d[name]])
 
 
-def new_margins() -> dict[str, tuple[float, float]]:
-    """``protocol3.md``: (installed, new) margin of every pair above 5/540 on seed 2795."""
+def raised_margins(sets: list[tuple[str, ...]], out_dir: Path = OUT, limit: int = 5,
+                   keep: bool = False) -> dict[str, tuple[float, float]]:
+    """(installed, new) margin of every set scored on seed 2795's rows in ``out_dir``: for a
+    set above ``limit`` of the 540, the larger of the installed margin and ``pool_margin``
+    of its pool with the 540 added (``protocol3.md``, ``protocol4.md``); the others only
+    with ``keep``, as (installed, installed)."""
     from point_margins import round_pool
 
     out = {}
-    for points in PAIRS:
+    for points in sets:
         key = ",".join(points)
-        path = OUT / f"{key}.json"
+        path = out_dir / f"{key}.json"
         if not path.exists():
             continue
         ref = _stats(path)
         old = json.loads(path.read_text())["margin"]  # installed when scored, before this
-        if (ref > old).sum() <= 5:
+        if (ref > old).sum() <= limit:
+            if keep:
+                out[key] = (old, old)
             continue
         stat, seeds = round_pool(key)  # after --install it holds seed 2795 itself
         pool = stat[np.array(seeds) != 2795] if len(seeds) else stat
         out[key] = (old, max(old, pool_margin(np.concatenate([pool, ref]))))
     return out
+
+
+def new_margins() -> dict[str, tuple[float, float]]:
+    """``protocol3.md``: (installed, new) margin of every pair above 5/540 on seed 2795."""
+    return raised_margins(PAIRS)
 
 
 def report3() -> str:

@@ -29,10 +29,9 @@ from scipy.stats import binomtest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from b11b12_settings import REFERENCE_ROWS
 from pairs_reference_rows import OUT as PAIRS_OUT
-from pairs_reference_rows import run
+from pairs_reference_rows import raised_margins, run
 
 from damperwatch.atomic import atomic_output
-from damperwatch.detectors.point_margins import pool_margin
 
 OUT = Path("analysis/output/sets_reference_rows")
 POINTS = ("B", "B11", "B12", "B21", "B22")
@@ -51,23 +50,8 @@ def _load(path: Path) -> tuple[float, np.ndarray]:
 
 
 def new_margins() -> dict[str, tuple[float, float]]:
-    """Step 2: (installed, new) margin of every set, new = installed at <= ``LIMIT``."""
-    from point_margins import round_pool
-
-    out = {}
-    for points in SETS:
-        key = ",".join(points)
-        path = OUT / f"{key}.json"
-        if not path.exists():
-            continue
-        old, ref = _load(path)  # the margin installed when scored, before step 2
-        if (ref > old).sum() <= LIMIT:
-            out[key] = (old, old)
-            continue
-        stat, seeds = round_pool(key)  # after --install it holds seed 2795 itself
-        pool = stat[np.array(seeds) != 2795] if len(seeds) else stat
-        out[key] = (old, max(old, pool_margin(np.concatenate([pool, ref]))))
-    return out
+    """Step 2: (installed, new) margin of every set scored, new = installed at <= ``LIMIT``."""
+    return raised_margins(SETS, OUT, LIMIT, keep=True)
 
 
 def _bound(k: int, n: int) -> str:
