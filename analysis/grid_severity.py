@@ -1,7 +1,7 @@
 """The refined healthy grid at 0.8 of c_b on a fresh seed: right damper and severity.
 
 The grid decides, for the four corners and all five points, every record whose default
-statistic lies near the margin (``in_grid_gate``): at 0.8 of c_b most records.  Its
+statistic lies near the margin (``in_grid_gate``): at 0.8 of c_b almost half.  Its
 severity, the parabola vertex of the grid pass's profiled log-likelihoods, had not been
 measured on such records (the figures of ``docs/evaluation.md`` at 0.8 are from before the
 grid, 0.033-0.054).  Here the installed default (``KalmanDetector(points).fit(None)``) on
@@ -54,19 +54,19 @@ def run(points: str, cache: Path, part: int, parts: int) -> None:
             continue
         t0 = time.process_time()
         ev = det.evidence([rec])
-        verdict = str(det._decide(ev.classes)[0])
+        verdict = det.verdicts(ev.classes, ev.severity)[0]  # the decision rule of detect
         true = rec.metadata["labels"]["failed"]
-        rows.append({"id": i, "failed": true, "verdict": verdict,
+        rows.append({"id": i, "failed": true, "verdict": verdict.damper,
                      "statistic": float(det._statistic(ev.details)[0]),
                      "severity_true": float(ev.severity([true])[0]),
-                     "severity_verdict": float(ev.severity([verdict])[0]),
+                     "severity_verdict": verdict.remaining_fraction,
                      "remaining": float(rec.metadata["labels"]["level"]),
                      "speed_kmh": float(rec.speed_kmh), "fs": float(rec.fs),
                      "cpu_s": time.process_time() - t0})
         with atomic_output(path) as tmp:
             tmp.write_text(json.dumps({"points": points, "seed": SEED, "margin": det.margin_,
                                        "records": rows}))
-        print(points, i, verdict, true, round(rows[-1]["severity_true"], 3), flush=True)
+        print(points, i, verdict.damper, true, round(rows[-1]["severity_true"], 3), flush=True)
 
 
 def report() -> str:

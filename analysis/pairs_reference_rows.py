@@ -63,9 +63,15 @@ def run(pairs: list[tuple[str, ...]], cache: Path, seed: int = 2795, out_dir: Pa
         print(key, sum(x > det.margin_ for v in out.values() for x in v), flush=True)
 
 
+def load_scored(path: Path) -> tuple[float, np.ndarray]:
+    """A file of :func:`run` on the reference rows: the margin installed when it was scored
+    and every healthy statistic, the rows in ``REFERENCE_ROWS`` order (shape (540,))."""
+    d = json.loads(path.read_text())
+    return d["margin"], np.array([x for name in REFERENCE_ROWS for x in d["statistic"][name]])
+
+
 def _stats(path: Path) -> np.ndarray:
-    d = json.loads(path.read_text())["statistic"]
-    return np.array([x for name in REFERENCE_ROWS for x in d[name]])
+    return load_scored(path)[1]
 
 
 def raised_margins(sets: list[tuple[str, ...]], out_dir: Path = OUT, limit: int = 5,
@@ -82,8 +88,7 @@ def raised_margins(sets: list[tuple[str, ...]], out_dir: Path = OUT, limit: int 
         path = out_dir / f"{key}.json"
         if not path.exists():
             continue
-        ref = _stats(path)
-        old = json.loads(path.read_text())["margin"]  # installed when scored, before this
+        old, ref = load_scored(path)  # the margin installed when scored, before this
         if (ref > old).sum() <= limit:
             if keep:
                 out[key] = (old, old)
@@ -135,16 +140,21 @@ def replay2700() -> str:
     return "\n".join(lines)
 
 
-def install() -> None:
-    """``protocol3.md``: the 540 records of seed 2795 join the pool in use of every pair
-    whose margin rises (``point_margins.POOL_DIR / "seed2795_pairs.json"``)."""
+def install_raised(margins: dict[str, tuple[float, float]], out_dir: Path, name: str) -> None:
+    """The 540 records of seed 2795 join the pool in use of every set of ``margins`` whose
+    margin rises (``point_margins.POOL_DIR / name``)."""
     from point_margins import POOL_DIR
 
-    sets = {key: {"statistic": _stats(OUT / f"{key}.json").tolist()}
-            for key, (old, new) in new_margins().items() if new > old}
-    with atomic_output(POOL_DIR / "seed2795_pairs.json") as tmp:
+    sets = {key: {"statistic": _stats(out_dir / f"{key}.json").tolist()}
+            for key, (old, new) in margins.items() if new > old}
+    with atomic_output(POOL_DIR / name) as tmp:
         tmp.write_text(json.dumps({"sets": sets, "seed": 2795, "rows": list(REFERENCE_ROWS),
                                    "n_records": 540}))
+
+
+def install() -> None:
+    """``protocol3.md``: seed 2795's 540 join the pool of every pair whose margin rises."""
+    install_raised(new_margins(), OUT, "seed2795_pairs.json")
 
 
 def beyond_report() -> str:

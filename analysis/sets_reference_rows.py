@@ -29,9 +29,7 @@ from scipy.stats import binomtest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from b11b12_settings import REFERENCE_ROWS
 from pairs_reference_rows import OUT as PAIRS_OUT
-from pairs_reference_rows import raised_margins, run
-
-from damperwatch.atomic import atomic_output
+from pairs_reference_rows import install_raised, load_scored, raised_margins, run
 
 OUT = Path("analysis/output/sets_reference_rows")
 POINTS = ("B", "B11", "B12", "B21", "B22")
@@ -42,11 +40,6 @@ SETS = [s for n in (1, 3, 4) for s in itertools.combinations(POINTS, n)
 UNCHANGED_PAIRS = [("B", "B11"), ("B11", "B21"), ("B11", "B22"), ("B12", "B21"),
                    ("B21", "B22")]
 LIMIT = 5  # false alarms in 540 above which a set's margin is set again (step 2)
-
-
-def _load(path: Path) -> tuple[float, np.ndarray]:
-    d = json.loads(path.read_text())
-    return d["margin"], np.array([x for name in REFERENCE_ROWS for x in d["statistic"][name]])
 
 
 def new_margins() -> dict[str, tuple[float, float]]:
@@ -64,12 +57,11 @@ def report() -> str:
              "2795 total at installed -> new | 2813 at installed / new (exact 95 % upper "
              "bound) |", "| --- | --- | --- | --- | --- |"]
     for key, (old, new) in new_margins().items():
-        d = json.loads((OUT / f"{key}.json").read_text())["statistic"]
-        per = [sum(x > old for x in d[name]) for name in REFERENCE_ROWS]
-        _, ref = _load(OUT / f"{key}.json")
+        _, ref = load_scored(OUT / f"{key}.json")
+        per = [int((row > old).sum()) for row in np.split(ref, len(REFERENCE_ROWS))]
         held = OUT / f"{key}_2813.json"
         if held.exists():
-            _, h = _load(held)
+            _, h = load_scored(held)
             k_old, k_new = int((h > old).sum()), int((h > new).sum())
             cell = f"{k_old}/{h.size} / **{k_new}/{h.size}** ({_bound(k_new, h.size)})"
         else:
@@ -86,11 +78,11 @@ def report_pairs() -> str:
              "upper bound) |", "| --- | --- | --- | --- |"]
     for points in UNCHANGED_PAIRS:
         key = ",".join(points)
-        m, ref = _load(PAIRS_OUT / f"{key}.json")
+        m, ref = load_scored(PAIRS_OUT / f"{key}.json")
         held = PAIRS_OUT / f"{key}_2813.json"
         if not held.exists():
             continue
-        m2, h = _load(held)
+        m2, h = load_scored(held)
         k = int((h > m2).sum())
         lines.append(f"| {key} | {m2:.4f} | {(ref > m).sum()}/{ref.size} | {k}/{h.size} "
                      f"({_bound(k, h.size)}) |")
@@ -115,15 +107,9 @@ def replay2740() -> str:
 
 
 def install() -> None:
-    """Step 2: the 540 records of seed 2795 join the pool in use of every set whose margin
-    rises (``point_margins.POOL_DIR / "seed2795_sets.json"``)."""
-    from point_margins import POOL_DIR
-
-    sets = {key: {"statistic": _load(OUT / f"{key}.json")[1].tolist()}
-            for key, (old, new) in new_margins().items() if new > old}
-    with atomic_output(POOL_DIR / "seed2795_sets.json") as tmp:
-        tmp.write_text(json.dumps({"sets": sets, "seed": 2795, "rows": list(REFERENCE_ROWS),
-                                   "n_records": 540}))
+    """Step 2: seed 2795's 540 join the pool of every set whose margin rises
+    (``point_margins.POOL_DIR / "seed2795_sets.json"``)."""
+    install_raised(new_margins(), OUT, "seed2795_sets.json")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -109,20 +109,26 @@ WIDER_POOLS = {("B11", "B12"): {2600: 200, 2795: 540, 2810: 300},
                                                  ("B12", "B22"))}}
 
 
+def _assert_pool(pm, key: tuple[str, ...], want: dict[int, int]) -> None:
+    """The stored pool of ``key`` holds ``want`` records per seed, and the table's source
+    line says so."""
+    source = (Path(__file__).resolve().parents[1] / "damperwatch" / "detectors"
+              / "point_margins.py").read_text()
+    stat, seeds = pm.round_pool(",".join(key))
+    assert stat.size == sum(want.values()), key
+    assert {s: seeds.count(s) for s in set(seeds)} == want, key
+    assert (f"{key!r}: {POINT_SET_MARGINS[key]:.4f},  # {stat.size} records, seeds "
+            f"{', '.join(map(str, sorted(want)))}") in source, key
+
+
 def test_every_pair_has_a_pool_of_640_from_four_calibration_seeds():
     # Issue 8, item 2: a pool of 160 is too small for a 1 % point (the margin is then its
     # largest value), so every pair's entry comes from 160 healthy records of each of the
     # calibration seeds 800, 801, 810, 811 (round pairs640), and says so in its comment.
     pm = _analysis_module("point_margins")
-    source = (Path(__file__).resolve().parents[1] / "damperwatch" / "detectors"
-              / "point_margins.py").read_text()
     for pair in itertools.combinations(sorted(POINTS), 2):
-        stat, seeds = pm.round_pool(",".join(pair))
-        want = {800: 160, 801: 160, 810: 160, 811: 160, **WIDER_POOLS.get(pair, {})}
-        assert stat.size == sum(want.values()), pair
-        assert {s: seeds.count(s) for s in set(seeds)} == want, pair
-        assert (f"{pair!r}: {POINT_SET_MARGINS[pair]:.4f},  # {stat.size} records, seeds "
-                f"{', '.join(map(str, sorted(want)))}") in source, pair
+        _assert_pool(pm, pair, {800: 160, 801: 160, 810: 160, 811: 160,
+                                **WIDER_POOLS.get(pair, {})})
 
 
 #: Singles, triples and quads with B: seed 800's 160, and seed 2795's 540 reference-row
@@ -133,18 +139,10 @@ OTHER_WIDER_POOLS = {("B", "B11", "B22"): {2795: 540}}
 
 def test_singles_triples_and_quads_keep_seed_800s_pool_but_where_protocol4_widened_it():
     pm = _analysis_module("point_margins")
-    source = (Path(__file__).resolve().parents[1] / "damperwatch" / "detectors"
-              / "point_margins.py").read_text()
-    corners = ("B11", "B12", "B21", "B22")
     for n in (1, 3, 4):
         for key in itertools.combinations(sorted(POINTS), n):
-            if key == corners:
-                continue
-            stat, seeds = pm.round_pool(",".join(key))
-            want = {800: 160, **OTHER_WIDER_POOLS.get(key, {})}
-            assert {s: seeds.count(s) for s in set(seeds)} == want, key
-            assert (f"{key!r}: {POINT_SET_MARGINS[key]:.4f},  # {stat.size} records, seeds "
-                    f"{', '.join(map(str, sorted(want)))}") in source, key
+            if key != ("B11", "B12", "B21", "B22"):  # the four corners: their own round
+                _assert_pool(pm, key, {800: 160, **OTHER_WIDER_POOLS.get(key, {})})
 
 
 def test_table_is_keyed_by_sorted_sets_of_known_points():
