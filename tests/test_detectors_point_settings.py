@@ -19,6 +19,7 @@ from damperwatch.detectors.point_settings import (
     GRID_SETS,
     point_set_settings,
 )
+from damperwatch.detectors.shaping import cross_level_filter, vertical_filter
 from damperwatch.exceptions import ParameterError
 from damperwatch.simulators import POINTS, DamperState, TrackSettings, simulate
 from damperwatch.simulators.track import quality_constant, vertical_psd
@@ -37,7 +38,8 @@ def test_only_the_axle_pairs_and_the_corner_sets_get_their_own_settings():
             assert point_set_settings(points[::-1]) == want
     # Every other set keeps the settings its margin was set with; the corner sets differ
     # only in the second pass's delay (their flat and speed margins were set with it).
-    assert DEFAULT_POINT_SETTINGS == {"lowpass_order": 4, "delay_range": 0.05,
+    assert DEFAULT_POINT_SETTINGS == {"lowpass_order": 4, "lowpass": "butterworth",
+                                      "delay_range": 0.05,
                                       "fault_tracks": False, "second_pass_delay": "search",
                                       "healthy_grid": False}
     assert CORNER_SET_SETTINGS == {**DEFAULT_POINT_SETTINGS, "second_pass_delay": "profiled"}
@@ -76,6 +78,41 @@ def test_order_eight_is_closer_to_the_records_sharp_cut_than_order_four():
     four, eight = _misplaced_power(4), _misplaced_power(8)
     assert 0.3 < four < 0.45
     assert eight < 0.6 * four
+
+
+def _state_space_misplaced_power(kind: str, order: int = 8) -> float:
+    """``_misplaced_power`` of the vertical filter's own state space (its ``psd``) against
+    the ORE B176 filter cut sharply at 3 m, on a grid of wavenumbers from 2 pi / 4 m."""
+    wc = 2 * math.pi / 3.0
+    sigma = 1.4e-3
+    shaped = vertical_filter(sigma, 3.0, order, kind)
+    plain = vertical_filter(sigma)
+    w = np.linspace(2 * math.pi / 4.0, 20 * wc, 20001)
+    target = np.where(w <= wc, plain.psd(w), 0.0)
+    band = w <= wc
+    return float(np.abs(shaped.psd(w) - target).sum() / target[band].sum())
+
+
+def test_the_elliptic_band_limit_is_as_sharp_as_the_cut_with_the_same_states():
+    # The elliptic low-pass of order 8 misplaces about 2.4 % of the 3-4 m band's power,
+    # an eighth of the Butterworth's 20 %, with the same number of states.
+    butter, ellip = (_state_space_misplaced_power(k) for k in ("butterworth", "elliptic"))
+    assert abs(butter - _misplaced_power(8)) < 0.01  # the state space is the formula's
+    assert ellip < 0.04 and ellip < 0.2 * butter
+    for make in (vertical_filter, cross_level_filter):
+        a = make(1e-3, 3.0, 8, "butterworth").A.shape
+        assert make(1e-3, 3.0, 8, "elliptic").A.shape == a
+    # The pass band keeps the ORE B176 level to the ripple (0.05 dB: 1.2 % in power).
+    w = np.linspace(0.2, 0.9 * 2 * math.pi / 3.0, 50)
+    ratio = vertical_filter(1e-3, 3.0, 8, "elliptic").psd(w) / vertical_filter(1e-3).psd(w)
+    assert np.all(np.abs(ratio - 1) < 0.012)
+
+
+def test_an_unknown_band_limit_shape_is_refused():
+    with pytest.raises(ParameterError, match="lowpass_kind"):
+        vertical_filter(1e-3, 3.0, 8, "chebyshev")
+    with pytest.raises(ParameterError, match="lowpass"):
+        KalmanDetector(points=("B21", "B22"), lowpass="chebyshev").fit(None)
 
 
 def _short(damper=None, seed=3, speed=120.0):

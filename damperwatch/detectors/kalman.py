@@ -83,7 +83,7 @@ from damperwatch.detectors.model_based import (
 from damperwatch.detectors.point_margins import table_margin
 from damperwatch.detectors.point_settings import point_set_settings
 from damperwatch.detectors.riccati import solve_riccati
-from damperwatch.detectors.shaping import track_input_model
+from damperwatch.detectors.shaping import LOWPASS_KINDS, track_input_model
 from damperwatch.detectors.speed_margins import SpeedMargin, table_speed_margin
 from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
@@ -135,7 +135,7 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
                  points: tuple[str, ...], sigma: float, cross_level_sigma: float,
                  measurement_noise: float, pade_order: int,
                  wavelength_min: float | None = None, lowpass_order: int = 4,
-                 delay_factor: float = 1.0) -> FilterModel:
+                 delay_factor: float = 1.0, lowpass_kind: str = "butterworth") -> FilterModel:
     """Discretise the bogie plus track-input model of one hypothesis (cached).
 
     Parameters
@@ -165,6 +165,9 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
     delay_factor : float
         The trailing wheelset's delay is ``delay_factor * 2 a_b / V``: a record's
         delay is off the model's when its speed or its wheelbase is.
+    lowpass_kind : {"butterworth", "elliptic"}
+        Shape of that low-pass
+        (:func:`~damperwatch.detectors.shaping.vertical_filter`).
 
     Returns
     -------
@@ -172,7 +175,7 @@ def filter_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
     """
     F, H, Q = _noise_free_model(params, damper, speed_kmh, fs, points, sigma,
                                 cross_level_sigma, pade_order, wavelength_min, lowpass_order,
-                                delay_factor)
+                                delay_factor, lowpass_kind)
     R = measurement_noise**2 * np.eye(len(points))
     dt = 1.0 / fs
     return FilterModel(F=F, H=H, Q=Q, R=R, dt=dt)
@@ -201,7 +204,8 @@ def _track_input_model(*args):
 def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: float,
                       fs: float, points: tuple[str, ...], sigma: float,
                       cross_level_sigma: float, pade_order: int, wavelength_min: float | None,
-                      lowpass_order: int, delay_factor: float) -> tuple[np.ndarray, ...]:
+                      lowpass_order: int, delay_factor: float,
+                      lowpass_kind: str = "butterworth") -> tuple[np.ndarray, ...]:
     """``F``, ``H``, ``Q`` of :func:`filter_model`: all but the sensor noise (cached).
 
     The track profile tries four sensor noises per model, and these are the
@@ -219,7 +223,7 @@ def _noise_free_model(params: BogieParameters, damper: DamperState, speed_kmh: f
     ss = _state_space(params, damper)
     track = _track_input_model(kmh_to_ms(speed_kmh), sigma, cross_level_sigma,
                                2 * params.a_b * delay_factor,
-                               pade_order, wavelength_min, lowpass_order)
+                               pade_order, wavelength_min, lowpass_order, lowpass_kind)
     nb, nt = ss.A.shape[0], track.A.shape[0]
     A = np.block([[ss.A, ss.B @ track.E], [np.zeros((nt, nb)), track.A]])
     G = np.vstack([np.zeros((nb, 2)), track.G])
@@ -836,10 +840,15 @@ class KalmanDetector(ModelBasedDetector):
         and a slightly failed damper, which transmits less of it, fits a healthy
         record better.  None keeps the ORE B176 spectrum at all wavelengths.
     lowpass_order : int or None
-        Order of that Butterworth low-pass.  None (default): the point set's
+        Order of that low-pass.  None (default): the point set's
         (:mod:`~damperwatch.detectors.point_settings`): 8 for an axle pair alone
         (B11,B12 or B21,B22), closer to the records' sharp cut at 3 m, 4 for every
         other set (what their margins were set with).
+    lowpass : {"butterworth", "elliptic"} or None
+        Shape of that low-pass
+        (:func:`~damperwatch.detectors.shaping.vertical_filter`; the elliptic is
+        as sharp as the records' cut with the same states).  None (default): the
+        point set's.
     pade_order : int
         Order of the Pade approximant of the trailing wheelset's delay.
     max_fs : float
@@ -982,7 +991,7 @@ class KalmanDetector(ModelBasedDetector):
                  profile_track: bool = True, gap_sigmas: float = 3.0,
                  relinearise: bool = True, second_pass_delay: str | None = None,
                  fault_tracks: bool | None = None, speed_margin: bool = False,
-                 healthy_grid: bool | None = None) -> None:
+                 healthy_grid: bool | None = None, lowpass: str | None = None) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -1009,6 +1018,7 @@ class KalmanDetector(ModelBasedDetector):
         self.fault_tracks = fault_tracks
         self.speed_margin = speed_margin
         self.healthy_grid = healthy_grid
+        self.lowpass = lowpass
 
     # fitting ---------------------------------------------------------------------------
 
@@ -1028,6 +1038,9 @@ class KalmanDetector(ModelBasedDetector):
                                                              (int, np.integer)):
             raise ParameterError(f"lowpass_order must be an integer or None, got "
                                  f"{self.lowpass_order!r}")
+        if self.lowpass is not None and self.lowpass not in LOWPASS_KINDS:
+            raise ParameterError(f"unknown lowpass {self.lowpass!r}; choose one of "
+                                 f"{list(LOWPASS_KINDS)}")
         check_positive("gap_sigmas", self.gap_sigmas, "", allow_zero=True)
         if self.second_pass_delay is not None and \
                 self.second_pass_delay not in SECOND_PASS_DELAYS:
@@ -1049,7 +1062,8 @@ class KalmanDetector(ModelBasedDetector):
                 f"within the healthy band is not failed), got a level of {lv.max():g}")
         if self.wavelength_min is not None:
             track_input_model(10.0, self.sigma, self.cross_level_sigma, 2.5, self.pade_order,
-                              self.wavelength_min, self._setting("lowpass_order"))
+                              self.wavelength_min, self._setting("lowpass_order"),
+                              self._setting("lowpass"))
 
     def fit(self, records: Sequence[Record] | None = None,
             y: Sequence[str] | None = None) -> KalmanDetector:
@@ -1147,8 +1161,8 @@ class KalmanDetector(ModelBasedDetector):
     # scoring ---------------------------------------------------------------------------
 
     def _setting(self, name: str):
-        """``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` or
-        ``healthy_grid`` as given, or (None) the point set's own
+        """``lowpass_order``, ``lowpass``, ``delay_range``, ``fault_tracks``,
+        ``second_pass_delay`` or ``healthy_grid`` as given, or (None) the point set's own
         (:func:`~damperwatch.detectors.point_settings.point_set_settings`)."""
         value = getattr(self, name, None)  # None in a model saved before it existed
         if value is not None:
@@ -1173,7 +1187,8 @@ class KalmanDetector(ModelBasedDetector):
         delay, xl, noise = track or (1.0, self.cross_level_sigma, self.measurement_noise)
         return (params, damper, speed, float(fs), self.points_, float(self.sigma),
                 float(xl), float(noise), int(self.pade_order), self.wavelength_min,
-                int(self._setting("lowpass_order")), float(delay))
+                int(self._setting("lowpass_order")), float(delay),
+                str(self._setting("lowpass")))
 
     def _speed(self, speed_kmh: float) -> float:
         v = round(float(speed_kmh) / self.speed_resolution) * self.speed_resolution

@@ -54,14 +54,14 @@ __all__ = ["AXLE_PAIRS", "AXLE_PAIR_SETTINGS", "CORNER_SETS", "CORNER_SET_SETTIN
 
 #: The two-point sets on one wheelset that take ``AXLE_PAIR_SETTINGS`` (sorted names).
 AXLE_PAIRS: tuple[tuple[str, ...], ...] = (("B11", "B12"), ("B21", "B22"))
-#: ``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` and
-#: ``healthy_grid`` of a Kalman bank on every other set.
+#: ``lowpass_order``, ``lowpass``, ``delay_range``, ``fault_tracks``, ``second_pass_delay``
+#: and ``healthy_grid`` of a Kalman bank on every other set.
 DEFAULT_POINT_SETTINGS: dict[str, float | bool | str] = {
-    "lowpass_order": 4, "delay_range": 0.05, "fault_tracks": False,
+    "lowpass_order": 4, "lowpass": "butterworth", "delay_range": 0.05, "fault_tracks": False,
     "second_pass_delay": "search", "healthy_grid": False}
 #: The same for a pair on one wheelset (``AXLE_PAIRS``).
 AXLE_PAIR_SETTINGS: dict[str, float | bool | str] = {
-    "lowpass_order": 8, "delay_range": 0.03, "fault_tracks": True,
+    "lowpass_order": 8, "lowpass": "butterworth", "delay_range": 0.03, "fault_tracks": True,
     "second_pass_delay": "search", "healthy_grid": False}
 #: The four corners and all five points: their pools were scored with the second pass's
 #: delay chosen by the profiled healthy fit (seed 801 record 80, where the search alone
@@ -79,8 +79,8 @@ GRID_SETS: tuple[tuple[str, ...], ...] = (("B11", "B12", "B21", "B22"),
 
 
 def point_set_settings(points: Sequence[str]) -> dict[str, float | bool | str]:
-    """``lowpass_order``, ``delay_range``, ``fault_tracks``, ``second_pass_delay`` and
-    ``healthy_grid`` of the default Kalman bank.
+    """``lowpass_order``, ``lowpass``, ``delay_range``, ``fault_tracks``,
+    ``second_pass_delay`` and ``healthy_grid`` of the default Kalman bank.
 
     Parameters
     ----------

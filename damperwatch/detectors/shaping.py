@@ -16,10 +16,16 @@ The cross-level spectrum has one more factor ``W^2 / (W^2 + Os^2)``, hence
 
 Band limit.  The paper's synthesis holds no wavelength below 3 m, while the
 ORE B176 spectrum runs on to every wavenumber; ``wavelength_min`` multiplies
-both spectra by a Butterworth low-pass in the wavenumber (``|B(iW)|^2 =
-1 / (1 + (W / Wc)^(2 n))``, ``Wc = 2 pi / wavelength_min``), n more states per
-filter, so that a detector does not expect frame vibration the track does not
-excite.
+both spectra by a low-pass in the wavenumber, n more states per filter, so that
+a detector does not expect frame vibration the track does not excite.  Either a
+Butterworth (``|B(iW)|^2 = 1 / (1 + (W / Wc)^(2 n))``, ``Wc = 2 pi /
+wavelength_min``) or, for a cut as sharp as the synthesis's with the same
+states, an elliptic (Cauer) low-pass of the same order: ripple ``ELLIPTIC_RIPPLE``
+in the pass band, ``ELLIPTIC_STOPBAND`` down in the stop band, its pass band ending
+at ``ELLIPTIC_EDGE`` Wc.  Against a brick wall at 3 m, a Butterworth of order 8
+puts 20 % of the 3-4 m band's power in the wrong place, the elliptic of order 8
+2.4 % (``tests/test_detectors_point_settings.py``; the edge is where that
+integral is least for this ripple and stop band).
 
 Spatial to temporal, in one place (:func:`track_input_model`): at speed V,
 ``x = V t``, so ``d/dt = V d/dx`` (the spatial A and B are multiplied by V) and
@@ -55,6 +61,10 @@ from damperwatch.simulators.track import (
 )
 
 __all__ = [
+    "ELLIPTIC_EDGE",
+    "ELLIPTIC_RIPPLE",
+    "ELLIPTIC_STOPBAND",
+    "LOWPASS_KINDS",
     "ShapingFilter",
     "TrackInputModel",
     "cross_level_constant",
@@ -63,6 +73,15 @@ __all__ = [
     "track_input_model",
     "vertical_filter",
 ]
+
+
+#: Shapes of the band limit: ``lowpass_kind`` of the filters below.
+LOWPASS_KINDS: tuple[str, ...] = ("butterworth", "elliptic")
+#: The elliptic low-pass: pass-band ripple [dB], stop-band attenuation [dB] and the pass
+#: band's edge as a fraction of ``2 pi / wavelength_min``.
+ELLIPTIC_RIPPLE = 0.05
+ELLIPTIC_STOPBAND = 40.0
+ELLIPTIC_EDGE = 0.98
 
 
 @dataclass(frozen=True)
@@ -114,20 +133,29 @@ def _read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
 
 @lru_cache(maxsize=64)
 def _from_poles(poles: tuple[float, ...], gain: float, zero_at_origin: bool,
-                wavelength_min: float | None = None, lowpass_order: int = 4) -> tuple:
+                wavelength_min: float | None = None, lowpass_order: int = 4,
+                lowpass_kind: str = "butterworth") -> tuple:
     # Cached (read-only arrays): the Kalman bank builds dozens of models per record,
     # all with the same spectra shapes; only the intensities change.
     num = np.array([gain, 0.0] if zero_at_origin else [gain])
     den = np.poly(-np.asarray(poles))
     if wavelength_min is not None:
-        # Butterworth low-pass in the wavenumber, -3 dB at 2 pi / wavelength_min.
-        b, a = scipy.signal.butter(lowpass_order, 2 * math.pi / wavelength_min, analog=True)
+        wc = 2 * math.pi / wavelength_min
+        if lowpass_kind == "elliptic":
+            b, a = scipy.signal.ellip(lowpass_order, ELLIPTIC_RIPPLE, ELLIPTIC_STOPBAND,
+                                      ELLIPTIC_EDGE * wc, analog=True)
+        else:  # Butterworth, -3 dB at 2 pi / wavelength_min
+            b, a = scipy.signal.butter(lowpass_order, wc, analog=True)
         num, den = np.polymul(num, b), np.polymul(den, a)
     A, B, C, _ = scipy.signal.tf2ss(num, den)
     return _read_only(A, B, C)
 
 
-def _check_band(wavelength_min: float | None, lowpass_order: int) -> None:
+def _check_band(wavelength_min: float | None, lowpass_order: int,
+                lowpass_kind: str = "butterworth") -> None:
+    if lowpass_kind not in LOWPASS_KINDS:
+        raise ParameterError(f"unknown lowpass_kind {lowpass_kind!r}; choose one of "
+                             f"{list(LOWPASS_KINDS)}")
     if wavelength_min is None:
         return
     if not (isinstance(wavelength_min, (int, float, np.floating)) and math.isfinite(wavelength_min)
@@ -138,7 +166,7 @@ def _check_band(wavelength_min: float | None, lowpass_order: int) -> None:
 
 
 def vertical_filter(sigma: float, wavelength_min: float | None = None,
-                    lowpass_order: int = 4) -> ShapingFilter:
+                    lowpass_order: int = 4, lowpass_kind: str = "butterworth") -> ShapingFilter:
     """Shaping filter of the ORE B176 vertical level (eq. 39) for a UIC 518 sigma.
 
     Parameters
@@ -152,9 +180,12 @@ def vertical_filter(sigma: float, wavelength_min: float | None = None,
         synthesis of :mod:`damperwatch.simulators.track` stops at 3 m).
     lowpass_order : int
         Order of that low-pass.
+    lowpass_kind : {"butterworth", "elliptic"}
+        Its shape (module docstring).
     """
-    _check_band(wavelength_min, lowpass_order)
-    A, B, C = _from_poles((OMEGA_R, OMEGA_C), OMEGA_C, False, wavelength_min, lowpass_order)
+    _check_band(wavelength_min, lowpass_order, lowpass_kind)
+    A, B, C = _from_poles((OMEGA_R, OMEGA_C), OMEGA_C, False, wavelength_min, lowpass_order,
+                          lowpass_kind)
     return ShapingFilter(A, B, C, 0.5 * quality_constant(sigma))
 
 
@@ -171,14 +202,14 @@ def _cross_level_band_integral() -> float:
 
 
 def cross_level_filter(sigma: float, wavelength_min: float | None = None,
-                       lowpass_order: int = 4) -> ShapingFilter:
+                       lowpass_order: int = 4, lowpass_kind: str = "butterworth") -> ShapingFilter:
     """Shaping filter of the ERRI B176 cross-level (rail 2 minus rail 1) for a 3-25 m sigma [m].
 
-    ``wavelength_min`` and ``lowpass_order`` as in :func:`vertical_filter`.
+    ``wavelength_min``, ``lowpass_order`` and ``lowpass_kind`` as in :func:`vertical_filter`.
     """
-    _check_band(wavelength_min, lowpass_order)
+    _check_band(wavelength_min, lowpass_order, lowpass_kind)
     A, B, C = _from_poles((OMEGA_R, OMEGA_C, CROSS_LEVEL_OMEGA_S), OMEGA_C, True,
-                          wavelength_min, lowpass_order)
+                          wavelength_min, lowpass_order, lowpass_kind)
     return ShapingFilter(A, B, C, 0.5 * cross_level_constant(sigma) if sigma > 0 else 0.0)
 
 
@@ -233,7 +264,8 @@ class TrackInputModel:
 
 def track_input_model(speed: float, sigma: float, cross_level_sigma: float, wheelbase: float,
                       pade_order: int = 6, wavelength_min: float | None = None,
-                      lowpass_order: int = 4) -> TrackInputModel:
+                      lowpass_order: int = 4, lowpass_kind: str = "butterworth"
+                      ) -> TrackInputModel:
     """The irregularity under each wheel as a state-space model at speed V.
 
     States: vertical-level filter (2), cross-level filter (3) (each plus
@@ -258,6 +290,8 @@ def track_input_model(speed: float, sigma: float, cross_level_sigma: float, whee
         there (see :func:`vertical_filter`); None keeps the plain ORE B176 shape.
     lowpass_order : int
         Order of that low-pass.
+    lowpass_kind : {"butterworth", "elliptic"}
+        Its shape (module docstring).
 
     Returns
     -------
@@ -265,8 +299,8 @@ def track_input_model(speed: float, sigma: float, cross_level_sigma: float, whee
     """
     if not speed > 0:
         raise ParameterError(f"speed must be > 0 m/s, got {speed!r}")
-    v = vertical_filter(sigma, wavelength_min, lowpass_order)
-    c = cross_level_filter(cross_level_sigma, wavelength_min, lowpass_order)
+    v = vertical_filter(sigma, wavelength_min, lowpass_order, lowpass_kind)
+    c = cross_level_filter(cross_level_sigma, wavelength_min, lowpass_order, lowpass_kind)
     pade_delay(pade_order)  # validates the order
     Ad, Bd, Cd, Dd = _pade(int(pade_order))
     tau = wheelbase / speed

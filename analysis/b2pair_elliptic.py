@@ -1,0 +1,186 @@
+"""B21,B22 with an elliptic band limit: its pool, a probe on used seed 2700, a hold-out.
+
+Issue 8, item 2 asks B21,B22 alone for >= 99 / 95 / 85 % right at 0 / 0.2 / 0.4 of c_b;
+the installed bank (order-8 Butterworth at 3 m) has 97 / 94 / 83 % on seed 2700, its
+misses at 61-73 km/h where the track's 3 m cut-off lies between the frame's bounce and
+pitch.  The records' track is cut sharply at 3 m; the Butterworth misplaces 20 % of the
+3-4 m band's power, an elliptic low-pass of the same order (the same states) 2.4 %
+(:mod:`damperwatch.detectors.shaping`).  This script scores B21,B22 with
+``lowpass="elliptic"`` (everything else the pair's settings), without the margin
+(``margin=0``: the statistic stored, decisions replayed at any margin):
+
+* ``--pool S``: the 160 healthy calibration records of seed S (``widened_specs(160, 0,
+  S)``: what ``point_margins.py`` scores; 800, 801, 810, 811 make the installed
+  pair's pool of 640) into ``pool_seedS.json``;
+* ``--probe STAGE``: seed 2700's records of ``pairs640_heldout.py`` (its stages
+  ``healthy0``, ``faulty``, ``extra``, ``healthy1``; used: a probe, not evidence) into
+  ``probe2700_STAGE.json``;
+* ``--heldout S --stage STAGE --lowpass K``: the same design on a fresh seed ``S``
+  (``pairs640_heldout.stage_records`` with that seed), for the installed Butterworth and
+  the candidate, into ``heldoutS_K_STAGE.json``; ``--rows S``: the nine reference rows of
+  seed S (``pairs_reference_rows``), 60 healthy each;
+* ``--report``: the tables.
+
+Usage::
+
+    nice -n 10 python analysis/b2pair_elliptic.py --pool 800
+    nice -n 10 python analysis/b2pair_elliptic.py --probe faulty
+    python analysis/b2pair_elliptic.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pairs640_heldout as p640
+from stress_table import load_records
+
+from damperwatch.datasets.conditions import widened_specs
+from damperwatch.detectors.evaluation import truth_table
+from damperwatch.detectors.kalman import KalmanDetector
+from damperwatch.detectors.point_margins import POINT_SET_MARGINS, pool_margin
+
+OUT = Path("analysis/output/b2pair_elliptic")
+POINTS = ("B21", "B22")
+KEY = "B21,B22"
+CACHE = Path("/tmp/damperwatch-stress-cache")
+POOL_SEEDS = (800, 801, 810, 811)
+
+
+def score(records: list, lowpass: str) -> dict:
+    """Statistic at zero margin, lead, standard error, best fault, severity and truth."""
+    det = KalmanDetector(points=POINTS, margin=0.0, lowpass=lowpass).fit(None)
+    t0 = time.process_time()
+    prof = det._scan(records)
+    lead, se = det._lead_and_se(prof)
+    stat = lead - det.gap_sigmas * se
+    cls = det._class_ll(prof.ll)
+    best = np.array(["11", "12", "21", "22"])[np.argmax(cls[:, 1:], axis=1)]
+    truth = truth_table(records)
+    failed = [str(f) for f in truth["failed"]]
+    sev = det._severity(prof, failed)
+    return {"statistic": stat.tolist(), "lead": lead.tolist(), "se": se.tolist(),
+            "n": prof.n.tolist(), "best": best.tolist(), "failed": failed,
+            "remaining": truth["remaining"].tolist(), "severity": sev.tolist(),
+            "speed_kmh": truth["speed_kmh"].tolist(),
+            "cpu_seconds_per_record": (time.process_time() - t0) / len(records)}
+
+
+def _write(path: Path, out: dict) -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".part")
+    tmp.write_text(json.dumps(out, indent=1))
+    tmp.replace(path)
+
+
+def run_pool(seed: int) -> None:
+    path = OUT / f"pool_seed{seed}.json"
+    if path.exists():
+        return
+    # What point_margins.py scores (the installed pool's records).
+    records = load_records(widened_specs(160, 0, seed, n_components=None), CACHE, 1)
+    _write(path, {"seed": seed, "lowpass": "elliptic", "records": score(records, "elliptic")})
+
+
+def run_probe(stage: str) -> None:
+    path = OUT / f"probe2700_{stage}.json"
+    if path.exists():
+        return
+    records = p640.stage_records(stage, Path("/tmp/pairs640-cache"))
+    _write(path, {"seed": p640.SEED, "stage": stage, "lowpass": "elliptic",
+                  "records": score(records, "elliptic")})
+
+
+def pool(lowpass: str = "elliptic") -> np.ndarray:
+    """The candidate's healthy calibration statistics (every pool file found)."""
+    stat: list[float] = []
+    for seed in POOL_SEEDS:
+        path = OUT / f"pool_seed{seed}.json"
+        if path.exists():
+            stat += json.loads(path.read_text())["records"]["statistic"]
+    return np.array(stat)
+
+
+def _load(paths: list[Path]) -> dict:
+    out: dict = {}
+    for path in paths:
+        if path.exists():
+            for k, v in json.loads(path.read_text())["records"].items():
+                if isinstance(v, list):
+                    out.setdefault(k, []).extend(v)
+    return out
+
+
+def verdicts(r: dict, margin: float) -> dict:
+    """False alarms and right damper per level of stored records at ``margin``."""
+    stat = np.array(r["statistic"])
+    failed = np.array(r["failed"])
+    healthy = failed == "none"
+    fault = ~healthy
+    right = fault & (stat > margin) & (np.array(r["best"]) == failed)
+    rem = np.array(r["remaining"])
+    out = {"false_alarms": int((stat[healthy] > margin).sum()), "healthy": int(healthy.sum())}
+    for level in (0.0, 0.2, 0.4, 0.6, 0.8):
+        sel = fault & np.isclose(rem, level)
+        if sel.any():
+            out[f"{level:g}"] = (int(right[sel].sum()), int(sel.sum()))
+    return out
+
+
+def report() -> str:
+    lines = ["# B21,B22 with an elliptic band limit", ""]
+    stat = pool()
+    if stat.size:
+        m = pool_margin(stat)
+        q = np.quantile(stat, [0.5, 0.99, 1.0])
+        lines.append(f"Candidate pool: {stat.size} healthy records, median {q[0]:+.4f}, 99 % "
+                     f"{q[1]:+.4f}, largest {q[2]:+.4f}; pool_margin {m:.4f} (installed "
+                     f"Butterworth: {POINT_SET_MARGINS[KEY]:.4f}).")
+        lines.append("")
+    else:
+        m = None
+    stages = [s for s in p640.STAGES if (OUT / f"probe2700_{s}.json").exists()]
+    base = _load([p640.OUT / f"{KEY}_{s}.json" for s in stages])
+    cand = _load([OUT / f"probe2700_{s}.json" for s in stages])
+    if cand:
+        lines += ["## Probe on seed 2700 (used; stages: " + ", ".join(stages) + ")",
+                  "", "| bank | margin | false alarms | right at 0 / 0.2 / 0.4 / 0.6 / 0.8 |",
+                  "| --- | --- | --- | --- | --- |"]
+        for name, r, margin in (("Butterworth (installed)", base, POINT_SET_MARGINS[KEY]),
+                                ("elliptic", cand, m)):
+            if margin is None:
+                continue
+            v = verdicts(r, margin)
+            lv = " / ".join(f"{v[k][0]}/{v[k][1]}" for k in ("0", "0.2", "0.4", "0.6", "0.8")
+                            if k in v)
+            lines.append(f"| {name} | {margin:.4f} | {v['false_alarms']}/{v['healthy']} | "
+                         f"{lv} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pool", type=int)
+    ap.add_argument("--probe")
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args(argv)
+    if args.pool is not None:
+        run_pool(args.pool)
+    if args.probe:
+        for stage in args.probe.split(","):
+            run_probe(stage)
+    if args.report:
+        print(report())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
