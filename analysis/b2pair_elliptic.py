@@ -142,7 +142,7 @@ def report() -> str:
         q = np.quantile(stat, [0.5, 0.99, 1.0])
         lines.append(f"Candidate pool: {stat.size} healthy records, median {q[0]:+.4f}, 99 % "
                      f"{q[1]:+.4f}, largest {q[2]:+.4f}; pool_margin {m:.4f} (installed "
-                     f"Butterworth: {POINT_SET_MARGINS[KEY]:.4f}).")
+                     f"Butterworth: {POINT_SET_MARGINS[POINTS]:.4f}).")
         lines.append("")
     else:
         m = None
@@ -153,7 +153,7 @@ def report() -> str:
         lines += ["## Probe on seed 2700 (used; stages: " + ", ".join(stages) + ")",
                   "", "| bank | margin | false alarms | right at 0 / 0.2 / 0.4 / 0.6 / 0.8 |",
                   "| --- | --- | --- | --- | --- |"]
-        for name, r, margin in (("Butterworth (installed)", base, POINT_SET_MARGINS[KEY]),
+        for name, r, margin in (("Butterworth (installed)", base, POINT_SET_MARGINS[POINTS]),
                                 ("elliptic", cand, m)):
             if margin is None:
                 continue
