@@ -1,4 +1,9 @@
-"""B21,B22 with an elliptic band limit: its pool, a probe on used seed 2700, a hold-out.
+"""B21,B22 with a candidate bank: its pool, a probe on used seed 2700, a hold-out.
+
+Candidates (``--candidate``): ``elliptic`` (the band limit below) and ``fine`` (the
+track profile's cross-level, noise and delay found by bounded scalar searches instead of
+the grid, ``track_search="fine"``), each with its outputs in
+``analysis/output/b2pair_<candidate>/``.
 
 Issue 8, item 2 asks B21,B22 alone for >= 99 / 95 / 85 % right at 0 / 0.2 / 0.4 of c_b;
 the installed bank (order-8 Butterworth at 3 m) has 97 / 94 / 83 % on seed 2700, its
@@ -48,15 +53,18 @@ from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.point_margins import POINT_SET_MARGINS, pool_margin
 
 OUT = Path("analysis/output/b2pair_elliptic")
+#: The candidates' settings (everything else the pair's own).
+CANDIDATES: dict[str, dict] = {"elliptic": {"lowpass": "elliptic"},
+                               "fine": {"track_search": "fine"}}
 POINTS = ("B21", "B22")
 KEY = "B21,B22"
 CACHE = Path("/tmp/damperwatch-stress-cache")
 POOL_SEEDS = (800, 801, 810, 811)
 
 
-def score(records: list, lowpass: str) -> dict:
+def score(records: list, settings: dict) -> dict:
     """Statistic at zero margin, lead, standard error, best fault, severity and truth."""
-    det = KalmanDetector(points=POINTS, margin=0.0, lowpass=lowpass).fit(None)
+    det = KalmanDetector(points=POINTS, margin=0.0, **settings).fit(None)
     t0 = time.process_time()
     prof = det._scan(records)
     lead, se = det._lead_and_se(prof)
@@ -74,35 +82,41 @@ def score(records: list, lowpass: str) -> dict:
 
 
 def _write(path: Path, out: dict) -> None:
-    OUT.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".part")
     tmp.write_text(json.dumps(out, indent=1))
     tmp.replace(path)
 
 
-def run_pool(seed: int) -> None:
-    path = OUT / f"pool_seed{seed}.json"
+def out_dir(candidate: str) -> Path:
+    return OUT.parent / f"b2pair_{candidate}"
+
+
+def run_pool(seed: int, candidate: str = "elliptic") -> None:
+    path = out_dir(candidate) / f"pool_seed{seed}.json"
     if path.exists():
         return
     # What point_margins.py scores (the installed pool's records).
     records = load_records(widened_specs(160, 0, seed, n_components=None), CACHE, 1)
-    _write(path, {"seed": seed, "lowpass": "elliptic", "records": score(records, "elliptic")})
+    settings = CANDIDATES[candidate]
+    _write(path, {"seed": seed, "settings": settings, "records": score(records, settings)})
 
 
-def run_probe(stage: str) -> None:
-    path = OUT / f"probe2700_{stage}.json"
+def run_probe(stage: str, candidate: str = "elliptic") -> None:
+    path = out_dir(candidate) / f"probe2700_{stage}.json"
     if path.exists():
         return
     records = p640.stage_records(stage, Path("/tmp/pairs640-cache"))
-    _write(path, {"seed": p640.SEED, "stage": stage, "lowpass": "elliptic",
-                  "records": score(records, "elliptic")})
+    settings = CANDIDATES[candidate]
+    _write(path, {"seed": p640.SEED, "stage": stage, "settings": settings,
+                  "records": score(records, settings)})
 
 
-def pool(lowpass: str = "elliptic") -> np.ndarray:
+def pool(candidate: str = "elliptic") -> np.ndarray:
     """The candidate's healthy calibration statistics (every pool file found)."""
     stat: list[float] = []
     for seed in POOL_SEEDS:
-        path = OUT / f"pool_seed{seed}.json"
+        path = out_dir(candidate) / f"pool_seed{seed}.json"
         if path.exists():
             stat += json.loads(path.read_text())["records"]["statistic"]
     return np.array(stat)
@@ -134,9 +148,10 @@ def verdicts(r: dict, margin: float) -> dict:
     return out
 
 
-def report() -> str:
-    lines = ["# B21,B22 with an elliptic band limit", ""]
-    stat = pool()
+def report(candidate: str = "elliptic") -> str:
+    out = out_dir(candidate)
+    lines = [f"# B21,B22 with the candidate bank {candidate!r} ({CANDIDATES[candidate]})", ""]
+    stat = pool(candidate)
     if stat.size:
         m = pool_margin(stat)
         q = np.quantile(stat, [0.5, 0.99, 1.0])
@@ -146,15 +161,15 @@ def report() -> str:
         lines.append("")
     else:
         m = None
-    stages = [s for s in p640.STAGES if (OUT / f"probe2700_{s}.json").exists()]
+    stages = [s for s in p640.STAGES if (out / f"probe2700_{s}.json").exists()]
     base = _load([p640.OUT / f"{KEY}_{s}.json" for s in stages])
-    cand = _load([OUT / f"probe2700_{s}.json" for s in stages])
+    cand = _load([out / f"probe2700_{s}.json" for s in stages])
     if cand:
         lines += ["## Probe on seed 2700 (used; stages: " + ", ".join(stages) + ")",
                   "", "| bank | margin | false alarms | right at 0 / 0.2 / 0.4 / 0.6 / 0.8 |",
                   "| --- | --- | --- | --- | --- |"]
         for name, r, margin in (("Butterworth (installed)", base, POINT_SET_MARGINS[POINTS]),
-                                ("elliptic", cand, m)):
+                                (candidate, cand, m)):
             if margin is None:
                 continue
             v = verdicts(r, margin)
@@ -171,14 +186,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pool", type=int)
     ap.add_argument("--probe")
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--candidate", choices=sorted(CANDIDATES), default="elliptic")
     args = ap.parse_args(argv)
     if args.pool is not None:
-        run_pool(args.pool)
+        run_pool(args.pool, args.candidate)
     if args.probe:
         for stage in args.probe.split(","):
-            run_probe(stage)
+            run_probe(stage, args.candidate)
     if args.report:
-        print(report())
+        print(report(args.candidate))
     return 0
 
 

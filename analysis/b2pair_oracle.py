@@ -11,10 +11,14 @@ nuisance (``mismatch = tolerance = 0``; the track profile kept), and compares it
 statistic (the best fault's lead per sample less three standard errors) with the
 installed bank's stored one, healthy records against faulty.
 
+``--corners`` runs a second oracle that profiles the corners' +/-5 % as the installed
+bank does (``tolerance = 0.05``) but is told the rest: it separates what the corners'
+tolerances cost from what the common terms' +/-10 % cost (``oracle2700_corners.json``).
+
 Usage::
 
-    nice -n 10 python analysis/b2pair_oracle.py [--max-speed 75]
-    python analysis/b2pair_oracle.py --report
+    nice -n 10 python analysis/b2pair_oracle.py [--max-speed 75] [--corners]
+    python analysis/b2pair_oracle.py --report [--corners]
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from damperwatch.detectors.point_margins import POINT_SET_MARGINS
 from damperwatch.simulators.parameters import BogieParameters
 
 OUT = Path("analysis/output/b2pair_elliptic/oracle2700.json")
+OUT_CORNERS = Path("analysis/output/b2pair_elliptic/oracle2700_corners.json")
 POINTS = ("B21", "B22")
 STAGES = ("faulty", "extra", "healthy0", "healthy1")
 
@@ -46,8 +51,8 @@ def true_params(rec) -> BogieParameters:
                                       if k.startswith("param_") and k != "param_track_factor"})
 
 
-def run(max_speed: float) -> None:
-    out = {"max_speed_kmh": max_speed, "records": []}
+def run(max_speed: float, tolerance: float = 0.0) -> None:
+    out = {"max_speed_kmh": max_speed, "tolerance": tolerance, "records": []}
     for stage in STAGES:
         stored = json.loads((p640.OUT / f"B21,B22_{stage}.json").read_text())["records"]
         records = p640.stage_records(stage, Path("/tmp/pairs640-cache"))
@@ -58,7 +63,7 @@ def run(max_speed: float) -> None:
                                            and stored["remaining"][i] > 0.41):
                 continue
             det = KalmanDetector(points=POINTS, params=true_params(rec), mismatch=0.0,
-                                 tolerance=0.0, margin=0.0).fit(None)
+                                 tolerance=tolerance, margin=0.0).fit(None)
             exact = dataclasses.replace(rec, speed_kmh=true_speed)
             prof = det._scan([exact])
             lead, se = det._lead_and_se(prof)
@@ -72,20 +77,23 @@ def run(max_speed: float) -> None:
                 "oracle_best": ["11", "12", "21", "22"][
                     int(np.argmax(det._class_ll(prof.ll)[0, 1:]))]})
             print(out["records"][-1], flush=True)
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(out, indent=1))
+    path = OUT_CORNERS if tolerance else OUT
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1))
 
 
-def report() -> str:
-    d = json.loads(OUT.read_text())
+def report(corners: bool = False) -> str:
+    d = json.loads((OUT_CORNERS if corners else OUT).read_text())
     rows = d["records"]
     margin = POINT_SET_MARGINS[POINTS]
     healthy = [r for r in rows if r["failed"] == "none"]
     faulty = [r for r in rows if r["failed"] != "none"]
     h_inst = max(r["installed"] for r in healthy)
     h_orac = max(r["oracle"] for r in healthy)
+    told = ("bogie and speed, the corners profiled" if corners else
+            "bogie and speed, the corners taken at 1")
     lines = [f"# B21,B22 below {d['max_speed_kmh']:g} km/h on seed 2700: installed bank "
-             "against an oracle", "",
+             f"against an oracle told the {told} (tolerance {d.get('tolerance', 0.0):g})", "",
              f"{len(healthy)} healthy and {len(faulty)} faulty records (0-0.4 of c_b). "
              f"Largest healthy statistic: installed {h_inst:+.4f} (margin {margin:.4f}), "
              f"oracle {h_orac:+.4f}.", "",
@@ -111,11 +119,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-speed", type=float, default=75.0)
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--corners", action="store_true",
+                    help="profile the corners' +/-5 %% (tolerance 0.05) as the installed bank")
     args = ap.parse_args(argv)
     if args.report:
-        print(report())
+        print(report(args.corners))
     else:
-        run(args.max_speed)
+        run(args.max_speed, 0.05 if args.corners else 0.0)
     return 0
 
 

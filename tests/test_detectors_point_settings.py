@@ -39,7 +39,7 @@ def test_only_the_axle_pairs_and_the_corner_sets_get_their_own_settings():
     # Every other set keeps the settings its margin was set with; the corner sets differ
     # only in the second pass's delay (their flat and speed margins were set with it).
     assert DEFAULT_POINT_SETTINGS == {"lowpass_order": 4, "lowpass": "butterworth",
-                                      "delay_range": 0.05,
+                                      "track_search": "grid", "delay_range": 0.05,
                                       "fault_tracks": False, "second_pass_delay": "search",
                                       "healthy_grid": False}
     assert CORNER_SET_SETTINGS == {**DEFAULT_POINT_SETTINGS, "second_pass_delay": "profiled"}

@@ -93,6 +93,7 @@ from damperwatch.simulators.simulate import kmh_to_ms
 __all__ = ["COMMON_NUISANCE", "CROSS_LEVEL_RATIOS", "DEFAULT_MARGINS", "DIAGONAL",
            "FILTER_RUN_IN_S", "METHODS", "NOISE_RATIOS", "NUISANCE", "RECENTRE_STEP",
            "REDUCED_NUISANCE", "REMOVE_OFFSET", "SECOND_PASS_DELAYS", "SEGMENT_SPREAD",
+           "TRACK_SEARCHES",
            "FilterModel", "KalmanDetector",
            "NuisanceDesign", "SteadyStateFilter", "filter_model", "modal_innovations",
            "nuisance_design", "solve_riccati", "speed_segments", "steady_state_filter"]
@@ -525,6 +526,16 @@ CROSS_LEVEL_RATIOS: tuple[float, ...] = (0.05, 0.2, 0.5, 1.0)
 #: Sensor noise levels the track profile tries, as multiples of ``measurement_noise``
 #: (the noise-to-track ratio of a record is unknown too).
 NOISE_RATIOS: tuple[float, ...] = (0.35, 0.7, 1.4, 2.8)
+#: Choices of ``KalmanDetector(track_search=)``.
+TRACK_SEARCHES: tuple[str, ...] = ("grid", "fine")
+#: Bounds of the ``"fine"`` track search, as multiples of ``sigma`` (cross-level) and of
+#: ``measurement_noise`` (sensor noise): the grids' ends, widened a little.
+FINE_CROSS_LEVEL_RATIOS: tuple[float, float] = (0.03, 1.6)
+FINE_NOISE_RATIOS: tuple[float, float] = (0.25, 4.0)
+#: Tolerance of the fine search in the logarithm of each ratio (about 1 %), and rounds
+#: of the coordinate search (delay, cross-level, noise).
+FINE_LOG_TOLERANCE = 0.01
+FINE_ROUNDS = 2
 #: Per-sample margin by number of points for a point set missing from
 #: ``point_margins.POINT_SET_MARGINS`` (``margin=None``): the first calibration, on the
 #: tuning records of ``analysis/robust_kalman.py`` (four points, and B21,B22 for fewer).
@@ -939,6 +950,17 @@ class KalmanDetector(ModelBasedDetector):
         ``docs/evaluation.md``, "Four corners and all five").  Ignored for a set
         without one and when healthy records are given to :meth:`fit`; the speed
         margins were set without the healthy grid, so not with ``healthy_grid``.
+    track_search : {"grid", "fine"} or None
+        How the track profile finds a record's cross-level sigma, sensor noise and
+        delay.  ``"grid"``: one pass over ``DELAY_FACTORS``, then
+        ``CROSS_LEVEL_RATIOS``, then ``NOISE_RATIOS`` (what every installed
+        margin was set with).  ``"fine"``: bounded scalar searches of each
+        (:func:`scipy.optimize.minimize_scalar`, to about 1 % of each ratio),
+        ``FINE_ROUNDS`` rounds, the delay searched again at the cross-level and
+        noise found.  On a long record the grid's steps (2 to 2.5 times) can leave
+        the healthy model hundreds of nats below its best, which a failed damper's
+        roll coupling takes up.  None (default): the point set's
+        (:mod:`~damperwatch.detectors.point_settings`).
     healthy_grid : bool or None
         Score a record whose default decision statistic lies in ``GRID_GATE``
         again with the bank at the 27 centres of the bogie's c_b, k_b and m_b, then
@@ -991,7 +1013,8 @@ class KalmanDetector(ModelBasedDetector):
                  profile_track: bool = True, gap_sigmas: float = 3.0,
                  relinearise: bool = True, second_pass_delay: str | None = None,
                  fault_tracks: bool | None = None, speed_margin: bool = False,
-                 healthy_grid: bool | None = None, lowpass: str | None = None) -> None:
+                 healthy_grid: bool | None = None, lowpass: str | None = None,
+                 track_search: str | None = None) -> None:
         self.points = points
         self.levels = levels
         self.params = params
@@ -1019,6 +1042,7 @@ class KalmanDetector(ModelBasedDetector):
         self.speed_margin = speed_margin
         self.healthy_grid = healthy_grid
         self.lowpass = lowpass
+        self.track_search = track_search
 
     # fitting ---------------------------------------------------------------------------
 
@@ -1038,6 +1062,9 @@ class KalmanDetector(ModelBasedDetector):
                                                              (int, np.integer)):
             raise ParameterError(f"lowpass_order must be an integer or None, got "
                                  f"{self.lowpass_order!r}")
+        if self.track_search is not None and self.track_search not in TRACK_SEARCHES:
+            raise ParameterError(f"unknown track_search {self.track_search!r}; choose one of "
+                                 f"{list(TRACK_SEARCHES)}")
         if self.lowpass is not None and self.lowpass not in LOWPASS_KINDS:
             raise ParameterError(f"unknown lowpass {self.lowpass!r}; choose one of "
                                  f"{list(LOWPASS_KINDS)}")
@@ -1161,9 +1188,9 @@ class KalmanDetector(ModelBasedDetector):
     # scoring ---------------------------------------------------------------------------
 
     def _setting(self, name: str):
-        """``lowpass_order``, ``lowpass``, ``delay_range``, ``fault_tracks``,
-        ``second_pass_delay`` or ``healthy_grid`` as given, or (None) the point set's own
-        (:func:`~damperwatch.detectors.point_settings.point_set_settings`)."""
+        """``lowpass_order``, ``lowpass``, ``track_search``, ``delay_range``,
+        ``fault_tracks``, ``second_pass_delay`` or ``healthy_grid`` as given, or (None)
+        the point set's own (:func:`~damperwatch.detectors.point_settings.point_set_settings`)."""
         value = getattr(self, name, None)  # None in a model saved before it existed
         if value is not None:
             return value
@@ -1258,21 +1285,28 @@ class KalmanDetector(ModelBasedDetector):
         m, n = y.shape[0], y.shape[1] - start
         cache: dict = {}
 
-        def best_of(tracks):
-            """The first of ``tracks`` with the highest likelihood (new ones run at once)."""
+        def scores(tracks) -> list[float]:
+            """Profiled log-likelihood of each of ``tracks`` (new ones run at once)."""
             keys = [tuple(round(x, 12) for x in track) for track in tracks]
             todo = [k for k in dict.fromkeys(keys) if k not in cache]
             runs = self._innovations_batch(
                 [self._model_key(p, damper or DamperState(), speed, fs, k) for k in todo],
-                y, start)
+                y, start) if todo else []
             for k, run in zip(todo, runs):
                 c = float(np.sum((run.nu @ run.nu.T) * np.linalg.inv(run.S)))
                 cache[k] = _profiled_ll(c, run.logdet_sum, n, m)
-            return tracks[int(np.argmax([cache[k] for k in keys]))]
+            return [cache[k] for k in keys]
+
+        def best_of(tracks):
+            """The first of ``tracks`` with the highest likelihood."""
+            return tracks[int(np.argmax(scores(tracks)))]
 
         best = (1.0 if delay is None else float(delay), float(self.cross_level_sigma),
                 float(self.measurement_noise))
         delay_range = self._setting("delay_range")
+        if self._setting("track_search") == "fine":
+            return self._fine_track(best, scores, delay_range if delay is None else 0.0,
+                                    self.profile_track and family)
         if delay_range > 0 and delay is None:
             step = delay_range / 3
             d = best_of([(1.0 + k * step, *best[1:]) for k in range(-3, 4)])[0]
@@ -1284,6 +1318,56 @@ class KalmanDetector(ModelBasedDetector):
         # ones of the profile's: likelihoods follow rounding-level changes of a
         # model, see _noise_free_model).
         return best
+
+    def _fine_track(self, best: tuple[float, float, float], scores, delay_range: float,
+                    family: bool) -> tuple[float, float, float]:
+        """``track_search="fine"``: coordinate search by bounded scalar minimisations.
+
+        ``scores`` (of :meth:`_track_profile`) gives the profiled log-likelihood of
+        each of a list of tracks.  The grid's best is the start; each coordinate is
+        then searched in the logarithm of its ratio (the delay in its factor, within
+        ``delay_range``), and a step is kept only where it fits better than where it
+        started.
+        """
+        import scipy.optimize
+
+        def best_of(tracks):
+            return tracks[int(np.argmax(scores(tracks)))]
+
+        def value(track) -> float:
+            return scores([track])[0]
+
+        def search(track, index: int, lo: float, hi: float, log: bool) -> tuple:
+            def f(x: float) -> float:
+                t = list(track)
+                t[index] = math.exp(x) if log else x
+                return -value(tuple(t))
+            a, b = (math.log(lo), math.log(hi)) if log else (lo, hi)
+            tol = FINE_LOG_TOLERANCE if log else FINE_LOG_TOLERANCE * delay_range / 3
+            res = scipy.optimize.minimize_scalar(f, bounds=(a, b), method="bounded",
+                                                 options={"xatol": tol})
+            if -res.fun > value(track):
+                t = list(track)
+                t[index] = math.exp(res.x) if log else float(res.x)
+                return tuple(t)
+            return track
+
+        if delay_range > 0:  # the grid's delay first: the likelihood has side maxima
+            step = delay_range / 3
+            best = best_of([(1.0 + k * step, *best[1:]) for k in range(-3, 4)])
+        if family:
+            best = best_of([(best[0], r * self.sigma, best[2]) for r in CROSS_LEVEL_RATIOS])
+            best = best_of([(*best[:2], r * self.measurement_noise) for r in NOISE_RATIOS])
+        for _ in range(FINE_ROUNDS):
+            if delay_range > 0:
+                best = search(best, 0, 1.0 - delay_range, 1.0 + delay_range, False)
+            if family:
+                lo, hi = FINE_CROSS_LEVEL_RATIOS
+                best = search(best, 1, lo * self.sigma, hi * self.sigma, True)
+                lo, hi = FINE_NOISE_RATIOS
+                best = search(best, 2, lo * self.measurement_noise,
+                              hi * self.measurement_noise, True)
+        return tuple(float(x) for x in best)
 
     def _innovations_batch(self, keys: list[tuple], y: np.ndarray,
                            start: int) -> list[_Innovations]:

@@ -57,11 +57,13 @@ AXLE_PAIRS: tuple[tuple[str, ...], ...] = (("B11", "B12"), ("B21", "B22"))
 #: ``lowpass_order``, ``lowpass``, ``delay_range``, ``fault_tracks``, ``second_pass_delay``
 #: and ``healthy_grid`` of a Kalman bank on every other set.
 DEFAULT_POINT_SETTINGS: dict[str, float | bool | str] = {
-    "lowpass_order": 4, "lowpass": "butterworth", "delay_range": 0.05, "fault_tracks": False,
+    "lowpass_order": 4, "lowpass": "butterworth", "track_search": "grid",
+    "delay_range": 0.05, "fault_tracks": False,
     "second_pass_delay": "search", "healthy_grid": False}
 #: The same for a pair on one wheelset (``AXLE_PAIRS``).
 AXLE_PAIR_SETTINGS: dict[str, float | bool | str] = {
-    "lowpass_order": 8, "lowpass": "butterworth", "delay_range": 0.03, "fault_tracks": True,
+    "lowpass_order": 8, "lowpass": "butterworth", "track_search": "grid",
+    "delay_range": 0.03, "fault_tracks": True,
     "second_pass_delay": "search", "healthy_grid": False}
 #: The four corners and all five points: their pools were scored with the second pass's
 #: delay chosen by the profiled healthy fit (seed 801 record 80, where the search alone
