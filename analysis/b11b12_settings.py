@@ -87,8 +87,9 @@ def records(which: str, cache: Path) -> list:
 #: Stress rows: healthy records and records per damper and level per row, by seed (2795:
 #: the nine reference rows, scored after the first adoption and then, their healthy
 #: records, pooled by ``protocol2.md``; 2809: the ten beyond rows, to report; 2813: the
-#: reference rows held out by ``protocol2.md``).
-ROW_COUNTS = {2795: (60, 2), 2809: (50, 0), 2813: (60, 0)}
+#: reference rows held out by ``protocol2.md``; 2820: held out by protocol 5,
+#: ``analysis/output/b2pair_fine/protocol.md``).
+ROW_COUNTS = {2795: (60, 2), 2809: (50, 0), 2813: (60, 0), 2820: (60, 0)}
 
 
 def slug(which: str) -> str:

@@ -45,6 +45,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pairs640_heldout as p640
+from b11b12_settings import REFERENCE_ROWS
+from b11b12_settings import records as named_records
 from stress_table import load_records
 
 from damperwatch.datasets.conditions import widened_specs
@@ -109,6 +111,24 @@ def run_probe(stage: str, candidate: str = "elliptic") -> None:
     records = p640.stage_records(stage, Path("/tmp/pairs640-cache"))
     settings = CANDIDATES[candidate]
     _write(path, {"seed": p640.SEED, "stage": stage, "settings": settings,
+                  "records": score(records, settings)})
+
+
+def run_heldout(seed: int, stage: str, candidate: str, bank: str) -> None:
+    """Protocol 5's hold-out: ``stage`` of the ``pairs640_heldout`` design with ``seed``
+    (or ``rows``: the nine reference rows' healthy records of ``seed``), scored by
+    ``bank`` (``installed`` or the candidate)."""
+    path = out_dir(candidate) / f"heldout{seed}_{bank}_{stage}.json"
+    if path.exists():
+        return
+    if stage == "rows":
+        records = [r for name in REFERENCE_ROWS
+                   for r in named_records(f"row:{name}@{seed}", CACHE)
+                   if r.metadata["labels"]["failed"] == "none"]
+    else:
+        records = p640.stage_records(stage, CACHE, seed)
+    settings = {} if bank == "installed" else CANDIDATES[candidate]
+    _write(path, {"seed": seed, "stage": stage, "bank": bank, "settings": settings,
                   "records": score(records, settings)})
 
 
@@ -187,7 +207,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--probe")
     ap.add_argument("--report", action="store_true")
     ap.add_argument("--candidate", choices=sorted(CANDIDATES), default="elliptic")
+    ap.add_argument("--heldout", type=int, help="a fresh seed of protocol 5")
+    ap.add_argument("--stages", default="faulty,extra,healthy0,healthy1,rows")
+    ap.add_argument("--bank", default="installed,candidate")
+    ap.add_argument("--generate", action="store_true",
+                    help="with --heldout: only generate (cache) the stages' records")
     args = ap.parse_args(argv)
+    if args.heldout is not None:
+        for stage in args.stages.split(","):
+            if args.generate:
+                n = (sum(1 for name in REFERENCE_ROWS
+                         for _ in named_records(f"row:{name}@{args.heldout}", CACHE))
+                     if stage == "rows" else
+                     len(p640.stage_records(stage, CACHE, args.heldout)))
+                print(args.heldout, stage, n, "records", flush=True)
+                continue
+            for bank in args.bank.split(","):
+                run_heldout(args.heldout, stage, args.candidate,
+                            bank if bank == "installed" else args.candidate)
     if args.pool is not None:
         run_pool(args.pool, args.candidate)
     if args.probe:

@@ -95,13 +95,13 @@ def _write(path: Path, out: dict) -> None:
     tmp.replace(path)
 
 
-def stage_records(stage: str, cache: Path) -> list:
+def stage_records(stage: str, cache: Path, seed: int = SEED) -> list:
     """The held-out records of one stage: ``healthy0`` (the first 25 healthy records of
     each format, 100), ``faulty`` (the row's 80), ``healthy1`` (the other 100), ``extra``
-    (B21,B22's, :func:`extra_specs`)."""
+    (B21,B22's, :func:`extra_specs`); ``seed`` 2700 but for the same design elsewhere."""
     if stage == "extra":
-        return load_records(extra_specs(), cache, 1)
-    specs = row_specs("widened", 200, 4, SEED - 1)  # healthy, faulty of each format
+        return load_records(extra_specs(seed), cache, 1)
+    specs = row_specs("widened", 200, 4, seed - 1)  # healthy, faulty of each format
     if stage == "faulty":
         return load_records(specs[1::2], cache, 1)
     half = slice(0, 25) if stage == "healthy0" else slice(25, 50)
