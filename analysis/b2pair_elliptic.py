@@ -38,7 +38,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -50,8 +49,6 @@ from b11b12_settings import records as named_records
 from stress_table import load_records
 
 from damperwatch.datasets.conditions import widened_specs
-from damperwatch.detectors.evaluation import truth_table
-from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.point_margins import POINT_SET_MARGINS, pool_margin
 
 OUT = Path("analysis/output/b2pair_elliptic")
@@ -66,21 +63,7 @@ POOL_SEEDS = (800, 801, 810, 811)
 
 def score(records: list, settings: dict) -> dict:
     """Statistic at zero margin, lead, standard error, best fault, severity and truth."""
-    det = KalmanDetector(points=POINTS, margin=0.0, **settings).fit(None)
-    t0 = time.process_time()
-    prof = det._scan(records)
-    lead, se = det._lead_and_se(prof)
-    stat = lead - det.gap_sigmas * se
-    cls = det._class_ll(prof.ll)
-    best = np.array(["11", "12", "21", "22"])[np.argmax(cls[:, 1:], axis=1)]
-    truth = truth_table(records)
-    failed = [str(f) for f in truth["failed"]]
-    sev = det._severity(prof, failed)
-    return {"statistic": stat.tolist(), "lead": lead.tolist(), "se": se.tolist(),
-            "n": prof.n.tolist(), "best": best.tolist(), "failed": failed,
-            "remaining": truth["remaining"].tolist(), "severity": sev.tolist(),
-            "speed_kmh": truth["speed_kmh"].tolist(),
-            "cpu_seconds_per_record": (time.process_time() - t0) / len(records)}
+    return p640.score(POINTS, records, **settings)
 
 
 def _write(path: Path, out: dict) -> None:

@@ -70,9 +70,10 @@ def extra_specs(seed: int = SEED) -> list:
     return out
 
 
-def score(points: tuple[str, ...], records: list) -> dict:
-    """Decision statistic, best fault and severity given the truth of every record."""
-    det = KalmanDetector(points=points, margin=0.0).fit(None)
+def score(points: tuple[str, ...], records: list, **settings) -> dict:
+    """Decision statistic, best fault and severity given the truth of every record
+    (``settings``: of the ``KalmanDetector``, its defaults else)."""
+    det = KalmanDetector(points=points, margin=0.0, **settings).fit(None)
     t0 = time.process_time()
     prof = det._scan(records)
     lead, se = det._lead_and_se(prof)
