@@ -97,11 +97,13 @@ def run_probe(stage: str, candidate: str = "elliptic") -> None:
                   "records": score(records, settings)})
 
 
-def run_heldout(seed: int, stage: str, candidate: str, bank: str) -> None:
+def run_heldout(seed: int, stage: str, candidate: str, bank: str, part: str = "0/1") -> None:
     """Protocol 5's hold-out: ``stage`` of the ``pairs640_heldout`` design with ``seed``
     (or ``rows``: the nine reference rows' healthy records of ``seed``), scored by
-    ``bank`` (``installed`` or the candidate)."""
-    path = out_dir(candidate) / f"heldout{seed}_{bank}_{stage}.json"
+    ``bank`` (``installed`` or the candidate); ``part`` K/N: every N-th record from the
+    K-th."""
+    k, n = (int(x) for x in part.split("/"))
+    path = out_dir(candidate) / f"heldout{seed}_{bank}_{stage}_part{k}of{n}.json"
     if path.exists():
         return
     if stage == "rows":
@@ -110,6 +112,7 @@ def run_heldout(seed: int, stage: str, candidate: str, bank: str) -> None:
                    if r.metadata["labels"]["failed"] == "none"]
     else:
         records = p640.stage_records(stage, CACHE, seed)
+    records = records[k::n]
     settings = {} if bank == "installed" else CANDIDATES[candidate]
     _write(path, {"seed": seed, "stage": stage, "bank": bank, "settings": settings,
                   "records": score(records, settings)})
@@ -184,6 +187,59 @@ def report(candidate: str = "elliptic") -> str:
     return "\n".join(lines)
 
 
+def _heldout(candidate: str, seed: int, bank: str, stages: tuple[str, ...]) -> dict:
+    return _load([path for stage in stages for path in
+                  sorted(out_dir(candidate).glob(f"heldout{seed}_{bank}_{stage}_part*.json"))])
+
+
+def heldout_report(candidate: str = "fine", seed: int = 2819, rows_seed: int = 2820) -> str:
+    """Protocol 5's table and its four conditions, from whatever has been scored."""
+    stat = pool(candidate)
+    margins = {"installed": POINT_SET_MARGINS[POINTS], candidate: pool_margin(stat)}
+    lines = [f"# Protocol 5: B21,B22, installed bank against {candidate!r}, held out on "
+             f"seeds {seed} and {rows_seed}", "",
+             f"Margins: installed {margins['installed']:.4f}; {candidate} "
+             f"{margins[candidate]:.4f} (`pool_margin` of {stat.size} healthy calibration "
+             "records).", "",
+             f"| bank | false alarms, {seed} widened | false alarms, {rows_seed} reference "
+             "rows | right at 0 / 0.2 / 0.4 / 0.6 / 0.8 | right at 0-0.4 | severity MAE |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    got = {}
+    for bank in ("installed", candidate):
+        r = _heldout(candidate, seed, bank, ("faulty", "extra", "healthy0", "healthy1"))
+        rows = _heldout(candidate, rows_seed, bank, ("rows",))
+        if not r:
+            continue
+        v = verdicts(r, margins[bank])
+        fa_rows = (int((np.array(rows["statistic"]) > margins[bank]).sum()),
+                   len(rows["statistic"])) if rows else (0, 0)
+        failed = np.array(r["failed"])
+        fault = failed != "none"
+        mae = float(np.mean(np.abs(np.array(r["severity"])[fault] -
+                                   np.array(r["remaining"])[fault])))
+        levels = [k for k in ("0", "0.2", "0.4", "0.6", "0.8") if k in v]
+        low = sum(v[k][0] for k in ("0", "0.2", "0.4") if k in v)
+        low_n = sum(v[k][1] for k in ("0", "0.2", "0.4") if k in v)
+        got[bank] = {"v": v, "rows": fa_rows, "low": low}
+        lines.append(f"| {bank} | {v['false_alarms']}/{v['healthy']} | {fa_rows[0]}/{fa_rows[1]} | "
+                     + " / ".join(f"{v[k][0]}/{v[k][1]}" for k in levels)
+                     + f" | {low}/{low_n} | {mae:.3f} |")
+    if len(got) == 2:
+        c, i = got[candidate], got["installed"]
+        checks = [("1. false alarms on the widened healthy records <= 2",
+                   c["v"]["false_alarms"] <= 2),
+                  ("2. false alarms on the reference rows <= 5", c["rows"][0] <= 5),
+                  ("3. right at 0-0.4 at least 3 more than installed", c["low"] >= i["low"] + 3),
+                  ("4. no level more than 1 fewer right than installed",
+                   all(c["v"][k][0] >= i["v"][k][0] - 1 for k in i["v"]
+                       if k not in ("false_alarms", "healthy")))]
+        lines += ["", "Conditions (protocol.md):", ""]
+        lines += [f"- {name}: {'met' if ok else 'NOT met'}" for name, ok in checks]
+        lines.append("")
+        lines.append("Adopted." if all(ok for _, ok in checks) else "Not adopted.")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pool", type=int)
@@ -193,6 +249,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--heldout", type=int, help="a fresh seed of protocol 5")
     ap.add_argument("--stages", default="faulty,extra,healthy0,healthy1,rows")
     ap.add_argument("--bank", default="installed,candidate")
+    ap.add_argument("--part", default="0/1", help="K/N: every N-th record from the K-th")
+    ap.add_argument("--heldout-report", action="store_true", help="protocol 5's table")
     ap.add_argument("--generate", action="store_true",
                     help="with --heldout: only generate (cache) the stages' records")
     args = ap.parse_args(argv)
@@ -207,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             for bank in args.bank.split(","):
                 run_heldout(args.heldout, stage, args.candidate,
-                            bank if bank == "installed" else args.candidate)
+                            bank if bank == "installed" else args.candidate, args.part)
     if args.pool is not None:
         run_pool(args.pool, args.candidate)
     if args.probe:
@@ -215,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
             run_probe(stage, args.candidate)
     if args.report:
         print(report(args.candidate))
+    if args.heldout_report:
+        print(heldout_report(args.candidate))
     return 0
 
 
