@@ -240,6 +240,29 @@ def heldout_report(candidate: str = "fine", seed: int = 2819, rows_seed: int = 2
     return "\n".join(lines)
 
 
+#: The installed pool's files (``point_margins.POOL_DIR``) holding B21,B22, by seed.
+POOL_FILES = {800: "seed800_part1.json", 801: "seed801.json", 810: "seed810.json",
+              811: "seed811.json"}
+#: Where the grid search's statistics go in those files once a candidate is installed.
+GRID_KEY = "B21,B22 (track_search grid, before protocol 5)"
+
+
+def install(candidate: str = "fine") -> None:
+    """Protocol 5 adopted: the candidate's pool statistics become B21,B22's entries of
+    the table's pool files (the same records; the grid search's kept under
+    ``GRID_KEY``), so that ``point_margins.py --table`` and the tests replay its margin."""
+    pool_dir = Path(__file__).resolve().parent / "output" / "point_margins_2pass"
+    for seed, name in POOL_FILES.items():
+        path = pool_dir / name
+        d = json.loads(path.read_text())
+        fine = json.loads((out_dir(candidate) / f"pool_seed{seed}.json").read_text())["records"]
+        if d["sets"][KEY]["n"] != fine["n"]:
+            raise SystemExit(f"{path}: not the same records as the candidate's pool")
+        d["sets"].setdefault(GRID_KEY, d["sets"][KEY])
+        d["sets"][KEY] = {k: fine[k] for k in ("statistic", "lead", "se", "n")}
+        _write(path, d)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pool", type=int)
@@ -251,6 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bank", default="installed,candidate")
     ap.add_argument("--part", default="0/1", help="K/N: every N-th record from the K-th")
     ap.add_argument("--heldout-report", action="store_true", help="protocol 5's table")
+    ap.add_argument("--install", action="store_true",
+                    help="protocol 5 adopted: the candidate's pool into the table's files")
     ap.add_argument("--generate", action="store_true",
                     help="with --heldout: only generate (cache) the stages' records")
     args = ap.parse_args(argv)
@@ -275,6 +300,8 @@ def main(argv: list[str] | None = None) -> int:
         print(report(args.candidate))
     if args.heldout_report:
         print(heldout_report(args.candidate))
+    if args.install:
+        install(args.candidate)
     return 0
 
 
