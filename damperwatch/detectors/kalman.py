@@ -959,8 +959,10 @@ class KalmanDetector(ModelBasedDetector):
         ``FINE_ROUNDS`` rounds, the delay searched again at the cross-level and
         noise found.  On a long record the grid's steps (2 to 2.5 times) can leave
         the healthy model hundreds of nats below its best, which a failed damper's
-        roll coupling takes up.  None (default): the point set's
-        (:mod:`~damperwatch.detectors.point_settings`).
+        roll coupling takes up.  Held out for B21,B22 (protocol 5,
+        ``docs/evaluation.md``) it found about as many failed dampers as the grid at
+        equal false alarms, at twice the time, so no point set uses it.  None
+        (default): the point set's (:mod:`~damperwatch.detectors.point_settings`).
     healthy_grid : bool or None
         Score a record whose default decision statistic lies in ``GRID_GATE``
         again with the bank at the 27 centres of the bogie's c_b, k_b and m_b, then
