@@ -139,18 +139,13 @@ def _load(paths: list[Path]) -> dict:
 
 
 def verdicts(r: dict, margin: float) -> dict:
-    """False alarms and right damper per level of stored records at ``margin``."""
-    stat = np.array(r["statistic"])
-    failed = np.array(r["failed"])
-    healthy = failed == "none"
-    fault = ~healthy
-    right = fault & (stat > margin) & (np.array(r["best"]) == failed)
-    rem = np.array(r["remaining"])
-    out = {"false_alarms": int((stat[healthy] > margin).sum()), "healthy": int(healthy.sum())}
-    for level in (0.0, 0.2, 0.4, 0.6, 0.8):
-        sel = fault & np.isclose(rem, level)
-        if sel.any():
-            out[f"{level:g}"] = (int(right[sel].sum()), int(sel.sum()))
+    """False alarms, right damper per level (levels with records only) and severity MAE
+    of stored records at ``margin`` (:func:`pairs640_heldout.summary`, reshaped)."""
+    summary = p640.summary(r, margin)
+    out = {"false_alarms": summary["false_alarms"][0], "healthy": summary["false_alarms"][1],
+           "severity_mae": summary["severity_mae"][0]}
+    out.update({f"{float(lv):g}": tuple(cell) for lv, cell in summary["right"].items()
+                if cell[1]})
     return out
 
 
@@ -213,10 +208,7 @@ def heldout_report(candidate: str = "fine", seed: int = 2819, rows_seed: int = 2
         v = verdicts(r, margins[bank])
         fa_rows = (int((np.array(rows["statistic"]) > margins[bank]).sum()),
                    len(rows["statistic"])) if rows else (0, 0)
-        failed = np.array(r["failed"])
-        fault = failed != "none"
-        mae = float(np.mean(np.abs(np.array(r["severity"])[fault] -
-                                   np.array(r["remaining"])[fault])))
+        mae = v["severity_mae"]
         levels = [k for k in ("0", "0.2", "0.4", "0.6", "0.8") if k in v]
         low = sum(v[k][0] for k in ("0", "0.2", "0.4") if k in v)
         low_n = sum(v[k][1] for k in ("0", "0.2", "0.4") if k in v)
@@ -232,7 +224,7 @@ def heldout_report(candidate: str = "fine", seed: int = 2819, rows_seed: int = 2
                   ("3. right at 0-0.4 at least 3 more than installed", c["low"] >= i["low"] + 3),
                   ("4. no level more than 1 fewer right than installed",
                    all(c["v"][k][0] >= i["v"][k][0] - 1 for k in i["v"]
-                       if k not in ("false_alarms", "healthy")))]
+                       if k not in ("false_alarms", "healthy", "severity_mae")))]
         lines += ["", "Conditions (protocol.md):", ""]
         lines += [f"- {name}: {'met' if ok else 'NOT met'}" for name, ok in checks]
         lines.append("")

@@ -165,7 +165,8 @@ def summary(r: dict, margin: float) -> dict:
     cells = {f"{lv:.1f}": [int(right[~healthy & (level == lv)].sum()),
                            int((~healthy & (level == lv)).sum())] for lv in LEVELS}
     sev = np.abs(np.array(r["severity"]) - np.array(r["remaining"]))[~healthy]
-    return {"false_alarms": [k, n], "upper_bound": upper_bound(k, n), "right": cells,
+    return {"false_alarms": [k, n], "upper_bound": upper_bound(k, n) if n else None,
+            "right": cells,
             "severity_mae": [float(sev.mean()) if sev.size else None, int(sev.size)],
             "largest_healthy": float(stat[healthy].max()) if n else None}
 

@@ -1307,7 +1307,8 @@ class KalmanDetector(ModelBasedDetector):
                 float(self.measurement_noise))
         delay_range = self._setting("delay_range")
         if self._setting("track_search") == "fine":
-            return self._fine_track(best, scores, delay_range if delay is None else 0.0,
+            return self._fine_track(best, scores, best_of,
+                                    delay_range if delay is None else 0.0,
                                     self.profile_track and family)
         if delay_range > 0 and delay is None:
             step = delay_range / 3
@@ -1321,20 +1322,18 @@ class KalmanDetector(ModelBasedDetector):
         # model, see _noise_free_model).
         return best
 
-    def _fine_track(self, best: tuple[float, float, float], scores, delay_range: float,
-                    family: bool) -> tuple[float, float, float]:
+    def _fine_track(self, best: tuple[float, float, float], scores, best_of,
+                    delay_range: float, family: bool) -> tuple[float, float, float]:
         """``track_search="fine"``: coordinate search by bounded scalar minimisations.
 
-        ``scores`` (of :meth:`_track_profile`) gives the profiled log-likelihood of
-        each of a list of tracks.  The grid's best is the start; each coordinate is
+        ``scores`` and ``best_of`` (of :meth:`_track_profile`) give the profiled
+        log-likelihood of each of a list of tracks and the best of them.  The grid's
+        best is the start; each coordinate is
         then searched in the logarithm of its ratio (the delay in its factor, within
         ``delay_range``), and a step is kept only where it fits better than where it
         started.
         """
         import scipy.optimize
-
-        def best_of(tracks):
-            return tracks[int(np.argmax(scores(tracks)))]
 
         def value(track) -> float:
             return scores([track])[0]
