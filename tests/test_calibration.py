@@ -104,6 +104,22 @@ def test_rms_calibration_keeps_the_vehicle_and_sets_the_margin(healthy_runs):
     assert np.all(cal.detector.predict(runs) == "none")
 
 
+def test_kalman_calibration_takes_the_tabled_margin_of_its_points(healthy_runs):
+    """``margin=None`` (the point set's tabled margin) is a margin to keep, not an error:
+    the default rule keeps it unless a calibration run needs more, and no calibration
+    run is then called failed."""
+    from damperwatch.detectors.point_margins import table_margin
+
+    params, runs = healthy_runs
+    cal = calibrate(runs, "kalman", points=("B21", "B22"), params=params, identify=False)
+    tabled = table_margin(("B21", "B22"))
+    scale = cal.detector.get_params()["temperature"]
+    assert cal.margin == pytest.approx(max(tabled, (cal.evidence.max() + 1e-6) * scale))
+    assert cal.detector.margin_ == pytest.approx(cal.margin)
+    closest = [runs[i] for i in np.argsort(cal.evidence)[-3:]]
+    assert np.all(cal.detector.predict(closest) == "none")
+
+
 def test_kalman_identifies_the_damping_constant(healthy_runs):
     """Starting from Table 1, three refits move c_b to the bogie's own (+8 %)."""
     _, runs = healthy_runs

@@ -363,7 +363,8 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
     found = start
     if can_identify if identify is None else identify:
         found, history = identify_bogie(records, make, start)
-    default_margin = float(make(found).get_params()["margin"])
+    # The fitted margin: a Kalman bank's ``margin=None`` means its point set's tabled one.
+    default_margin = float(make(found).fit(None).margin_)
     det = make(found).set_params(margin=0.0).fit(None)
     scale = float(det.get_params().get("temperature", 1.0))
     if rule == "prior":
