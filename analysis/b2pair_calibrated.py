@@ -165,8 +165,76 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _interval(k: int, n: int) -> str:
+    """k/n with its exact (Clopper-Pearson) 95 % interval."""
+    from scipy.stats import beta
+
+    lo = beta.ppf(0.025, k, n - k + 1) if k > 0 else 0.0
+    hi = beta.ppf(0.975, k + 1, n - k) if k < n else 1.0
+    return f"{k}/{n} ({100 * k / n:.1f} %, {100 * lo:.1f}-{100 * hi:.1f})"
+
+
 def report(seed: int = SEED) -> str:
-    raise NotImplementedError
+    """The protocol's tables from every finished bogie, in the order of k."""
+    done = sorted(OUT.glob("bogie*.json"), key=lambda p: int(p.stem[5:]))
+    rows = [json.loads(p.read_text()) for p in done]
+    if not rows:
+        return "no bogie finished"
+    failed = np.concatenate([r["failed"] for r in rows])
+    level = np.concatenate([r["level"] for r in rows])
+    speed = np.concatenate([r["true_speed_kmh"] for r in rows])
+    healthy = failed == "none"
+    lines = [f"# Protocol 6: B21,B22 on {len(rows)} calibrated bogies (seeds "
+             f"{rows[0]['seed']}-{rows[-1]['seed']})", "",
+             f"{int(healthy.sum())} healthy and {int((~healthy).sum())} faulty test records; "
+             "right damper = statistic above the bank's margin and the failed damper ranked "
+             "first; exact 95 % intervals.", "",
+             "| bank | false alarms | right at 0 | at 0.2 | at 0.4 | severity MAE (right) |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    verdicts = {}
+    for bank in ("calibrated", "installed"):
+        stat = np.concatenate([r[bank]["statistic"] for r in rows])
+        margin = np.concatenate([[r[bank]["margin"]] * len(r["failed"]) for r in rows])
+        best = np.concatenate([r[bank]["best"] for r in rows])
+        sev = np.concatenate([r[bank]["severity"] for r in rows])
+        alarm = stat > margin
+        right = alarm & (best == failed)
+        verdicts[bank] = right
+        cells = [_interval(int(alarm[healthy].sum()), int(healthy.sum()))]
+        for lv in LEVELS:
+            sel = ~healthy & np.isclose(level, lv)
+            cells.append(_interval(int(right[sel].sum()), int(sel.sum())))
+        ok = right & ~healthy
+        cells.append(f"{np.mean(np.abs(sev[ok] - level[ok])):.3f}" if ok.any() else "-")
+        lines.append(f"| {bank} | " + " | ".join(cells) + " |")
+    lines += ["", "By true speed:", "", "| level | speeds | records | calibrated | installed |",
+              "| --- | --- | --- | --- | --- |"]
+    for lv in LEVELS:
+        for name, lo, hi in (("below 75 km/h", 0.0, 75.0), ("75 km/h and above", 75.0, 1e9)):
+            sel = ~healthy & np.isclose(level, lv) & (speed >= lo) & (speed < hi)
+            lines.append(f"| {lv:g} | {name} | {int(sel.sum())} | "
+                         f"{int(verdicts['calibrated'][sel].sum())} | "
+                         f"{int(verdicts['installed'][sel].sum())} |")
+    lines += ["", "Identification (identified / truth - 1, over the bogies), and the margin:", "",
+              "| parameter | mean abs | largest abs | Table 1 / truth - 1, mean abs |",
+              "| --- | --- | --- | --- |"]
+    nominal = BogieParameters().to_dict()
+    for name in ("c_b", "k_b", "m_b", "J_btheta"):
+        err = np.array([r["identified"][name] / r["truth"][name] - 1 for r in rows])
+        off = np.array([nominal[name] / r["truth"][name] - 1 for r in rows])
+        lines.append(f"| {name} | {np.mean(np.abs(err)):.4f} | {np.max(np.abs(err)):.4f} | "
+                     f"{np.mean(np.abs(off)):.4f} |")
+    raised = sum(r["margin"] > r["table_margin"] + 1e-12 for r in rows)
+    n_test = sum(len(r["failed"]) for r in rows)
+    lines += ["", f"Margins: the table's {rows[0]['table_margin']:.4f} kept on "
+              f"{len(rows) - raised} bogies, raised by the bogie's own runs on {raised} "
+              f"(largest {max(r['margin'] for r in rows):.4f}).",
+              f"CPU per test record: calibrated "
+              f"{sum(r['calibrated']['cpu_seconds'] for r in rows) / n_test:.2f} s, installed "
+              f"{sum(r['installed']['cpu_seconds'] for r in rows) / n_test:.2f} s; calibration "
+              f"{np.mean([r['seconds_identify'] + r['seconds_calibrate'] for r in rows]):.0f} s "
+              "per bogie (wall, 30 runs)."]
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
