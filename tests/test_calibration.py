@@ -107,11 +107,13 @@ def test_rms_calibration_keeps_the_vehicle_and_sets_the_margin(healthy_runs):
 def test_kalman_calibration_takes_the_tabled_margin_of_its_points(healthy_runs):
     """``margin=None`` (the point set's tabled margin) is a margin to keep, not an error:
     the default rule keeps it unless a calibration run needs more, and no calibration
-    run is then called failed."""
+    run is then called failed.  Two points identify nothing by default: the vehicle
+    file's bogie is kept."""
     from damperwatch.detectors.point_margins import table_margin
 
     params, runs = healthy_runs
-    cal = calibrate(runs, "kalman", points=("B21", "B22"), params=params, identify=False)
+    cal = calibrate(runs, "kalman", points=("B21", "B22"), params=params)
+    assert cal.history == [] and cal.params == params
     tabled = table_margin(("B21", "B22"))
     scale = cal.detector.get_params()["temperature"]
     assert cal.margin == pytest.approx(max(tabled, (cal.evidence.max() + 1e-6) * scale))

@@ -62,7 +62,11 @@ def run(args: argparse.Namespace) -> int:
     from damperwatch.commands.train import split_points
     from damperwatch.commands.vehicle import vehicle_from_args
     from damperwatch.datasets.csvio import read_csv
-    from damperwatch.detectors.calibration import calibrate, required_records
+    from damperwatch.detectors.calibration import (
+        MIN_IDENTIFY_POINTS,
+        calibrate,
+        required_records,
+    )
     from damperwatch.detectors.persistence import save_detector
     from damperwatch.exceptions import InputDataError, ParameterError
     from damperwatch.simulators.parameters import PARAMETER_INFO
@@ -87,6 +91,11 @@ def run(args: argparse.Namespace) -> int:
                     false_alarm_rate=rate)
     print(f"calibrated {args.detector} on {cal.n_records} healthy records "
           f"({cal.distance_m / 1e3:.1f} km) in {time.perf_counter() - start:.0f} s")
+    points = cal.detector.points_
+    if not cal.history and hasattr(cal.detector, "nuisance_estimates"):
+        print(f"bogie parameters kept from the vehicle file: {len(points)} point(s) "
+              f"({','.join(points)}) cannot identify them (at least {MIN_IDENTIFY_POINTS} "
+              "needed); the margin is set for that bogie")
     if cal.history:
         print(f"{'parameter':<10} {'start':>12} {'identified':>12} {'change':>8}")
         for name in ("c_b", "k_b", "m_b", "J_btheta"):

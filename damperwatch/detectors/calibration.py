@@ -13,7 +13,8 @@ any speeds and on any track:
    is below ``tolerance`` -- so a bogie further off than ``mismatch`` is reached
    in a few steps.  Parameters the records cannot tell (the detector's
    likelihood moves by less than 0.01 per sample for them) keep the vehicle
-   file's values.
+   file's values, and so do all four with fewer than ``MIN_IDENTIFY_POINTS``
+   points: from one axle's two points the iteration runs off.
 2. **Set the decision margin** for the false-alarm target.  With the margin at
    zero, each healthy record's fault evidence ``e = log(sum_f P_f / P_none)``
    is computed from the detector's class scores; a damper is declared failed
@@ -51,8 +52,9 @@ from damperwatch.exceptions import InputDataError, ParameterError
 from damperwatch.records import Record
 from damperwatch.simulators.parameters import BogieParameters
 
-__all__ = ["IDENTIFIED", "MIN_RECORD_LENGTH", "Calibration", "calibrate", "fault_evidence",
-           "halves", "identify_bogie", "noise_margin", "required_records", "tail_margin"]
+__all__ = ["IDENTIFIED", "MIN_IDENTIFY_POINTS", "MIN_RECORD_LENGTH", "Calibration", "calibrate",
+           "fault_evidence", "halves", "identify_bogie", "noise_margin", "required_records",
+           "tail_margin"]
 
 #: Margin rules of :func:`calibrate`.
 MARGIN_RULES = ("prior", "halves", "tail")
@@ -62,6 +64,12 @@ MARGIN_RULES = ("prior", "halves", "tail")
 IDENTIFIED: dict[str, str] = {"c_b": "c_b", "k_b": "k_b", "m_b": "m_b", "J_btheta": "J_btheta"}
 #: Shortest healthy record that counts for calibration [m] (analysed distance).
 MIN_RECORD_LENGTH = 500.0
+#: Fewest points with which :func:`calibrate` identifies the bogie unless told to.  With
+#: the two rear-axle points the healthy profile puts k_b and m_b at the edges of its box
+#: (-10 %, +10 %) on every record, whatever the bogie, and the iteration runs off: k_b
+#: -51 %, m_b +63 %, J_btheta +60 % after six steps on one of the two bogies of protocol
+#: 6, the same on the other (``docs/evaluation.md``).
+MIN_IDENTIFY_POINTS = 3
 
 
 def required_records(false_alarm_rate: float) -> int:
@@ -316,7 +324,9 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
     false_alarm_rate : float
         Target false-alarm rate on healthy records as long as these.
     identify : bool, optional
-        Identify bogie parameters (default: when the detector can).
+        Identify bogie parameters.  Default: when the detector can and uses at least
+        ``MIN_IDENTIFY_POINTS`` points (with fewer the identification was measured to
+        run off; the margin is still set, at the vehicle file's bogie).
     rule : {"prior", "halves", "tail"}
         How the margin is set: ``"prior"`` (default) keeps the detector's own
         ``margin`` (set on a large healthy population) unless the bogie's
@@ -359,9 +369,11 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
     can_identify = hasattr(probe, "nuisance_estimates")
     if identify and not can_identify:
         raise ParameterError(f"the {detector} detector cannot identify bogie parameters")
+    if identify is None:
+        identify = can_identify and len(probe.fit(None).points_) >= MIN_IDENTIFY_POINTS
     history: list = []
     found = start
-    if can_identify if identify is None else identify:
+    if identify:
         found, history = identify_bogie(records, make, start)
     # The fitted margin: a Kalman bank's ``margin=None`` means its point set's tabled one.
     default_margin = float(make(found).fit(None).margin_)
