@@ -55,7 +55,12 @@ from damperwatch.simulators.parameters import BogieParameters
 OUT = Path("analysis/output/b2pair_elliptic/oracle2700.json")
 OUT_CORNERS = Path("analysis/output/b2pair_elliptic/oracle2700_corners.json")
 OUT_TOLD = {"speed": Path("analysis/output/b2pair_elliptic/oracle2700_speed.json"),
-            "bogie": Path("analysis/output/b2pair_elliptic/oracle2700_bogie.json")}
+            "bogie": Path("analysis/output/b2pair_elliptic/oracle2700_bogie.json"),
+            "common4": Path("analysis/output/b2pair_elliptic/oracle2700_common4.json")}
+#: ``--tell common4``: what a perfect identification gives (``calibrate`` identifies
+#: these four; every other parameter at Table 1), the bank's box narrowed to 3 %.
+COMMON4 = ("c_b", "k_b", "m_b", "J_btheta")
+COMMON4_MISMATCH = 0.03
 POINTS = ("B21", "B22")
 #: ``--max-speed`` at or above this: every speed (``_path``'s other file names).
 ALL_SPEEDS = 1000.0
@@ -70,6 +75,11 @@ def true_params(rec) -> BogieParameters:
 
 def _oracle(rec, true_speed: float, tolerance: float, tell: str | None):
     """The bank and the record it scores for one oracle."""
+    if tell == "common4":
+        truth = true_params(rec)
+        params = BogieParameters().with_changes(**{n: getattr(truth, n) for n in COMMON4})
+        return (KalmanDetector(points=POINTS, params=params, mismatch=COMMON4_MISMATCH,
+                               tolerance=tolerance, margin=0.0).fit(None), rec)
     if tell == "speed":
         return (KalmanDetector(points=POINTS, margin=0.0).fit(None),
                 dataclasses.replace(rec, speed_kmh=true_speed))
@@ -80,9 +90,12 @@ def _oracle(rec, true_speed: float, tolerance: float, tell: str | None):
 
 def _path(tolerance: float, tell: str | None, seed: int = 2700, max_speed: float = 75.0,
           part: tuple[int, int] = (0, 1)) -> Path:
+    if max_speed < ALL_SPEEDS and seed != 2700:
+        return OUT.parent / f"oracle{seed}_{tell or 'corners'}.json"
     if max_speed < ALL_SPEEDS:
         return OUT_TOLD[tell] if tell else (OUT_CORNERS if tolerance else OUT)
-    return OUT.parent / f"oracle{seed}_all_part{part[0]}of{part[1]}.json"
+    told = f"_{tell}" if tell else ""
+    return OUT.parent / f"oracle{seed}_all{told}_part{part[0]}of{part[1]}.json"
 
 
 def _stored(stage: str, seed: int) -> dict:
@@ -129,8 +142,8 @@ def run(max_speed: float, tolerance: float = 0.0, tell: str | None = None, seed:
     path.write_text(json.dumps(out, indent=1))
 
 
-def report(corners: bool = False, tell: str | None = None) -> str:
-    d = json.loads(_path(0.05 if corners else 0.0, tell).read_text())
+def report(corners: bool = False, tell: str | None = None, seed: int = 2700) -> str:
+    d = json.loads(_path(0.05 if corners else 0.0, tell, seed).read_text())
     rows = d["records"]
     margin = POINT_SET_MARGINS[POINTS]
     healthy = [r for r in rows if r["failed"] == "none"]
@@ -138,10 +151,13 @@ def report(corners: bool = False, tell: str | None = None) -> str:
     h_inst = max(r["installed"] for r in healthy)
     h_orac = max(r["oracle"] for r in healthy)
     told = {"speed": "true speed only (the installed bank otherwise)",
-            "bogie": "bogie only (the logged speed), the corners profiled"}.get(tell) or (
+            "bogie": "bogie only (the logged speed), the corners profiled",
+            "common4": "c_b, k_b, m_b, J_btheta only (the rest at Table 1; a 3 % box; the "
+                       "logged speed)"}.get(tell) or (
         "bogie and speed, the corners profiled" if corners else
         "bogie and speed, the corners taken at 1")
-    lines = [f"# B21,B22 below {d['max_speed_kmh']:g} km/h on seed 2700: installed bank "
+    lines = [f"# B21,B22 below {d['max_speed_kmh']:g} km/h on seed {d.get('seed', 2700)}: "
+             "installed bank "
              f"against an oracle told the {told} (tolerance {d.get('tolerance', 0.0):g})", "",
              f"{len(healthy)} healthy and {len(faulty)} faulty records (0-0.4 of c_b). "
              f"Largest healthy statistic: installed {h_inst:+.4f} (margin {margin:.4f}), "
@@ -164,18 +180,24 @@ def report(corners: bool = False, tell: str | None = None) -> str:
     return "\n".join(lines)
 
 
-def report_all(seed: int) -> str:
-    """Every speed: the second oracle against the installed bank, one seed or (0) both."""
+def report_all(seed: int, tell: str | None = None) -> str:
+    """Every speed: the second oracle (or ``tell``'s) against the installed bank, one seed
+    or (0) both."""
     seeds = (2700, 2819) if seed == 0 else (seed,)
-    rows = [r for s in seeds for f in sorted(OUT.parent.glob(f"oracle{s}_all_part*.json"))
+    told = f"_{tell}" if tell else ""
+    rows = [r for s in seeds
+            for f in sorted(OUT.parent.glob(f"oracle{s}_all{told}_part*.json"))
             for r in json.loads(f.read_text())["records"]]
     margin = POINT_SET_MARGINS[POINTS]
     healthy = [r for r in rows if r["failed"] == "none"]
     faulty = [r for r in rows if r["failed"] != "none"]
     top = sorted((r["oracle"] for r in healthy), reverse=True)
     inst_top = sorted((r["installed"] for r in healthy), reverse=True)
+    what = ("told c_b, k_b, m_b and J_btheta (the rest at Table 1), a 3 % box, the logged "
+            "speed" if tell == "common4" else
+            "told each record's bogie and true speed, the corners profiled")
     lines = [f"# B21,B22 at every speed, seed(s) {', '.join(map(str, seeds))}: installed bank "
-             "against an oracle told each record's bogie and true speed, the corners profiled",
+             f"against an oracle {what}",
              "", f"{len(healthy)} healthy records: largest statistics installed "
              f"{', '.join(f'{v:+.4f}' for v in inst_top[:3])}, oracle "
              f"{', '.join(f'{v:+.4f}' for v in top[:3])}; false alarms at the installed "
@@ -221,9 +243,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     corners = args.corners or args.tell is not None or args.max_speed >= ALL_SPEEDS
     if args.report and args.max_speed >= ALL_SPEEDS:
-        print(report_all(args.seed))
+        print(report_all(args.seed, args.tell))
     elif args.report:
-        print(report(corners, args.tell))
+        print(report(corners, args.tell, args.seed))
     else:
         k, n = (int(v) for v in args.part.split("/"))
         run(args.max_speed, 0.05 if corners else 0.0, args.tell, args.seed, (k, n))

@@ -67,8 +67,8 @@ MIN_RECORD_LENGTH = 500.0
 #: Fewest points with which :func:`calibrate` identifies the bogie unless told to.  With
 #: the two rear-axle points the healthy profile puts k_b and m_b at the edges of its box
 #: (-10 %, +10 %) on every record, whatever the bogie, and the iteration runs off: k_b
-#: -51 %, m_b +63 %, J_btheta +60 % after six steps on one of the two bogies of protocol
-#: 6, the same on the other (``docs/evaluation.md``).
+#: -51 % and -49 %, m_b +63 % and +64 %, J_btheta +60 % and +34 % after six steps on the
+#: two bogies of protocol 6 (``docs/evaluation.md``).
 MIN_IDENTIFY_POINTS = 3
 
 
