@@ -56,7 +56,9 @@ OUT = Path("analysis/output/b2pair_elliptic/oracle2700.json")
 OUT_CORNERS = Path("analysis/output/b2pair_elliptic/oracle2700_corners.json")
 OUT_TOLD = {"speed": Path("analysis/output/b2pair_elliptic/oracle2700_speed.json"),
             "bogie": Path("analysis/output/b2pair_elliptic/oracle2700_bogie.json"),
-            "common4": Path("analysis/output/b2pair_elliptic/oracle2700_common4.json")}
+            "common4": Path("analysis/output/b2pair_elliptic/oracle2700_common4.json"),
+            "common4_elliptic": Path(
+                "analysis/output/b2pair_elliptic/oracle2700_common4_elliptic.json")}
 #: ``--tell common4``: what a perfect identification gives (``calibrate`` identifies
 #: these four; every other parameter at Table 1), the bank's box narrowed to 3 %.
 COMMON4 = ("c_b", "k_b", "m_b", "J_btheta")
@@ -75,11 +77,12 @@ def true_params(rec) -> BogieParameters:
 
 def _oracle(rec, true_speed: float, tolerance: float, tell: str | None):
     """The bank and the record it scores for one oracle."""
-    if tell == "common4":
+    if tell in ("common4", "common4_elliptic"):
         truth = true_params(rec)
         params = BogieParameters().with_changes(**{n: getattr(truth, n) for n in COMMON4})
+        extra = {"lowpass": "elliptic"} if tell == "common4_elliptic" else {}
         return (KalmanDetector(points=POINTS, params=params, mismatch=COMMON4_MISMATCH,
-                               tolerance=tolerance, margin=0.0).fit(None), rec)
+                               tolerance=tolerance, margin=0.0, **extra).fit(None), rec)
     if tell == "speed":
         return (KalmanDetector(points=POINTS, margin=0.0).fit(None),
                 dataclasses.replace(rec, speed_kmh=true_speed))
@@ -153,7 +156,9 @@ def report(corners: bool = False, tell: str | None = None, seed: int = 2700) -> 
     told = {"speed": "true speed only (the installed bank otherwise)",
             "bogie": "bogie only (the logged speed), the corners profiled",
             "common4": "c_b, k_b, m_b, J_btheta only (the rest at Table 1; a 3 % box; the "
-                       "logged speed)"}.get(tell) or (
+                       "logged speed)",
+            "common4_elliptic": "c_b, k_b, m_b, J_btheta only (the rest at Table 1; a 3 % "
+                                "box; the logged speed), the elliptic band limit"}.get(tell) or (
         "bogie and speed, the corners profiled" if corners else
         "bogie and speed, the corners taken at 1")
     lines = [f"# B21,B22 below {d['max_speed_kmh']:g} km/h on seed {d.get('seed', 2700)}: "
