@@ -171,3 +171,17 @@ def test_too_few_files_and_an_interrupted_calibration_write_nothing(tmp_path, he
     monkeypatch.setattr("damperwatch.detectors.calibration.calibrate", interrupted)
     assert main(["calibrate", *paths, "-o", str(model), "--detector", "rms"]) == 130
     assert not model.exists() and list(tmp_path.glob("*.skops*")) == []
+
+
+def test_calibrate_command_kalman_on_one_axle(tmp_path, healthy_runs, capsys):
+    """The Kalman bank on B21,B22 calibrates (it failed with a TypeError before), keeps the
+    vehicle file's bogie and says why."""
+    params, runs = healthy_runs
+    paths = _write_runs(tmp_path, runs)
+    vehicle = tmp_path / "bogie.toml"
+    vehicle.write_text(f"c_b = {params.c_b!r}\n")
+    model = tmp_path / "axle.skops"
+    assert main(["calibrate", *paths, "-o", str(model), "--points", "B21,B22",
+                 "--vehicle", str(vehicle)]) == 0
+    out = capsys.readouterr().out
+    assert model.exists() and "kept from the vehicle file" in out and "B21,B22" in out
