@@ -10,6 +10,8 @@ and the track profiled as installed) and sums the healthy hypothesis's log-likel
 * ``table1``, ``truth4`` (the bogie's own c_b, k_b, m_b, J_btheta, the rest Table 1),
   ``truth_all`` (every parameter its own), and k_b -10 % / m_b +10 % of Table 1, the same
   of ``truth4``, and -20 % / +20 % of ``truth4``;
+* the end of the elliptic bank's identification on this bogie (``b2pair_identify.py
+  elliptic 0 6``);
 * for B21,B22 with its installed settings, for B21,B22 with the elliptic band limit
   (``lowpass="elliptic"``), and for the four corners.
 
@@ -32,6 +34,7 @@ from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.simulators.parameters import BogieParameters
 
 OUT = Path("analysis/output/b2pair_calibrated/bogie_fit.json")
+ELLIPTIC_END = {"c_b": 1.352, "k_b": 0.506, "m_b": 0.87, "J_btheta": 1.55}
 BANKS = {"B21,B22": (("B21", "B22"), {}),
          "B21,B22 elliptic": (("B21", "B22"), {"lowpass": "elliptic"}),
          "four corners": (("B11", "B12", "B21", "B22"), {})}
@@ -46,7 +49,11 @@ def candidates(bogie: BogieParameters) -> dict[str, BogieParameters]:
             "k_b -10 %, m_b +10 % of truth4": truth4.with_changes(k_b=truth4.k_b * 0.9,
                                                                  m_b=truth4.m_b * 1.1),
             "k_b -20 %, m_b +20 % of truth4": truth4.with_changes(k_b=truth4.k_b * 0.8,
-                                                                 m_b=truth4.m_b * 1.2)}
+                                                                 m_b=truth4.m_b * 1.2),
+            # where the elliptic bank's identification ended on bogie 2821 after six
+            # steps (identify_elliptic_bogie0.txt), relative to the truth
+            "elliptic identification's end": truth4.with_changes(
+                **{n: getattr(truth4, n) * f for n, f in ELLIPTIC_END.items()})}
 
 
 def main(argv: list[str] | None = None) -> int:

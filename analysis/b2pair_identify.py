@@ -4,12 +4,15 @@
 identified c_b, k_b, m_b, J_btheta over the truth and the step's mean profiled change.
 ``model``: as ``calibrate`` runs it (``nuisance_estimates``: the model's cross-level and
 noise intensities); ``family``: the record's own profiled track (the decision's).
-Output: ``analysis/output/b2pair_calibrated/identify_{mode}.txt`` (this script's stdout).
+``elliptic``: as ``model``, with the elliptic band limit (``lowpass="elliptic"``).
+Output: ``analysis/output/b2pair_calibrated/identify_{mode}[_bogie{k}].txt`` (this
+script's stdout).
 
 Usage::
 
     nice -n 10 python analysis/b2pair_identify.py model 0 3
     nice -n 10 python analysis/b2pair_identify.py family 0 4
+    nice -n 10 python analysis/b2pair_identify.py elliptic 0 6
 """
 
 from __future__ import annotations
@@ -34,8 +37,10 @@ def main(argv: list[str]) -> int:
         KalmanDetector.nuisance_estimates = lambda self, records: self._scan(
             check_records(records, self.points_), family=True).theta
 
+    extra = {"lowpass": "elliptic"} if mode == "elliptic" else {}
+
     def make(p):
-        return KalmanDetector(points=bc.POINTS, params=p)
+        return KalmanDetector(points=bc.POINTS, params=p, **extra)
 
     t = time.perf_counter()
     _, history = identify_bogie(calibration, make, BogieParameters(), max_iterations=steps)
