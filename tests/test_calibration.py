@@ -143,15 +143,21 @@ def _write_runs(folder, runs):
     return paths
 
 
-def test_calibrate_command(tmp_path, healthy_runs, capsys):
+def _calibrate_command(tmp_path, healthy_runs, *options):
+    """``damperwatch calibrate`` on the runs with their vehicle file: exit status, model
+    path, CSV paths."""
     params, runs = healthy_runs
     paths = _write_runs(tmp_path, runs)
     vehicle = tmp_path / "bogie.toml"
     vehicle.write_text(f"c_b = {params.c_b!r}\n")
     model = tmp_path / "bogie.skops"
-    assert main(["calibrate", *paths, "-o", str(model), "--detector", "rms",
-                 "--vehicle", str(vehicle)]) == 0
-    assert model.exists() and "decision margin" in capsys.readouterr().out
+    status = main(["calibrate", *paths, "-o", str(model), *options, "--vehicle", str(vehicle)])
+    return status, model, paths
+
+
+def test_calibrate_command(tmp_path, healthy_runs, capsys):
+    status, model, paths = _calibrate_command(tmp_path, healthy_runs, "--detector", "rms")
+    assert status == 0 and model.exists() and "decision margin" in capsys.readouterr().out
     assert main(["score", paths[0], "--model", str(model), "--json"]) == 0
     assert '"damper": "none"' in capsys.readouterr().out
 
@@ -176,12 +182,7 @@ def test_too_few_files_and_an_interrupted_calibration_write_nothing(tmp_path, he
 def test_calibrate_command_kalman_on_one_axle(tmp_path, healthy_runs, capsys):
     """The Kalman bank on B21,B22 calibrates (it failed with a TypeError before), keeps the
     vehicle file's bogie and says why."""
-    params, runs = healthy_runs
-    paths = _write_runs(tmp_path, runs)
-    vehicle = tmp_path / "bogie.toml"
-    vehicle.write_text(f"c_b = {params.c_b!r}\n")
-    model = tmp_path / "axle.skops"
-    assert main(["calibrate", *paths, "-o", str(model), "--points", "B21,B22",
-                 "--vehicle", str(vehicle)]) == 0
+    status, model, _ = _calibrate_command(tmp_path, healthy_runs, "--points", "B21,B22")
     out = capsys.readouterr().out
-    assert model.exists() and "kept from the vehicle file" in out and "B21,B22" in out
+    assert status == 0 and model.exists()
+    assert "kept from the vehicle file" in out and "B21,B22" in out
