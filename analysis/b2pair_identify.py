@@ -4,7 +4,8 @@
 identified c_b, k_b, m_b, J_btheta over the truth and the step's mean profiled change.
 ``model``: as ``calibrate`` runs it (``nuisance_estimates``: the model's cross-level and
 noise intensities); ``family``: the record's own profiled track (the decision's).
-``elliptic``: as ``model``, with the elliptic band limit (``lowpass="elliptic"``).
+``elliptic``: as ``model``, with the elliptic band limit (``lowpass="elliptic"``);
+``corners``: as ``model``, from the four corners (B11, B12, B21, B22) instead.
 Output: ``analysis/output/b2pair_calibrated/identify_{mode}[_bogie{k}].txt`` (this
 script's stdout).
 
@@ -13,6 +14,7 @@ Usage::
     nice -n 10 python analysis/b2pair_identify.py model 0 3
     nice -n 10 python analysis/b2pair_identify.py family 0 4
     nice -n 10 python analysis/b2pair_identify.py elliptic 0 6
+    nice -n 10 python analysis/b2pair_identify.py corners 0 6
 """
 
 from __future__ import annotations
@@ -39,8 +41,10 @@ def main(argv: list[str]) -> int:
 
     extra = {"lowpass": "elliptic"} if mode == "elliptic" else {}
 
+    points = ("B11", "B12", "B21", "B22") if mode == "corners" else bc.POINTS
+
     def make(p):
-        return KalmanDetector(points=bc.POINTS, params=p, **extra)
+        return KalmanDetector(points=points, params=p, **extra)
 
     t = time.perf_counter()
     _, history = identify_bogie(calibration, make, BogieParameters(), max_iterations=steps)
