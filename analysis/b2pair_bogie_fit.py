@@ -40,6 +40,14 @@ BANKS = {"B21,B22": (("B21", "B22"), {}),
          "four corners": (("B11", "B12", "B21", "B22"), {})}
 
 
+def healthy_ll(points, params: BogieParameters, records, **settings) -> float:
+    """The healthy hypothesis's log-likelihood summed over ``records``, the bank held at
+    ``params`` (``mismatch = 0``; corners and track profiled as installed)."""
+    det = KalmanDetector(points=points, params=params, mismatch=0.0, **settings).fit(None)
+    healthy = list(det.hypothesis_labels_).index("none")
+    return float(det._scan(records).ll[:, healthy].sum())
+
+
 def candidates(bogie: BogieParameters) -> dict[str, BogieParameters]:
     t1 = BogieParameters()
     truth4 = t1.with_changes(**{n: getattr(bogie, n) for n in ("c_b", "k_b", "m_b", "J_btheta")})
@@ -67,10 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     for bank, (points, settings) in BANKS.items():
         sums = {}
         for name, params in candidates(bogie).items():
-            det = KalmanDetector(points=points, params=params, mismatch=0.0,
-                                 **settings).fit(None)
-            healthy = list(det.hypothesis_labels_).index("none")
-            sums[name] = float(det._scan(records).ll[:, healthy].sum())
+            sums[name] = healthy_ll(points, params, records, **settings)
             print(f"{bank:18s} {name:32s} {sums[name]:12.1f}", flush=True)
         out["banks"][bank] = sums
     OUT.parent.mkdir(parents=True, exist_ok=True)

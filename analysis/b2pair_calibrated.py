@@ -39,17 +39,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pairs640_heldout as p640
+
 from damperwatch.datasets.conditions import HARD_CONDITIONS, WIDENED_FORMATS, condition_specs
 from damperwatch.datasets.generate import record_for
-from damperwatch.detectors.calibration import calibrate
+from damperwatch.detectors.calibration import calibrate, identify_bogie
 from damperwatch.detectors.evaluation import record_labels
 from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.detectors.point_margins import POINT_SET_MARGINS
+from damperwatch.detectors.registry import make_detector
 from damperwatch.simulators.parameters import BogieParameters
 
 OUT = Path("analysis/output/b2pair_calibrated")
@@ -97,25 +102,19 @@ def bogie_records(k: int, seed: int = SEED) -> tuple[BogieParameters, list, list
     return bogie, calibration, test
 
 
-def _score(det, records, failed: list[str]) -> dict:
-    """One scan: the decision statistic, the damper ranked first, the severity given the
-    truth (as ``pairs640_heldout.score``), and the fitted margin the statistic must
+def _score(det, records) -> dict:
+    """``pairs640_heldout.score_detector`` and the fitted margin the statistic must
     exceed."""
-    t0 = time.process_time()
-    prof = det._scan(records)
-    lead, se = det._lead_and_se(prof)
-    best = np.argmax(det._class_ll(prof.ll)[:, 1:], axis=1)
-    return {"margin": float(det.margin_),
-            "statistic": (lead - det.gap_sigmas * se).tolist(),
-            "best": [("11", "12", "21", "22")[b] for b in best],
-            "severity": det._severity(prof, failed).tolist(),
-            "cpu_seconds": time.process_time() - t0}
+    return {"margin": float(det.margin_), **p640.score_detector(det, records)}
 
 
 def run_bogie(k: int, seed: int = SEED) -> dict:
     t0 = time.perf_counter()
     bogie, calibration, test = bogie_records(k, seed)
-    found = calibrate(calibration, "kalman", points=POINTS).params
+    # As calibrate(..., points=POINTS) identified before MIN_IDENTIFY_POINTS (b2ab2a0).
+    found, _ = identify_bogie(calibration,
+                              lambda p: make_detector("kalman", params=p, points=POINTS),
+                              BogieParameters())
     t_identify = time.perf_counter() - t0
     cal = calibrate(calibration, "kalman", points=POINTS, params=found, identify=False,
                     mismatch=NARROW_MISMATCH)
@@ -131,9 +130,9 @@ def run_bogie(k: int, seed: int = SEED) -> dict:
            "n_samples": [int(r.analysed().shape[1]) for r in test],
            "seconds_identify": t_identify, "seconds_calibrate": t_calibrate - t_identify}
     t1 = time.perf_counter()
-    out["calibrated"] = _score(cal.detector, test, out["failed"])
+    out["calibrated"] = _score(cal.detector, test)
     t2 = time.perf_counter()
-    out["installed"] = _score(KalmanDetector(points=POINTS).fit(None), test, out["failed"])
+    out["installed"] = _score(KalmanDetector(points=POINTS).fit(None), test)
     out["seconds_calibrated"], out["seconds_installed"] = t2 - t1, time.perf_counter() - t2
     return out
 
@@ -176,7 +175,7 @@ def _interval(k: int, n: int) -> str:
 
 def report(seed: int = SEED) -> str:
     """The protocol's tables from every finished bogie, in the order of k."""
-    done = sorted(OUT.glob("bogie*.json"), key=lambda p: int(p.stem[5:]))
+    done = sorted(OUT.glob("bogie[0-9]*.json"), key=lambda p: int(p.stem[5:]))
     rows = [json.loads(p.read_text()) for p in done]
     if not rows:
         return "no bogie finished"
@@ -225,13 +224,17 @@ def report(seed: int = SEED) -> str:
         lines.append(f"| {name} | {np.mean(np.abs(err)):.4f} | {np.max(np.abs(err)):.4f} | "
                      f"{np.mean(np.abs(off)):.4f} |")
     raised = sum(r["margin"] > r["table_margin"] + 1e-12 for r in rows)
-    n_test = sum(len(r["failed"]) for r in rows)
+
+    def cpu(bank: str) -> float:  # bogies 2821-2822 were stored with the total
+        return float(np.mean([r[bank].get("cpu_seconds_per_record",
+                                          r[bank].get("cpu_seconds", 0.0) / len(r["failed"]))
+                              for r in rows]))
+
     lines += ["", f"Margins: the table's {rows[0]['table_margin']:.4f} kept on "
               f"{len(rows) - raised} bogies, raised by the bogie's own runs on {raised} "
               f"(largest {max(r['margin'] for r in rows):.4f}).",
-              f"CPU per test record: calibrated "
-              f"{sum(r['calibrated']['cpu_seconds'] for r in rows) / n_test:.2f} s, installed "
-              f"{sum(r['installed']['cpu_seconds'] for r in rows) / n_test:.2f} s; calibration "
+              f"CPU per test record: calibrated {cpu('calibrated'):.2f} s, installed "
+              f"{cpu('installed'):.2f} s; calibration "
               f"{np.mean([r['seconds_identify'] + r['seconds_calibrate'] for r in rows]):.0f} s "
               "per bogie (wall, 30 runs)."]
     return "\n".join(lines)

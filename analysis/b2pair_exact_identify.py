@@ -26,8 +26,8 @@ from scipy.optimize import minimize
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import b2pair_calibrated as bc
+from b2pair_bogie_fit import healthy_ll
 
-from damperwatch.detectors.kalman import KalmanDetector
 from damperwatch.simulators.parameters import BogieParameters
 
 TERMS = ("c_b", "k_b", "m_b", "J_btheta")
@@ -47,10 +47,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def neg_ll(u: np.ndarray) -> float:
         p = t1.with_changes(**{n: getattr(t1, n) * float(np.exp(v)) for n, v in zip(TERMS, u)})
-        det = KalmanDetector(points=bc.POINTS, params=p, mismatch=0.0,
-                             lowpass=args.lowpass).fit(None)
-        healthy = list(det.hypothesis_labels_).index("none")
-        ll = float(det._scan(records).ll[:, healthy].sum())
+        ll = healthy_ll(bc.POINTS, p, records, lowpass=args.lowpass)
         trail.append({"ratio_to_table1": np.exp(u).tolist(), "ll": ll})
         print(len(trail), np.round(np.exp(u), 4).tolist(), round(ll, 1), flush=True)
         return -ll

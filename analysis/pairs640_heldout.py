@@ -73,7 +73,12 @@ def extra_specs(seed: int = SEED) -> list:
 def score(points: tuple[str, ...], records: list, **settings) -> dict:
     """Decision statistic, best fault and severity given the truth of every record
     (``settings``: of the ``KalmanDetector``, its defaults else)."""
-    det = KalmanDetector(points=points, margin=0.0, **settings).fit(None)
+    return score_detector(KalmanDetector(points=points, margin=0.0, **settings).fit(None),
+                          records)
+
+
+def score_detector(det: KalmanDetector, records: list) -> dict:
+    """:func:`score` with a fitted bank (its margin plays no part)."""
     t0 = time.process_time()
     prof = det._scan(records)
     lead, se = det._lead_and_se(prof)

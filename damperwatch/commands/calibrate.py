@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"calibrated {args.detector} on {cal.n_records} healthy records "
           f"({cal.distance_m / 1e3:.1f} km) in {time.perf_counter() - start:.0f} s")
     points = cal.detector.points_
-    if not cal.history and hasattr(cal.detector, "nuisance_estimates"):
+    if hasattr(cal.detector, "nuisance_estimates") and len(points) < MIN_IDENTIFY_POINTS:
         print(f"bogie parameters kept from the vehicle file: {len(points)} point(s) "
               f"({','.join(points)}) cannot identify them (at least {MIN_IDENTIFY_POINTS} "
               "needed); the margin is set for that bogie")

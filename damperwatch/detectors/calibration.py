@@ -364,20 +364,21 @@ def calibrate(records: Sequence[Record], detector: str = "kalman",
     probe = make(start)
     if "margin" not in probe.get_params():
         raise ParameterError(f"the {detector} detector has no decision margin to calibrate")
-    records = check_calibration_records(records, false_alarm_rate, probe.get_params().get(
-        "points", ()))
+    used = tuple(probe.get_params().get("points", ()))
+    records = check_calibration_records(records, false_alarm_rate, used)
     can_identify = hasattr(probe, "nuisance_estimates")
     if identify and not can_identify:
         raise ParameterError(f"the {detector} detector cannot identify bogie parameters")
     if identify is None:
-        identify = can_identify and len(probe.fit(None).points_) >= MIN_IDENTIFY_POINTS
+        identify = can_identify and len(used) >= MIN_IDENTIFY_POINTS
     history: list = []
     found = start
     if identify:
         found, history = identify_bogie(records, make, start)
+    det = make(found).fit(None)
     # The fitted margin: a Kalman bank's ``margin=None`` means its point set's tabled one.
-    default_margin = float(make(found).fit(None).margin_)
-    det = make(found).set_params(margin=0.0).fit(None)
+    default_margin = float(det.margin_)
+    det = det.set_params(margin=0.0).fit(None)
     scale = float(det.get_params().get("temperature", 1.0))
     if rule == "prior":
         evidence = fault_evidence(det, records)
