@@ -34,14 +34,26 @@ import numpy as np
 
 from damperwatch.monitoring.evidence import DAMPERS, run_evidence
 from damperwatch.monitoring.sequential import SequentialTest
-from damperwatch.monitoring.simulated import simulated_vehicle, vehicle_run
+from damperwatch.monitoring.simulated import hard_run, hard_vehicle, simulated_vehicle, vehicle_run
 
-LEVELS = {0.8: 3, 0.9: 10}  # level -> target: alarm within this many faulty runs
-FAULTY_RUNS = {0.8: 6, 0.9: 14}  # faulty runs simulated per history
+#: level -> target: alarm within this many faulty runs (2 is the fastest: no single-run alarm)
+LEVELS = {0.0: 2, 0.2: 2, 0.4: 2, 0.8: 3, 0.9: 10}
+FAULTY_RUNS = {0.0: 4, 0.2: 4, 0.4: 4, 0.8: 6, 0.9: 14}  # faulty runs simulated per history
+#: The first design's levels (``--levels`` default).
+DEFAULT_LEVELS = (0.8, 0.9)
+#: Set by ``main`` for the workers: the run simulator and its keywords.
+RUN = {"conditions": "monitoring", "length": 1000.0, "fs": 500.0}
 
 
-def _score_chunk(detector, vehicle, jobs):
-    records = [vehicle_run(vehicle, seed, damper, level) for seed, damper, level in jobs]
+def make_run(vehicle, seed, damper, level, run: dict | None = None):
+    """One run of ``vehicle`` under ``run``'s conditions (default ``RUN``)."""
+    run = run or RUN
+    simulate = hard_run if run["conditions"] == "hard" else vehicle_run
+    return simulate(vehicle, seed, damper, level, length=run["length"], fs=run["fs"])
+
+
+def _score_chunk(detector, vehicle, jobs, run):
+    records = [make_run(vehicle, seed, damper, level, run) for seed, damper, level in jobs]
     ev = run_evidence(detector, records)
     return [[e.remaining[d] for d in DAMPERS] for e in ev], \
         [[e.llr[d] for d in DAMPERS] for e in ev], [e.verdict for e in ev], \
@@ -54,7 +66,7 @@ def score(detector, vehicle, jobs, n_jobs):
 
     size = 20
     chunks = [jobs[i:i + size] for i in range(0, len(jobs), size)]
-    parts = Parallel(n_jobs=n_jobs)(delayed(_score_chunk)(detector, vehicle, c)
+    parts = Parallel(n_jobs=n_jobs)(delayed(_score_chunk)(detector, vehicle, c, dict(RUN))
                                     for c in chunks)
     return (np.array([x for p in parts for x in p[0]]), np.array([x for p in parts for x in p[1]]),
             [x for p in parts for x in p[2]], [x for p in parts for x in p[3]])
@@ -66,15 +78,26 @@ def run_speed(seed: int) -> float:
 
 
 def delay(test: SequentialTest, prefix: np.ndarray, faulty: np.ndarray, damper: str,
-          speeds: np.ndarray):
+          speeds: np.ndarray, verdicts=None):
     """Faulty runs up to the right damper's alarm (None: none), and any wrong alarms."""
-    trends = test.run(np.vstack([prefix, faulty]), speed_kmh=speeds)
+    trends = test.run(np.vstack([prefix, faulty]), speed_kmh=speeds, verdicts=verdicts)
     n0 = len(prefix)
     j = DAMPERS.index(damper)
     hits = [t for t in trends[j].alarms if t >= n0]
     early = sum(1 for t in trends[j].alarms if t < n0)
     wrong = sum(len(tr.alarms) for k, tr in enumerate(trends) if k != j)
     return (hits[0] - n0 + 1 if hits else None), early, wrong
+
+
+def first_alarm(trends, damper: str, n0: int) -> tuple[int | None, str | None, int]:
+    """Faulty runs up to the right damper's first alarm (None: none), the damper whose
+    alarm came first after ``n0`` (None: none), and the wrong dampers' alarms after ``n0``."""
+    j = DAMPERS.index(damper)
+    hits = [t for t in trends[j].alarms if t >= n0]
+    firsts = [(min(a for a in tr.alarms if a >= n0), DAMPERS[k]) for k, tr in enumerate(trends)
+              if any(a >= n0 for a in tr.alarms)]
+    wrong = sum(1 for k, tr in enumerate(trends) if k != j for a in tr.alarms if a >= n0)
+    return (hits[0] - n0 + 1 if hits else None), (min(firsts)[1] if firsts else None), wrong
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,6 +111,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference-runs", type=int, default=50)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("-o", "--output", default="analysis/output/monitoring_targets.json")
+    ap.add_argument("--points", default="B11,B12,B21,B22",
+                    help="the Kalman bank's points, comma-separated")
+    ap.add_argument("--conditions", choices=("monitoring", "hard"), default="monitoring",
+                    help="monitoring: simulated_vehicle / vehicle_run (+/-5 %%); hard: the "
+                         "hard conditions' bogie family and per-run draws (hard_vehicle, hard_run)")
+    ap.add_argument("--levels", default=",".join(map(str, DEFAULT_LEVELS)),
+                    help=f"fault levels, comma-separated, among {sorted(LEVELS)}")
+    ap.add_argument("--length", type=float, default=1000.0, help="run length [m]")
+    ap.add_argument("--fs", type=float, default=500.0, help="sampling rate [Hz]")
+    ap.add_argument("--installed-margin", action="store_true",
+                    help="score with the installed margin (fit(None), as damperwatch score "
+                         "does) instead of one fitted on the calibration runs")
+    ap.add_argument("--design", choices=("current", "mild"), default="current",
+                    help="current: SequentialTest's defaults (mild and severe loss, the "
+                         "verdict gate); mild: the first design (the mild loss alone, no gate)")
     ap.add_argument("--reanalyse", metavar="JSON",
                     help="rerun the sequential test on the runs stored in an earlier output "
                          "(same vehicle, seeds and sizes) instead of simulating and scoring")
@@ -96,8 +134,11 @@ def main(argv: list[str] | None = None) -> int:
     from damperwatch.detectors.kalman import KalmanDetector
 
     t0 = time.perf_counter()
-    vehicle = simulated_vehicle(args.vehicle_seed)
-    faults = [(d, lv) for lv in LEVELS for d in DAMPERS]
+    RUN.update(conditions=args.conditions, length=args.length, fs=args.fs)
+    points = tuple(args.points.split(","))
+    levels = [float(x) for x in args.levels.split(",")]
+    vehicle = (hard_vehicle if args.conditions == "hard" else simulated_vehicle)(args.vehicle_seed)
+    faults = [(d, lv) for lv in levels for d in DAMPERS]
     n_fault = args.n_histories * sum(FAULTY_RUNS[lv] for _, lv in faults)
     seeds = [int(s) for s in np.random.SeedSequence(args.seed).generate_state(
         args.n_calibration + args.n_healthy + n_fault)]
@@ -128,8 +169,9 @@ def main(argv: list[str] | None = None) -> int:
                   for k, rows in old["delays"].items()}
     else:
         # Calibration: the detector's margin on the vehicle's healthy runs, then its evidence.
-        cal_records = [vehicle_run(vehicle, *j) for j in cal_jobs]
-        detector = KalmanDetector().fit(cal_records)
+        cal_records = [make_run(vehicle, *j) for j in cal_jobs]
+        detector = KalmanDetector(points=points).fit(
+            None if args.installed_margin else cal_records)
         del cal_records
         cal_r, _, _, cal_speed = score(detector, vehicle, cal_jobs, args.jobs)
         margin = detector.margin_
@@ -144,8 +186,15 @@ def main(argv: list[str] | None = None) -> int:
         single = None
 
     h_speed, f_speed = np.asarray(h_speed), np.asarray(f_speed)
-    test = SequentialTest().fit(cal_r, speed_kmh=cal_speed)
-    result = {"vehicle_seed": args.vehicle_seed, "seed": args.seed,
+    design = {} if args.design == "current" else {"severe_loss": None}
+
+    def gate(verdicts):  # the first design runs without the verdict gate
+        return None if args.design == "mild" or verdicts is None else list(verdicts)
+
+    test = SequentialTest(**design).fit(cal_r, speed_kmh=cal_speed)
+    result = {"vehicle_seed": args.vehicle_seed, "seed": args.seed, "points": list(points),
+              "run": dict(RUN), "installed_margin": args.installed_margin,
+              "levels": levels, "design": args.design,
               "vehicle": {"params": vehicle.params.to_dict(), "damping": vehicle.damping,
                           "stiffness": vehicle.stiffness},
               "slope": dict(zip(DAMPERS, test.slope_.tolist())),
@@ -156,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
               "single_run_false_alarms": single_fa, "conditions": {}}
 
     # False alarms, calibrated baseline.
-    trends = test.run(h_r, speed_kmh=h_speed)
+    trends = test.run(h_r, speed_kmh=h_speed, verdicts=gate(h_verdict))
     fa = {d: t.alarms for d, t in zip(DAMPERS, trends)}
     result["conditions"]["calibrated"] = {
         "n_healthy_runs": len(h_r), "false_alarms": sum(map(len, fa.values())),
@@ -166,8 +215,8 @@ def main(argv: list[str] | None = None) -> int:
         "watch_runs": int(sum((t.status == "watch").sum() for t in trends))}
     # False alarms, self-referenced: the history's first runs as the baseline.
     m = args.reference_runs
-    self_test = SequentialTest().fit(h_r[:m], speed_kmh=h_speed[:m])
-    trends = self_test.run(h_r, start=m, speed_kmh=h_speed)
+    self_test = SequentialTest(**design).fit(h_r[:m], speed_kmh=h_speed[:m])
+    trends = self_test.run(h_r, start=m, speed_kmh=h_speed, verdicts=gate(h_verdict))
     fa = {d: t.alarms for d, t in zip(DAMPERS, trends)}
     result["conditions"]["self-referenced"] = {
         "reference_runs": m, "n_healthy_runs": len(h_r) - m,
@@ -185,23 +234,29 @@ def main(argv: list[str] | None = None) -> int:
             start = (h * 97) % (len(h_r) - args.prefix - m)
             prefix = h_r[start:start + args.prefix]
             pv = h_speed[start:start + args.prefix]
-            cal = delay(test, prefix, faulty, d, np.concatenate([pv, fv]))
+            hv = None if h_verdict is None else list(h_verdict)
+            fvv = None if f_verdict is None else list(f_verdict[k - n:k])
+            cal = delay(test, prefix, faulty, d, np.concatenate([pv, fv]),
+                        gate(None if hv is None else hv[start:start + args.prefix] + fvv))
             ref = h_r[start:start + m + args.prefix]  # self-referenced: its own first m runs
             rv = h_speed[start:start + m + args.prefix]
-            st = SequentialTest().fit(ref[:m], speed_kmh=rv[:m])
+            st = SequentialTest(**design).fit(ref[:m], speed_kmh=rv[:m])
             trends = st.run(np.vstack([ref, faulty]), start=m,
-                            speed_kmh=np.concatenate([rv, fv]))
-            j = DAMPERS.index(d)
-            hits = [t for t in trends[j].alarms if t >= len(ref)]
+                            speed_kmh=np.concatenate([rv, fv]),
+                            verdicts=gate(None if hv is None
+                                          else hv[start:start + m + args.prefix] + fvv))
+            self_delay, self_first, self_wrong = first_alarm(trends, d, len(ref))
             detected = single[f"{d}@{lv}"][h] if single is not None else int(sum(
                 v == d for v in f_verdict[k - n:k]))
             rows.append({"calibrated": cal[0], "calibrated_wrong_alarms": cal[2],
-                         "self_referenced": hits[0] - len(ref) + 1 if hits else None,
+                         "self_referenced": self_delay, "self_referenced_first": self_first,
+                         "self_referenced_wrong_alarms": self_wrong,
                          "single_run_detected": detected, "faulty_runs": n})
         delays[f"{d}@{lv}"] = rows
     result["delays"] = delays
     summary = {}
-    for lv, target in LEVELS.items():
+    for lv in levels:
+        target = LEVELS[lv]
         for cond in ("calibrated", "self_referenced"):
             ds = [r[cond] for d in DAMPERS for r in delays[f"{d}@{lv}"]]
             ok = [x is not None and x <= target for x in ds]
@@ -211,6 +266,9 @@ def main(argv: list[str] | None = None) -> int:
                 "median_delay": float(np.median([x if x is not None else np.inf
                                                  for x in ds])),
                 "max_delay": None if any(x is None for x in ds) else int(max(ds)),
+                "histories_with_wrong_alarms": int(sum(
+                    r[f"{cond}_wrong_alarms"] > 0 for d in DAMPERS
+                    for r in delays[f"{d}@{lv}"])),
                 "per_damper_max": {d: (None if any(r[cond] is None
                                                    for r in delays[f"{d}@{lv}"]) else
                                        max(r[cond] for r in delays[f"{d}@{lv}"]))

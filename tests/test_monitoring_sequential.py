@@ -111,3 +111,66 @@ def test_bad_parameters_and_input():
         SequentialTest().fit(np.ones((2, 4)))
     with pytest.raises(InputDataError, match="shape"):
         SequentialTest().fit(np.ones((5, 3)))
+
+
+# The rear pair's healthy spread of the estimate (docs/monitoring.md, current bank).
+REAR_SD = np.array([0.08, 0.08, 0.08, 0.08])
+
+
+def test_threshold_is_shared_by_the_losses_tested():
+    # K CUSUMs at ln(K arl) each: their union's false-alarm rate stays within 1 / arl.
+    ref = healthy(np.random.default_rng(7), 50)
+    assert SequentialTest(arl=1e5).fit(ref).threshold_ == pytest.approx(math.log(2e5))
+    assert SequentialTest(arl=1e5, severe_loss=None).fit(ref).threshold_ == \
+        pytest.approx(math.log(1e5))
+
+
+def test_a_failed_damper_is_alarmed_in_two_runs_where_the_mild_test_alone_is_slower():
+    """With a noisy estimate (sd 0.08 of c_b) a damper at 0 of c_b moves the mild test's
+    statistic by only (0.03 / s^2) (mu0 - r) - 0.03^2 / (2 s^2), about 4 nats a run against
+    a threshold of 11.5; the severe test's increment is clipped at 0.55 h, so two runs."""
+    rng = np.random.default_rng(8)
+    ref = MU0 + REAR_SD * rng.standard_normal((50, 4))
+    r = np.vstack([MU0 + REAR_SD * rng.standard_normal((10, 4)),
+                   MU0 + REAR_SD * rng.standard_normal((6, 4))])
+    r[10:, 3] = 0.05 * rng.standard_normal(6)  # damper 22 fails at run 10
+    both = SequentialTest().fit(ref).run(r)
+    mild = SequentialTest(severe_loss=None).fit(ref).run(r)
+    assert both[3].alarms == [11]
+    assert mild[3].alarms and mild[3].alarms[0] > 11
+    assert all(t.alarms == [] for t in both[:3])
+
+
+def test_a_run_that_names_a_damper_raises_no_other_damper():
+    """Beside a failed damper the single-fault bank's estimates of the others drop too;
+    runs whose verdict names damper 22 may lower, never raise, damper 11's statistics."""
+    rng = np.random.default_rng(9)
+    test = SequentialTest().fit(MU0 + REAR_SD * rng.standard_normal((50, 4)))
+    r = np.tile(MU0, (8, 1))
+    r[4:, 3] = 0.1   # damper 22 failed
+    r[4:, 0] = 0.3   # damper 11 read low beside it
+    verdicts = ["none"] * 4 + ["22"] * 4
+    ungated = test.run(r)
+    gated = test.run(r, verdicts=verdicts)
+    assert ungated[0].alarms, "the cross-talk alone alarms damper 11"
+    assert gated[0].alarms == [] and gated[0].statistic.max() == 0.0
+    assert gated[3].alarms == ungated[3].alarms == [5]
+    # A run with verdict "none" is not gated: the same evidence as without verdicts.
+    np.testing.assert_array_equal(gated[0].evidence[:4], ungated[0].evidence[:4])
+    assert (gated[0].evidence[4:] <= 0).all() and (ungated[0].evidence[4:] > 0).all()
+    with pytest.raises(InputDataError, match="one per run"):
+        test.run(r, verdicts=verdicts[:-1])
+
+
+def test_cusum_of_several_losses_latches_on_any_and_releases_on_all():
+    llr = np.array([[6.0, -1.0], [6.0, -1.0], [-20.0, 6.0], [-1.0, -20.0]])
+    stat, status, alarms = cusum(llr, threshold=10.0)
+    # Column 0 reaches 10 at run 1 (clip 5.5 per run); column 1 keeps the alarm at run 2.
+    np.testing.assert_allclose(stat, [5.5, 11.0, 5.5, 0.0])
+    assert alarms == [1] and list(status) == ["watch", "alarm", "alarm", "ok"]
+
+
+def test_bad_severe_loss():
+    for bad in (0.01, 1.0, "x"):
+        with pytest.raises(ParameterError, match="severe_loss"):
+            SequentialTest(severe_loss=bad).fit(np.ones((5, 4)))

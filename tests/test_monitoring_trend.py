@@ -187,3 +187,29 @@ def test_demo_history_small(tmp_path, monkeypatch):
     with pytest.raises(DamperwatchError, match="already exists"):
         demo.demo_history(tmp_path, seed=1, speeds=(120.0,), print_=lines.append)
     assert figure.read_bytes() == before and (tmp_path / "history.sqlite").exists()
+
+
+def test_trend_reads_each_run_verdict(tmp_path, capsys):
+    """A run whose verdict names damper 22 raises no other damper: beside it damper 11's
+    estimate drops too (the single-fault bank's cross-talk), and only 22 is alarmed."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(1)
+    rows = []
+    for k in range(26):
+        rem = {d: BASE[d] + 0.01 * rng.standard_normal() for d in DAMPERS}
+        if k >= 22:
+            rem.update({"22": 0.05, "11": 0.4})
+        rows.append(row("A", k, rem))
+    db = tmp_path / "h.sqlite"
+    with open_history(db) as con:
+        for r in rows:
+            append_run(con, replace(r, verdict="22") if r.remaining["22"] < 0.5 else r)
+    (out,) = trend_json(capsys, db)
+    assert [a["damper"] for a in out["alarms"]] == ["22"] and out["alarms"][0]["run"] == 23
+    db2 = tmp_path / "h2.sqlite"  # the same estimates with no verdicts: 11 alarms as well
+    with open_history(db2) as con:
+        for r in rows:
+            append_run(con, r)
+    (out2,) = trend_json(capsys, db2)
+    assert sorted(a["damper"] for a in out2["alarms"]) == ["11", "22"]

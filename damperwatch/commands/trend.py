@@ -38,10 +38,15 @@ def register(subparsers) -> None:
                         "baseline (default 50)")
     p.add_argument("--arl", type=float, default=1e5, metavar="RUNS",
                    help="target average run length to a false alarm per damper; the alarm "
-                        "threshold is ln(RUNS) (default 1e5)")
+                        "threshold is ln(2 RUNS) with the severe-loss test, ln(RUNS) without "
+                        "(default 1e5)")
     p.add_argument("--design-loss", type=float, default=0.03, metavar="FRACTION",
-                   help="loss of remaining damping the test is tuned to, fraction of c_b "
-                        "(default 0.03)")
+                   help="mild loss of remaining damping the first test is tuned to, fraction "
+                        "of c_b (default 0.03)")
+    p.add_argument("--severe-loss", type=float, default=0.3, metavar="FRACTION",
+                   help="loss the second test is tuned to (a damper at 0.4 of c_b or less: "
+                        "alarmed in two runs), fraction of c_b; 0 for the mild test alone "
+                        "(default 0.3)")
     p.set_defaults(run=run)
 
 
@@ -103,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
     reference = DEFAULT_REFERENCE_RUNS if args.reference_runs is None else args.reference_runs
     if reference < 3:
         raise ParameterError(f"--reference-runs must be >= 3, got {reference}")
-    test = SequentialTest(arl=args.arl, design_loss=args.design_loss)
+    test = SequentialTest(arl=args.arl, design_loss=args.design_loss,
+                          severe_loss=args.severe_loss or None)
     test._validate()
     folder = None
     if args.output:

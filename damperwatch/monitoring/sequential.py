@@ -1,30 +1,43 @@
-"""A sequential decision per damper: CUSUM of per-run log-likelihood ratios.
+"""A sequential decision per damper: CUSUMs of per-run log-likelihood ratios.
 
 For each damper the per-run evidence is :func:`~damperwatch.monitoring.evidence.loss_llr`,
 the log-likelihood ratio of "its remaining-fraction estimate dropped by
-``design_loss``" against the vehicle's healthy baseline (mean and spread of the
-estimate learned by :meth:`SequentialTest.fit` on healthy runs).  The CUSUM
+``delta``" against the vehicle's healthy baseline (mean and spread of the
+estimate learned by :meth:`SequentialTest.fit` on healthy runs).  Two losses
+are tested side by side, each by its own CUSUM
 
     S[0] = 0,    S[t] = min(max(0, S[t-1] + l[t]), 2 h)
 
-raises an alarm when ``S`` reaches ``h = ln(arl)``.  For a CUSUM of the true
-log-likelihood ratio the average run length to a false alarm is at least
-``e^h`` (Lorden 1971: each excursion from 0 is a one-sided sequential
-probability-ratio test whose false crossing has probability at most
-``e^-h``), so ``h`` follows from the target ``arl`` per damper; the
-false-alarm rate per run and damper is at most ``1 / arl``.  Two guards keep
-that bound where the Gaussian model of the estimate is only approximate:
+with ``delta`` = ``design_loss`` (a mild loss, tuned to a damper at 0.9 of c_b)
+and ``delta`` = ``severe_loss`` (a damper at 0.4 of c_b or less).  A CUSUM tuned
+to a small shift is slow on a large one when the estimate is noisy: with the
+rear pair's healthy spread (about 0.08 of c_b) the mild test alone needs five
+runs for a damper that has failed completely, the severe one two.  An alarm
+is raised when either reaches ``h = ln(K arl)``, ``K`` the number of losses
+tested.  For a CUSUM of the true log-likelihood ratio the average run length to
+a false alarm is at least ``e^h`` (Lorden 1971: each excursion from 0 is a
+one-sided sequential probability-ratio test whose false crossing has
+probability at most ``e^-h``); with ``K`` of them at ``ln(K arl)`` the
+false-alarm rate per run and damper stays at most ``1 / arl``.  Three guards
+keep that bound, and the isolation, where the Gaussian model of the estimate is
+only approximate:
 
 * each run's ``l`` is clipped above at ``0.55 h``, so no single run, however
   odd, raises an alarm (it takes at least two); clipping only lowers ``S``,
   so the bound still holds;
-* the estimate's healthy spread is floored at ``min_scale`` (fraction of c_b).
+* the estimate's healthy spread is floored at ``min_scale`` (fraction of c_b);
+* a run whose single-run verdict names a failed damper raises no other
+  damper's statistics (their increments are clipped above at 0 for that run):
+  the bank's hypotheses are single faults, so beside a failed damper the
+  others' estimates are not measurements of them (a failed damper 22 reads
+  damper 11 at 0.2-0.6 from the rear pair, damper 21 at 0 from the four
+  corners, ``docs/monitoring.md``).  Clipping only lowers ``S``: the bound holds.
 
-States: "alarm" from the crossing until ``S`` falls back to 0 (the damper
-looks healthy again, e.g. replaced); "watch" while ``S >= h / 2`` (its
-false-watch run length is at least ``e^(h/2)``); "ok" otherwise.  The run at
-which ``S`` last stood at 0 before now estimates the onset of the change
-(the maximum-likelihood change point of the CUSUM); ``runs_since_change``
+States: "alarm" from the crossing until both statistics fall back to 0 (the
+damper looks healthy again, e.g. replaced); "watch" while the larger is at
+least ``h / 2`` (its false-watch run length is at least ``e^(h/2)``); "ok"
+otherwise.  The run at which both last stood at 0 estimates the onset of the
+change (the maximum-likelihood change point of the CUSUM); ``runs_since_change``
 counts the runs after it.  The remaining fraction over time is the mean of
 the last ``window`` runs' estimates, or of the runs since the change when
 that is fewer, with its standard error.
@@ -60,41 +73,45 @@ MIN_SPEED_SPAN = 20.0
 
 def cusum(llr: np.ndarray, threshold: float, clip: float = CLIP
           ) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """Latched CUSUM of one damper's per-run log-likelihood ratios.
+    """Latched CUSUM of one damper's per-run log-likelihood ratios, one or several losses.
 
     Parameters
     ----------
-    llr : ndarray, shape (n_runs,)
-        Per-run log-likelihood ratio [nats].
+    llr : ndarray, shape (n_runs,) or (n_runs, n_losses)
+        Per-run log-likelihood ratio of each loss [nats]; each column has its own
+        statistic.
     threshold : float
-        Alarm threshold ``h`` [nats].
+        Alarm threshold ``h`` [nats], the same for every column.
     clip : float
         Each increment is clipped above at ``clip * h``.
 
     Returns
     -------
     statistic : ndarray, shape (n_runs,)
-        ``S`` after each run.
+        The largest column's ``S`` after each run.
     status : ndarray of str, shape (n_runs,)
-        "ok", "watch" or "alarm" after each run.
+        "ok", "watch" or "alarm" after each run: "alarm" from the run at which
+        any column reaches ``h`` until every column is back at 0.
     alarms : list of int
         Runs (indices) at which an alarm was raised.
     """
     llr = np.minimum(np.asarray(llr, float), clip * threshold)
-    s = 0.0
+    llr = llr if llr.ndim == 2 else llr[:, None]
+    s = np.zeros(llr.shape[1])
     latched = False
-    stat = np.empty(llr.size)
-    status = np.empty(llr.size, dtype=object)
+    stat = np.empty(llr.shape[0])
+    status = np.empty(llr.shape[0], dtype=object)
     alarms: list[int] = []
     for t, value in enumerate(llr):
-        s = min(max(0.0, s + value), 2.0 * threshold)
-        if s >= threshold and not latched:
+        s = np.minimum(np.maximum(0.0, s + value), 2.0 * threshold)
+        top = float(s.max())
+        if top >= threshold and not latched:
             latched = True
             alarms.append(t)
-        elif s == 0.0:
+        elif top == 0.0:
             latched = False
-        stat[t] = s
-        status[t] = "alarm" if latched else "watch" if s >= threshold / 2 else "ok"
+        stat[t] = top
+        status[t] = "alarm" if latched else "watch" if top >= threshold / 2 else "ok"
     return stat, status, alarms
 
 
@@ -107,10 +124,10 @@ class DamperTrend:
     damper : str
         Corner name.
     evidence : ndarray, shape (n_runs,)
-        Per-run log-likelihood ratio of the loss against healthy [nats]
-        (0 for the reference runs).
+        Per-run log-likelihood ratio of the mild loss (``design_loss``) against
+        healthy [nats] (0 for the reference runs), after the verdict gate.
     statistic : ndarray, shape (n_runs,)
-        CUSUM ``S`` after each run [nats].
+        The larger CUSUM ``S`` (mild or severe loss) after each run [nats].
     status : ndarray of str, shape (n_runs,)
         "ok", "watch" or "alarm" after each run.
     alarms : list of int
@@ -141,12 +158,18 @@ class SequentialTest(BaseEstimator):
     ----------
     arl : float
         Target average run length to a false alarm, per damper [runs]; the
-        threshold is ``h = ln(arl)`` nats.  The default 1e5 bounds the expected
-        false alarms of a bogie's four dampers over 1000 healthy runs by 0.04.
+        threshold is ``h = ln(K arl)`` nats, ``K`` the number of losses tested
+        (2 with ``severe_loss``).  The default 1e5 bounds the expected false
+        alarms of a bogie's four dampers over 1000 healthy runs by 0.04.
     design_loss : float
-        Loss of the remaining-fraction estimate the test is tuned to (fraction
-        of c_b).  0.03: the mean drop a damper at 0.9 of c_b causes in the Kalman bank's
-        estimate (``docs/monitoring.md``).
+        Mild loss of the remaining-fraction estimate the first CUSUM is tuned to
+        (fraction of c_b).  0.03: the mean drop a damper at 0.9 of c_b causes in the
+        Kalman bank's estimate (``docs/monitoring.md``).
+    severe_loss : float or None
+        Loss the second CUSUM is tuned to (fraction of c_b), or None for the
+        mild test alone.  0.3: a damper at 0.4 of c_b or less drops the estimate
+        by 0.45 or more, and at 0.3 a run's evidence exceeds the clip from a drop
+        of about 0.15 + 0.55 h s^2 / 0.3 (0.3 for the rear pair's s = 0.08).
     min_scale : float
         Floor of the healthy spread of the estimate (fraction of c_b).  0.015:
         on the calibration runs of ``analysis/monitoring_targets.py`` (100
@@ -166,15 +189,17 @@ class SequentialTest(BaseEstimator):
         The healthy residual standard deviation at its upper 90 % confidence
         bound, floored at ``min_scale``.
     threshold_ : float
-        ``h = ln(arl)`` [nats].
+        ``h = ln(K arl)`` [nats].
     n_reference_ : int
         Healthy runs it was fitted on.
     """
 
-    def __init__(self, arl: float = 1e5, design_loss: float = 0.03, min_scale: float = 0.015,
+    def __init__(self, arl: float = 1e5, design_loss: float = 0.03,
+                 severe_loss: float | None = 0.3, min_scale: float = 0.015,
                  window: int = 10) -> None:
         self.arl = arl
         self.design_loss = design_loss
+        self.severe_loss = severe_loss
         self.min_scale = min_scale
         self.window = window
 
@@ -187,6 +212,11 @@ class SequentialTest(BaseEstimator):
             if not (isinstance(value, (int, float)) and 0 < value < 1):
                 raise ParameterError(f"{name} must be a fraction of c_b in (0, 1), "
                                      f"got {value!r}")
+        if self.severe_loss is not None and not (
+                isinstance(self.severe_loss, (int, float)) and self.design_loss
+                < self.severe_loss < 1):
+            raise ParameterError(f"severe_loss must be None or a fraction of c_b in "
+                                 f"(design_loss, 1), got {self.severe_loss!r}")
         if not (isinstance(self.window, (int, np.integer)) and self.window >= 1):
             raise ParameterError(f"window must be an integer >= 1, got {self.window!r}")
 
@@ -241,13 +271,17 @@ class SequentialTest(BaseEstimator):
         upper = math.sqrt(dof / chi2.ppf(SCALE_CONFIDENCE_TAIL, dof))
         self.scale_ = np.maximum(np.sqrt((resid**2).sum(axis=0) / dof) * upper,
                                  self.min_scale)
-        self.threshold_ = math.log(self.arl)
+        self.threshold_ = math.log(len(self._losses()) * self.arl)
         self.n_reference_ = int(r.shape[0])
         return self
 
+    def _losses(self) -> tuple[float, ...]:
+        return (self.design_loss,) if self.severe_loss is None else \
+            (self.design_loss, self.severe_loss)
+
     def evidence(self, remaining: np.ndarray, speed_kmh: np.ndarray | None = None
                  ) -> np.ndarray:
-        """Per-run log-likelihood ratio of the design loss, shape (n_runs, 4) [nats].
+        """Per-run log-likelihood ratio of the mild loss, shape (n_runs, 4) [nats].
 
         Parameters
         ----------
@@ -256,13 +290,18 @@ class SequentialTest(BaseEstimator):
         speed_kmh : ndarray, shape (n_runs,), optional
             Their speeds [km/h] (the baseline at ``V_REF`` without).
         """
+        return self._evidence(remaining, speed_kmh)[..., 0]
+
+    def _evidence(self, remaining: np.ndarray, speed_kmh: np.ndarray | None) -> np.ndarray:
+        """Per-run log-likelihood ratio of each loss, shape (n_runs, 4, n_losses)."""
         check_is_fitted(self)
         r = np.atleast_2d(np.asarray(remaining, float))
         mu0 = self.baseline_ + _speed_term(speed_kmh, r.shape[0])[:, None] * self.slope_
-        return loss_llr(r, mu0, self.scale_, self.design_loss)
+        return np.stack([loss_llr(r, mu0, self.scale_, d) for d in self._losses()], axis=-1)
 
     def run(self, remaining: np.ndarray, start: int = 0,
-            speed_kmh: np.ndarray | None = None) -> list[DamperTrend]:
+            speed_kmh: np.ndarray | None = None,
+            verdicts: Sequence[str] | None = None) -> list[DamperTrend]:
         """The test over a vehicle's runs in time order.
 
         Parameters
@@ -273,6 +312,9 @@ class SequentialTest(BaseEstimator):
             Runs before this index are the healthy reference: no evidence, "ok".
         speed_kmh : ndarray, shape (n_runs,), optional
             Their speeds [km/h].
+        verdicts : sequence of str, optional
+            Each run's single-run verdict ("none" or a damper): a run that names
+            a damper raises no other damper's statistics (module docstring).
 
         Returns
         -------
@@ -284,15 +326,23 @@ class SequentialTest(BaseEstimator):
         if r.ndim != 2 or r.shape[1] != len(DAMPERS):
             raise InputDataError(f"remaining must have shape (n_runs, {len(DAMPERS)}), got "
                                  f"{r.shape}")
-        ev = self.evidence(r, speed_kmh)
+        ev = self._evidence(r, speed_kmh)
+        if verdicts is not None:
+            verdicts = [str(v) for v in verdicts]
+            if len(verdicts) != r.shape[0]:
+                raise InputDataError(f"verdicts must be one per run ({r.shape[0]}), got "
+                                     f"{len(verdicts)}")
+            named = np.array([[v in DAMPERS and v != d for d in DAMPERS] for v in verdicts],
+                             bool).reshape(r.shape)
+            ev = np.where(named[..., None], np.minimum(ev, 0.0), ev)
         ev[:start] = 0.0
         out = []
         for j, damper in enumerate(DAMPERS):
             stat, status, alarms = cusum(ev[:, j], self.threshold_)
             since = _runs_since_zero(stat)
             mean, se = _running_mean(r[:, j], since, status, self.window, self.scale_[j])
-            out.append(DamperTrend(damper, ev[:, j], stat, status, alarms, r[:, j], mean, se,
-                                   since))
+            out.append(DamperTrend(damper, ev[:, j, 0], stat, status, alarms, r[:, j], mean,
+                                   se, since))
         return out
 
 

@@ -7,6 +7,13 @@ stay fixed from run to run, as on a real vehicle.  Each run draws its speed
 (uniform in ``speeds``), the track's vertical sigma (1.0-2.5 mm, Gaussian
 synthesis) and cross-level sigma (0.5-1.0 mm), the track and the white
 sensor noise.  A failed damper keeps ``level`` of its own healthy damping.
+
+:func:`hard_vehicle` and :func:`hard_run` are the same under issue 8's hard
+conditions (:mod:`damperwatch.datasets.conditions`, one definition): the vehicle
+is one draw of that family's bogie (every parameter within +/-10 %, J_w +/-30 %,
+the track on k_r or 2 k_r, each corner within +/-5 %), and each run draws that
+family's track, cross-level (none in a quarter of the runs), noise and logged
+speed (+/-3 % off the true one).
 """
 
 from __future__ import annotations
@@ -15,10 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from damperwatch.datasets.conditions import hard_conditions_spec
+from damperwatch.datasets.labels import record_draws
 from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, BogieParameters, DamperState, TrackSettings, simulate
 
-__all__ = ["MISMATCHED", "SENSOR_NOISE", "SimulatedVehicle", "simulated_vehicle", "vehicle_run"]
+__all__ = ["MISMATCHED", "SENSOR_NOISE", "SimulatedVehicle", "hard_run", "hard_vehicle",
+           "simulated_vehicle", "vehicle_run"]
 
 #: Bogie parameters drawn off the model per vehicle.
 MISMATCHED = ("m_b", "J_btheta", "J_bphi", "m_w", "k_b", "c_b", "k_r", "c_r", "k_H")
@@ -114,3 +124,72 @@ def vehicle_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
     meta = dict(rec.metadata, label=damper or "none", level=level if damper else 1.0,
                 sigma=sigma, cross_level_sigma=cross)
     return Record(noisy, rec.fs, rec.channels, rec.speed_kmh, rec.analysis_start, meta)
+
+
+def hard_vehicle(seed: int) -> SimulatedVehicle:
+    """Draw a vehicle from the hard conditions' bogie family (fixed from run to run).
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the draw.
+
+    Returns
+    -------
+    SimulatedVehicle
+        The bogie and its corners of the first healthy record of
+        ``hard_conditions_spec(seed=seed)``.
+    """
+    draws = record_draws(hard_conditions_spec(healthy=True, realisations=1, seed=seed), 0)
+    labels = draws["labels"]
+    return SimulatedVehicle(draws["params"],
+                            {c: float(labels[f"damping_{c}"]) for c in CORNERS},
+                            {c: float(labels[f"spring_{c}"]) for c in CORNERS})
+
+
+def hard_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
+             level: float = 1.0, length: float = 1000.0, fs: float = 500.0) -> Record:
+    """One run of ``vehicle`` under the hard conditions (its random choices from ``seed``).
+
+    Parameters
+    ----------
+    vehicle : SimulatedVehicle
+        The bogie (:func:`hard_vehicle`).
+    seed : int
+        Seed of the run: its speed (60-160 km/h), track, cross-level, noise and
+        logged speed are those of the first healthy record of
+        ``hard_conditions_spec(seed=seed)``.
+    damper : str, optional
+        Corner whose damper has lost damping.
+    level : float
+        Its remaining fraction of its own healthy damping.
+    length : float
+        Track length [m].
+    fs : float
+        Sampling rate [Hz].
+
+    Returns
+    -------
+    Record
+        Accelerations at the five points [m/s^2] with the family's sensor noise
+        (0.02 m/s^2 plus 2 % of each channel's RMS); ``speed_kmh`` is the logged
+        speed; metadata ``label``, ``level``, ``true_speed_kmh``, ``sigma``,
+        ``cross_level_sigma``.
+    """
+    spec = hard_conditions_spec(healthy=True, realisations=1, seed=seed, length=length, fs=fs)
+    draws = record_draws(spec, 0)
+    labels = draws["labels"]
+    damping = dict(vehicle.damping)
+    if damper is not None:
+        damping[damper] = level * damping[damper]
+    state = DamperState(damping, dict(vehicle.stiffness), allow_above_one=True)
+    rec = simulate(labels["true_speed_kmh"], state, vehicle.params,
+                   track=draws["track"], seed=draws["track_seed"], fs=fs)
+    rms = np.sqrt(np.mean(rec.analysed() ** 2, axis=1))
+    std = np.sqrt(spec.noise_abs**2 + (spec.noise_rel * rms) ** 2)
+    rng = np.random.default_rng([seed, 103])
+    noisy = rec.accelerations + std[:, None] * rng.standard_normal(rec.accelerations.shape)
+    meta = dict(rec.metadata, label=damper or "none", level=level if damper else 1.0,
+                true_speed_kmh=labels["true_speed_kmh"], sigma=labels["sigma"],
+                cross_level_sigma=labels["cross_level"])
+    return Record(noisy, rec.fs, rec.channels, labels["speed_kmh"], rec.analysis_start, meta)

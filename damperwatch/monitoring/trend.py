@@ -101,8 +101,8 @@ def vehicle_trend(vehicle_id: str, runs: list[RunRow],
     m = min(int(reference_runs), len(runs))
     if m >= _MIN_REFERENCE:
         test.fit(r[:m], speed_kmh=v[:m])
-        return VehicleTrend(vehicle_id, list(runs), m, test.run(r, start=m, speed_kmh=v),
-                            test.threshold_)
+        trends = test.run(r, start=m, speed_kmh=v, verdicts=[run.verdict for run in runs])
+        return VehicleTrend(vehicle_id, list(runs), m, trends, test.threshold_)
     n = len(runs)
     zeros = np.zeros(n)
     dampers = []
