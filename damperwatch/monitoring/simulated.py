@@ -52,6 +52,13 @@ class SimulatedVehicle:
     damping: dict
     stiffness: dict
 
+    def state(self, damper: str | None = None, level: float = 1.0) -> DamperState:
+        """The corners' dampers and springs with ``damper`` at ``level`` of its own damping."""
+        damping = dict(self.damping)
+        if damper is not None:
+            damping[damper] = level * damping[damper]
+        return DamperState(damping, dict(self.stiffness), allow_above_one=True)
+
 
 def simulated_vehicle(seed: int, mismatch: float = 0.05, tolerance: float = 0.05
                       ) -> SimulatedVehicle:
@@ -112,10 +119,7 @@ def vehicle_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
     speed = float(rng.uniform(*speeds))
     sigma = float(rng.uniform(1.0e-3, 2.5e-3))
     cross = float(rng.uniform(0.5e-3, 1.0e-3))
-    damping = dict(vehicle.damping)
-    if damper is not None:
-        damping[damper] = level * damping[damper]
-    state = DamperState(damping, dict(vehicle.stiffness), allow_above_one=True)
+    state = vehicle.state(damper, level)
     track = TrackSettings(length=length, sigma=sigma, synthesis="gaussian",
                           cross_level_sigma=cross)
     rec = simulate(speed, state, vehicle.params, track=track, seed=int(rng.integers(2**31)),
@@ -179,10 +183,7 @@ def hard_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
     spec = hard_conditions_spec(healthy=True, realisations=1, seed=seed, length=length, fs=fs)
     draws = record_draws(spec, 0)
     labels = draws["labels"]
-    damping = dict(vehicle.damping)
-    if damper is not None:
-        damping[damper] = level * damping[damper]
-    state = DamperState(damping, dict(vehicle.stiffness), allow_above_one=True)
+    state = vehicle.state(damper, level)
     rec = simulate(labels["true_speed_kmh"], state, vehicle.params,
                    track=draws["track"], seed=draws["track_seed"], fs=fs)
     rms = np.sqrt(np.mean(rec.analysed() ** 2, axis=1))
