@@ -53,7 +53,19 @@ class SimulatedVehicle:
     stiffness: dict
 
     def state(self, damper: str | None = None, level: float = 1.0) -> DamperState:
-        """The corners' dampers and springs with ``damper`` at ``level`` of its own damping."""
+        """The corners' dampers and springs, one damper having lost damping.
+
+        Parameters
+        ----------
+        damper : str, optional
+            Corner whose damper has lost damping (None: all healthy).
+        level : float
+            Its remaining fraction of its own healthy damping.
+
+        Returns
+        -------
+        DamperState
+        """
         damping = dict(self.damping)
         if damper is not None:
             damping[damper] = level * damping[damper]
