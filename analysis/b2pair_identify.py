@@ -5,7 +5,8 @@ identified c_b, k_b, m_b, J_btheta over the truth and the step's mean profiled c
 ``model``: as ``calibrate`` runs it (``nuisance_estimates``: the model's cross-level and
 noise intensities); ``family``: the record's own profiled track (the decision's).
 ``elliptic``: as ``model``, with the elliptic band limit (``lowpass="elliptic"``);
-``corners``: as ``model``, from the four corners (B11, B12, B21, B22) instead.
+``corners``: as ``model``, from the four corners (B11, B12, B21, B22) instead; a
+comma-separated point set (``B,B21,B22``): as ``model``, from those points.
 Output: ``analysis/output/b2pair_calibrated/identify_{mode}[_bogie{k}].txt`` (this
 script's stdout).
 
@@ -15,6 +16,7 @@ Usage::
     nice -n 10 python analysis/b2pair_identify.py family 0 4
     nice -n 10 python analysis/b2pair_identify.py elliptic 0 6
     nice -n 10 python analysis/b2pair_identify.py corners 0 6
+    nice -n 10 python analysis/b2pair_identify.py B,B21,B22 0 6
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ def main(argv: list[str]) -> int:
 
     extra = {"lowpass": "elliptic"} if mode == "elliptic" else {}
 
-    points = ("B11", "B12", "B21", "B22") if mode == "corners" else bc.POINTS
+    points = ("B11", "B12", "B21", "B22") if mode == "corners" else \
+        tuple(mode.split(",")) if "," in mode else bc.POINTS
 
     def make(p):
         return KalmanDetector(points=points, params=p, **extra)
