@@ -10,6 +10,7 @@ import pytest
 from damperwatch.cli import main
 from damperwatch.datasets.csvio import write_csv
 from damperwatch.detectors.calibration import (
+    MIN_IDENTIFY_POINTS,
     calibrate,
     check_calibration_records,
     identify_bogie,
@@ -104,17 +105,20 @@ def test_rms_calibration_keeps_the_vehicle_and_sets_the_margin(healthy_runs):
     assert np.all(cal.detector.predict(runs) == "none")
 
 
-def test_kalman_calibration_takes_the_tabled_margin_of_its_points(healthy_runs):
+@pytest.mark.parametrize("points", [("B21", "B22"), ("B", "B21", "B22")])
+def test_kalman_calibration_takes_the_tabled_margin_of_its_points(healthy_runs, points):
     """``margin=None`` (the point set's tabled margin) is a margin to keep, not an error:
     the default rule keeps it unless a calibration run needs more, and no calibration
-    run is then called failed.  Two points identify nothing by default: the vehicle
-    file's bogie is kept."""
+    run is then called failed.  Two or three points identify nothing by default (from
+    two the iteration runs off, from three the common scale walks): the vehicle file's
+    bogie is kept."""
     from damperwatch.detectors.point_margins import table_margin
 
+    assert len(points) < MIN_IDENTIFY_POINTS == 4
     params, runs = healthy_runs
-    cal = calibrate(runs, "kalman", points=("B21", "B22"), params=params)
+    cal = calibrate(runs, "kalman", points=points, params=params)
     assert cal.history == [] and cal.params == params
-    tabled = table_margin(("B21", "B22"))
+    tabled = table_margin(points)
     scale = cal.detector.get_params()["temperature"]
     assert cal.margin == pytest.approx(max(tabled, (cal.evidence.max() + 1e-6) * scale))
     assert cal.detector.margin_ == pytest.approx(cal.margin)

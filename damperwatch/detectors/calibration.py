@@ -14,7 +14,8 @@ any speeds and on any track:
    in a few steps.  Parameters the records cannot tell (the detector's
    likelihood moves by less than 0.01 per sample for them) keep the vehicle
    file's values, and so do all four with fewer than ``MIN_IDENTIFY_POINTS``
-   points: from one axle's two points the iteration runs off.
+   points: from one axle's two points the iteration runs off, and from three the
+   four terms' common scale walks step after step.
 2. **Set the decision margin** for the false-alarm target.  With the margin at
    zero, each healthy record's fault evidence ``e = log(sum_f P_f / P_none)``
    is computed from the detector's class scores; a damper is declared failed
@@ -68,8 +69,12 @@ MIN_RECORD_LENGTH = 500.0
 #: the two rear-axle points the healthy profile puts k_b and m_b at the edges of its box
 #: (-10 %, +10 %) on every record, whatever the bogie, and the iteration runs off: k_b
 #: -51 % and -49 %, m_b +63 % and +64 %, J_btheta +60 % and +34 % after six steps on the
-#: two bogies of protocol 6 (``docs/evaluation.md``).
-MIN_IDENTIFY_POINTS = 3
+#: two bogies of protocol 6 (``docs/evaluation.md``).  With three points (B,B21,B22 and
+#: B11,B21,B22 on the same bogies) the four terms keep their ratios within 2.5 % but
+#: their common scale walks 4.4 % and 1.4-1.7 % a step and has not stopped after six
+#: (24-26 % and 12-15 % low); from the four corners 0.7 % a step on one bogie (10 % low
+#: after six) and converged on the other (5 % low).
+MIN_IDENTIFY_POINTS = 4
 
 
 def required_records(false_alarm_rate: float) -> int:
