@@ -12,10 +12,10 @@ __all__ = ["DEMO_FINAL_LEVEL", "DEMO_HEALTHY_RUNS", "DEMO_LOSS_RUNS", "demo_hist
 
 #: Healthy runs at the start of the demo history (its baseline).
 DEMO_HEALTHY_RUNS = 10
-#: Runs over which damper 21 then loses damping at a constant rate, to 0.8.
-DEMO_LOSS_RUNS = 8
+#: Runs over which damper 21 then loses damping at a constant rate (2.5 % a run), to 0.75.
+DEMO_LOSS_RUNS = 10
 #: Damper 21's remaining fraction at the end of the demo history.
-DEMO_FINAL_LEVEL = 0.8
+DEMO_FINAL_LEVEL = 0.75
 
 
 def _level(run: int) -> float:
