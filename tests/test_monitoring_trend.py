@@ -182,7 +182,9 @@ def test_demo_history_small(tmp_path, monkeypatch):
     figure = tmp_path / "trend_demo.png"
     assert figure.read_bytes()[:4] == b"\x89PNG"
     assert len(list((tmp_path / "history").glob("run*.csv"))) == 5
-    assert any("then damper 21 losing 10.0% of its damping per run" in line for line in lines)
+    step = (1.0 - demo.DEMO_FINAL_LEVEL) / 2  # the loss per run over the two loss runs
+    assert any(f"then damper 21 losing {step:.1%} of its damping per run" in line
+               for line in lines)
     before = figure.read_bytes()
     with pytest.raises(DamperwatchError, match="already exists"):
         demo.demo_history(tmp_path, seed=1, speeds=(120.0,), print_=lines.append)
