@@ -7,8 +7,9 @@ Usage::
 One row per output and condition (calibrated baseline, self-referenced baseline):
 the false alarms over the healthy runs, then per fault level the histories whose
 right damper was alarmed within the level's target (``monitoring_targets.LEVELS``),
-the median delay and the histories with an alarm on a wrong damper; and the
-single-run verdicts' detections of the same faulty runs.
+the median delay and the histories with an alarm on a wrong damper (calibrated: in
+the healthy prefix too); and the single-run verdicts' detections of the same faulty
+runs.
 """
 
 from __future__ import annotations

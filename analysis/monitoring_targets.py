@@ -41,13 +41,10 @@ LEVELS = {0.0: 2, 0.2: 2, 0.4: 2, 0.8: 3, 0.9: 10}
 FAULTY_RUNS = {0.0: 4, 0.2: 4, 0.4: 4, 0.8: 6, 0.9: 14}  # faulty runs simulated per history
 #: The first design's levels (``--levels`` default).
 DEFAULT_LEVELS = (0.8, 0.9)
-#: Set by ``main`` for the workers: the run simulator and its keywords.
-RUN = {"conditions": "monitoring", "length": 1000.0, "fs": 500.0}
 
 
-def make_run(vehicle, seed, damper, level, run: dict | None = None):
-    """One run of ``vehicle`` under ``run``'s conditions (default ``RUN``)."""
-    run = run or RUN
+def make_run(vehicle, seed, damper, level, run: dict):
+    """One run of ``vehicle`` under ``run``'s conditions, length [m] and fs [Hz]."""
     simulate = hard_run if run["conditions"] == "hard" else vehicle_run
     return simulate(vehicle, seed, damper, level, length=run["length"], fs=run["fs"])
 
@@ -60,13 +57,13 @@ def _score_chunk(detector, vehicle, jobs, run):
         [r.speed_kmh for r in records]
 
 
-def score(detector, vehicle, jobs, n_jobs):
+def score(detector, vehicle, jobs, n_jobs, run):
     """Remaining fractions (n, 4), LLRs (n, 4), verdicts and speeds of the runs in ``jobs``."""
     from joblib import Parallel, delayed
 
     size = 20
     chunks = [jobs[i:i + size] for i in range(0, len(jobs), size)]
-    parts = Parallel(n_jobs=n_jobs)(delayed(_score_chunk)(detector, vehicle, c, dict(RUN))
+    parts = Parallel(n_jobs=n_jobs)(delayed(_score_chunk)(detector, vehicle, c, run)
                                     for c in chunks)
     return (np.array([x for p in parts for x in p[0]]), np.array([x for p in parts for x in p[1]]),
             [x for p in parts for x in p[2]], [x for p in parts for x in p[3]])
@@ -83,10 +80,10 @@ def delay(test: SequentialTest, prefix: np.ndarray, faulty: np.ndarray, damper: 
     trends = test.run(np.vstack([prefix, faulty]), speed_kmh=speeds, verdicts=verdicts)
     n0 = len(prefix)
     j = DAMPERS.index(damper)
-    hits = [t for t in trends[j].alarms if t >= n0]
     early = sum(1 for t in trends[j].alarms if t < n0)
+    # Wrong alarms here count the healthy prefix's too (a false alarm in it).
     wrong = sum(len(tr.alarms) for k, tr in enumerate(trends) if k != j)
-    return (hits[0] - n0 + 1 if hits else None), early, wrong
+    return first_alarm(trends, damper, n0)[0], early, wrong
 
 
 def first_alarm(trends, damper: str, n0: int) -> tuple[int | None, str | None, int]:
@@ -134,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     from damperwatch.detectors.kalman import KalmanDetector
 
     t0 = time.perf_counter()
-    RUN.update(conditions=args.conditions, length=args.length, fs=args.fs)
+    run = {"conditions": args.conditions, "length": args.length, "fs": args.fs}
     points = tuple(args.points.split(","))
     levels = [float(x) for x in args.levels.split(",")]
     vehicle = (hard_vehicle if args.conditions == "hard" else simulated_vehicle)(args.vehicle_seed)
@@ -169,18 +166,18 @@ def main(argv: list[str] | None = None) -> int:
                   for k, rows in old["delays"].items()}
     else:
         # Calibration: the detector's margin on the vehicle's healthy runs, then its evidence.
-        cal_records = [make_run(vehicle, *j) for j in cal_jobs]
+        cal_records = [make_run(vehicle, *j, run) for j in cal_jobs]
         detector = KalmanDetector(points=points).fit(
             None if args.installed_margin else cal_records)
         del cal_records
-        cal_r, _, _, cal_speed = score(detector, vehicle, cal_jobs, args.jobs)
+        cal_r, _, _, cal_speed = score(detector, vehicle, cal_jobs, args.jobs, run)
         margin = detector.margin_
         print(f"calibration: {len(cal_jobs)} runs, margin {margin:.5f} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
-        h_r, h_llr, h_verdict, h_speed = score(detector, vehicle, healthy_jobs, args.jobs)
+        h_r, h_llr, h_verdict, h_speed = score(detector, vehicle, healthy_jobs, args.jobs, run)
         print(f"healthy: {len(healthy_jobs)} runs ({time.perf_counter() - t0:.0f} s)",
               flush=True)
-        f_r, f_llr, f_verdict, f_speed = score(detector, vehicle, fault_jobs, args.jobs)
+        f_r, f_llr, f_verdict, f_speed = score(detector, vehicle, fault_jobs, args.jobs, run)
         print(f"faulty: {len(fault_jobs)} runs ({time.perf_counter() - t0:.0f} s)", flush=True)
         single_fa = int(sum(v != "none" for v in h_verdict))
         single = None
@@ -188,12 +185,20 @@ def main(argv: list[str] | None = None) -> int:
     h_speed, f_speed = np.asarray(h_speed), np.asarray(f_speed)
     design = {} if args.design == "current" else {"severe_loss": None}
 
+    healthy_verdicts = None if h_verdict is None else list(h_verdict)
+
     def gate(verdicts):  # the first design runs without the verdict gate
         return None if args.design == "mild" or verdicts is None else list(verdicts)
 
+    def history_verdicts(lo: int, hi: int, faulty: slice):
+        """Verdicts of healthy runs lo..hi-1 then of the faulty runs, gated (None: none)."""
+        if healthy_verdicts is None or f_verdict is None:
+            return None
+        return gate(healthy_verdicts[lo:hi] + list(f_verdict[faulty]))
+
     test = SequentialTest(**design).fit(cal_r, speed_kmh=cal_speed)
     result = {"vehicle_seed": args.vehicle_seed, "seed": args.seed, "points": list(points),
-              "run": dict(RUN), "installed_margin": args.installed_margin,
+              "run": run, "installed_margin": args.installed_margin,
               "levels": levels, "design": args.design,
               "vehicle": {"params": vehicle.params.to_dict(), "damping": vehicle.damping,
                           "stiffness": vehicle.stiffness},
@@ -234,17 +239,15 @@ def main(argv: list[str] | None = None) -> int:
             start = (h * 97) % (len(h_r) - args.prefix - m)
             prefix = h_r[start:start + args.prefix]
             pv = h_speed[start:start + args.prefix]
-            hv = None if h_verdict is None else list(h_verdict)
-            fvv = None if f_verdict is None else list(f_verdict[k - n:k])
             cal = delay(test, prefix, faulty, d, np.concatenate([pv, fv]),
-                        gate(None if hv is None else hv[start:start + args.prefix] + fvv))
+                        history_verdicts(start, start + args.prefix, slice(k - n, k)))
             ref = h_r[start:start + m + args.prefix]  # self-referenced: its own first m runs
             rv = h_speed[start:start + m + args.prefix]
             st = SequentialTest(**design).fit(ref[:m], speed_kmh=rv[:m])
             trends = st.run(np.vstack([ref, faulty]), start=m,
                             speed_kmh=np.concatenate([rv, fv]),
-                            verdicts=gate(None if hv is None
-                                          else hv[start:start + m + args.prefix] + fvv))
+                            verdicts=history_verdicts(start, start + m + args.prefix,
+                                                      slice(k - n, k)))
             self_delay, self_first, self_wrong = first_alarm(trends, d, len(ref))
             detected = single[f"{d}@{lv}"][h] if single is not None else int(sum(
                 v == d for v in f_verdict[k - n:k]))

@@ -48,7 +48,8 @@ from damperwatch.simulators.parameters import DamperState
 from damperwatch.simulators.simulate import MIN_SAMPLES_PER_WAVE, lead_in_time, simulate
 from damperwatch.simulators.track import synthesise
 
-__all__ = ["check_feasible", "fill", "generate", "keep_large_arrays_mapped", "record_for"]
+__all__ = ["check_feasible", "fill", "generate", "keep_large_arrays_mapped", "record_for",
+           "sensor_noise_std"]
 
 #: Tasks per worker in flight (forked workers) or in one submission window (joblib):
 #: enough that the wait for a window's last task costs about 3 %.
@@ -92,10 +93,9 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
         record = simulate(v_true, draws["damper"], draws["params"], profile, fs=spec.fs)
     acc = record.accelerations
     if spec.noise_abs > 0 or spec.noise_rel > 0:
-        rms = np.sqrt(np.mean(record.analysed() ** 2, axis=1))
-        std = np.sqrt(spec.noise_abs**2 + (spec.noise_rel * rms) ** 2)
         # Drawn for all five points, so the noise of a point does not depend on `channels`.
-        acc = acc + std[:, None] * noise_rng(spec, index).standard_normal(acc.shape)
+        acc = acc + sensor_noise_std(spec, record)[:, None] * noise_rng(
+            spec, index).standard_normal(acc.shape)
     rows = [POINTS.index(c) for c in spec.channels]
     acc = acc if rows == list(range(len(POINTS))) else acc[rows]  # no copy for all five
     labels["n_samples"] = record.n_samples
@@ -109,6 +109,25 @@ def record_for(spec: DatasetSpec, index: int) -> Record:
         trace = trace * (labels["speed_kmh"] / v_true)
     return Record(acc, record.fs, spec.channels, None if trace is not None
                   else labels["speed_kmh"], record.analysis_start, metadata, trace)
+
+
+def sensor_noise_std(spec: DatasetSpec, record: Record) -> np.ndarray:
+    """Standard deviation of a record's white sensor noise under ``spec``, per channel.
+
+    Parameters
+    ----------
+    spec : DatasetSpec
+        ``noise_abs`` [m/s^2] and ``noise_rel`` (fraction of each channel's RMS).
+    record : Record
+        The noise-free record; its RMS is taken over the analysed part.
+
+    Returns
+    -------
+    ndarray, shape (n_channels,)
+        ``sqrt(noise_abs^2 + (noise_rel * rms)^2)`` [m/s^2].
+    """
+    rms = np.sqrt(np.mean(record.analysed() ** 2, axis=1))
+    return np.sqrt(spec.noise_abs**2 + (spec.noise_rel * rms) ** 2)
 
 
 def check_feasible(spec: DatasetSpec) -> None:

@@ -332,8 +332,8 @@ class SequentialTest(BaseEstimator):
             if len(verdicts) != r.shape[0]:
                 raise InputDataError(f"verdicts must be one per run ({r.shape[0]}), got "
                                      f"{len(verdicts)}")
-            named = np.array([[v in DAMPERS and v != d for d in DAMPERS] for v in verdicts],
-                             bool).reshape(r.shape)
+            v = np.array(verdicts, dtype=object)[:, None]
+            named = np.isin(v, DAMPERS) & (v != np.array(DAMPERS, dtype=object))
             ev = np.where(named[..., None], np.minimum(ev, 0.0), ev)
         ev[:start] = 0.0
         out = []

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from damperwatch.datasets.conditions import hard_conditions_spec
+from damperwatch.datasets.generate import sensor_noise_std
 from damperwatch.datasets.labels import record_draws
 from damperwatch.records import Record
 from damperwatch.simulators import CORNERS, BogieParameters, DamperState, TrackSettings, simulate
@@ -198,10 +199,9 @@ def hard_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
     state = vehicle.state(damper, level)
     rec = simulate(labels["true_speed_kmh"], state, vehicle.params,
                    track=draws["track"], seed=draws["track_seed"], fs=fs)
-    rms = np.sqrt(np.mean(rec.analysed() ** 2, axis=1))
-    std = np.sqrt(spec.noise_abs**2 + (spec.noise_rel * rms) ** 2)
     rng = np.random.default_rng([seed, 103])
-    noisy = rec.accelerations + std[:, None] * rng.standard_normal(rec.accelerations.shape)
+    noisy = rec.accelerations + sensor_noise_std(spec, rec)[:, None] * rng.standard_normal(
+        rec.accelerations.shape)
     meta = dict(rec.metadata, label=damper or "none", level=level if damper else 1.0,
                 true_speed_kmh=labels["true_speed_kmh"], sigma=labels["sigma"],
                 cross_level_sigma=labels["cross_level"])
