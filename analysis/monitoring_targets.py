@@ -45,8 +45,10 @@ DEFAULT_LEVELS = (0.8, 0.9)
 
 def make_run(vehicle, seed, damper, level, run: dict):
     """One run of ``vehicle`` under ``run``'s conditions, length [m] and fs [Hz]."""
-    simulate = hard_run if run["conditions"] == "hard" else vehicle_run
-    return simulate(vehicle, seed, damper, level, length=run["length"], fs=run["fs"])
+    if run["conditions"] == "hard":
+        return hard_run(vehicle, seed, damper, level, length=run["length"], fs=run["fs"],
+                        **run.get("changes", {}))
+    return vehicle_run(vehicle, seed, damper, level, length=run["length"], fs=run["fs"])
 
 
 def _score_chunk(detector, vehicle, jobs, run):
@@ -117,6 +119,9 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"fault levels, comma-separated, among {sorted(LEVELS)}")
     ap.add_argument("--length", type=float, default=1000.0, help="run length [m]")
     ap.add_argument("--fs", type=float, default=500.0, help="sampling rate [Hz]")
+    ap.add_argument("--change", default="{}", metavar="JSON",
+                    help="hard conditions only: DatasetSpec fields changed for the vehicle "
+                         "and its runs, e.g. '{\"speed_error\": 0.05}'")
     ap.add_argument("--installed-margin", action="store_true",
                     help="score with the installed margin (fit(None), as damperwatch score "
                          "does) instead of one fitted on the calibration runs")
@@ -131,10 +136,15 @@ def main(argv: list[str] | None = None) -> int:
     from damperwatch.detectors.kalman import KalmanDetector
 
     t0 = time.perf_counter()
-    run = {"conditions": args.conditions, "length": args.length, "fs": args.fs}
+    changes = json.loads(args.change)
+    if changes and args.conditions != "hard":
+        ap.error("--change needs --conditions hard")
+    run = {"conditions": args.conditions, "length": args.length, "fs": args.fs,
+           "changes": changes}
     points = tuple(args.points.split(","))
     levels = [float(x) for x in args.levels.split(",")]
-    vehicle = (hard_vehicle if args.conditions == "hard" else simulated_vehicle)(args.vehicle_seed)
+    vehicle = hard_vehicle(args.vehicle_seed, **changes) if args.conditions == "hard" else \
+        simulated_vehicle(args.vehicle_seed)
     faults = [(d, lv) for lv in levels for d in DAMPERS]
     n_fault = args.n_histories * sum(FAULTY_RUNS[lv] for _, lv in faults)
     seeds = [int(s) for s in np.random.SeedSequence(args.seed).generate_state(

@@ -39,3 +39,15 @@ def test_runs_draw_the_family_track_and_logged_speed_on_a_fixed_bogie():
     faulty = hard_run(vehicle, 7, "22", 0.2, length=300.0, fs=200.0)
     assert faulty.metadata["label"] == "22" and faulty.speed_kmh == a.speed_kmh
     assert not np.allclose(faulty.accelerations, a.accelerations)
+
+
+def test_changes_take_the_vehicle_and_its_runs_beyond_the_family():
+    # Over 40 vehicles, a 15 % perturbation reaches past the family's 10 % somewhere.
+    beyond = [hard_vehicle(s, parameter_perturbation=0.15).params.to_dict() for s in range(40)]
+    nominal = BogieParameters().to_dict()
+    offsets = [abs(v["c_b"] / nominal["c_b"] - 1) for v in beyond]
+    assert max(offsets) > HARD_CONDITIONS["parameter_perturbation"] and max(offsets) <= 0.15
+    # A speedometer 5 % low, exactly: the logged speed is the true one times 0.95.
+    vehicle = hard_vehicle(31)
+    rec = hard_run(vehicle, 7, length=300.0, fs=200.0, speed_error=0.0, speed_bias=-0.05)
+    assert np.isclose(rec.speed_kmh, 0.95 * rec.metadata["true_speed_kmh"])

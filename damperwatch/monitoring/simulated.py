@@ -143,21 +143,25 @@ def vehicle_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
     return Record(noisy, rec.fs, rec.channels, rec.speed_kmh, rec.analysis_start, meta)
 
 
-def hard_vehicle(seed: int) -> SimulatedVehicle:
+def hard_vehicle(seed: int, **changes) -> SimulatedVehicle:
     """Draw a vehicle from the hard conditions' bogie family (fixed from run to run).
 
     Parameters
     ----------
     seed : int
         Seed of the draw.
+    **changes
+        ``DatasetSpec`` fields that change the family, e.g.
+        ``parameter_perturbation=0.15`` for a vehicle beyond it.
 
     Returns
     -------
     SimulatedVehicle
         The bogie and its corners of the first healthy record of
-        ``hard_conditions_spec(seed=seed)``.
+        ``hard_conditions_spec(seed=seed, **changes)``.
     """
-    draws = record_draws(hard_conditions_spec(healthy=True, realisations=1, seed=seed), 0)
+    draws = record_draws(hard_conditions_spec(**{**changes, "healthy": True, "realisations": 1,
+                                                 "seed": seed}), 0)
     labels = draws["labels"]
     return SimulatedVehicle(draws["params"],
                             {c: float(labels[f"damping_{c}"]) for c in CORNERS},
@@ -165,7 +169,8 @@ def hard_vehicle(seed: int) -> SimulatedVehicle:
 
 
 def hard_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
-             level: float = 1.0, length: float = 1000.0, fs: float = 500.0) -> Record:
+             level: float = 1.0, length: float = 1000.0, fs: float = 500.0,
+             **changes) -> Record:
     """One run of ``vehicle`` under the hard conditions (its random choices from ``seed``).
 
     Parameters
@@ -184,6 +189,9 @@ def hard_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
         Track length [m].
     fs : float
         Sampling rate [Hz].
+    **changes
+        ``DatasetSpec`` fields that change the run's conditions, e.g.
+        ``speed_error=0.05`` for a logged speed up to 5 % off.
 
     Returns
     -------
@@ -193,7 +201,8 @@ def hard_run(vehicle: SimulatedVehicle, seed: int, damper: str | None = None,
         speed; metadata ``label``, ``level``, ``true_speed_kmh``, ``sigma``,
         ``cross_level_sigma``.
     """
-    spec = hard_conditions_spec(healthy=True, realisations=1, seed=seed, length=length, fs=fs)
+    spec = hard_conditions_spec(**{**changes, "healthy": True, "realisations": 1, "seed": seed,
+                                   "length": length, "fs": fs})
     draws = record_draws(spec, 0)
     labels = draws["labels"]
     state = vehicle.state(damper, level)
