@@ -125,9 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--installed-margin", action="store_true",
                     help="score with the installed margin (fit(None), as damperwatch score "
                          "does) instead of one fitted on the calibration runs")
-    ap.add_argument("--design", choices=("current", "mild"), default="current",
+    ap.add_argument("--design", choices=("current", "mild", "speed-spread"), default="current",
                     help="current: SequentialTest's defaults (mild and severe loss, the "
-                         "verdict gate); mild: the first design (the mild loss alone, no gate)")
+                         "verdict gate); mild: the first design (the mild loss alone, no gate); "
+                         "speed-spread: protocol 8's candidate (analysis/speed_spread.py)")
     ap.add_argument("--reanalyse", metavar="JSON",
                     help="rerun the sequential test on the runs stored in an earlier output "
                          "(same vehicle, seeds and sizes) instead of simulating and scoring")
@@ -193,7 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         single = None
 
     h_speed, f_speed = np.asarray(h_speed), np.asarray(f_speed)
-    design = {} if args.design == "current" else {"severe_loss": None}
+    design = {"severe_loss": None} if args.design == "mild" else {}
+    Test = SequentialTest
+    if args.design == "speed-spread":  # protocol 8's candidate
+        from speed_spread import SpeedSpreadTest as Test
 
     healthy_verdicts = None if h_verdict is None else list(h_verdict)
 
@@ -206,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             return None
         return gate(healthy_verdicts[lo:hi] + list(f_verdict[faulty]))
 
-    test = SequentialTest(**design).fit(cal_r, speed_kmh=cal_speed)
+    test = Test(**design).fit(cal_r, speed_kmh=cal_speed)
     result = {"vehicle_seed": args.vehicle_seed, "seed": args.seed, "points": list(points),
               "run": run, "installed_margin": args.installed_margin,
               "levels": levels, "design": args.design,
@@ -230,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         "watch_runs": int(sum((t.status == "watch").sum() for t in trends))}
     # False alarms, self-referenced: the history's first runs as the baseline.
     m = args.reference_runs
-    self_test = SequentialTest(**design).fit(h_r[:m], speed_kmh=h_speed[:m])
+    self_test = Test(**design).fit(h_r[:m], speed_kmh=h_speed[:m])
     trends = self_test.run(h_r, start=m, speed_kmh=h_speed, verdicts=gate(h_verdict))
     fa = {d: t.alarms for d, t in zip(DAMPERS, trends)}
     result["conditions"]["self-referenced"] = {
@@ -253,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
                         history_verdicts(start, start + args.prefix, slice(k - n, k)))
             ref = h_r[start:start + m + args.prefix]  # self-referenced: its own first m runs
             rv = h_speed[start:start + m + args.prefix]
-            st = SequentialTest(**design).fit(ref[:m], speed_kmh=rv[:m])
+            st = Test(**design).fit(ref[:m], speed_kmh=rv[:m])
             trends = st.run(np.vstack([ref, faulty]), start=m,
                             speed_kmh=np.concatenate([rv, fv]),
                             verdicts=history_verdicts(start, start + m + args.prefix,
