@@ -22,8 +22,12 @@ from pathlib import Path
 def rows(path: Path) -> list[str]:
     res = json.loads(path.read_text())
     levels = res.get("levels", [0.8, 0.9])
+    run = res.get("run", {})
+    fmt = f", {run['length']:g} m at {run['fs']:g} Hz" if "length" in run else ""
+    changed = ", " + ", ".join(f"{k} {v}" for k, v in run["changes"].items()
+                               if k != "perturbation_widths") if run.get("changes") else ""
     name = f"{','.join(res.get('points', ['B11', 'B12', 'B21', 'B22']))}, vehicle " \
-           f"{res['vehicle_seed']} ({res.get('run', {}).get('conditions', 'monitoring')}, " \
+           f"{res['vehicle_seed']} ({run.get('conditions', 'monitoring')}{fmt}{changed}, " \
            f"{res.get('design', 'mild')})"
     out = []
     for cond, key in (("calibrated", "calibrated"), ("self-referenced", "self_referenced")):
