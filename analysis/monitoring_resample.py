@@ -28,17 +28,8 @@ import json
 from pathlib import Path
 
 import numpy as np
+from monitoring_targets import DESIGNS, design_test
 from scipy.stats import chi2
-
-from damperwatch.monitoring.sequential import SequentialTest
-
-
-def _test(design: str) -> type:
-    if design == "speed-spread":
-        from speed_spread import SpeedSpreadTest
-
-        return SpeedSpreadTest
-    return SequentialTest
 
 
 def false_alarms(res: dict, design: str, histories: int, runs: int, reference_runs: int,
@@ -47,9 +38,8 @@ def false_alarms(res: dict, design: str, histories: int, runs: int, reference_ru
     pr = res["per_run"]
     h_r, h_v = np.array(pr["healthy_remaining"]), np.array(pr["healthy_speed"])
     h_verdict = np.array(pr["healthy_verdict"], dtype=object)
-    kwargs = {"severe_loss": None} if design == "mild" else {}
+    Test, kwargs = design_test(design)
     gate = design != "mild"
-    Test = _test(design)
     rng = np.random.default_rng([seed, int(res["vehicle_seed"])])
     cal = Test(**kwargs).fit(np.array(pr["calibration_remaining"]),
                              speed_kmh=np.array(pr["calibration_speed"]))
@@ -79,14 +69,14 @@ def poisson_interval(k: int) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("outputs", nargs="+", type=Path)
-    ap.add_argument("--design", choices=("current", "mild", "speed-spread"), default="current")
+    ap.add_argument("--design", choices=DESIGNS, default="current")
     ap.add_argument("--histories", type=int, default=100)
     ap.add_argument("--runs", type=int, default=2000, help="tested runs per history")
     ap.add_argument("--reference-runs", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("-o", "--output", type=Path)
     args = ap.parse_args(argv)
-    lines = ["| output | design | baseline | alarms / tested runs | per 1000 runs (95 % interval) |",
+    lines = ["| output | design | baseline | alarms / tested runs | per 1000 runs (95 % int.) |",
              "| --- | --- | --- | --- | --- |"]
     for path in args.outputs:
         res = json.loads(path.read_text())

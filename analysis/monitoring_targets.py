@@ -43,6 +43,22 @@ FAULTY_RUNS = {0.0: 4, 0.2: 4, 0.4: 4, 0.8: 6, 0.9: 14}  # faulty runs simulated
 DEFAULT_LEVELS = (0.8, 0.9)
 
 
+#: --design choices: the first design, the frozen one, and protocol 8's candidates.
+DESIGNS = ("current", "mild", "speed-spread", "bound", "speed-spread+bound")
+
+
+def design_test(design: str) -> tuple[type, dict]:
+    """The sequential test's class and keywords of a ``--design``."""
+    if design == "mild":
+        return SequentialTest, {"severe_loss": None}
+    kwargs = {"baseline_bound": True} if design.endswith("bound") else {}
+    if design.startswith("speed-spread"):
+        from speed_spread import SpeedSpreadTest
+
+        return SpeedSpreadTest, kwargs
+    return SequentialTest, kwargs
+
+
 def make_run(vehicle, seed, damper, level, run: dict):
     """One run of ``vehicle`` under ``run``'s conditions, length [m] and fs [Hz]."""
     if run["conditions"] == "hard":
@@ -125,10 +141,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--installed-margin", action="store_true",
                     help="score with the installed margin (fit(None), as damperwatch score "
                          "does) instead of one fitted on the calibration runs")
-    ap.add_argument("--design", choices=("current", "mild", "speed-spread"), default="current",
+    ap.add_argument("--design", choices=DESIGNS, default="current",
                     help="current: SequentialTest's defaults (mild and severe loss, the "
                          "verdict gate); mild: the first design (the mild loss alone, no gate); "
-                         "speed-spread: protocol 8's candidate (analysis/speed_spread.py)")
+                         "speed-spread: protocol 8's candidate (analysis/speed_spread.py); "
+                         "bound: the baseline at its confidence bound; or both")
     ap.add_argument("--reanalyse", metavar="JSON",
                     help="rerun the sequential test on the runs stored in an earlier output "
                          "(same vehicle, seeds and sizes) instead of simulating and scoring")
@@ -194,10 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         single = None
 
     h_speed, f_speed = np.asarray(h_speed), np.asarray(f_speed)
-    design = {"severe_loss": None} if args.design == "mild" else {}
-    Test = SequentialTest
-    if args.design == "speed-spread":  # protocol 8's candidate
-        from speed_spread import SpeedSpreadTest as Test
+    Test, design = design_test(args.design)
 
     healthy_verdicts = None if h_verdict is None else list(h_verdict)
 

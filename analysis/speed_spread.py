@@ -81,6 +81,7 @@ class SpeedSpreadTest(SequentialTest):
         self.log_spread_, self.spread_slope_ = a, b
         self.x_range_ = (float(x.min()), float(x.max()))
         self.scale_ = np.sqrt(self.min_scale**2 + np.exp(2 * a)) * self.upper_
+        self.baseline_ = self.baseline_ - self.baseline_margin()
         return self
 
     def spread(self, speed_kmh, n: int) -> np.ndarray:

@@ -174,3 +174,29 @@ def test_bad_severe_loss():
     for bad in (0.01, 1.0, "x"):
         with pytest.raises(ParameterError, match="severe_loss"):
             SequentialTest(severe_loss=bad).fit(np.ones((5, 4)))
+
+
+def test_the_baseline_bound_lowers_the_baseline_by_z_spreads_over_root_n():
+    from scipy.stats import norm
+    ref = healthy(np.random.default_rng(11), 25)
+    plain = SequentialTest().fit(ref)
+    bound = SequentialTest(baseline_bound=True).fit(ref)
+    np.testing.assert_array_equal(bound.scale_, plain.scale_)
+    np.testing.assert_allclose(plain.baseline_ - bound.baseline_,
+                               norm.ppf(0.9) * plain.scale_ / 5.0, rtol=1e-12)
+    np.testing.assert_array_equal(plain.baseline_margin(), np.zeros(4))
+
+
+def test_the_bounded_baseline_overestimates_the_healthy_mean_rarely():
+    # Short references of a known Gaussian: the plain baseline sits above the true mean in
+    # about half of them, the bound in at most about the 10 % its tail allows.
+    rng = np.random.default_rng(12)
+    above = {False: 0, True: 0}
+    n_refs = 2000
+    for _ in range(n_refs):
+        ref = healthy(rng, 10)
+        for bound in above:
+            above[bound] += int(SequentialTest(baseline_bound=bound).fit(ref).baseline_[0]
+                                > MU0[0])
+    assert 0.45 < above[False] / n_refs < 0.55
+    assert above[True] / n_refs < 0.12

@@ -178,6 +178,12 @@ class SequentialTest(BaseEstimator):
         well below the threshold.
     window : int
         Runs averaged for the remaining fraction over time.
+    baseline_bound : bool
+        Take each damper's healthy baseline at its lower confidence bound,
+        ``z s / sqrt(n)`` below the estimate (``s`` the spread as used, ``n``
+        the reference runs, ``z`` the standard normal quantile of
+        ``1 - SCALE_CONFIDENCE_TAIL``): an error of the baseline adds to every
+        run's evidence, so an overestimate raises false alarms run after run.
 
     Attributes
     ----------
@@ -196,12 +202,13 @@ class SequentialTest(BaseEstimator):
 
     def __init__(self, arl: float = 1e5, design_loss: float = 0.03,
                  severe_loss: float | None = 0.3, min_scale: float = 0.015,
-                 window: int = 10) -> None:
+                 window: int = 10, baseline_bound: bool = False) -> None:
         self.arl = arl
         self.design_loss = design_loss
         self.severe_loss = severe_loss
         self.min_scale = min_scale
         self.window = window
+        self.baseline_bound = baseline_bound
 
     def _validate(self) -> None:
         if not (isinstance(self.arl, (int, float)) and math.isfinite(self.arl)
@@ -219,6 +226,9 @@ class SequentialTest(BaseEstimator):
                                  f"(design_loss, 1), got {self.severe_loss!r}")
         if not (isinstance(self.window, (int, np.integer)) and self.window >= 1):
             raise ParameterError(f"window must be an integer >= 1, got {self.window!r}")
+        if not isinstance(self.baseline_bound, (bool, np.bool_)):
+            raise ParameterError(f"baseline_bound must be True or False, got "
+                                 f"{self.baseline_bound!r}")
 
     def fit(self, remaining: np.ndarray, y=None, speed_kmh: np.ndarray | None = None
             ) -> SequentialTest:
@@ -273,7 +283,22 @@ class SequentialTest(BaseEstimator):
                                  self.min_scale)
         self.threshold_ = math.log(len(self._losses()) * self.arl)
         self.n_reference_ = int(r.shape[0])
+        if self.baseline_bound:
+            self.baseline_ = self.baseline_ - self.baseline_margin()
         return self
+
+    def baseline_margin(self) -> np.ndarray:
+        """How far below its estimate the baseline is taken, shape (4,) [fraction of c_b].
+
+        ``z s / sqrt(n)`` with ``baseline_bound`` (class docstring), else zeros.
+        """
+        check_is_fitted(self, "scale_")
+        if not self.baseline_bound:
+            return np.zeros_like(self.scale_)
+        from scipy.stats import norm
+
+        z = norm.ppf(1.0 - SCALE_CONFIDENCE_TAIL)
+        return z * self.scale_ / math.sqrt(self.n_reference_)
 
     def _losses(self) -> tuple[float, ...]:
         return (self.design_loss,) if self.severe_loss is None else \
