@@ -179,7 +179,7 @@ def test_bad_severe_loss():
 def test_the_baseline_bound_lowers_the_baseline_by_z_spreads_over_root_n():
     from scipy.stats import norm
     ref = healthy(np.random.default_rng(11), 25)
-    plain = SequentialTest().fit(ref)
+    plain = SequentialTest(baseline_bound=False).fit(ref)
     bound = SequentialTest(baseline_bound=True).fit(ref)
     np.testing.assert_array_equal(bound.scale_, plain.scale_)
     np.testing.assert_allclose(plain.baseline_ - bound.baseline_,
