@@ -215,3 +215,22 @@ def test_trend_reads_each_run_verdict(tmp_path, capsys):
             append_run(con, r)
     (out2,) = trend_json(capsys, db2)
     assert sorted(a["damper"] for a in out2["alarms"]) == ["11", "22"]
+
+
+def test_baseline_bound_stops_the_alarm_of_a_reference_set_slightly_high(tmp_path, capsys):
+    """Runs 0.0175 below a noise-free 20-run reference (spread at its floor 0.015): the mild
+    test gains (0.03 / s^2) 0.0175 - 0.03^2 / (2 s^2) = 0.33 nats a run and alarms at
+    about the 37th; the bound lowers the baseline by 1.28 s / sqrt(20) = 0.0043, and the
+    gain turns to -0.24 nats a run."""
+    rows = [row("A", k, dict(BASE)) for k in range(20)]
+    rows += [row("A", k, {d: v - 0.0175 for d, v in BASE.items()}) for k in range(20, 65)]
+    db = tmp_path / "h.sqlite"
+    with open_history(db) as con:
+        for r in rows:
+            append_run(con, r)
+    (plain,) = trend_json(capsys, db)
+    assert {a["damper"] for a in plain["alarms"]} == set(DAMPERS)
+    assert all(56 <= a["run"] <= 57 for a in plain["alarms"])
+    (bound,) = trend_json(capsys, db, "--baseline-bound")
+    assert bound["alarms"] == []
+    assert all(s["status"] == "ok" for s in bound["dampers"].values())

@@ -47,6 +47,11 @@ def register(subparsers) -> None:
                    help="loss the second test is tuned to (a damper at 0.4 of c_b or less: "
                         "alarmed in two runs), fraction of c_b; 0 for the mild test alone "
                         "(default 0.3)")
+    p.add_argument("--baseline-bound", action="store_true",
+                   help="take each damper's healthy baseline at its lower 90 %% confidence "
+                        "bound (z s / sqrt(n) below the reference's mean): fewer false alarms "
+                        "from a baseline set too high, mild losses found later "
+                        "(docs/monitoring.md, protocol 8)")
     p.set_defaults(run=run)
 
 
@@ -109,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
     if reference < 3:
         raise ParameterError(f"--reference-runs must be >= 3, got {reference}")
     test = SequentialTest(arl=args.arl, design_loss=args.design_loss,
-                          severe_loss=args.severe_loss or None)
+                          severe_loss=args.severe_loss or None,
+                          baseline_bound=args.baseline_bound)
     test._validate()
     folder = None
     if args.output:
