@@ -17,8 +17,10 @@ runs, so the figure is for a vehicle whose runs are like these 500, not a new on
 
 Usage::
 
-    python analysis/monitoring_resample.py OUT.json [...] [--design current|mild|speed-spread]
+    python analysis/monitoring_resample.py OUT.json [...] [--design DESIGN]
         [--histories 100] [--runs 2000] [--seed 0] [-o REPORT.md]
+
+``DESIGN`` is one of ``monitoring_targets.DESIGNS``.
 """
 
 from __future__ import annotations

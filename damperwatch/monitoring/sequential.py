@@ -188,7 +188,8 @@ class SequentialTest(BaseEstimator):
     Attributes
     ----------
     baseline_ : ndarray, shape (4,)
-        Healthy mean of each damper's estimate at ``V_REF`` (columns ``DAMPERS``).
+        Healthy mean of each damper's estimate at ``V_REF`` (columns ``DAMPERS``),
+        less ``baseline_margin()`` with ``baseline_bound``.
     slope_ : ndarray, shape (4,)
         Its change per unit of ``V_REF / v - 1`` (0 without speeds).
     scale_ : ndarray, shape (4,)
